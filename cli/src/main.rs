@@ -1,0 +1,138 @@
+//! `formation`: simulate centralized formation control of mobile robots
+//! (De La Cruz & Carelli). Run with no arguments for the paper's experiment.
+
+use clap::{Parser, Subcommand};
+use formation_cli::run::format_table;
+use formation_cli::{RunError, Scenario, Summary, run_scenario};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Simulate and analyse centralized formation control of differential-drive robots
+/// (De La Cruz & Carelli, "Dynamic Modeling and Centralized Formation Control of Mobile
+/// Robots").
+///
+/// With no subcommand, runs the paper's Section V experiment from the embedded
+/// scenario and writes its results to out/paper/.
+#[derive(Parser, Debug)]
+#[command(name = "formation", version, about, long_about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a scenario file (RON) and write trajectory.csv and summary.json.
+    ///
+    /// Prints, per formation state, the final error and the largest |error| after the
+    /// scenario's settle time, beside the scenario's bounds. Exit status 2 on a bad
+    /// scenario or a run that leaves the formation's domain (the trajectory up to then
+    /// is still written).
+    Run {
+        /// Scenario file in RON (see the README's "Scenario format").
+        file: PathBuf,
+        /// Output directory (created if missing).
+        #[arg(long, default_value = "out/run")]
+        out: PathBuf,
+    },
+    /// Run the paper's Section V experiment (the embedded scenarios/paper.ron).
+    Paper {
+        /// Output directory (created if missing).
+        #[arg(long, default_value = "out/paper")]
+        out: PathBuf,
+    },
+    /// List the robot presets (published θ₁..θ₆) usable in scenarios.
+    Robots,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        None => paper(Path::new("out/paper")),
+        Some(Command::Paper { out }) => paper(&out),
+        Some(Command::Run { file, out }) => match Scenario::load(&file) {
+            Ok(sc) => execute(&sc, &out),
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        },
+        Some(Command::Robots) => {
+            list_robots();
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+fn paper(out: &Path) -> ExitCode {
+    let sc = Scenario::paper();
+    println!("Running the paper's experiment (De La Cruz & Carelli, Section V): two Pioneer 3-DX,");
+    println!(
+        "T = {} s, |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, {} s simulated.",
+        sc.control_period, sc.duration
+    );
+    execute(&sc, out)
+}
+
+fn print_summary(s: &Summary) {
+    print!("{}", format_table(s));
+    if let Some(ok) = s.within_bounds {
+        println!(
+            "{}",
+            if ok {
+                "All post-settle errors are within the bounds."
+            } else {
+                "Some post-settle errors exceed the bounds."
+            }
+        );
+    }
+}
+
+fn execute(sc: &Scenario, out: &Path) -> ExitCode {
+    match run_scenario(sc, Some(out)) {
+        Ok(report) => {
+            print_summary(&report.summary);
+            println!(
+                "Paper's claim (Section V, real robots): distance errors < 0.05 m and angle error < 0.03 rad after 17.5 s."
+            );
+            println!(
+                "Wrote {}/trajectory.csv and {}/summary.json",
+                out.display(),
+                out.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(RunError::Simulation { source, summary }) => {
+            print_summary(&summary);
+            eprintln!("error: {source}");
+            eprintln!(
+                "The trajectory up to t = {:.3} s was written to {}/trajectory.csv",
+                summary.final_time,
+                out.display()
+            );
+            ExitCode::from(2)
+        }
+        Err(RunError::Parameter(e)) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+        Err(e @ RunError::Io { .. }) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn list_robots() {
+    println!(
+        "{:<22} {:<62} θ1..θ6 [s, s, s·m/rad², -, s/m, -]",
+        "preset", "robot"
+    );
+    for p in robots::presets() {
+        let th: Vec<String> = p.theta.0.iter().map(|v| format!("{v}")).collect();
+        println!("{:<22} {:<62} [{}]", p.name, p.description, th.join(", "));
+    }
+    println!(
+        "\nSources: see `robots::presets` (De La Cruz & Carelli 2006; Martins, MATLAB File Exchange 44850)."
+    );
+}

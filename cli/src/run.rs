@@ -1,0 +1,334 @@
+//! Running a scenario and writing its results: `trajectory.csv`, `summary.json`.
+
+use crate::scenario::{Bounds, Scenario};
+use formation_core::{Component, ComponentKind, FormationMap, Observer, SimError, Snapshot};
+use serde::Serialize;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Why a run failed.
+#[derive(Debug, Error)]
+pub enum RunError {
+    /// Invalid configuration.
+    #[error(transparent)]
+    Parameter(#[from] formation_core::ParameterError),
+    /// The simulation stopped (the outputs up to then were written).
+    #[error("{source}")]
+    Simulation {
+        /// What stopped it.
+        source: SimError,
+        /// The summary of the partial run.
+        summary: Box<Summary>,
+    },
+    /// Writing the outputs failed.
+    #[error("cannot write {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+}
+
+/// Error statistics of one formation-state component.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct StateError {
+    /// 1-based index k (column `z{k}`).
+    pub index: usize,
+    /// Component name (e.g. `d12`).
+    pub name: String,
+    /// Unit (`m`, `rad`, `-`).
+    pub unit: String,
+    /// `z_des − z` at the final time (angles wrapped into (−π, π]).
+    pub final_error: f64,
+    /// Largest `|z_des − z|` at or after the settle time.
+    pub max_abs_error_after_settle: f64,
+    /// The bound it is judged against, if the scenario gives one.
+    pub bound: Option<f64>,
+    /// Whether `max_abs_error_after_settle < bound`.
+    pub within_bound: Option<bool>,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Whether the run reached its duration.
+    pub completed: bool,
+    /// The error that stopped it, if any.
+    pub error: Option<String>,
+    /// Last simulated time [s].
+    pub final_time: f64,
+    /// Settle time [s].
+    pub settle_time: f64,
+    /// Control periods logged.
+    pub periods: usize,
+    /// (period, robot) pairs whose command was clipped by a limit.
+    pub saturated_commands: usize,
+    /// Per formation-state component.
+    pub states: Vec<StateError>,
+    /// Whether every bounded component is within its bound (None without bounds).
+    pub within_bounds: Option<bool>,
+}
+
+/// An observer that streams `trajectory.csv` and accumulates error statistics.
+pub struct Recorder {
+    csv: Option<BufWriter<File>>,
+    path: PathBuf,
+    components: Vec<Component>,
+    settle: f64,
+    /// Last time, final errors, max |error| after settle.
+    last_t: f64,
+    final_err: Vec<f64>,
+    max_after: Vec<f64>,
+    periods: usize,
+    saturated: usize,
+    io_error: Option<std::io::Error>,
+}
+
+/// The header of `trajectory.csv`: `t`, per robot `x{i},y{i},psi{i},u{i},w{i},u_ref{i},w_ref{i}`,
+/// per formation state `z{k},z{k}_des`.
+pub fn csv_header(robots: usize, states: usize) -> Vec<String> {
+    let mut h = vec!["t".to_string()];
+    for i in 1..=robots {
+        for c in ["x", "y", "psi", "u", "w", "u_ref", "w_ref"] {
+            h.push(format!("{c}{i}"));
+        }
+    }
+    for k in 1..=states {
+        h.push(format!("z{k}"));
+        h.push(format!("z{k}_des"));
+    }
+    h
+}
+
+impl Recorder {
+    /// A recorder writing `dir/trajectory.csv` (or only statistics when `dir` is None).
+    pub fn new(
+        dir: Option<&Path>,
+        robots: usize,
+        components: Vec<Component>,
+        settle: f64,
+    ) -> Result<Self, RunError> {
+        let path = dir.map(|d| d.join("trajectory.csv")).unwrap_or_default();
+        let csv = match dir {
+            Some(_) => {
+                let f = File::create(&path).map_err(|source| RunError::Io {
+                    path: path.clone(),
+                    source,
+                })?;
+                let mut w = BufWriter::new(f);
+                writeln!(w, "{}", csv_header(robots, components.len()).join(",")).map_err(
+                    |source| RunError::Io {
+                        path: path.clone(),
+                        source,
+                    },
+                )?;
+                Some(w)
+            }
+            None => None,
+        };
+        let m = components.len();
+        Ok(Self {
+            csv,
+            path,
+            components,
+            settle,
+            last_t: 0.0,
+            final_err: vec![f64::NAN; m],
+            max_after: vec![0.0; m],
+            periods: 0,
+            saturated: 0,
+            io_error: None,
+        })
+    }
+
+    /// Flushes the CSV and returns the summary.
+    pub fn finish(
+        mut self,
+        scenario: &str,
+        bounds: Option<Bounds>,
+        error: Option<&SimError>,
+    ) -> Result<Summary, RunError> {
+        if let Some(w) = self.csv.as_mut()
+            && let Err(source) = w.flush()
+        {
+            return Err(RunError::Io {
+                path: self.path,
+                source,
+            });
+        }
+        if let Some(source) = self.io_error.take() {
+            return Err(RunError::Io {
+                path: self.path,
+                source,
+            });
+        }
+        let states: Vec<StateError> = self
+            .components
+            .iter()
+            .enumerate()
+            .map(|(k, c)| {
+                let bound = bounds.and_then(|b| match c.kind {
+                    ComponentKind::Length | ComponentKind::Position => Some(b.length),
+                    ComponentKind::Angle { .. } => Some(b.angle),
+                    ComponentKind::Dimensionless => None,
+                });
+                StateError {
+                    index: k + 1,
+                    name: c.name.clone(),
+                    unit: c.kind.unit().to_string(),
+                    final_error: self.final_err[k],
+                    max_abs_error_after_settle: self.max_after[k],
+                    bound,
+                    within_bound: bound.map(|b| self.max_after[k] < b),
+                }
+            })
+            .collect();
+        let within_bounds = bounds.map(|_| states.iter().all(|s| s.within_bound != Some(false)));
+        Ok(Summary {
+            scenario: scenario.to_string(),
+            completed: error.is_none(),
+            error: error.map(|e| e.to_string()),
+            final_time: self.last_t,
+            settle_time: self.settle,
+            periods: self.periods,
+            saturated_commands: self.saturated,
+            states,
+            within_bounds,
+        })
+    }
+}
+
+impl Observer for Recorder {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+        self.last_t = s.t;
+        self.periods += 1;
+        self.saturated += s.saturated.iter().filter(|&&b| b).count();
+        for k in 0..self.components.len() {
+            let mut e = s.z1_desired[k] - s.z1[k];
+            if self.components[k].kind.is_angle() {
+                e = formation_core::wrap_to_pi(e);
+            }
+            self.final_err[k] = e;
+            if s.t >= self.settle - 1e-9 {
+                self.max_after[k] = self.max_after[k].max(e.abs());
+            }
+        }
+        if let Some(w) = self.csv.as_mut() {
+            let r = write_row(w, s, self.components.len());
+            if let Err(e) = r {
+                let msg = format!("cannot write {}: {e}", self.path.display());
+                self.io_error = Some(e);
+                return Err(msg);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One CSV row (no allocation: numbers are written straight into the buffer).
+fn write_row(w: &mut BufWriter<File>, s: &Snapshot<'_>, m: usize) -> std::io::Result<()> {
+    write!(w, "{}", s.t)?;
+    for (tel, c) in s.telemetry.iter().zip(s.commands) {
+        write!(
+            w,
+            ",{},{},{},{},{},{},{}",
+            tel.x, tel.y, tel.psi, tel.u, tel.w, c.u_ref, c.w_ref
+        )?;
+    }
+    for k in 0..m {
+        write!(w, ",{},{}", s.z1[k], s.z1_desired[k])?;
+    }
+    writeln!(w)
+}
+
+/// What a finished (or stopped) run produced.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// The summary (also in `summary.json`).
+    pub summary: Summary,
+    /// Where the outputs are.
+    pub out_dir: Option<PathBuf>,
+}
+
+/// Runs `scenario`, writing `trajectory.csv` and `summary.json` into `out_dir` (created
+/// if needed) when given. On a simulation failure the outputs up to the failure are
+/// still written and the error carries the partial summary.
+pub fn run_scenario(scenario: &Scenario, out_dir: Option<&Path>) -> Result<RunReport, RunError> {
+    let (mut sim, x0) = scenario.build()?;
+    if let Some(d) = out_dir {
+        std::fs::create_dir_all(d).map_err(|source| RunError::Io {
+            path: d.to_path_buf(),
+            source,
+        })?;
+    }
+    let components = sim.controller().formation().map().components();
+    let n = sim.controller().fleet().len();
+    let mut rec = Recorder::new(out_dir, n, components, scenario.settle_time)?;
+    let result = sim.run(&x0, &mut rec);
+    let err = result.as_ref().err();
+    let summary = rec.finish(&scenario.name, scenario.bounds, err)?;
+    if let Some(d) = out_dir {
+        let path = d.join("summary.json");
+        let text = serde_json::to_string_pretty(&summary).expect("summary serializes");
+        std::fs::write(&path, text + "\n").map_err(|source| RunError::Io { path, source })?;
+    }
+    match result {
+        Ok(_) => Ok(RunReport {
+            summary,
+            out_dir: out_dir.map(Path::to_path_buf),
+        }),
+        Err(source) => Err(RunError::Simulation {
+            source,
+            summary: Box::new(summary),
+        }),
+    }
+}
+
+/// The table printed after a run: per state, final error, max |error| after settle, and
+/// the bound.
+pub fn format_table(s: &Summary) -> String {
+    let mut out = String::new();
+    use std::fmt::Write as _;
+    let _ = writeln!(
+        out,
+        "{:<4} {:<10} {:>14} {:>22} {:>12} {:>6}",
+        "k", "state", "final error", "max |error| after", "bound", "ok"
+    );
+    let _ = writeln!(
+        out,
+        "{:<4} {:<10} {:>14} {:>22}",
+        "",
+        "",
+        "",
+        format!("t >= {} s", s.settle_time)
+    );
+    for st in &s.states {
+        let bound = st
+            .bound
+            .map(|b| format!("< {b} {}", st.unit))
+            .unwrap_or_else(|| "-".into());
+        let ok = match st.within_bound {
+            Some(true) => "yes",
+            Some(false) => "NO",
+            None => "-",
+        };
+        let _ = writeln!(
+            out,
+            "z{:<3} {:<10} {:>11.3e} {:<2} {:>19.3e} {:<2} {:>12} {:>6}",
+            st.index,
+            st.name,
+            st.final_error,
+            st.unit,
+            st.max_abs_error_after_settle,
+            st.unit,
+            bound,
+            ok
+        );
+    }
+    out
+}

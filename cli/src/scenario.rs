@@ -1,0 +1,388 @@
+//! Scenario files (RON): robots, formation, desired trajectory, gains, timing.
+//!
+//! See the README's "Scenario format" for every field with its unit and default.
+
+use formation_core::{
+    CentralizedController, CommandLimits, ControlMode, DesiredTrajectory, FormationMap, Gains,
+    ParameterError, PerComponent, Profile, RobotModel, SimConfig, Simulator, Telemetry,
+};
+use formations::{AnyFormation, FormationSpec};
+use robots::{Theta, Unicycle, preset};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use thiserror::Error;
+
+/// The scenario of the paper's Section V, embedded in the binary.
+pub const PAPER_SCENARIO: &str = include_str!("../../scenarios/paper.ron");
+
+/// A robot's initial state: output point `h = (x, y)` [m], heading ψ [rad], velocities.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Initial {
+    /// x of h [m].
+    pub x: f64,
+    /// y of h [m].
+    pub y: f64,
+    /// Heading ψ [rad]. Default 0.
+    #[serde(default)]
+    pub psi: f64,
+    /// Forward velocity u [m/s]. Default 0 (at rest).
+    #[serde(default)]
+    pub u: f64,
+    /// Angular velocity ω [rad/s]. Default 0.
+    #[serde(default)]
+    pub w: f64,
+}
+
+/// A robot model as written in a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum ModelSpec {
+    /// The dynamic unicycle (7): `preset` names a published θ (see `formation robots`),
+    /// or `theta` gives θ₁..θ₆ directly; `a` [m] is the output point's offset (≠ 0).
+    Unicycle {
+        /// A preset name.
+        #[serde(default)]
+        preset: Option<String>,
+        /// θ₁..θ₆ (overrides the preset's).
+        #[serde(default)]
+        theta: Option<[f64; 6]>,
+        /// Offset a [m] of the output point ahead of the axle.
+        a: f64,
+    },
+}
+
+/// One robot of the scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotEntry {
+    /// The model.
+    pub model: ModelSpec,
+    /// Initial state.
+    pub initial: Initial,
+    /// Command limits for this robot (overrides the scenario's and the preset's).
+    #[serde(default)]
+    pub limits: Option<CommandLimits>,
+}
+
+/// A desired formation trajectory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum DesiredSpec {
+    /// One profile per component of z¹, in the formation's order.
+    PerComponent(Vec<Profile>),
+}
+
+/// Bounds to judge the errors after the settle time against (the paper's claim).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bounds {
+    /// Largest |error| of distance and position components [m].
+    pub length: f64,
+    /// Largest |error| of angle components [rad].
+    pub angle: f64,
+}
+
+/// A complete scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name, used in messages.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// The robots, in the formation's order.
+    pub robots: Vec<RobotEntry>,
+    /// The formation.
+    pub formation: FormationSpec,
+    /// The desired trajectory z¹_d(t).
+    pub desired: DesiredSpec,
+    /// K1 [1/s²].
+    pub k1: Gains,
+    /// K2 [1/s].
+    pub k2: Gains,
+    /// Control period T [s].
+    pub control_period: f64,
+    /// Integration step dt [s]; T must be a multiple of it.
+    pub dt: f64,
+    /// Simulated duration [s].
+    pub duration: f64,
+    /// Errors are judged after this time [s].
+    pub settle_time: f64,
+    /// Sampled (default) or Continuous control.
+    #[serde(default)]
+    pub control_mode: ControlMode,
+    /// Apply command limits (default true).
+    #[serde(default = "yes")]
+    pub saturate: bool,
+    /// Default command limits for every robot (a robot's own `limits` override these).
+    #[serde(default)]
+    pub limits: Option<CommandLimits>,
+    /// Bounds to judge the post-settle errors against.
+    #[serde(default)]
+    pub bounds: Option<Bounds>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Why a scenario could not be loaded.
+#[derive(Debug, Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Malformed RON.
+    #[error("{file}:{line}:{col}: {message}")]
+    Syntax {
+        /// The file.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        col: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A well-formed file with a bad value.
+    #[error("{file}: {source}")]
+    Invalid {
+        /// The file.
+        file: String,
+        /// The field, its value and the requirement.
+        source: ParameterError,
+    },
+}
+
+/// The built objects of a scenario, ready to simulate.
+pub type BuiltSimulator = Simulator<Box<dyn RobotModel>, AnyFormation>;
+
+impl Scenario {
+    /// Parses RON text; `file` names the source in messages.
+    ///
+    /// # Errors
+    /// Syntax errors with line:column, then any invalid value with its field.
+    pub fn from_ron(text: &str, file: &str) -> Result<Self, ScenarioError> {
+        let sc: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Syntax {
+            file: file.to_string(),
+            line: e.span.start.line,
+            col: e.span.start.col,
+            message: e.code.to_string(),
+        })?;
+        sc.validate().map_err(|source| ScenarioError::Invalid {
+            file: file.to_string(),
+            source,
+        })?;
+        Ok(sc)
+    }
+
+    /// Reads and parses a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        Self::from_ron(&text, &file)
+    }
+
+    /// The embedded paper scenario.
+    pub fn paper() -> Self {
+        Self::from_ron(PAPER_SCENARIO, "scenarios/paper.ron (embedded)")
+            .expect("the embedded paper scenario is valid (checked by tests)")
+    }
+
+    /// The formation map.
+    pub fn formation_map(&self) -> AnyFormation {
+        self.formation.build()
+    }
+
+    /// The simulation timing.
+    pub fn sim_config(&self) -> SimConfig {
+        SimConfig {
+            control_period: self.control_period,
+            dt: self.dt,
+            duration: self.duration,
+            mode: self.control_mode,
+            saturate: self.saturate,
+        }
+    }
+
+    /// Checks every value (names the field and the value on failure).
+    pub fn validate(&self) -> Result<(), ParameterError> {
+        use formation_core::error::{require_finite, require_positive};
+        let map = self.formation_map();
+        if self.robots.len() != map.robot_count() {
+            return Err(ParameterError::new(
+                "robots",
+                format!("{} robots", self.robots.len()),
+                format!(
+                    "the formation {:?} is for {} robots",
+                    self.formation,
+                    map.robot_count()
+                ),
+            ));
+        }
+        for (i, r) in self.robots.iter().enumerate() {
+            let f = format!("robots[{i}]");
+            for (name, v) in [
+                ("x", r.initial.x),
+                ("y", r.initial.y),
+                ("psi", r.initial.psi),
+                ("u", r.initial.u),
+                ("w", r.initial.w),
+            ] {
+                require_finite(format!("{f}.initial.{name}"), v)?;
+            }
+            self.robot(i)?;
+        }
+        if let Some(l) = &self.limits {
+            l.validate("limits.")?;
+        }
+        let m = map.dim();
+        match &self.desired {
+            DesiredSpec::PerComponent(p) => {
+                if p.len() != m {
+                    return Err(ParameterError::new(
+                        "desired",
+                        format!("{} components", p.len()),
+                        format!(
+                            "the formation has {m} components ({})",
+                            component_names(&map)
+                        ),
+                    ));
+                }
+                for (k, prof) in p.iter().enumerate() {
+                    prof.validate(&format!("desired[{k}]"))?;
+                }
+            }
+        }
+        self.k1.validate("k1", m)?;
+        self.k2.validate("k2", m)?;
+        self.sim_config().substeps()?;
+        require_finite("settle_time", self.settle_time)?;
+        if self.settle_time < 0.0 || self.settle_time > self.duration {
+            return Err(ParameterError::new(
+                "settle_time",
+                self.settle_time,
+                format!("must lie in [0, duration = {}]", self.duration),
+            ));
+        }
+        if let Some(b) = &self.bounds {
+            require_positive("bounds.length", b.length)?;
+            require_positive("bounds.angle", b.angle)?;
+        }
+        Ok(())
+    }
+
+    /// Builds robot `i` (0-based).
+    pub fn robot(&self, i: usize) -> Result<Box<dyn RobotModel>, ParameterError> {
+        let e = &self.robots[i];
+        let f = format!("robots[{i}].model");
+        match &e.model {
+            ModelSpec::Unicycle {
+                preset: name,
+                theta,
+                a,
+            } => {
+                let p = match name {
+                    Some(n) => Some(preset(n).ok_or_else(|| {
+                        ParameterError::new(
+                            format!("{f}.preset"),
+                            format!("{n:?}"),
+                            "unknown preset (`formation robots` lists them)",
+                        )
+                    })?),
+                    None => None,
+                };
+                let th = match (theta, p) {
+                    (Some(t), _) => Theta(*t),
+                    (None, Some(p)) => p.theta,
+                    (None, None) => {
+                        return Err(ParameterError::new(
+                            format!("{f}"),
+                            "Unicycle without preset or theta",
+                            "give `preset: \"...\"` or `theta: [θ1, ..., θ6]`",
+                        ));
+                    }
+                };
+                let limits = e
+                    .limits
+                    .or(self.limits)
+                    .or(p.map(|p| p.limits))
+                    .unwrap_or_default();
+                let prefix = |err: ParameterError| ParameterError {
+                    field: if err.field.starts_with("limits") {
+                        format!("robots[{i}].{}", err.field)
+                    } else {
+                        format!("{f}.{}", err.field)
+                    },
+                    ..err
+                };
+                let r = Unicycle::new(th, *a, limits).map_err(prefix)?;
+                let r = match name {
+                    Some(n) => r.named(n.clone()),
+                    None => r,
+                };
+                Ok(Box::new(r))
+            }
+        }
+    }
+
+    /// The desired trajectory.
+    pub fn desired_trajectory(&self) -> Box<dyn DesiredTrajectory> {
+        match &self.desired {
+            DesiredSpec::PerComponent(p) => Box::new(PerComponent(p.clone())),
+        }
+    }
+
+    /// The stacked initial state.
+    pub fn initial_state(&self, robots: &[Box<dyn RobotModel>]) -> Vec<f64> {
+        let mut out = Vec::new();
+        for (r, e) in robots.iter().zip(&self.robots) {
+            let start = out.len();
+            out.resize(start + r.state_dim(), 0.0);
+            let i = e.initial;
+            let tel = Telemetry {
+                x: i.x,
+                y: i.y,
+                psi: i.psi,
+                u: i.u,
+                w: i.w,
+            };
+            r.state_from_telemetry(&tel, &mut out[start..]);
+        }
+        out
+    }
+
+    /// Builds the simulator and the initial state.
+    pub fn build(&self) -> Result<(BuiltSimulator, Vec<f64>), ParameterError> {
+        let robots = (0..self.robots.len())
+            .map(|i| self.robot(i))
+            .collect::<Result<Vec<_>, _>>()?;
+        let x0 = self.initial_state(&robots);
+        let ctrl = CentralizedController::new(
+            robots,
+            self.formation_map(),
+            self.k1.clone(),
+            self.k2.clone(),
+            self.desired_trajectory(),
+        )?;
+        Ok((Simulator::new(ctrl, self.sim_config())?, x0))
+    }
+}
+
+/// "d12, x1, ..." for messages.
+pub fn component_names(map: &impl FormationMap) -> String {
+    map.components()
+        .iter()
+        .map(|c| c.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
+}

@@ -1,0 +1,81 @@
+//! Angle conventions: branches `f_ζ` of eq. (40) and wrapping of angle errors (31).
+
+use crate::scalar::Real;
+use std::f64::consts::{PI, TAU};
+
+/// Wraps an angle into `(-π, π]` (radians). Used for angle components of the
+/// formation error `z̃¹ = z¹_d − z¹` in the controller (31), where errors are taken
+/// modulo 2π.
+///
+/// Non-finite input is returned unchanged (NaN stays NaN, so it is never hidden).
+#[inline]
+pub fn wrap_to_pi(a: f64) -> f64 {
+    if (-PI..=PI).contains(&a) && a != -PI {
+        return a;
+    }
+    let r = PI - (PI - a).rem_euclid(TAU);
+    // rem_euclid can return TAU for tiny negative inputs through rounding.
+    if r <= -PI { r + TAU } else { r }
+}
+
+/// The branch `f_ζ` of eq. (40): the angle of the vector `(x, y)` in `[ζ, ζ + 2π)`.
+///
+/// Units: radians. Singular set: `(x, y) = (0, 0)`, where the angle is undefined (the
+/// caller checks the norm first and reports leaving the domain). The result jumps by
+/// 2π where the vector crosses the direction `ζ`: that ray is the branch cut.
+///
+/// Generic over [`Real`], so derivatives flow through `atan2` exactly (the shift by a
+/// multiple of 2π is a constant and does not change them).
+#[inline]
+pub fn angle_on_branch<T: Real>(x: T, y: T, zeta: f64) -> T {
+    let a = y.atan2(x).re();
+    let shift = branch_shift(a, zeta);
+    y.atan2(x) + T::cst(shift)
+}
+
+/// The multiple of 2π that moves `a ∈ (-π, π]` into `[ζ, ζ + 2π)`.
+#[inline]
+fn branch_shift(a: f64, zeta: f64) -> f64 {
+    let k = ((a - zeta) / TAU).floor();
+    let mut s = -k * TAU;
+    // Guard against rounding at the cut.
+    if a + s < zeta {
+        s += TAU;
+    } else if a + s >= zeta + TAU {
+        s -= TAU;
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn wrap_range() {
+        for k in -20..=20 {
+            let a = 0.3 + k as f64 * TAU;
+            assert_relative_eq!(wrap_to_pi(a), 0.3, epsilon = 1e-9);
+        }
+        assert_relative_eq!(wrap_to_pi(PI), PI);
+        assert_relative_eq!(wrap_to_pi(-PI), PI);
+        assert_relative_eq!(wrap_to_pi(3.0 * PI), PI, epsilon = 1e-12);
+        assert!(wrap_to_pi(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn branch_range() {
+        for zeta in [0.0, -PI, 1.0, 5.0] {
+            for i in 0..64 {
+                let t = i as f64 * TAU / 64.0 + 0.01;
+                let a = angle_on_branch(t.cos(), t.sin(), zeta);
+                assert!(a >= zeta && a < zeta + TAU, "a = {a}, zeta = {zeta}");
+                assert_relative_eq!(wrap_to_pi(a - t), 0.0, epsilon = 1e-12);
+            }
+        }
+        // exactly on the cut belongs to the branch start
+        assert_relative_eq!(angle_on_branch(1.0, 0.0, 0.0), 0.0);
+        assert_relative_eq!(angle_on_branch(-1.0, 0.0, 0.0), PI);
+    }
+}

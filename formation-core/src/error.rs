@@ -1,0 +1,140 @@
+//! Errors of `formation-core`, one enum per concern, composed upward with `#[from]`.
+
+use thiserror::Error;
+
+/// A formation map evaluated outside its domain (its singular set or an invalid state).
+///
+/// Robot indices are 1-based, as in the paper.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum FormationError {
+    /// Two robots' points `h` (nearly) coincide: distances and bearings are undefined.
+    #[error(
+        "robots {i} and {j} coincide: their distance {distance:.3e} m is below {min:.1e} m, where the formation map is singular"
+    )]
+    Coincident {
+        /// First robot (1-based).
+        i: usize,
+        /// Second robot (1-based).
+        j: usize,
+        /// Their distance [m].
+        distance: f64,
+        /// The smallest distance the map accepts [m].
+        min: f64,
+    },
+    /// A formation-state component is outside the domain of φ₁⁻¹ (e.g. a negative distance).
+    #[error("formation state z{component} = {value} is outside the domain: {reason}")]
+    OutOfDomain {
+        /// Component index (1-based).
+        component: usize,
+        /// Its value.
+        value: f64,
+        /// What the domain requires.
+        reason: &'static str,
+    },
+    /// A configuration on the singular set that is not a coincidence (e.g. collinear robots).
+    #[error("robots {robots:?} are in a degenerate configuration: {reason} (value {value:.3e})")]
+    Degenerate {
+        /// The robots involved (1-based).
+        robots: Vec<usize>,
+        /// The quantity that vanished.
+        value: f64,
+        /// What is degenerate.
+        reason: &'static str,
+    },
+    /// A value that is not finite (NaN or infinite) reached the map.
+    #[error("non-finite value {value} in {what} component {index}")]
+    NonFinite {
+        /// "ξ" or "z¹" or "z²".
+        what: &'static str,
+        /// Component index (1-based).
+        index: usize,
+        /// The value.
+        value: f64,
+    },
+    /// A slice of the wrong length was passed.
+    #[error("dimension mismatch in {what}: expected {expected}, got {got}")]
+    Dimension {
+        /// Which argument.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Length given.
+        got: usize,
+    },
+}
+
+/// Invalid construction parameters (gains, periods, robot parameters...).
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("invalid {field} = {value}: {reason}")]
+pub struct ParameterError {
+    /// The field, named as in scenario files (e.g. `k1[2]`, `theta[0]`).
+    pub field: String,
+    /// The offending value, printed.
+    pub value: String,
+    /// What is required.
+    pub reason: String,
+}
+
+impl ParameterError {
+    /// Builds an error for `field = value`.
+    pub fn new(field: impl Into<String>, value: impl ToString, reason: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Requires `value` to be finite and strictly positive.
+pub fn require_positive(field: impl Into<String>, value: f64) -> Result<(), ParameterError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ParameterError::new(field, value, "must be finite and > 0"))
+    }
+}
+
+/// Requires `value` to be finite.
+pub fn require_finite(field: impl Into<String>, value: f64) -> Result<(), ParameterError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(ParameterError::new(field, value, "must be a finite number"))
+    }
+}
+
+/// Errors of a simulation run. The trajectory up to the failure has been handed to the
+/// observer before this is returned.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SimError {
+    /// The robots left the formation map's domain at time `t`.
+    #[error("at t = {t:.3} s the formation left its domain: {source}")]
+    LeftDomain {
+        /// Simulated time [s].
+        t: f64,
+        /// What happened.
+        source: FormationError,
+    },
+    /// The state became non-finite (the integration diverged).
+    #[error("at t = {t:.3} s robot {robot}'s state became non-finite (component {component})")]
+    Diverged {
+        /// Simulated time [s].
+        t: f64,
+        /// Robot (1-based).
+        robot: usize,
+        /// State component (0-based).
+        component: usize,
+    },
+    /// Bad configuration.
+    #[error(transparent)]
+    Parameter(#[from] ParameterError),
+    /// An observer asked to stop with an error (e.g. an I/O failure while logging).
+    #[error("observer failed at t = {t:.3} s: {message}")]
+    Observer {
+        /// Simulated time [s].
+        t: f64,
+        /// Its message.
+        message: String,
+    },
+}

@@ -1,0 +1,38 @@
+//! # formation-core
+//!
+//! Traits and engine for the inverse-dynamics centralized formation controller of
+//! De La Cruz & Carelli, "Dynamic Modeling and Centralized Formation Control of Mobile
+//! Robots" (IECON 2006). Equation numbers in the docs are the paper's.
+//!
+//! - [`RobotModel`]: a robot's dynamics, output point `h` and linearizing input (14).
+//! - [`FormationMap`]: φ₁ (27), φ₁⁻¹ (28) generic over [`Real`]; J̄ and J̄̇z² derived
+//!   exactly by dual numbers, or hand-written.
+//! - [`FormationController`] / [`CentralizedController`]: eq. (31) on the stacked
+//!   system (26).
+//! - [`Simulator`]: sampled-data loop with zero-order hold, RK4, saturation.
+//!
+//! Units are SI: metres, seconds, radians.
+#![warn(missing_docs)]
+
+pub mod angle;
+pub mod controller;
+pub mod error;
+pub mod formation_map;
+pub mod robot_model;
+pub mod scalar;
+pub mod simulation;
+#[cfg(feature = "testing")]
+pub mod testing;
+pub mod trajectory;
+
+pub use angle::{angle_on_branch, wrap_to_pi};
+pub use controller::{CentralizedController, Fleet, FormationController, Gains};
+pub use error::{FormationError, ParameterError, SimError};
+pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, derived};
+pub use robot_model::{Command, CommandLimits, Output, RobotModel, Telemetry};
+pub use scalar::Real;
+pub use simulation::{ControlMode, Disturbance, NoObserver, Observer, Outcome, SimConfig, Simulator, Snapshot};
+pub use trajectory::{DesiredTrajectory, PerComponent, Profile};
+
+pub use nalgebra;
+pub use num_dual;

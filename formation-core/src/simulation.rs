@@ -1,0 +1,320 @@
+//! Sampled-data simulation of the closed loop: control period `T` with zero-order hold,
+//! the plant integrated by classical RK4 with step `dt` (`T` a multiple of `dt`),
+//! per-robot command saturation, and a continuous-control mode for checking theory.
+//!
+//! Logging and stopping are [`Observer`]s, not branches in the loop.
+
+use crate::controller::CentralizedController;
+use crate::error::{ParameterError, SimError, require_positive};
+use crate::formation_map::FormationMap;
+use crate::robot_model::{Command, RobotModel, Telemetry};
+use serde::{Deserialize, Serialize};
+
+/// When the controller is evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ControlMode {
+    /// Every control period `T`, commands held constant in between (zero-order hold),
+    /// as on a real robot.
+    #[default]
+    Sampled,
+    /// At every integrator stage: the continuous-time control law of (31), for checking
+    /// the closed-loop theory (32). `T` is then only the logging period.
+    Continuous,
+}
+
+/// Timing and actuation of a run. Times in seconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimConfig {
+    /// Control period T [s] (> 0, a multiple of `dt`).
+    pub control_period: f64,
+    /// Integration step dt [s] (> 0, ≤ T).
+    pub dt: f64,
+    /// Simulated duration [s] (> 0).
+    pub duration: f64,
+    /// Sampled (ZOH) or continuous control.
+    pub mode: ControlMode,
+    /// Apply each robot's [`CommandLimits`](crate::CommandLimits).
+    pub saturate: bool,
+}
+
+impl SimConfig {
+    /// Number of integration steps per control period, after validating the timing.
+    ///
+    /// # Errors
+    /// A non-positive or non-finite time, `dt > T`, or `T` not a multiple of `dt`.
+    pub fn substeps(&self) -> Result<usize, ParameterError> {
+        require_positive("control_period", self.control_period)?;
+        require_positive("dt", self.dt)?;
+        require_positive("duration", self.duration)?;
+        let ratio = self.control_period / self.dt;
+        let k = ratio.round();
+        if k < 1.0 || (ratio - k).abs() > 1e-9 * ratio.max(1.0) {
+            return Err(ParameterError::new(
+                "control_period",
+                self.control_period,
+                format!("must be a whole multiple of dt = {} (ratio {ratio})", self.dt),
+            ));
+        }
+        Ok(k as usize)
+    }
+
+    /// Number of control periods in the run.
+    pub fn periods(&self) -> usize {
+        (self.duration / self.control_period).round().max(1.0) as usize
+    }
+}
+
+/// Additive disturbances δ of (7): slip, castor and tool terms, per robot.
+pub trait Disturbance: Send {
+    /// Fills `out` (length of robot `robot`'s state, 0-based robot index) with δ at time
+    /// `t` [s] and the robot's current `state`. Called at every integrator stage.
+    fn delta(&mut self, t: f64, robot: usize, state: &[f64], out: &mut [f64]);
+}
+
+/// What an observer sees once per control period (and at the end).
+#[derive(Debug)]
+pub struct Snapshot<'a> {
+    /// Time [s].
+    pub t: f64,
+    /// Stacked robot states.
+    pub states: &'a [f64],
+    /// Each robot's pose and velocities (from [`RobotModel::telemetry`]).
+    pub telemetry: &'a [Telemetry],
+    /// Commands sent at `t` (after saturation), one per robot.
+    pub commands: &'a [Command],
+    /// Whether a limit clipped robot i's command at `t`.
+    pub saturated: &'a [bool],
+    /// Formation state z¹(t).
+    pub z1: &'a [f64],
+    /// z²(t).
+    pub z2: &'a [f64],
+    /// Desired z¹_d(t).
+    pub z1_desired: &'a [f64],
+    /// Desired z²_d(t).
+    pub z2_desired: &'a [f64],
+}
+
+/// Watches a run. All methods have no-op defaults.
+pub trait Observer {
+    /// Called once per control period with the state at the period's start and the
+    /// commands sent then. Returning an error stops the run.
+    fn observe(&mut self, _snapshot: &Snapshot<'_>) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// An observer that records nothing.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoObserver;
+impl Observer for NoObserver {}
+
+/// Summary of a completed run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// Final time [s].
+    pub t: f64,
+    /// Control periods simulated.
+    pub periods: usize,
+    /// Number of (period, robot) pairs whose command was clipped.
+    pub saturated: usize,
+}
+
+/// Drives the closed loop of a [`CentralizedController`] and its robots.
+pub struct Simulator<R, F> {
+    controller: CentralizedController<R, F>,
+    config: SimConfig,
+    substeps: usize,
+    disturbance: Option<Box<dyn Disturbance>>,
+    state: Vec<f64>,
+    stage: Vec<f64>,
+    k: [Vec<f64>; 4],
+    delta: Vec<f64>,
+    sent: Vec<Command>,
+    saturated: Vec<bool>,
+    telemetry: Vec<Telemetry>,
+}
+
+impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
+    /// A simulator.
+    ///
+    /// # Errors
+    /// Invalid timing (see [`SimConfig::substeps`]).
+    pub fn new(
+        controller: CentralizedController<R, F>,
+        config: SimConfig,
+    ) -> Result<Self, ParameterError> {
+        let substeps = config.substeps()?;
+        let len = controller.fleet().state_len();
+        let n = controller.fleet().len();
+        Ok(Self {
+            controller,
+            config,
+            substeps,
+            disturbance: None,
+            state: vec![0.0; len],
+            stage: vec![0.0; len],
+            k: [vec![0.0; len], vec![0.0; len], vec![0.0; len], vec![0.0; len]],
+            delta: vec![0.0; len],
+            sent: vec![Command::default(); n],
+            saturated: vec![false; n],
+            telemetry: Vec::with_capacity(n),
+        })
+    }
+
+    /// Adds a disturbance model (δ terms of (7)).
+    pub fn with_disturbance(mut self, d: Box<dyn Disturbance>) -> Self {
+        self.disturbance = Some(d);
+        self
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &CentralizedController<R, F> {
+        &self.controller
+    }
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+    /// The current stacked state.
+    pub fn state(&self) -> &[f64] {
+        &self.state
+    }
+
+    /// Computes and limits the commands for `states` at `t` into `self.sent`.
+    fn control(&mut self, t: f64, use_stage: bool, first: bool) -> Result<usize, SimError> {
+        let states = if use_stage { &self.stage } else { &self.state };
+        self.controller
+            .step(t, states)
+            .map_err(|source| SimError::LeftDomain { t, source })?;
+        let mut count = 0;
+        for (i, c) in self.controller.commands().iter().enumerate() {
+            let (out, active) = if self.config.saturate {
+                let lim = self.controller.fleet().robots()[i].limits();
+                let prev = if first { None } else { Some(self.sent[i]) };
+                lim.apply(*c, prev, self.config.control_period)
+            } else {
+                (*c, false)
+            };
+            self.sent[i] = out;
+            self.saturated[i] = active;
+            count += active as usize;
+        }
+        Ok(count)
+    }
+
+    fn observe(&mut self, t: f64, obs: &mut dyn Observer) -> Result<(), SimError> {
+        let fleet = self.controller.fleet();
+        self.telemetry.clear();
+        for (i, r) in fleet.robots().iter().enumerate() {
+            self.telemetry.push(r.telemetry(&self.state[fleet.range(i)]));
+        }
+        let f = self.controller.formation();
+        let snap = Snapshot {
+            t,
+            states: &self.state,
+            telemetry: &self.telemetry,
+            commands: &self.sent,
+            saturated: &self.saturated,
+            z1: f.z1(),
+            z2: f.z2(),
+            z1_desired: f.z1_desired(),
+            z2_desired: f.z2_desired(),
+        };
+        obs.observe(&snap)
+            .map_err(|message| SimError::Observer { t, message })
+    }
+
+    /// Stage derivative of the whole fleet at `t` for `self.stage` into `self.k[idx]`.
+    fn derivative(&mut self, t: f64, idx: usize) {
+        let fleet = self.controller.fleet();
+        for (i, r) in fleet.robots().iter().enumerate() {
+            let rg = fleet.range(i);
+            let s = &self.stage[rg.clone()];
+            let d = &mut self.delta[rg.clone()];
+            if let Some(dist) = self.disturbance.as_mut() {
+                dist.delta(t, i, s, d);
+            }
+            r.derivative(s, self.sent[i], d, &mut self.k[idx][rg]);
+        }
+    }
+
+    /// One classical RK4 step of length `dt` from `t`.
+    fn rk4(&mut self, t: f64, dt: f64) -> Result<(), SimError> {
+        let continuous = self.config.mode == ControlMode::Continuous;
+        let c = [0.0, 0.5 * dt, 0.5 * dt, dt];
+        for s in 0..4 {
+            if s == 0 {
+                self.stage.copy_from_slice(&self.state);
+            } else {
+                let (prev, h) = (s - 1, c[s]);
+                for j in 0..self.state.len() {
+                    self.stage[j] = self.state[j] + h * self.k[prev][j];
+                }
+            }
+            if continuous {
+                self.control(t + c[s], true, false)?;
+            }
+            self.derivative(t + c[s], s);
+        }
+        let w = dt / 6.0;
+        for j in 0..self.state.len() {
+            self.state[j] +=
+                w * (self.k[0][j] + 2.0 * (self.k[1][j] + self.k[2][j]) + self.k[3][j]);
+        }
+        Ok(())
+    }
+
+    fn check_finite(&self, t: f64) -> Result<(), SimError> {
+        let fleet = self.controller.fleet();
+        for i in 0..fleet.len() {
+            let rg = fleet.range(i);
+            if let Some(c) = self.state[rg].iter().position(|v| !v.is_finite()) {
+                return Err(SimError::Diverged {
+                    t,
+                    robot: i + 1,
+                    component: c,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs from the stacked initial state `initial` at t = 0 for the configured duration,
+    /// calling `observer` once per control period and at the final time.
+    ///
+    /// # Errors
+    /// Leaving the formation's domain, divergence, or an observer's error; everything
+    /// up to the failure has been observed.
+    pub fn run(&mut self, initial: &[f64], observer: &mut dyn Observer) -> Result<Outcome, SimError> {
+        if initial.len() != self.state.len() {
+            return Err(ParameterError::new(
+                "initial state",
+                format!("{} values", initial.len()),
+                format!("the fleet's stacked state has {}", self.state.len()),
+            )
+            .into());
+        }
+        self.state.copy_from_slice(initial);
+        self.check_finite(0.0)?;
+        let periods = self.config.periods();
+        let dt = self.config.control_period / self.substeps as f64;
+        let mut saturated = 0;
+        for p in 0..periods {
+            let t = p as f64 * self.config.control_period;
+            saturated += self.control(t, false, p == 0)?;
+            self.observe(t, observer)?;
+            for s in 0..self.substeps {
+                self.rk4(t + s as f64 * dt, dt)?;
+            }
+            self.check_finite(t + self.config.control_period)?;
+        }
+        let t_end = periods as f64 * self.config.control_period;
+        self.control(t_end, false, false)?;
+        self.observe(t_end, observer)?;
+        Ok(Outcome {
+            t: t_end,
+            periods,
+            saturated,
+        })
+    }
+}

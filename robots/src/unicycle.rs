@@ -1,0 +1,331 @@
+//! The velocity-input dynamic model of a unicycle-like robot, eq. (7), its
+//! parameters (8)-(9) and its input-output linearization (12)-(14).
+//!
+//! # Math
+//! State `X = [x, y, ψ, u, ω]`: `h = (x, y)` [m] is the point at distance `a` ahead of
+//! the wheel axle's centre, ψ [rad] the heading, `u` [m/s] and `ω` [rad/s] the forward
+//! and angular velocities. Inputs are the references `(u_ref, ω_ref)` sent to the
+//! robot's own PD velocity controller.
+//!
+//! ```text
+//! ẋ = u cos ψ − a ω sin ψ + δx
+//! ẏ = u sin ψ + a ω cos ψ + δy
+//! ψ̇ = ω
+//! u̇ = (θ₃/θ₁) ω² − (θ₄/θ₁) u + u_ref/θ₁ + δu                        (7)
+//! ω̇ = −(θ₅/θ₂) u ω − (θ₆/θ₂) ω + ω_ref/θ₂ + δω
+//! ```
+//!
+//! Domain: θ₁, θ₂ > 0 (they are time constants), `a ≠ 0` (else `h` is not
+//! controllable through ω: `M(ψ)` of (13) is singular).
+
+use formation_core::error::{require_finite, require_positive};
+use formation_core::nalgebra::Vector2;
+use formation_core::{Command, CommandLimits, Output, ParameterError, RobotModel, Telemetry};
+use serde::{Deserialize, Serialize};
+
+/// The six parameters θ₁..θ₆ of model (7).
+///
+/// Units: θ₁ [s], θ₂ [s], θ₃ [s·m/rad²], θ₄ [–], θ₅ [s/m], θ₆ [–].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Theta(pub [f64; 6]);
+
+impl Theta {
+    /// Checks θ₁, θ₂ > 0 and all six finite. `field` names θ in messages (e.g.
+    /// `robots[0].theta`).
+    pub fn validate(&self, field: &str) -> Result<(), ParameterError> {
+        for (i, &v) in self.0.iter().enumerate() {
+            require_finite(format!("{field}[{i}] (θ{})", i + 1), v)?;
+        }
+        require_positive(format!("{field}[0] (θ1)"), self.0[0])?;
+        require_positive(format!("{field}[1] (θ2)"), self.0[1])?;
+        Ok(())
+    }
+}
+
+/// Physical parameters from which θ follows by (8)-(9). SI units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicalParameters {
+    /// Mass m [kg].
+    pub m: f64,
+    /// Moment of inertia about the centre of mass G, Iz [kg·m²].
+    pub iz: f64,
+    /// Wheel radius r [m].
+    pub r: f64,
+    /// Tyre nominal radius Rt [m].
+    pub rt: f64,
+    /// Wheel track d [m].
+    pub d: f64,
+    /// Distance b from the axle centre B to G [m].
+    pub b: f64,
+    /// Motor armature resistance Ra [Ω].
+    pub ra: f64,
+    /// Motor torque constant ka (gear ratio included) [N·m/A].
+    pub ka: f64,
+    /// Back-EMF constant kb (gear ratio included) [V·s/rad].
+    pub kb: f64,
+    /// Wheel + rotor inertia Ie [kg·m²].
+    pub ie: f64,
+    /// Viscous friction Be [N·m·s/rad].
+    pub be: f64,
+    /// Translational PD gains kPT [–], kDT [s].
+    pub kpt: f64,
+    /// Derivative gain of the translational loop.
+    pub kdt: f64,
+    /// Rotational PD gains kPR [–], kDR [s].
+    pub kpr: f64,
+    /// Derivative gain of the rotational loop.
+    pub kdr: f64,
+}
+
+impl PhysicalParameters {
+    /// θ₁..θ₆ by eqs. (8)-(9).
+    pub fn theta(&self) -> Theta {
+        let p = self;
+        let rk = p.ra / p.ka;
+        let th1 = (rk * (p.m * p.rt * p.r + 2.0 * p.ie) + 2.0 * p.r * p.kdt) / (2.0 * p.r * p.kpt);
+        let th2 = (rk * (p.ie * p.d * p.d + 2.0 * p.rt * p.r * (p.iz + p.m * p.b * p.b))
+            + 2.0 * p.r * p.d * p.kdr)
+            / (2.0 * p.r * p.d * p.kpr);
+        let th3 = rk * p.m * p.b * p.rt / (2.0 * p.kpt);
+        let friction = p.ka * p.kb / p.ra + p.be;
+        let th4 = rk * friction / (p.r * p.kpt) + 1.0;
+        let th5 = rk * p.m * p.b * p.rt / (p.d * p.kpr);
+        let th6 = rk * friction * p.d / (2.0 * p.r * p.kpr) + 1.0;
+        Theta([th1, th2, th3, th4, th5, th6])
+    }
+}
+
+/// The bound (16) on the offset `a`: `|a| ≥ C_hd / ω_max` keeps `|ω| ≤ ω_max` when
+/// `C_hd = max|ḣ| + max|lateral slip|` [m/s]; `w_max` [rad/s]. Returns metres.
+///
+/// The paper's Section V: `C_hd = 0.2 m/s`, `ω_max = 1.745 rad/s` gives `a ≥ 0.1146 m`,
+/// hence its `a = 0.12 m`.
+pub fn min_offset_for_turn_rate(c_hd: f64, w_max: f64) -> f64 {
+    c_hd / w_max
+}
+
+/// The dynamic unicycle (7) with output point at distance `a` ahead of the axle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unicycle {
+    theta: Theta,
+    a: f64,
+    limits: CommandLimits,
+    name: String,
+}
+
+impl Unicycle {
+    /// A unicycle with parameters `theta`, offset `a` [m] and command limits.
+    ///
+    /// # Errors
+    /// θ₁ or θ₂ ≤ 0, a non-finite θ, `a = 0` or non-finite, invalid limits.
+    pub fn new(theta: Theta, a: f64, limits: CommandLimits) -> Result<Self, ParameterError> {
+        theta.validate("theta")?;
+        require_finite("a", a)?;
+        if a == 0.0 {
+            return Err(ParameterError::new(
+                "a",
+                a,
+                "the output point must be off the wheel axle (a ≠ 0): M(ψ) of (13) is singular at a = 0",
+            ));
+        }
+        limits.validate("limits.")?;
+        Ok(Self {
+            theta,
+            a,
+            limits,
+            name: "unicycle".into(),
+        })
+    }
+
+    /// Sets the display name (e.g. the preset's).
+    pub fn named(mut self, name: impl Into<String>) -> Self {
+        self.name = name.into();
+        self
+    }
+
+    /// θ.
+    pub fn theta(&self) -> &Theta {
+        &self.theta
+    }
+    /// The offset a [m].
+    pub fn a(&self) -> f64 {
+        self.a
+    }
+
+    /// The drift term of ḧ in (13): `ḧ = drift + M(ψ) [u̇; ω̇]` with
+    /// `drift = [−u ω sin ψ − a ω² cos ψ; u ω cos ψ − a ω² sin ψ]`.
+    #[inline]
+    fn drift(&self, s: f64, c: f64, u: f64, w: f64) -> Vector2<f64> {
+        let aw2 = self.a * w * w;
+        Vector2::new(-u * w * s - aw2 * c, u * w * c - aw2 * s)
+    }
+}
+
+impl RobotModel for Unicycle {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn state_dim(&self) -> usize {
+        5
+    }
+
+    /// Eq. (7). `delta = [δx, δy, δψ, δu, δω]` (δψ is 0 in the paper).
+    #[inline]
+    fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
+        let [t1, t2, t3, t4, t5, t6] = self.theta.0;
+        let (psi, u, w) = (x[2], x[3], x[4]);
+        let (s, c) = psi.sin_cos();
+        let aw = self.a * w;
+        out[0] = u * c - aw * s + delta[0];
+        out[1] = u * s + aw * c + delta[1];
+        out[2] = w + delta[2];
+        out[3] = (t3 * w * w - t4 * u + cmd.u_ref) / t1 + delta[3];
+        out[4] = (-t5 * u * w - t6 * w + cmd.w_ref) / t2 + delta[4];
+    }
+
+    /// `h = (x, y)`, `ḣ = [u cos ψ − a ω sin ψ; u sin ψ + a ω cos ψ]` (12).
+    #[inline]
+    fn output(&self, x: &[f64]) -> Output {
+        let (s, c) = x[2].sin_cos();
+        let (u, w) = (x[3], x[4]);
+        Output {
+            h: Vector2::new(x[0], x[1]),
+            h_dot: Vector2::new(u * c - self.a * w * s, u * s + self.a * w * c),
+        }
+    }
+
+    /// Eq. (14): `[u_ref; ω_ref] = diag(θ₁, θ₂) M⁻¹(ψ) (υ − drift) + [−θ₃ω² + θ₄u; θ₅uω + θ₆ω]`
+    /// with `M⁻¹ = [[cos ψ, sin ψ], [−sin ψ / a, cos ψ / a]]`. Exact for δ = 0.
+    #[inline]
+    fn linearizing_input(&self, x: &[f64], upsilon: Vector2<f64>) -> Command {
+        let [t1, t2, t3, t4, t5, t6] = self.theta.0;
+        let (psi, u, w) = (x[2], x[3], x[4]);
+        let (s, c) = psi.sin_cos();
+        let r = upsilon - self.drift(s, c, u, w);
+        let du = c * r.x + s * r.y;
+        let dw = (-s * r.x + c * r.y) / self.a;
+        Command::new(t1 * du - t3 * w * w + t4 * u, t2 * dw + t5 * u * w + t6 * w)
+    }
+
+    fn limits(&self) -> &CommandLimits {
+        &self.limits
+    }
+
+    fn telemetry(&self, x: &[f64]) -> Telemetry {
+        Telemetry {
+            x: x[0],
+            y: x[1],
+            psi: x[2],
+            u: x[3],
+            w: x[4],
+        }
+    }
+
+    fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {
+        out[..5].copy_from_slice(&[t.x, t.y, t.psi, t.u, t.w]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::presets::preset;
+    use approx::assert_relative_eq;
+    use proptest::prelude::*;
+
+    /// ḧ from the model: d/dt of ḣ(X) along Ẋ, by the chain rule on (12).
+    fn h_ddot(r: &Unicycle, x: &[f64], cmd: Command) -> Vector2<f64> {
+        let mut xd = [0.0; 5];
+        r.derivative(x, cmd, &[0.0; 5], &mut xd);
+        let (s, c) = x[2].sin_cos();
+        let (u, w) = (x[3], x[4]);
+        let (psid, ud, wd) = (xd[2], xd[3], xd[4]);
+        let a = r.a();
+        Vector2::new(
+            ud * c - u * s * psid - a * wd * s - a * w * c * psid,
+            ud * s + u * c * psid + a * wd * c - a * w * s * psid,
+        )
+    }
+
+    proptest! {
+        #[test]
+        fn linearization_is_exact(psi in -10.0..10.0f64, u in -1.0..1.0f64, w in -2.0..2.0f64,
+                                  vx in -3.0..3.0f64, vy in -3.0..3.0f64) {
+            for name in ["pioneer3dx-camera", "pioneer3dx-no-laser", "khepera3"] {
+                let r = preset(name).unwrap().robot(0.12).unwrap();
+                let x = [0.3, -0.2, psi, u, w];
+                let cmd = r.linearizing_input(&x, Vector2::new(vx, vy));
+                let hdd = h_ddot(&r, &x, cmd);
+                prop_assert!((hdd.x - vx).abs() < 1e-9 && (hdd.y - vy).abs() < 1e-9,
+                    "{name}: ḧ = {hdd:?}, υ = ({vx}, {vy})");
+            }
+        }
+    }
+
+    #[test]
+    fn rejects_bad_parameters() {
+        let th = preset("pioneer3dx-camera").unwrap().theta;
+        assert!(Unicycle::new(th, 0.0, CommandLimits::default()).is_err());
+        let mut bad = th;
+        bad.0[0] = -0.1;
+        let e = Unicycle::new(bad, 0.12, CommandLimits::default()).unwrap_err();
+        assert!(e.field.contains("θ1"), "{e}");
+        bad = th;
+        bad.0[1] = 0.0;
+        assert!(Unicycle::new(bad, 0.12, CommandLimits::default()).is_err());
+        bad = th;
+        bad.0[4] = f64::NAN;
+        assert!(Unicycle::new(bad, 0.12, CommandLimits::default()).is_err());
+    }
+
+    #[test]
+    fn physical_parameters_give_theta() {
+        // Independent recomputation of (8)-(9) for a made-up robot, term by term.
+        let p = PhysicalParameters {
+            m: 10.0,
+            iz: 0.5,
+            r: 0.1,
+            rt: 0.1,
+            d: 0.35,
+            b: 0.05,
+            ra: 0.7,
+            ka: 0.02,
+            kb: 0.02,
+            ie: 0.001,
+            be: 0.0005,
+            kpt: 20.0,
+            kdt: 0.5,
+            kpr: 20.0,
+            kdr: 0.5,
+        };
+        let th = p.theta().0;
+        let rk: f64 = 0.7 / 0.02; // 35
+        assert_relative_eq!(
+            th[0],
+            (rk * (10.0 * 0.1 * 0.1 + 0.002) + 2.0 * 0.1 * 0.5) / (2.0 * 0.1 * 20.0),
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(th[2], rk * 10.0 * 0.05 * 0.1 / 40.0, epsilon = 1e-12);
+        assert_relative_eq!(
+            th[3],
+            rk * (0.02 * 0.02 / 0.7 + 0.0005) / (0.1 * 20.0) + 1.0,
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            th[4],
+            rk * 10.0 * 0.05 * 0.1 / (0.35 * 20.0),
+            epsilon = 1e-12
+        );
+        assert!(th[0] > 0.0 && th[1] > 0.0);
+    }
+
+    #[test]
+    fn paper_offset_bound() {
+        // Section V: C_hd = 0.2 m/s, ω_max = 1.745 rad/s → a ≥ 0.1146 m; the paper uses 0.12 m.
+        let a = min_offset_for_turn_rate(0.2, 1.745);
+        assert_relative_eq!(a, 0.114613, epsilon = 1e-5);
+        assert!(0.12 >= a);
+    }
+}
