@@ -85,7 +85,10 @@ impl Gains {
                             return Err(ParameterError::new(
                                 format!("{field}[{i}][{j}]"),
                                 v,
-                                format!("the gain must be symmetric ({field}[{j}][{i}] = {})", rows[j][i]),
+                                format!(
+                                    "the gain must be symmetric ({field}[{j}][{i}] = {})",
+                                    rows[j][i]
+                                ),
                             ));
                         }
                     }
@@ -154,7 +157,10 @@ impl<F: FormationMap> FormationController<F> {
             return Err(ParameterError::new(
                 "formation.components",
                 components.len(),
-                format!("a formation of {} robots has {m} components", map.robot_count()),
+                format!(
+                    "a formation of {} robots has {m} components",
+                    map.robot_count()
+                ),
             ));
         }
         Ok(Self {

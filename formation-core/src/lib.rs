@@ -31,7 +31,9 @@ pub use error::{FormationError, ParameterError, SimError};
 pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, derived};
 pub use robot_model::{Command, CommandLimits, Output, RobotModel, Telemetry};
 pub use scalar::Real;
-pub use simulation::{ControlMode, Disturbance, NoObserver, Observer, Outcome, SimConfig, Simulator, Snapshot};
+pub use simulation::{
+    ControlMode, Disturbance, NoObserver, Observer, Outcome, SimConfig, Simulator, Snapshot,
+};
 pub use trajectory::{DesiredTrajectory, PerComponent, Profile};
 
 pub use nalgebra;

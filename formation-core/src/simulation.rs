@@ -52,7 +52,10 @@ impl SimConfig {
             return Err(ParameterError::new(
                 "control_period",
                 self.control_period,
-                format!("must be a whole multiple of dt = {} (ratio {ratio})", self.dt),
+                format!(
+                    "must be a whole multiple of dt = {} (ratio {ratio})",
+                    self.dt
+                ),
             ));
         }
         Ok(k as usize)
@@ -153,7 +156,12 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             disturbance: None,
             state: vec![0.0; len],
             stage: vec![0.0; len],
-            k: [vec![0.0; len], vec![0.0; len], vec![0.0; len], vec![0.0; len]],
+            k: [
+                vec![0.0; len],
+                vec![0.0; len],
+                vec![0.0; len],
+                vec![0.0; len],
+            ],
             delta: vec![0.0; len],
             sent: vec![Command::default(); n],
             saturated: vec![false; n],
@@ -206,7 +214,8 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         let fleet = self.controller.fleet();
         self.telemetry.clear();
         for (i, r) in fleet.robots().iter().enumerate() {
-            self.telemetry.push(r.telemetry(&self.state[fleet.range(i)]));
+            self.telemetry
+                .push(r.telemetry(&self.state[fleet.range(i)]));
         }
         let f = self.controller.formation();
         let snap = Snapshot {
@@ -285,7 +294,11 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
     /// # Errors
     /// Leaving the formation's domain, divergence, or an observer's error; everything
     /// up to the failure has been observed.
-    pub fn run(&mut self, initial: &[f64], observer: &mut dyn Observer) -> Result<Outcome, SimError> {
+    pub fn run(
+        &mut self,
+        initial: &[f64],
+        observer: &mut dyn Observer,
+    ) -> Result<Outcome, SimError> {
         if initial.len() != self.state.len() {
             return Err(ParameterError::new(
                 "initial state",
