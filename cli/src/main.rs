@@ -43,6 +43,14 @@ enum Command {
     },
     /// List the robot presets (published θ₁..θ₆) usable in scenarios.
     Robots,
+    /// Identify θ₁..θ₆ of model (7) from a velocity log (t,u_ref,w_ref,u,w) by filtered
+    /// least squares on eq. (10); report standard errors, residual, condition number and
+    /// a hold-out validation. Exit status 2 on a bad log or when the data cannot
+    /// determine θ.
+    Identify(formation_cli::identify::IdentifyArgs),
+    /// Simulate a robot under a rich excitation (sums of sinusoids within its command
+    /// limits) and write a velocity log for `identify`.
+    Excite(formation_cli::identify::ExciteArgs),
 }
 
 fn main() -> ExitCode {
@@ -61,6 +69,8 @@ fn main() -> ExitCode {
             list_robots();
             ExitCode::SUCCESS
         }
+        Some(Command::Identify(args)) => formation_cli::identify::run_identify(&args),
+        Some(Command::Excite(args)) => formation_cli::identify::run_excite(&args),
     }
 }
 

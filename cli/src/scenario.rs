@@ -7,9 +7,11 @@ use formation_core::{
     ParameterError, PerComponent, Profile, RobotModel, SimConfig, Simulator, Telemetry,
 };
 use formations::{AnyFormation, FormationSpec};
-use robots::{Theta, Unicycle, preset};
+use robots::{
+    KinematicUnicycle, Omnidirectional, RobotFile, Theta, TimeConstants, Unicycle, preset,
+};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 /// The scenario of the paper's Section V, embedded in the binary.
@@ -39,17 +41,50 @@ pub struct Initial {
 #[serde(deny_unknown_fields)]
 pub enum ModelSpec {
     /// The dynamic unicycle (7): `preset` names a published θ (see `formation robots`),
-    /// or `theta` gives θ₁..θ₆ directly; `a` [m] is the output point's offset (≠ 0).
+    /// or `file` a robot preset file (RON, e.g. written by `formation identify --out`;
+    /// a relative path is taken from the scenario file's folder), or `theta` gives
+    /// θ₁..θ₆ directly; `a` [m] is the output point's offset (≠ 0).
     Unicycle {
         /// A preset name.
         #[serde(default)]
         preset: Option<String>,
-        /// θ₁..θ₆ (overrides the preset's).
+        /// A robot preset file (RON, [`RobotFile`]); exclusive with `preset`.
+        #[serde(default)]
+        file: Option<String>,
+        /// θ₁..θ₆ (overrides the preset's or the file's).
         #[serde(default)]
         theta: Option<[f64; 6]>,
         /// Offset a [m] of the output point ahead of the axle.
         a: f64,
     },
+    /// An omnidirectional robot whose velocity loop is a first-order lag
+    /// ([`Omnidirectional`]): time constants `tau: (u: .., v: .., w: ..)` [s], output offset
+    /// `a` [m] (default 0), heading set-point `heading` [rad] (default 0) held with gain
+    /// `heading_gain` [1/s] (default 1).
+    Omnidirectional {
+        /// Time constants τ_u, τ_v, τ_ω [s].
+        tau: TimeConstants,
+        /// Offset a [m] of the output point ahead of the centre. Default 0.
+        #[serde(default)]
+        a: f64,
+        /// Heading set-point ψ_d [rad]. Default 0.
+        #[serde(default)]
+        heading: f64,
+        /// Heading gain k_ψ [1/s]. Default 1.
+        #[serde(default = "one")]
+        heading_gain: f64,
+    },
+    /// The kinematic unicycle ([`KinematicUnicycle`]): velocities follow commands
+    /// instantly; `a` [m] is the output point's offset (≠ 0). Its limits keep their usual
+    /// meaning (speeds `u_max`, `w_max`; accelerations `du_max`, `dw_max`).
+    KinematicUnicycle {
+        /// Offset a [m] of the output point ahead of the axle.
+        a: f64,
+    },
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// One robot of the scenario.
@@ -121,6 +156,10 @@ pub struct Scenario {
     /// Bounds to judge the post-settle errors against.
     #[serde(default)]
     pub bounds: Option<Bounds>,
+    /// Folder that relative robot `file` paths are taken from (the scenario file's own
+    /// folder when loaded by [`Scenario::load`]; the working directory otherwise).
+    #[serde(skip)]
+    pub base_dir: Option<PathBuf>,
 }
 
 fn yes() -> bool {
@@ -169,12 +208,25 @@ impl Scenario {
     /// # Errors
     /// Syntax errors with line:column, then any invalid value with its field.
     pub fn from_ron(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        let sc: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Syntax {
+        Self::from_ron_in(text, file, None)
+    }
+
+    /// Parses RON text whose relative robot `file` paths are taken from `base_dir`.
+    ///
+    /// # Errors
+    /// As [`from_ron`](Self::from_ron).
+    pub fn from_ron_in(
+        text: &str,
+        file: &str,
+        base_dir: Option<&Path>,
+    ) -> Result<Self, ScenarioError> {
+        let mut sc: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Syntax {
             file: file.to_string(),
             line: e.span.start.line,
             col: e.span.start.col,
             message: e.code.to_string(),
         })?;
+        sc.base_dir = base_dir.map(Path::to_path_buf);
         sc.validate().map_err(|source| ScenarioError::Invalid {
             file: file.to_string(),
             source,
@@ -189,7 +241,7 @@ impl Scenario {
             file: file.clone(),
             source,
         })?;
-        Self::from_ron(&text, &file)
+        Self::from_ron_in(&text, &file, path.parent())
     }
 
     /// The embedded paper scenario.
@@ -287,7 +339,54 @@ impl Scenario {
         let f = format!("robots[{i}].model");
         match &e.model {
             ModelSpec::Unicycle {
+                preset: Some(_),
+                file: Some(_),
+                ..
+            } => Err(ParameterError::new(
+                f.to_string(),
+                "Unicycle with both preset and file",
+                "give one of `preset: Some(\"...\")` or `file: Some(\"robot.ron\")`",
+            )),
+            ModelSpec::Unicycle {
+                preset: None,
+                file: Some(path),
+                theta,
+                a,
+            } => {
+                let full = match &self.base_dir {
+                    Some(d) => d.join(path),
+                    None => PathBuf::from(path),
+                };
+                let rf = RobotFile::load(&full).map_err(|err| {
+                    ParameterError::new(format!("{f}.file"), format!("{path:?}"), err.to_string())
+                })?;
+                let th = theta.map_or(rf.theta(), Theta);
+                let limits = e.limits.or(self.limits).or(rf.limits).unwrap_or_default();
+                let r = Unicycle::new(th, *a, limits)
+                    .map_err(|err| self.prefix_error(i, err))?
+                    .named(rf.name.clone());
+                Ok(Box::new(r))
+            }
+            ModelSpec::Omnidirectional {
+                tau,
+                a,
+                heading,
+                heading_gain,
+            } => {
+                let limits = e.limits.or(self.limits).unwrap_or_default();
+                let r = Omnidirectional::new(*tau, *a, *heading, *heading_gain, limits)
+                    .map_err(|err| self.prefix_error(i, err))?;
+                Ok(Box::new(r))
+            }
+            ModelSpec::KinematicUnicycle { a } => {
+                let limits = e.limits.or(self.limits).unwrap_or_default();
+                let r =
+                    KinematicUnicycle::new(*a, limits).map_err(|err| self.prefix_error(i, err))?;
+                Ok(Box::new(r))
+            }
+            ModelSpec::Unicycle {
                 preset: name,
+                file: None,
                 theta,
                 a,
             } => {
@@ -306,7 +405,7 @@ impl Scenario {
                     (None, Some(p)) => p.theta,
                     (None, None) => {
                         return Err(ParameterError::new(
-                            format!("{f}"),
+                            f.to_string(),
                             "Unicycle without preset or theta",
                             "give `preset: \"...\"` or `theta: [θ1, ..., θ6]`",
                         ));
@@ -332,6 +431,19 @@ impl Scenario {
                 };
                 Ok(Box::new(r))
             }
+        }
+    }
+
+    /// Prefixes a robot constructor's error field with `robots[i].` (limits) or
+    /// `robots[i].model.` (model parameters).
+    fn prefix_error(&self, i: usize, err: ParameterError) -> ParameterError {
+        ParameterError {
+            field: if err.field.starts_with("limits") {
+                format!("robots[{i}].{}", err.field)
+            } else {
+                format!("robots[{i}].model.{}", err.field)
+            },
+            ..err
         }
     }
 
