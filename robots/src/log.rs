@@ -13,7 +13,7 @@ use thiserror::Error;
 pub const REQUIRED_COLUMNS: [&str; 5] = ["t", "u_ref", "w_ref", "u", "w"];
 
 /// Relative jitter of the sampling period that a log may have: every interval must lie
-/// within `PERIOD_TOLERANCE · T` of the mean period `T` (covers times written with few
+/// within `PERIOD_TOLERANCE · T` of the median interval `T` (covers times written with few
 /// decimals; a real gap is an error, because the filters assume a constant period).
 pub const PERIOD_TOLERANCE: f64 = 0.01;
 
@@ -79,7 +79,7 @@ pub enum LogError {
     },
     /// The sampling period is not constant.
     #[error(
-        "{file}:{line}: sampling interval {interval} s differs from the log's mean period {period} s by more than {}% (the filters need a constant period)",
+        "{file}:{line}: sampling interval {interval} s differs from the log's period {period} s (the median interval) by more than {}% (the filters need a constant period)",
         PERIOD_TOLERANCE * 100.0
     )]
     NonConstantPeriod {
@@ -89,7 +89,7 @@ pub enum LogError {
         line: u64,
         /// The interval [s].
         interval: f64,
-        /// The mean period [s].
+        /// The log's period (median interval) [s].
         period: f64,
     },
     /// Too few samples.
@@ -224,7 +224,10 @@ impl VelocityLog {
                 needed: MIN_SAMPLES,
             });
         }
-        let period = log.period();
+        // the median interval is the reference, so that one gap is reported where it is
+        let mut intervals: Vec<f64> = log.t.windows(2).map(|w| w[1] - w[0]).collect();
+        intervals.sort_by(f64::total_cmp);
+        let period = intervals[intervals.len() / 2];
         for (k, &line) in lines.iter().enumerate().skip(1) {
             let dt = log.t[k] - log.t[k - 1];
             if (dt - period).abs() > PERIOD_TOLERANCE * period {
