@@ -76,7 +76,8 @@ pub enum ModelSpec {
     },
     /// The kinematic unicycle ([`KinematicUnicycle`]): velocities follow commands
     /// instantly; `a` [m] is the output point's offset (≠ 0). Its limits keep their usual
-    /// meaning (speeds `u_max`, `w_max`; accelerations `du_max`, `dw_max`).
+    /// meaning (speeds `u_max`, `w_max`; accelerations `du_max`, `dw_max`); the speed
+    /// bounds act inside the model and are dropped with `saturate: false`.
     KinematicUnicycle {
         /// Offset a [m] of the output point ahead of the axle.
         a: f64,
@@ -379,7 +380,13 @@ impl Scenario {
                 Ok(Box::new(r))
             }
             ModelSpec::KinematicUnicycle { a } => {
-                let limits = e.limits.or(self.limits).unwrap_or_default();
+                // the speed bounds act inside the model (saturated integrator), so
+                // `saturate: false` must remove them here
+                let limits = if self.saturate {
+                    e.limits.or(self.limits).unwrap_or_default()
+                } else {
+                    CommandLimits::unbounded()
+                };
                 let r =
                     KinematicUnicycle::new(*a, limits).map_err(|err| self.prefix_error(i, err))?;
                 Ok(Box::new(r))

@@ -119,7 +119,8 @@ pub fn check_limits(
 }
 
 /// Runs every check on `cases` seeded random states (positions in [−3, 3] m, headings in
-/// [−7, 7] rad, other components in [−1, 1], υ in [−2, 2]² m/s²). Returns the number of
+/// [−7, 7] rad, other components — velocities — in [−0.5, 0.5], inside the speed bounds
+/// of the robots here, υ in [−2, 2]² m/s²). Returns the number of
 /// cases checked.
 ///
 /// # Errors
@@ -147,7 +148,7 @@ pub fn check_robot<R: RobotModel + ?Sized>(
         x[1] = rng.random_range(-3.0..3.0);
         x[2] = rng.random_range(-7.0..7.0);
         for v in x.iter_mut().skip(3) {
-            *v = rng.random_range(-1.0..1.0);
+            *v = rng.random_range(-0.5..0.5);
         }
         let ups = Vector2::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
         check_linearization(robot, &x, ups, 1e-7).map_err(|e| format!("case {case}: {e}"))?;

@@ -26,8 +26,8 @@
 //! `du_max`, `dw_max` accelerations), [`limits`](RobotModel::limits) returns the bounds on
 //! this model's command, the accelerations (`u_max ← du_max`, `w_max ← dw_max`), and the
 //! speed bounds are enforced by the integrator itself: at a speed bound, a rate pushing
-//! outward is set to 0 (a saturated integrator). Inside the speed bounds the
-//! linearization is exact.
+//! outward is set to 0 (a saturated integrator; an integrator step that crosses the bound
+//! overshoots it by at most |rate|·dt). Inside the speed bounds the linearization is exact.
 
 use formation_core::error::require_finite;
 use formation_core::nalgebra::Vector2;

@@ -23,7 +23,9 @@ pub struct Preset {
     pub theta: Theta,
     /// Where the numbers come from.
     pub source: &'static str,
-    /// Command limits commonly used for this robot (unbounded where none are published).
+    /// Command limits commonly used for this robot (unbounded where none are published:
+    /// the Pioneer 3-DX limits of `robot-parameters.md` are given only for the 3-DX
+    /// presets, not for the Pioneer 2, the wheelchair or the Khepera III).
     pub limits: CommandLimits,
 }
 
@@ -102,14 +104,14 @@ static PRESETS: [Preset; 9] = [
         "Pioneer 2, no on-board computer",
         [0.1992, 0.13736, 0.001954, 0.9907, 0.01554, 0.9866],
         MARTINS,
-        PIONEER_LIMITS,
+        NONE,
     ),
     p(
         "pioneer2-computer",
         "Pioneer 2, with on-board computer",
         [0.3037, 0.2768, -0.0004018, 0.9835, 0.003818, 1.0725],
         MARTINS,
-        PIONEER_LIMITS,
+        NONE,
     ),
     p(
         "wheelchair-55kg",

@@ -1,0 +1,350 @@
+//! Robot models (issue 4): the conformance suite for every preset and every model, and
+//! the models driving the unchanged formation controller, alone and mixed.
+
+use formation_cli::{Scenario, run_scenario};
+use formation_core::nalgebra::Vector2;
+use formation_core::{
+    Command, CommandLimits, Observer, Output, RobotModel, Snapshot, Telemetry, wrap_to_pi,
+};
+use robots::conformance::{check_linearization, check_robot};
+use robots::presets::PIONEER_LIMITS;
+use robots::{KinematicUnicycle, Omnidirectional, TimeConstants, Unicycle, presets};
+
+const CASES: usize = 300;
+
+#[test]
+fn linearization_exact_and_limits_respected_for_every_preset() {
+    let mut checked = 0;
+    for p in presets() {
+        for a in [0.12, -0.25, 0.4] {
+            let r = p.robot(a).unwrap();
+            checked += check_robot(&r, CASES, 11).unwrap_or_else(|e| panic!("{}: {e}", p.name));
+            // through the trait object the formation uses
+            let b: Box<dyn RobotModel> = Box::new(r);
+            checked += check_robot(&b, 20, 12).unwrap();
+        }
+    }
+    assert!(
+        checked >= presets().len() * 3 * CASES,
+        "the suite ran {checked} cases"
+    );
+}
+
+#[test]
+fn linearization_exact_and_limits_respected_for_every_other_model() {
+    let tau = TimeConstants {
+        u: 0.2,
+        v: 0.3,
+        w: 0.15,
+    };
+    let omni_limits = CommandLimits {
+        v_max: 0.5,
+        ..PIONEER_LIMITS
+    };
+    let mut models: Vec<Box<dyn RobotModel>> = Vec::new();
+    for (a, gain) in [(0.0, 1.0), (0.2, 0.0), (-0.1, 2.5)] {
+        models.push(Box::new(
+            Omnidirectional::new(tau, a, 0.7, gain, omni_limits).unwrap(),
+        ));
+    }
+    for a in [0.12, -0.3] {
+        models.push(Box::new(KinematicUnicycle::new(a, PIONEER_LIMITS).unwrap()));
+        models.push(Box::new(
+            KinematicUnicycle::new(a, CommandLimits::unbounded()).unwrap(),
+        ));
+    }
+    for m in &models {
+        assert_eq!(check_robot(m, CASES, 5).unwrap(), CASES, "{}", m.name());
+    }
+    assert!(
+        check_robot(&models[0], 0, 5).is_err(),
+        "no cases must be an error"
+    );
+}
+
+/// Model (7) with the published bug: θ₂ where 1/θ₂ belongs in the ω equation.
+struct Theta2Bug(Unicycle);
+
+impl RobotModel for Theta2Bug {
+    fn name(&self) -> &str {
+        "unicycle with θ₂ for 1/θ₂"
+    }
+    fn state_dim(&self) -> usize {
+        5
+    }
+    fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
+        self.0.derivative(x, cmd, delta, out);
+        let [_, t2, _, _, t5, t6] = self.0.theta().0;
+        out[4] = (-t5 * x[3] * x[4] - t6 * x[4] + cmd.w_ref) * t2 + delta[4];
+    }
+    fn output(&self, x: &[f64]) -> Output {
+        self.0.output(x)
+    }
+    fn linearizing_input(&self, x: &[f64], v: Vector2<f64>) -> Command {
+        self.0.linearizing_input(x, v)
+    }
+    fn limits(&self) -> &CommandLimits {
+        self.0.limits()
+    }
+    fn telemetry(&self, x: &[f64]) -> Telemetry {
+        self.0.telemetry(x)
+    }
+    fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {
+        self.0.state_from_telemetry(t, out)
+    }
+}
+
+#[test]
+fn the_check_catches_the_published_theta2_bug() {
+    for p in presets() {
+        let bug = Theta2Bug(p.robot(0.12).unwrap());
+        let e = check_robot(&bug, 50, 1).unwrap_err();
+        assert!(e.contains("ḧ"), "{}: {e}", p.name);
+    }
+    // and a single state where ω̇ matters
+    let bug = Theta2Bug(presets()[0].robot(0.12).unwrap());
+    let x = [0.0, 0.0, 0.3, 0.2, 0.5];
+    assert!(check_linearization(&bug, &x, Vector2::new(0.5, -0.2), 1e-7).is_err());
+}
+
+/// Records `z̃ = z¹_d − z¹` (angles wrapped) and `z̃' = z²_d − z²` at each control period.
+#[derive(Default)]
+struct Errors {
+    t: Vec<f64>,
+    e: Vec<Vec<f64>>,
+    de0: Vec<f64>,
+}
+
+impl Observer for Errors {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+        let e: Vec<f64> =
+            s.z1.iter()
+                .zip(s.z1_desired)
+                .enumerate()
+                .map(|(k, (z, zd))| if k == 3 { wrap_to_pi(zd - z) } else { zd - z })
+                .collect();
+        if self.t.is_empty() {
+            self.de0 =
+                s.z2.iter()
+                    .zip(s.z2_desired)
+                    .map(|(z, zd)| zd - z)
+                    .collect();
+        }
+        self.t.push(s.t);
+        self.e.push(e);
+        Ok(())
+    }
+}
+
+/// The paper's scenario with other robot models; `continuous`: continuous control without
+/// saturation for 12 s.
+fn paper_with(models: [&str; 2], continuous: bool) -> Scenario {
+    let text = include_str!("../../scenarios/paper.ron")
+        .replacen(
+            "model: Unicycle(preset: Some(\"pioneer3dx-camera\"), a: 0.12)",
+            &format!("model: {}", models[0]),
+            1,
+        )
+        .replacen(
+            "model: Unicycle(preset: Some(\"pioneer3dx-camera\"), a: 0.12)",
+            &format!("model: {}", models[1]),
+            1,
+        );
+    let text = if continuous {
+        text.replacen("control_mode: Sampled,", "control_mode: Continuous,", 1)
+            .replacen("duration: 30.0,", "duration: 12.0,", 1)
+            .replacen("settle_time: 17.5,", "settle_time: 5.0,", 1)
+            .replacen("saturate: true,", "saturate: false,", 1)
+    } else {
+        text
+    };
+    Scenario::from_ron(&text, "paper variant").unwrap_or_else(|e| panic!("{e}\n{text}"))
+}
+
+const OMNI: &str =
+    "Omnidirectional(tau: (u: 0.2, v: 0.25, w: 0.15), a: 0.0, heading: 0.0, heading_gain: 1.0)";
+const OMNI_OFFSET: &str = "Omnidirectional(tau: (u: 0.3, v: 0.2, w: 0.2), a: 0.1)";
+const KIN: &str = "KinematicUnicycle(a: 0.12)";
+
+#[test]
+fn every_model_gives_the_linear_error_dynamics_32() {
+    // Continuous control, no saturation: each z̃ obeys z̃'' + K2 z̃' + K1 z̃ = 0 (32).
+    // The paper's gains are critically damped (K2² = 4 K1), with closed form
+    // z̃(t) = (z̃₀ + (z̃'₀ + k2/2 z̃₀) t) e^{−k2 t / 2}.
+    let pairs = [
+        [
+            "Unicycle(preset: Some(\"pioneer3dx-camera\"), a: 0.12)",
+            OMNI,
+        ],
+        [KIN, "Unicycle(preset: Some(\"khepera3\"), a: 0.05)"],
+        [OMNI_OFFSET, KIN],
+        [
+            "Unicycle(preset: Some(\"wheelchair-125kg\"), a: 0.3)",
+            "Unicycle(preset: Some(\"pioneer2\"), a: -0.15)",
+        ],
+    ];
+    for models in pairs {
+        let sc = paper_with(models, true);
+        assert_eq!(sc.control_mode, formation_core::ControlMode::Continuous);
+        let k1: [f64; 4] = [0.36, 0.25, 0.25, 0.25];
+        let k2: [f64; 4] = [1.2, 1.0, 1.0, 1.0];
+        let (mut sim, x0) = sc.build().unwrap();
+        let mut obs = Errors::default();
+        sim.run(&x0, &mut obs).unwrap();
+        assert!(obs.t.len() > 100);
+        let e0 = obs.e[0].clone();
+        let mut worst: f64 = 0.0;
+        for (t, e) in obs.t.iter().zip(&obs.e) {
+            for k in 0..4 {
+                assert!((k2[k] * k2[k] - 4.0 * k1[k]).abs() < 1e-12);
+                let c = obs.de0[k] + 0.5 * k2[k] * e0[k];
+                let want = (e0[k] + c * t) * (-0.5 * k2[k] * t).exp();
+                worst = worst.max((e[k] - want).abs());
+            }
+        }
+        assert!(
+            worst < 1e-6,
+            "{models:?}: largest deviation from (32) {worst:.3e}"
+        );
+        // and the errors did go from large to small
+        assert!(e0.iter().map(|v| v.abs()).fold(0.0, f64::max) > 0.5);
+    }
+}
+
+/// Checks each command sent against its robot's limits and the robots' speeds.
+struct LimitWatch {
+    limits: Vec<CommandLimits>,
+    previous: Option<Vec<Command>>,
+    period: f64,
+    speed_bounds: Vec<(f64, f64)>,
+    lateral_used: bool,
+    saturated: usize,
+}
+
+impl Observer for LimitWatch {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+        for (i, c) in s.commands.iter().enumerate() {
+            let l = &self.limits[i];
+            let eps = 1e-12;
+            if c.u_ref.abs() > l.u_max + eps
+                || c.w_ref.abs() > l.w_max + eps
+                || c.v_ref.abs() > l.v_max + eps
+            {
+                return Err(format!("t = {}: robot {i} command {c:?} beyond {l:?}", s.t));
+            }
+            if let Some(p) = &self.previous {
+                if let Some(du) = l.du_max
+                    && (c.u_ref - p[i].u_ref).abs() > du * self.period + eps
+                {
+                    return Err(format!("t = {}: robot {i} u_ref rate", s.t));
+                }
+                if let Some(dw) = l.dw_max
+                    && (c.w_ref - p[i].w_ref).abs() > dw * self.period + eps
+                {
+                    return Err(format!("t = {}: robot {i} w_ref rate", s.t));
+                }
+            }
+            let (umax, wmax) = self.speed_bounds[i];
+            let tel = s.telemetry[i];
+            if tel.u.abs() > umax + 1e-9 || tel.w.abs() > wmax + 1e-9 {
+                return Err(format!(
+                    "t = {}: robot {i} speed {tel:?} beyond bounds",
+                    s.t
+                ));
+            }
+            self.lateral_used |= c.v_ref.abs() > 1e-3;
+        }
+        self.saturated += s.saturated.iter().filter(|b| **b).count();
+        self.previous = Some(s.commands.to_vec());
+        Ok(())
+    }
+}
+
+fn watch(sc: &Scenario, speed_bounds: Vec<(f64, f64)>) -> LimitWatch {
+    LimitWatch {
+        limits: (0..sc.robots.len())
+            .map(|i| *sc.robot(i).unwrap().limits())
+            .collect(),
+        previous: None,
+        period: sc.control_period,
+        speed_bounds,
+        lateral_used: false,
+        saturated: 0,
+    }
+}
+
+#[test]
+fn mixed_scenario_meets_the_paper_bounds_within_limits() {
+    let sc = Scenario::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/mixed.ron"
+    )))
+    .unwrap();
+    assert_eq!(sc.robot(0).unwrap().state_dim(), 5);
+    assert_eq!(
+        sc.robot(1).unwrap().state_dim(),
+        6,
+        "robot 2 is omnidirectional"
+    );
+    let report = run_scenario(&sc, None).unwrap();
+    assert_eq!(
+        report.summary.within_bounds,
+        Some(true),
+        "{:?}",
+        report.summary
+    );
+    let (mut sim, x0) = sc.build().unwrap();
+    // the dynamic robots' speeds follow the commands with a lag; bound them loosely
+    let mut w = watch(&sc, vec![(0.8, 1.9), (0.8, 1.9)]);
+    sim.run(&x0, &mut w).unwrap();
+    assert!(
+        w.lateral_used,
+        "the omnidirectional robot never used its lateral velocity"
+    );
+    assert!(
+        w.saturated > 0,
+        "the scenario is meant to exercise the limits"
+    );
+}
+
+#[test]
+fn kinematic_robots_keep_their_speed_bounds_under_saturation() {
+    let sc = paper_with([KIN, KIN], false);
+    let (mut sim, x0) = sc.build().unwrap();
+    // paper.ron's limits: |u| ≤ 0.75 m/s, |ω| ≤ 1.745 rad/s (no acceleration limits given);
+    // the saturated integrator may overshoot by one integration step's change
+    let mut w = watch(&sc, vec![(0.751, 1.75), (0.751, 1.75)]);
+    let out = sim.run(&x0, &mut w).unwrap();
+    assert_eq!(out.periods, 300);
+    // and the formation still converges to the paper's bounds
+    let report = run_scenario(&sc, None).unwrap();
+    assert_eq!(
+        report.summary.within_bounds,
+        Some(true),
+        "{:?}",
+        report.summary
+    );
+}
+
+#[test]
+fn bad_model_parameters_name_their_field() {
+    for (model, field) in [
+        (
+            "Omnidirectional(tau: (u: 0.0, v: 0.2, w: 0.2))",
+            "robots[0].model.tau.u",
+        ),
+        (
+            "Omnidirectional(tau: (u: 0.2, v: 0.2, w: 0.2), heading_gain: -1.0)",
+            "robots[0].model.heading_gain",
+        ),
+        ("KinematicUnicycle(a: 0.0)", "robots[0].model.a"),
+    ] {
+        let text = include_str!("../../scenarios/paper.ron").replacen(
+            "Unicycle(preset: Some(\"pioneer3dx-camera\"), a: 0.12)",
+            model,
+            1,
+        );
+        let e = Scenario::from_ron(&text, "s.ron").unwrap_err().to_string();
+        assert!(e.contains(field), "{model}: {e}");
+    }
+}
