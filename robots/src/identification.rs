@@ -31,7 +31,8 @@
 //!   difference between the two is taken from the reconstruction, so measurement noise
 //!   enters only through that small difference). At the true θ the reconstruction is the
 //!   true path, so on noiseless data the regression is exact at the fixed point (bias
-//!   below 1e-8 in practice; tests check 0.5 %).
+//!   below 1e-7 for every preset in practice, the accuracy of the simulated
+//!   data; tests check 0.5 % for the paper's θ and 1e-6 for every preset).
 //!
 //! # Least squares and uncertainty
 //! Each channel's columns are scaled to unit norm and solved by a Householder QR (faer),

@@ -41,14 +41,12 @@ fn paper_theta_recovered_within_half_a_percent_without_noise() {
     let (r, log) = excite(PAPER, 120.0, [0.0, 0.0], 1);
     let id = identify(&log, &IdentifyOptions::default()).unwrap();
     let truth = r.theta().0;
-    for i in 0..6 {
+    for (i, (est, tru)) in id.theta.iter().zip(truth).enumerate() {
         assert!(
-            rel(id.theta[i], truth[i]) < 0.005,
-            "θ{}: {} vs {} ({:.3}%)",
+            rel(*est, tru) < 0.005,
+            "θ{}: {est} vs {tru} ({:.3}%)",
             i + 1,
-            id.theta[i],
-            truth[i],
-            100.0 * rel(id.theta[i], truth[i])
+            100.0 * rel(*est, tru)
         );
     }
     // the held-out velocities are reproduced to the integrator's accuracy
@@ -74,8 +72,9 @@ fn every_preset_recovered_without_noise() {
         let (r, log) = excite(p.name, 120.0, [0.0, 0.0], 1);
         let id = identify(&log, &IdentifyOptions::default()).unwrap();
         for i in 0..6 {
+            // far inside the 0.5 %: the discretization is exact at its fixed point
             assert!(
-                rel(id.theta[i], r.theta().0[i]) < 0.005,
+                rel(id.theta[i], r.theta().0[i]) < 1e-6,
                 "{}: θ{} = {} vs {}",
                 p.name,
                 i + 1,
