@@ -46,7 +46,7 @@ pub struct Multisine {
     pub components: [Sinusoid; 4],
 }
 
-const fn s(amplitude: f64, frequency: f64, phase: f64) -> Sinusoid {
+const fn sine(amplitude: f64, frequency: f64, phase: f64) -> Sinusoid {
     Sinusoid {
         amplitude,
         frequency,
@@ -58,10 +58,10 @@ const fn s(amplitude: f64, frequency: f64, phase: f64) -> Sinusoid {
 pub const U_SHAPE: Multisine = Multisine {
     offset: 0.25,
     components: [
-        s(0.30, 0.031, 0.0),
-        s(0.22, 0.083, 1.1),
-        s(0.15, 0.21, 2.3),
-        s(0.08, 0.47, 0.7),
+        sine(0.30, 0.031, 0.0),
+        sine(0.22, 0.083, 1.1),
+        sine(0.15, 0.21, 2.3),
+        sine(0.08, 0.47, 0.7),
     ],
 };
 
@@ -69,10 +69,10 @@ pub const U_SHAPE: Multisine = Multisine {
 pub const W_SHAPE: Multisine = Multisine {
     offset: 0.0,
     components: [
-        s(0.40, 0.047, 0.4),
-        s(0.30, 0.13, 2.0),
-        s(0.20, 0.29, 1.0),
-        s(0.10, 0.61, 2.9),
+        sine(0.40, 0.047, 0.4),
+        sine(0.30, 0.13, 2.0),
+        sine(0.20, 0.29, 1.0),
+        sine(0.10, 0.61, 2.9),
     ],
 };
 
