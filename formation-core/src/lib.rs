@@ -10,11 +10,13 @@
 //! - [`FormationController`] / [`CentralizedController`]: eq. (31) on the stacked
 //!   system (26).
 //! - [`Simulator`]: sampled-data loop with zero-order hold, RK4, saturation.
+//! - [`ControlLoop`]: the same controller for real robots, one call per control period.
 //!
 //! Units are SI: metres, seconds, radians.
 #![warn(missing_docs)]
 
 pub mod angle;
+pub mod control_loop;
 pub mod controller;
 pub mod error;
 pub mod formation_map;
@@ -26,6 +28,7 @@ pub mod testing;
 pub mod trajectory;
 
 pub use angle::{angle_on_branch, wrap_to_pi};
+pub use control_loop::{ControlLoop, ControlLoopError, LoopConfig};
 pub use controller::{CentralizedController, Fleet, FormationController, Gains};
 pub use error::{FormationError, ParameterError, SimError};
 pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, derived};

@@ -1,0 +1,460 @@
+//! The control loop that drives real robots: each control period, measured robot states
+//! in, velocity commands out, with the call order enforced.
+//!
+//! # Math
+//! One period at time `t` evaluates the centralized controller: the formation state
+//! `z¹ = φ₁(ξ)`, `z² = J(ξ)ξ̇` (27, 38) from the measured output points, the commanded
+//! accelerations `μ` of eq. (31), and per robot the linearizing input (14), then clamps
+//! each command to the robot's [`CommandLimits`](crate::CommandLimits) (speed limits, and
+//! rate limits over the time elapsed since the previous command). It is the same
+//! computation as one control period of the [`Simulator`](crate::Simulator).
+//!
+//! # Call order
+//! A period is `begin(t)`, then `measure(i, …)` once for every robot `i`, then
+//! `compute()`; [`ControlLoop::update`] does all three. Times must increase strictly.
+//! Calling out of order, measuring a robot twice, a missing robot, a non-finite value
+//! or a time that does not increase is a [`ControlLoopError`], never silently accepted.
+//! After an error in `compute` (e.g. the robots left the formation map's domain) the
+//! period is dropped and the loop waits for the next `begin`; [`ControlLoop::abort`]
+//! drops a period by hand.
+//!
+//! No method allocates after construction.
+//!
+//! # Example
+//! ```
+//! use formation_core::control_loop::{ControlLoop, LoopConfig};
+//! use formation_core::{CentralizedController, Gains, PerComponent, Profile, Telemetry};
+//! # use formation_core::{Component, ComponentKind, FormationError, FormationMap, Real};
+//! # use formation_core::{Command, CommandLimits, Output, RobotModel};
+//! # use formation_core::nalgebra::Vector2;
+//! # /// Two robots, z¹ = [x1, y1, x2 − x1, y2 − y1] (a linear map).
+//! # struct Offset;
+//! # impl FormationMap for Offset {
+//! #     fn robot_count(&self) -> usize { 2 }
+//! #     fn components(&self) -> Vec<Component> {
+//! #         ["x1", "y1", "dx", "dy"].iter().map(|n| Component::new(*n, ComponentKind::Position)).collect()
+//! #     }
+//! #     fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
+//! #         z[0] = xi[0]; z[1] = xi[1]; z[2] = xi[2] - xi[0]; z[3] = xi[3] - xi[1]; Ok(())
+//! #     }
+//! #     fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
+//! #         xi[0] = z[0]; xi[1] = z[1]; xi[2] = z[0] + z[2]; xi[3] = z[1] + z[3]; Ok(())
+//! #     }
+//! # }
+//! # /// A double integrator in the plane, state [x, y, psi, vx, vy], command = acceleration.
+//! # struct Point(CommandLimits);
+//! # impl RobotModel for Point {
+//! #     fn name(&self) -> &str { "point" }
+//! #     fn state_dim(&self) -> usize { 5 }
+//! #     fn derivative(&self, s: &[f64], c: Command, d: &[f64], out: &mut [f64]) {
+//! #         out[0] = s[3] + d[0]; out[1] = s[4] + d[1]; out[2] = 0.0; out[3] = c.u_ref; out[4] = c.w_ref;
+//! #     }
+//! #     fn output(&self, s: &[f64]) -> Output {
+//! #         Output { h: Vector2::new(s[0], s[1]), h_dot: Vector2::new(s[3], s[4]) }
+//! #     }
+//! #     fn linearizing_input(&self, _s: &[f64], v: Vector2<f64>) -> Command { Command::new(v.x, v.y) }
+//! #     fn limits(&self) -> &CommandLimits { &self.0 }
+//! #     fn telemetry(&self, s: &[f64]) -> Telemetry { Telemetry { x: s[0], y: s[1], psi: s[2], u: s[3], w: s[4] } }
+//! #     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) { out.copy_from_slice(&[t.x, t.y, t.psi, t.u, t.w]); }
+//! # }
+//! // A controller built in code: robots, formation map, gains K1, K2 and z¹_d(t) of (31).
+//! let desired = PerComponent(vec![
+//!     Profile::ConstantRate { value: 0.0, rate: 0.0 },
+//!     Profile::ConstantRate { value: 0.0, rate: 0.0 },
+//!     Profile::ConstantRate { value: -1.0, rate: 0.0 },
+//!     Profile::ConstantRate { value: 0.0, rate: 0.0 },
+//! ]);
+//! let robots = vec![Point(CommandLimits::speeds(2.0, 2.0)), Point(CommandLimits::speeds(2.0, 2.0))];
+//! let controller = CentralizedController::new(
+//!     robots, Offset, Gains::Diagonal(vec![1.0; 4]), Gains::Diagonal(vec![2.0; 4]), Box::new(desired),
+//! )?;
+//! let mut control = ControlLoop::new(controller, LoopConfig { control_period: 0.1, saturate: true })?;
+//!
+//! // Each control period: the measured states and the time in, the commands out.
+//! let measured = [
+//!     Telemetry { x: 0.2, y: 0.1, psi: 0.0, u: 0.0, w: 0.0 },
+//!     Telemetry { x: -0.5, y: 0.3, psi: 0.0, u: 0.0, w: 0.0 },
+//! ];
+//! let commands = control.update(0.0, &measured)?;
+//! assert_eq!(commands.len(), 2);
+//! // Robot 1 is 0.2 m ahead of x1_d = 0 and at rest: (31) gives μ = K1 z̃¹ = −0.2 m/s².
+//! assert!((commands[0].u_ref + 0.2).abs() < 1e-12);
+//!
+//! // The same period step by step; the order is enforced.
+//! control.begin(0.1)?;
+//! control.measure(0, &measured[0])?;
+//! assert!(control.compute().is_err()); // robot 1 (index 1) not measured yet
+//! control.measure(1, &measured[1])?;
+//! let commands = control.compute()?;
+//! assert_eq!(commands.len(), 2);
+//! assert!(control.begin(0.1).is_err()); // time must increase
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use crate::controller::CentralizedController;
+use crate::error::{FormationError, ParameterError, require_positive};
+use crate::formation_map::{Component, FormationMap};
+use crate::robot_model::{Command, RobotModel, Telemetry};
+use std::fmt;
+use thiserror::Error;
+
+/// Timing and actuation of a [`ControlLoop`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopConfig {
+    /// The nominal control period T [s] (> 0). Rate limits use the time actually elapsed
+    /// since the previous command; T is used for the first command of a run.
+    pub control_period: f64,
+    /// Clamp commands to each robot's [`CommandLimits`](crate::CommandLimits).
+    pub saturate: bool,
+}
+
+/// Where a [`ControlLoop`] is within a control period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// Between periods: the next call must be `begin(t)`.
+    Idle,
+    /// After `begin(t)`: robots are being measured; `compute()` ends the period.
+    Measuring,
+}
+
+impl fmt::Display for Phase {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Phase::Idle => "idle (between periods)",
+            Phase::Measuring => "measuring (after begin)",
+        })
+    }
+}
+
+/// A misuse of the [`ControlLoop`] or a failure of one period. Robot indices are 0-based
+/// (the order of the formation's robots).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ControlLoopError {
+    /// A method called in the wrong phase.
+    #[error("`{call}` called while {phase}: {hint}")]
+    OutOfOrder {
+        /// The method called.
+        call: &'static str,
+        /// The phase the loop was in.
+        phase: Phase,
+        /// What to call instead.
+        hint: &'static str,
+    },
+    /// `begin` with a time that is not finite.
+    #[error("time t = {t} is not finite")]
+    NonFiniteTime {
+        /// The time given [s].
+        t: f64,
+    },
+    /// `begin` with a time not later than the previous period's.
+    #[error("time t = {t} s does not increase (previous period at t = {previous} s)")]
+    TimeNotIncreasing {
+        /// The time given [s].
+        t: f64,
+        /// The previous period's time [s].
+        previous: f64,
+    },
+    /// A robot index outside `0..robots`.
+    #[error("robot index {index} is out of range: the formation has {robots} robots (0..{robots})")]
+    RobotIndex {
+        /// The index given.
+        index: usize,
+        /// The number of robots.
+        robots: usize,
+    },
+    /// A robot measured twice in one period.
+    #[error("robot {index} was already measured in this period")]
+    AlreadyMeasured {
+        /// The robot.
+        index: usize,
+    },
+    /// A measured value that is NaN or infinite.
+    #[error("robot {index}: measured {field} = {value} is not finite")]
+    NonFinite {
+        /// The robot.
+        index: usize,
+        /// `x`, `y`, `psi`, `u` or `w`.
+        field: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// `compute` before every robot was measured.
+    #[error("robot {index} has no measurement in this period ({missing} of {robots} missing)")]
+    Missing {
+        /// The first robot not measured.
+        index: usize,
+        /// How many are missing.
+        missing: usize,
+        /// The number of robots.
+        robots: usize,
+    },
+    /// `update` with the wrong number of robot states.
+    #[error("{got} robot states given, the formation has {expected} robots")]
+    RobotCount {
+        /// The number of robots.
+        expected: usize,
+        /// The number given.
+        got: usize,
+    },
+    /// The measured configuration is outside the formation map's domain.
+    #[error("at t = {t} s the formation is outside its domain: {source}")]
+    Formation {
+        /// The period's time [s].
+        t: f64,
+        /// What the map reported.
+        source: FormationError,
+    },
+}
+
+/// The centralized controller as a loop for real robots: per control period, measured
+/// robot states and the time in, each robot's `(u_ref, ω_ref)` out. See the
+/// [module documentation](self) for the call order and an example.
+pub struct ControlLoop<R, F> {
+    controller: CentralizedController<R, F>,
+    config: LoopConfig,
+    phase: Phase,
+    /// Time of the period being measured (or of the last one) [s].
+    t: f64,
+    /// Time of the last period that began [s].
+    last_begin: Option<f64>,
+    /// Time of the last command sent [s].
+    last_command: Option<f64>,
+    states: Vec<f64>,
+    measured: Vec<bool>,
+    n_measured: usize,
+    sent: Vec<Command>,
+    saturated: Vec<bool>,
+}
+
+impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
+    /// A loop around `controller`.
+    ///
+    /// # Errors
+    /// A non-positive or non-finite control period.
+    pub fn new(
+        controller: CentralizedController<R, F>,
+        config: LoopConfig,
+    ) -> Result<Self, ParameterError> {
+        require_positive("control_period", config.control_period)?;
+        let n = controller.fleet().len();
+        let len = controller.fleet().state_len();
+        Ok(Self {
+            controller,
+            config,
+            phase: Phase::Idle,
+            t: 0.0,
+            last_begin: None,
+            last_command: None,
+            states: vec![0.0; len],
+            measured: vec![false; n],
+            n_measured: 0,
+            sent: vec![Command::default(); n],
+            saturated: vec![false; n],
+        })
+    }
+
+    /// Number of robots.
+    pub fn robots(&self) -> usize {
+        self.measured.len()
+    }
+    /// The configuration.
+    pub fn config(&self) -> &LoopConfig {
+        &self.config
+    }
+    /// The phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+    /// The controller (robots, formation, gains, desired trajectory).
+    pub fn controller(&self) -> &CentralizedController<R, F> {
+        &self.controller
+    }
+    /// The components of z¹ (names and units).
+    pub fn components(&self) -> &[Component] {
+        self.controller.formation().components()
+    }
+
+    /// Starts the period at time `t` [s].
+    ///
+    /// # Errors
+    /// Called while measuring (the previous period was neither computed nor aborted),
+    /// `t` not finite, or `t` not later than the previous period's time.
+    pub fn begin(&mut self, t: f64) -> Result<(), ControlLoopError> {
+        if self.phase != Phase::Idle {
+            return Err(ControlLoopError::OutOfOrder {
+                call: "begin",
+                phase: self.phase,
+                hint: "finish the period with `compute()` or drop it with `abort()`",
+            });
+        }
+        if !t.is_finite() {
+            return Err(ControlLoopError::NonFiniteTime { t });
+        }
+        if let Some(previous) = self.last_begin
+            && t <= previous
+        {
+            return Err(ControlLoopError::TimeNotIncreasing { t, previous });
+        }
+        self.t = t;
+        self.last_begin = Some(t);
+        self.measured.iter_mut().for_each(|m| *m = false);
+        self.n_measured = 0;
+        self.phase = Phase::Measuring;
+        Ok(())
+    }
+
+    /// Records robot `index`'s measured pose and velocities: `x, y` of its output point
+    /// `h` [m], heading ψ [rad], forward velocity u [m/s], angular velocity ω [rad/s].
+    ///
+    /// # Errors
+    /// Not after `begin`, index out of range, robot already measured in this period, or
+    /// a non-finite value (the robot then stays unmeasured; measure it again).
+    pub fn measure(&mut self, index: usize, state: &Telemetry) -> Result<(), ControlLoopError> {
+        if self.phase != Phase::Measuring {
+            return Err(ControlLoopError::OutOfOrder {
+                call: "measure",
+                phase: self.phase,
+                hint: "call `begin(t)` first",
+            });
+        }
+        let robots = self.robots();
+        if index >= robots {
+            return Err(ControlLoopError::RobotIndex { index, robots });
+        }
+        if self.measured[index] {
+            return Err(ControlLoopError::AlreadyMeasured { index });
+        }
+        for (field, value) in [
+            ("x", state.x),
+            ("y", state.y),
+            ("psi", state.psi),
+            ("u", state.u),
+            ("w", state.w),
+        ] {
+            if !value.is_finite() {
+                return Err(ControlLoopError::NonFinite {
+                    index,
+                    field,
+                    value,
+                });
+            }
+        }
+        let fleet = self.controller.fleet();
+        let range = fleet.range(index);
+        fleet.robots()[index].state_from_telemetry(state, &mut self.states[range]);
+        self.measured[index] = true;
+        self.n_measured += 1;
+        Ok(())
+    }
+
+    /// Ends the period: eq. (31) and (14) at the measured states, then the limits.
+    /// Returns one command per robot, in the formation's order.
+    ///
+    /// # Errors
+    /// Not after `begin`, a robot not measured (the period stays open: measure it), or
+    /// the configuration outside the formation map's domain (the period is dropped and
+    /// the previous commands stay as they were).
+    pub fn compute(&mut self) -> Result<&[Command], ControlLoopError> {
+        if self.phase != Phase::Measuring {
+            return Err(ControlLoopError::OutOfOrder {
+                call: "compute",
+                phase: self.phase,
+                hint: "call `begin(t)` and `measure` every robot first",
+            });
+        }
+        let robots = self.robots();
+        if self.n_measured < robots {
+            let index = self.measured.iter().position(|m| !m).unwrap_or(0);
+            return Err(ControlLoopError::Missing {
+                index,
+                missing: robots - self.n_measured,
+                robots,
+            });
+        }
+        self.phase = Phase::Idle;
+        let t = self.t;
+        self.controller
+            .step(t, &self.states)
+            .map_err(|source| ControlLoopError::Formation { t, source })?;
+        let elapsed = self
+            .last_command
+            .map_or(self.config.control_period, |prev| t - prev);
+        let first = self.last_command.is_none();
+        for i in 0..robots {
+            let c = self.controller.commands()[i];
+            let (out, active) = if self.config.saturate {
+                let limits = self.controller.fleet().robots()[i].limits();
+                let prev = if first { None } else { Some(self.sent[i]) };
+                limits.apply(c, prev, elapsed)
+            } else {
+                (c, false)
+            };
+            self.sent[i] = out;
+            self.saturated[i] = active;
+        }
+        self.last_command = Some(t);
+        Ok(&self.sent)
+    }
+
+    /// Drops the period being measured (no commands); the loop waits for `begin`.
+    /// Does nothing between periods.
+    pub fn abort(&mut self) {
+        self.phase = Phase::Idle;
+    }
+
+    /// One whole period: `begin(t)`, `measure` every robot from `states` (one per robot,
+    /// in order), `compute()`. On any error the period is dropped, so the next call can
+    /// go on with a later time.
+    ///
+    /// # Errors
+    /// As [`begin`](Self::begin), [`measure`](Self::measure), [`compute`](Self::compute),
+    /// and a number of states different from the number of robots.
+    pub fn update(&mut self, t: f64, states: &[Telemetry]) -> Result<&[Command], ControlLoopError> {
+        if states.len() != self.robots() {
+            return Err(ControlLoopError::RobotCount {
+                expected: self.robots(),
+                got: states.len(),
+            });
+        }
+        self.begin(t)?;
+        for (i, s) in states.iter().enumerate() {
+            if let Err(e) = self.measure(i, s) {
+                self.abort();
+                return Err(e);
+            }
+        }
+        self.compute()
+    }
+
+    /// The commands of the last computed period (after the limits), one per robot.
+    /// All zero before the first.
+    pub fn commands(&self) -> &[Command] {
+        &self.sent
+    }
+    /// Whether a limit clipped robot i's command in the last computed period.
+    pub fn saturated(&self) -> &[bool] {
+        &self.saturated
+    }
+    /// The unsaturated commands (14)+(31) of the last computed period.
+    pub fn unsaturated(&self) -> &[Command] {
+        self.controller.commands()
+    }
+    /// Time of the last computed (or begun) period [s].
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+    /// z¹ measured in the last computed period.
+    pub fn z1(&self) -> &[f64] {
+        self.controller.formation().z1()
+    }
+    /// z¹_d of the last computed period.
+    pub fn z1_desired(&self) -> &[f64] {
+        self.controller.formation().z1_desired()
+    }
+    /// The error `z¹_d − z¹` of component `k` in the last computed period, wrapped into
+    /// `(−π, π]` for angles (as the controller (31) uses it).
+    pub fn error(&self, k: usize) -> f64 {
+        let f = self.controller.formation();
+        f.error_component(k, f.z1_desired()[k], f.z1()[k])
+    }
+}
