@@ -1,9 +1,12 @@
 //! # formation-cli
 //!
 //! The library behind the `formation` command: scenario files ([`scenario`]) and runs
-//! with their outputs ([`run`]).
+//! with their outputs ([`run`]), their pictures ([`plot`]), and the control loop for
+//! real robots over JSON lines ([`control`]).
 #![warn(missing_docs)]
 
+pub mod control;
+pub mod plot;
 pub mod run;
 pub mod scenario;
 

@@ -18,6 +18,9 @@ use std::process::ExitCode;
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+    /// Do not draw trajectory/errors/commands .svg and .png beside the CSV.
+    #[arg(long, global = true)]
+    no_plots: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -43,15 +46,29 @@ enum Command {
     },
     /// List the robot presets (published θ₁..θ₆) usable in scenarios.
     Robots,
+    /// Redraw trajectory, errors and commands (.svg, .png) from DIR/trajectory.csv
+    /// (and DIR/summary.json for names, units, bounds, limits and links).
+    Plot {
+        /// A run's output directory.
+        dir: PathBuf,
+    },
+    /// Run the scenario's controller for real robots over standard input and output,
+    /// one JSON object per line (measured states in, commands out; see the README's
+    /// "JSON-lines protocol"). Bad lines get an error line; end of input ends it.
+    Control {
+        /// Scenario file in RON (its robots, formation, gains, desired trajectory, limits).
+        file: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let plots = !cli.no_plots;
     match cli.command {
-        None => paper(Path::new("out/paper")),
-        Some(Command::Paper { out }) => paper(&out),
+        None => paper(Path::new("out/paper"), plots),
+        Some(Command::Paper { out }) => paper(&out, plots),
         Some(Command::Run { file, out }) => match Scenario::load(&file) {
-            Ok(sc) => execute(&sc, &out),
+            Ok(sc) => execute(&sc, &out, plots),
             Err(e) => {
                 eprintln!("error: {e}");
                 ExitCode::from(2)
@@ -61,17 +78,19 @@ fn main() -> ExitCode {
             list_robots();
             ExitCode::SUCCESS
         }
+        Some(Command::Plot { dir }) => formation_cli::plot::command(&dir),
+        Some(Command::Control { file }) => formation_cli::control::command(&file),
     }
 }
 
-fn paper(out: &Path) -> ExitCode {
+fn paper(out: &Path, plots: bool) -> ExitCode {
     let sc = Scenario::paper();
     println!("Running the paper's experiment (De La Cruz & Carelli, Section V): two Pioneer 3-DX,");
     println!(
         "T = {} s, |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, {} s simulated.",
         sc.control_period, sc.duration
     );
-    execute(&sc, out)
+    execute(&sc, out, plots)
 }
 
 fn print_summary(s: &Summary) {
@@ -88,8 +107,12 @@ fn print_summary(s: &Summary) {
     }
 }
 
-fn execute(sc: &Scenario, out: &Path) -> ExitCode {
-    match run_scenario(sc, Some(out)) {
+fn execute(sc: &Scenario, out: &Path, plots: bool) -> ExitCode {
+    let result = run_scenario(sc, Some(out));
+    if plots && !matches!(result, Err(RunError::Parameter(_) | RunError::Io { .. })) {
+        formation_cli::plot::after_run(out);
+    }
+    match result {
         Ok(report) => {
             print_summary(&report.summary);
             println!(

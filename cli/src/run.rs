@@ -72,6 +72,9 @@ pub struct Summary {
     pub states: Vec<StateError>,
     /// Whether every bounded component is within its bound (None without bounds).
     pub within_bounds: Option<bool>,
+    /// Formation, limits and links of the run, for `formation plot DIR`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub setup: Option<crate::plot::RunSetup>,
 }
 
 /// An observer that streams `trajectory.csv` and accumulates error statistics.
@@ -199,6 +202,7 @@ impl Recorder {
             saturated_commands: self.saturated,
             states,
             within_bounds,
+            setup: None,
         })
     }
 }
@@ -271,7 +275,8 @@ pub fn run_scenario(scenario: &Scenario, out_dir: Option<&Path>) -> Result<RunRe
     let mut rec = Recorder::new(out_dir, n, components, scenario.settle_time)?;
     let result = sim.run(&x0, &mut rec);
     let err = result.as_ref().err();
-    let summary = rec.finish(&scenario.name, scenario.bounds, err)?;
+    let mut summary = rec.finish(&scenario.name, scenario.bounds, err)?;
+    summary.setup = crate::plot::RunSetup::from_scenario(scenario).ok();
     if let Some(d) = out_dir {
         let path = d.join("summary.json");
         let text = serde_json::to_string_pretty(&summary).expect("summary serializes");
