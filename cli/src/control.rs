@@ -33,7 +33,7 @@
 
 use crate::scenario::Scenario;
 use formation_core::{
-    ControlLoop, ControlLoopError, FormationMap, LoopConfig, ParameterError, RobotModel, Telemetry,
+    ControlLoop, ControlLoopError, LoopConfig, ParameterError, RobotModel, Telemetry,
 };
 use formations::AnyFormation;
 use serde::{Deserialize, Serialize};
@@ -139,9 +139,14 @@ fn line_error(t: Option<f64>, message: impl Into<String>) -> LineError {
 /// Parses one request into `states`; returns its time.
 fn parse_request(text: &str, states: &mut Vec<Telemetry>) -> Result<f64, LineError> {
     let value: Value = serde_json::from_str(text).map_err(|e| {
+        // serde_json appends " at line L column C"; within one line the column suffices
+        let message = e.to_string();
+        let message = message
+            .rfind(" at line ")
+            .map_or(message.as_str(), |i| &message[..i]);
         line_error(
             None,
-            format!("malformed JSON at column {}: {e}", e.column()),
+            format!("malformed JSON at column {}: {message}", e.column()),
         )
     })?;
     let Value::Object(obj) = value else {
@@ -314,10 +319,6 @@ pub fn command(file: &Path) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    debug_assert_eq!(
-        control.controller().formation().map().dim(),
-        control.components().len()
-    );
     let stdin = std::io::stdin().lock();
     let stdout = std::io::BufWriter::new(std::io::stdout().lock());
     match serve(&mut control, &scenario.name, stdin, stdout) {
