@@ -44,9 +44,9 @@ pub enum ModelSpec {
         /// A preset name.
         #[serde(default)]
         preset: Option<String>,
-        /// θ₁..θ₆ (overrides the preset's).
+        /// θ₁..θ₆ (overrides the preset's), six numbers.
         #[serde(default)]
-        theta: Option<[f64; 6]>,
+        theta: Option<Vec<f64>>,
         /// Offset a [m] of the output point ahead of the axle.
         a: f64,
     },
@@ -278,6 +278,32 @@ impl Scenario {
             require_positive("bounds.length", b.length)?;
             require_positive("bounds.angle", b.angle)?;
         }
+        self.check_desired_in_domain(&map)
+    }
+
+    /// The desired formation must stay in the domain of φ₁⁻¹ (e.g. distances > 0): checked
+    /// at every control period before the run (at most 100 000 instants), so a bad
+    /// trajectory is a clear error.
+    fn check_desired_in_domain(&self, map: &AnyFormation) -> Result<(), ParameterError> {
+        let m = map.dim();
+        let d = self.desired_trajectory();
+        let (mut z1, mut z2, mut z3, mut xi) =
+            (vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+        // at every control period, or at 100 000 evenly spaced times for very long runs
+        let periods = self.sim_config().periods();
+        let samples = periods.min(100_000);
+        let step = periods as f64 * self.control_period / samples as f64;
+        for p in 0..=samples {
+            let t = p as f64 * step;
+            d.sample(t, &mut z1, &mut z2, &mut z3);
+            if let Err(e) = map.inverse(&z1, &mut xi) {
+                return Err(ParameterError::new(
+                    "desired",
+                    format!("z1_d(t = {t:.3} s) = {z1:?}"),
+                    format!("the desired formation leaves the formation's domain: {e}"),
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -302,11 +328,17 @@ impl Scenario {
                     None => None,
                 };
                 let th = match (theta, p) {
-                    (Some(t), _) => Theta(*t),
+                    (Some(t), _) => Theta(t.as_slice().try_into().map_err(|_| {
+                        ParameterError::new(
+                            format!("{f}.theta"),
+                            format!("{} numbers", t.len()),
+                            "θ has six entries θ1..θ6",
+                        )
+                    })?),
                     (None, Some(p)) => p.theta,
                     (None, None) => {
                         return Err(ParameterError::new(
-                            format!("{f}"),
+                            f.clone(),
                             "Unicycle without preset or theta",
                             "give `preset: \"...\"` or `theta: [θ1, ..., θ6]`",
                         ));

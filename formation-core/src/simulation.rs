@@ -22,6 +22,9 @@ pub enum ControlMode {
     Continuous,
 }
 
+/// The most integration steps one run may take (about a day of computing at 1 µs a step).
+pub const MAX_STEPS: f64 = 1e11;
+
 /// Timing and actuation of a run. Times in seconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimConfig {
@@ -54,6 +57,17 @@ impl SimConfig {
                 self.control_period,
                 format!(
                     "must be a whole multiple of dt = {} (ratio {ratio})",
+                    self.dt
+                ),
+            ));
+        }
+        let total = (self.duration / self.control_period).round() * k;
+        if total > MAX_STEPS {
+            return Err(ParameterError::new(
+                "duration",
+                self.duration,
+                format!(
+                    "with dt = {} this is {total:.3e} integration steps, more than the {MAX_STEPS:e} a run may take",
                     self.dt
                 ),
             ));

@@ -76,7 +76,8 @@ impl FormationMap for PaperPair {
     fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
         let (dx, dy) = (xi[0] - xi[2], xi[1] - xi[3]);
         let d = (dx * dx + dy * dy).sqrt();
-        if !(d.re() >= MIN_DISTANCE) {
+        // written so that NaN is rejected too
+        if d.re().is_nan() || d.re() < MIN_DISTANCE {
             return Err(FormationError::Coincident {
                 i: 1,
                 j: 2,

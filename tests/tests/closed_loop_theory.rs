@@ -1,0 +1,198 @@
+//! Theory check (32): with the exact model, no disturbance, no saturation and the
+//! controller evaluated continuously, each formation-error coordinate obeys
+//! z̃'' + k2 z̃' + k1 z̃ = 0, whose closed-form solution is the oracle.
+
+use formation_core::{
+    CentralizedController, CommandLimits, ControlMode, Gains, Observer, PerComponent, Profile,
+    SimConfig, Simulator, Snapshot, wrap_to_pi,
+};
+use formations::PaperPair;
+use robots::{Unicycle, preset};
+use std::f64::consts::PI;
+
+/// Solution of z'' + k2 z' + k1 z = 0 with z(0) = e0, z'(0) = v0.
+fn closed_form(k1: f64, k2: f64, e0: f64, v0: f64, t: f64) -> f64 {
+    let disc = k2 * k2 - 4.0 * k1;
+    let alpha = -0.5 * k2;
+    if disc.abs() < 1e-12 {
+        (alpha * t).exp() * (e0 + (v0 - alpha * e0) * t)
+    } else if disc < 0.0 {
+        let w = 0.5 * (-disc).sqrt();
+        (alpha * t).exp() * (e0 * (w * t).cos() + (v0 - alpha * e0) / w * (w * t).sin())
+    } else {
+        let s = disc.sqrt();
+        let (r1, r2) = (alpha + 0.5 * s, alpha - 0.5 * s);
+        let a = (v0 - r2 * e0) / (r1 - r2);
+        a * (r1 * t).exp() + (e0 - a) * (r2 * t).exp()
+    }
+}
+
+struct Errors {
+    angle: [bool; 4],
+    rows: Vec<(f64, [f64; 4], [f64; 4])>,
+}
+
+impl Observer for Errors {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+        let mut e = [0.0; 4];
+        let mut v = [0.0; 4];
+        for k in 0..4 {
+            e[k] = s.z1_desired[k] - s.z1[k];
+            if self.angle[k] {
+                e[k] = wrap_to_pi(e[k]);
+            }
+            v[k] = s.z2_desired[k] - s.z2[k];
+        }
+        self.rows.push((s.t, e, v));
+        Ok(())
+    }
+}
+
+fn check(k1: [f64; 4], k2: [f64; 4], label: &str) {
+    let p = preset("pioneer3dx-camera").unwrap();
+    let robot = || Unicycle::new(p.theta, 0.12, CommandLimits::unbounded()).unwrap();
+    let desired = PerComponent(vec![
+        Profile::ConstantRate {
+            value: 1.2,
+            rate: 0.0,
+        },
+        Profile::ConstantRate {
+            value: 0.5,
+            rate: 0.05,
+        },
+        Profile::Sinusoid {
+            offset: 0.0,
+            amplitude: 0.2,
+            omega: 0.3,
+            phase: 0.0,
+        },
+        Profile::ConstantRate {
+            value: PI,
+            rate: 0.0,
+        },
+    ]);
+    let ctrl = CentralizedController::new(
+        vec![robot(), robot()],
+        PaperPair { zeta: 0.0 },
+        Gains::Diagonal(k1.to_vec()),
+        Gains::Diagonal(k2.to_vec()),
+        Box::new(desired),
+    )
+    .unwrap();
+    let cfg = SimConfig {
+        control_period: 0.1,
+        dt: 0.001,
+        duration: 30.0,
+        mode: ControlMode::Continuous,
+        saturate: false,
+    };
+    let mut sim = Simulator::new(ctrl, cfg).unwrap();
+    // at rest, both robots off their formation places (robot 2 behind and to the side)
+    let x0 = [0.1, -0.4, 0.3, 0.0, 0.0, 0.9, 0.6, -0.5, 0.0, 0.0];
+    let mut obs = Errors {
+        angle: [false, false, false, true],
+        rows: Vec::new(),
+    };
+    sim.run(&x0, &mut obs).unwrap();
+    let (_, e0, v0) = obs.rows[0];
+    assert!(
+        e0.iter().all(|e| e.abs() > 0.05),
+        "{label}: start off the formation: {e0:?}"
+    );
+    let mut worst = 0.0f64;
+    for (t, e, _) in &obs.rows {
+        for k in 0..4 {
+            let want = closed_form(k1[k], k2[k], e0[k], v0[k], *t);
+            let d = (e[k] - want).abs();
+            worst = worst.max(d);
+            assert!(
+                d < 1e-6,
+                "{label}: z̃{} at t = {t}: {} vs closed form {want}",
+                k + 1,
+                e[k]
+            );
+        }
+    }
+    assert_eq!(obs.rows.len(), 301);
+    eprintln!("{label}: largest deviation from the closed form over 30 s: {worst:.2e}");
+}
+
+#[test]
+fn paper_gains_follow_the_closed_form() {
+    check(
+        [0.36, 0.25, 0.25, 0.25],
+        [1.2, 1.0, 1.0, 1.0],
+        "paper (critically damped)",
+    );
+}
+
+#[test]
+fn under_damped_gains_follow_the_closed_form() {
+    check([1.0, 0.8, 1.5, 0.9], [0.4, 0.5, 0.3, 0.6], "under-damped");
+}
+
+#[test]
+fn over_damped_gains_follow_the_closed_form() {
+    check([0.2, 0.3, 0.1, 0.2], [1.5, 2.0, 1.2, 1.8], "over-damped");
+}
+
+/// Sampled control (T = 0.1 s, ZOH) is not the continuous law: the deviation from the
+/// closed form is visible, which shows the check above can fail.
+#[test]
+fn sampled_control_deviates_from_the_continuous_closed_form() {
+    let p = preset("pioneer3dx-camera").unwrap();
+    let robot = || Unicycle::new(p.theta, 0.12, CommandLimits::unbounded()).unwrap();
+    let desired = PerComponent(vec![
+        Profile::ConstantRate {
+            value: 1.2,
+            rate: 0.0,
+        },
+        Profile::ConstantRate {
+            value: 0.5,
+            rate: 0.05,
+        },
+        Profile::ConstantRate {
+            value: 0.0,
+            rate: 0.0,
+        },
+        Profile::ConstantRate {
+            value: PI,
+            rate: 0.0,
+        },
+    ]);
+    let (k1, k2) = ([0.36, 0.25, 0.25, 0.25], [1.2, 1.0, 1.0, 1.0]);
+    let ctrl = CentralizedController::new(
+        vec![robot(), robot()],
+        PaperPair { zeta: 0.0 },
+        Gains::Diagonal(k1.to_vec()),
+        Gains::Diagonal(k2.to_vec()),
+        Box::new(desired),
+    )
+    .unwrap();
+    let cfg = SimConfig {
+        control_period: 0.1,
+        dt: 0.001,
+        duration: 10.0,
+        mode: formation_core::ControlMode::Sampled,
+        saturate: false,
+    };
+    let mut sim = Simulator::new(ctrl, cfg).unwrap();
+    let x0 = [0.1, -0.4, 0.3, 0.0, 0.0, 0.9, 0.6, -0.5, 0.0, 0.0];
+    let mut obs = Errors {
+        angle: [false, false, false, true],
+        rows: Vec::new(),
+    };
+    sim.run(&x0, &mut obs).unwrap();
+    let (_, e0, v0) = obs.rows[0];
+    let worst = obs
+        .rows
+        .iter()
+        .flat_map(|(t, e, _)| {
+            (0..4).map(move |k| (e[k] - closed_form(k1[k], k2[k], e0[k], v0[k], *t)).abs())
+        })
+        .fold(0.0f64, f64::max);
+    assert!(
+        worst > 1e-4,
+        "sampled control should deviate visibly, got {worst:e}"
+    );
+}
