@@ -48,7 +48,9 @@ impl Observer for Errors {
     }
 }
 
-fn check(k1: [f64; 4], k2: [f64; 4], label: &str) {
+/// Runs the paper's map with two exact Pioneers from a start off the formation and
+/// returns the errors observed once per 0.1 s.
+fn simulate(k1: [f64; 4], k2: [f64; 4], y1: Profile, mode: ControlMode, duration: f64) -> Errors {
     let p = preset("pioneer3dx-camera").unwrap();
     let robot = || Unicycle::new(p.theta, 0.12, CommandLimits::unbounded()).unwrap();
     let desired = PerComponent(vec![
@@ -60,12 +62,7 @@ fn check(k1: [f64; 4], k2: [f64; 4], label: &str) {
             value: 0.5,
             rate: 0.05,
         },
-        Profile::Sinusoid {
-            offset: 0.0,
-            amplitude: 0.2,
-            omega: 0.3,
-            phase: 0.0,
-        },
+        y1,
         Profile::ConstantRate {
             value: PI,
             rate: 0.0,
@@ -82,8 +79,8 @@ fn check(k1: [f64; 4], k2: [f64; 4], label: &str) {
     let cfg = SimConfig {
         control_period: 0.1,
         dt: 0.001,
-        duration: 30.0,
-        mode: ControlMode::Continuous,
+        duration,
+        mode,
         saturate: false,
     };
     let mut sim = Simulator::new(ctrl, cfg).unwrap();
@@ -94,26 +91,39 @@ fn check(k1: [f64; 4], k2: [f64; 4], label: &str) {
         rows: Vec::new(),
     };
     sim.run(&x0, &mut obs).unwrap();
+    obs
+}
+
+/// Largest deviation of the observed errors from the closed form.
+fn deviation(obs: &Errors, k1: [f64; 4], k2: [f64; 4]) -> f64 {
     let (_, e0, v0) = obs.rows[0];
+    obs.rows
+        .iter()
+        .flat_map(|(t, e, _)| {
+            (0..4).map(move |k| (e[k] - closed_form(k1[k], k2[k], e0[k], v0[k], *t)).abs())
+        })
+        .fold(0.0f64, f64::max)
+}
+
+fn check(k1: [f64; 4], k2: [f64; 4], label: &str) {
+    let y1 = Profile::Sinusoid {
+        offset: 0.0,
+        amplitude: 0.2,
+        omega: 0.3,
+        phase: 0.0,
+    };
+    let obs = simulate(k1, k2, y1, ControlMode::Continuous, 30.0);
+    let (_, e0, _) = obs.rows[0];
     assert!(
         e0.iter().all(|e| e.abs() > 0.05),
         "{label}: start off the formation: {e0:?}"
     );
-    let mut worst = 0.0f64;
-    for (t, e, _) in &obs.rows {
-        for k in 0..4 {
-            let want = closed_form(k1[k], k2[k], e0[k], v0[k], *t);
-            let d = (e[k] - want).abs();
-            worst = worst.max(d);
-            assert!(
-                d < 1e-6,
-                "{label}: z̃{} at t = {t}: {} vs closed form {want}",
-                k + 1,
-                e[k]
-            );
-        }
-    }
     assert_eq!(obs.rows.len(), 301);
+    let worst = deviation(&obs, k1, k2);
+    assert!(
+        worst < 1e-6,
+        "{label}: the error deviates from the closed form by {worst:e}"
+    );
     eprintln!("{label}: largest deviation from the closed form over 30 s: {worst:.2e}");
 }
 
@@ -140,57 +150,13 @@ fn over_damped_gains_follow_the_closed_form() {
 /// closed form is visible, which shows the check above can fail.
 #[test]
 fn sampled_control_deviates_from_the_continuous_closed_form() {
-    let p = preset("pioneer3dx-camera").unwrap();
-    let robot = || Unicycle::new(p.theta, 0.12, CommandLimits::unbounded()).unwrap();
-    let desired = PerComponent(vec![
-        Profile::ConstantRate {
-            value: 1.2,
-            rate: 0.0,
-        },
-        Profile::ConstantRate {
-            value: 0.5,
-            rate: 0.05,
-        },
-        Profile::ConstantRate {
-            value: 0.0,
-            rate: 0.0,
-        },
-        Profile::ConstantRate {
-            value: PI,
-            rate: 0.0,
-        },
-    ]);
     let (k1, k2) = ([0.36, 0.25, 0.25, 0.25], [1.2, 1.0, 1.0, 1.0]);
-    let ctrl = CentralizedController::new(
-        vec![robot(), robot()],
-        PaperPair { zeta: 0.0 },
-        Gains::Diagonal(k1.to_vec()),
-        Gains::Diagonal(k2.to_vec()),
-        Box::new(desired),
-    )
-    .unwrap();
-    let cfg = SimConfig {
-        control_period: 0.1,
-        dt: 0.001,
-        duration: 10.0,
-        mode: formation_core::ControlMode::Sampled,
-        saturate: false,
+    let y1 = Profile::ConstantRate {
+        value: 0.0,
+        rate: 0.0,
     };
-    let mut sim = Simulator::new(ctrl, cfg).unwrap();
-    let x0 = [0.1, -0.4, 0.3, 0.0, 0.0, 0.9, 0.6, -0.5, 0.0, 0.0];
-    let mut obs = Errors {
-        angle: [false, false, false, true],
-        rows: Vec::new(),
-    };
-    sim.run(&x0, &mut obs).unwrap();
-    let (_, e0, v0) = obs.rows[0];
-    let worst = obs
-        .rows
-        .iter()
-        .flat_map(|(t, e, _)| {
-            (0..4).map(move |k| (e[k] - closed_form(k1[k], k2[k], e0[k], v0[k], *t)).abs())
-        })
-        .fold(0.0f64, f64::max);
+    let obs = simulate(k1, k2, y1, ControlMode::Sampled, 10.0);
+    let worst = deviation(&obs, k1, k2);
     assert!(
         worst > 1e-4,
         "sampled control should deviate visibly, got {worst:e}"
