@@ -7,10 +7,13 @@ use formation_cli::control::control_loop;
 use formation_core::control_loop::Phase;
 use formation_core::{Command, ControlLoopError, FormationError, Observer, Snapshot, Telemetry};
 
+/// One period: time, measured states, commands sent, saturation flags.
+type Period = (f64, Vec<Telemetry>, Vec<Command>, Vec<bool>);
+
 /// Everything the simulator sends, period by period.
 #[derive(Default)]
 struct Tape {
-    rows: Vec<(f64, Vec<Telemetry>, Vec<Command>, Vec<bool>)>,
+    rows: Vec<Period>,
 }
 
 impl Observer for Tape {

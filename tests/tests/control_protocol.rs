@@ -12,6 +12,10 @@ use serde_json::Value;
 use std::io::Write;
 use std::process::{Command, Stdio};
 
+/// A line of the script and its expected reply: None = commands, Some(words) = an
+/// error line containing them.
+type Step = (String, Option<&'static [&'static str]>);
+
 fn robot(x: f64, y: f64, psi: f64, u: f64, w: f64) -> String {
     format!(r#"{{"x":{x},"y":{y},"psi":{psi},"u":{u},"w":{w}}}"#)
 }
@@ -55,7 +59,7 @@ fn scripted_session_matches_the_library() {
     let m1 = robot(0.02, -0.29, 0.05, 0.1, 0.2);
     let m2 = robot(-0.97, 1.49, 0.03, 0.3, 0.4);
     // (line, expected reply: None = commands, Some(words) = error containing them)
-    let script: Vec<(String, Option<&[&str]>)> = vec![
+    let script: Vec<Step> = vec![
         (request(0.0, &[r1.clone(), r2.clone()]), None),
         ("not json".into(), Some(&["malformed JSON", "column"])),
         (request(0.1, &[m1.clone(), m2.clone()]), None),
@@ -90,7 +94,7 @@ fn scripted_session_matches_the_library() {
         serde_json::json!(["d12", "x1", "y1", "theta_c"])
     );
     assert_eq!(ready["units"], serde_json::json!(["m", "m", "m", "rad"]));
-    let answered: Vec<(usize, &(String, Option<&[&str]>))> = script
+    let answered: Vec<(usize, &Step)> = script
         .iter()
         .enumerate()
         .filter(|(_, (l, _))| !l.trim().is_empty())

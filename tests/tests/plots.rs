@@ -70,9 +70,12 @@ fn close(a: (f64, f64), b: (f64, f64), tol: f64, what: &str) {
     );
 }
 
+/// A series label with its expected x and y data ranges.
+type Expected<'a> = (&'a str, (f64, f64), (f64, f64));
+
 /// Maps the longest polyline of each series (by colour, inside the panel) back to data
 /// units and compares its extent with the expected data range.
-fn check_pixels(fig: &Figure, panel: &PanelInfo, expected: &[(&str, (f64, f64), (f64, f64))]) {
+fn check_pixels(fig: &Figure, panel: &PanelInfo, expected: &[Expected<'_>]) {
     let lines = polylines(&fig.svg);
     let (px0, py0) = (panel.pixel_min.0 as f64, panel.pixel_min.1 as f64);
     let (px1, py1) = (panel.pixel_max.0 as f64, panel.pixel_max.1 as f64);

@@ -343,7 +343,7 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
         .y_desc("y [m]")
         .label_style((FONT, 15))
         .axis_desc_style((FONT, 17))
-        .light_line_style(RGBColor(235, 235, 235))
+        .light_line_style(RGBColor(242, 242, 242))
         .draw()
         .map_err(de)?;
 
@@ -539,7 +539,7 @@ pub(crate) fn errors<DB: DrawingBackend>(
                 .y_desc(format!("z_des − z [{unit}]"))
                 .label_style((FONT, 14))
                 .axis_desc_style((FONT, 16))
-                .light_line_style(RGBColor(235, 235, 235))
+                .light_line_style(RGBColor(242, 242, 242))
                 .draw()
                 .map_err(de)?;
             if let Some(b) = bound {
@@ -662,7 +662,7 @@ pub(crate) fn commands<DB: DrawingBackend>(
             .y_desc(format!("{name} [{unit}]"))
             .label_style((FONT, 14))
             .axis_desc_style((FONT, 16))
-            .light_line_style(RGBColor(235, 235, 235))
+            .light_line_style(RGBColor(242, 242, 242))
             .draw()
             .map_err(de)?;
         // saturated intervals: the CSV's flags if it has them, else command at its limit
