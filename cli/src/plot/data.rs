@@ -339,3 +339,51 @@ impl RunInfo {
             .collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn links_come_from_distance_names_or_a_chain() {
+        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert_eq!(
+            links_from_names(&names(&["d12", "x1", "y1", "theta_c"]), 2),
+            vec![[1, 2]]
+        );
+        assert_eq!(
+            links_from_names(&names(&["d1_2", "d2_3", "d13", "x1"]), 3),
+            vec![[1, 2], [2, 3], [1, 3]]
+        );
+        // out of range or malformed names do not make links; then a chain
+        assert_eq!(
+            links_from_names(&names(&["d19", "dx", "d1_1", "x1"]), 3),
+            vec![[1, 2], [2, 3]]
+        );
+    }
+
+    #[test]
+    fn angle_errors_are_wrapped() {
+        let data = RunData {
+            t: vec![0.0, 1.0],
+            robots: vec![],
+            states: vec![
+                StateTrace {
+                    z: vec![0.1, 6.2],
+                    z_des: vec![0.3, 0.0],
+                },
+                StateTrace {
+                    z: vec![0.1, 6.2],
+                    z_des: vec![0.3, 0.0],
+                },
+            ],
+        };
+        let mut info = RunInfo::fallback(&data);
+        info.states[0].unit = "rad".into();
+        let e = info.errors(&data, 0);
+        assert!((e[0] - 0.2).abs() < 1e-12);
+        assert!((e[1] - (std::f64::consts::TAU - 6.2)).abs() < 1e-12);
+        // not an angle: plain difference
+        assert!((info.errors(&data, 1)[1] + 6.2).abs() < 1e-12);
+    }
+}

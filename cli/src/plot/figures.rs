@@ -727,3 +727,37 @@ pub(crate) fn commands<DB: DrawingBackend>(
     }
     Ok(panels)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn snapshots_at_round_intervals() {
+        assert_eq!(snapshot_step(30.0, 8), 5.0);
+        assert_eq!(snapshot_step(10.0, 8), 2.0);
+        assert_eq!(snapshot_step(100.0, 8), 20.0);
+        assert_eq!(snapshot_step(3.0, 8), 0.5);
+        let t: Vec<f64> = (0..=300).map(|k| k as f64 * 0.1).collect();
+        let rows = snapshot_rows(&t, 5.0);
+        assert_eq!(rows, vec![0, 50, 100, 150, 200, 250, 300]);
+    }
+
+    #[test]
+    fn saturated_intervals_merge_and_hold_over_the_period() {
+        let t = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5];
+        let flags = [false, true, true, false, true, true];
+        let spans = intervals(&t, |k| flags[k]);
+        assert_eq!(spans, vec![(0.1, 0.3), (0.4, 0.5)]);
+    }
+
+    #[test]
+    fn equal_aspect_and_padding_helpers() {
+        assert_eq!(pad((0.0, 10.0), 0.1), (-1.0, 11.0));
+        let (lo, hi) = pad((2.0, 2.0), 0.1);
+        assert!(lo < 2.0 && hi > 2.0);
+        assert_eq!(extent([3.0, f64::NAN, -1.0, 2.0]), Some((-1.0, 3.0)));
+        assert_eq!(hex(RGBColor(31, 119, 180)), "#1F77B4");
+        assert_ne!(hex(dark(color(0))), hex(color(0)));
+    }
+}
