@@ -25,7 +25,7 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Run a scenario file (RON) and write trajectory.csv and summary.json.
+    /// Run a scenario file (RON) and write trajectory.csv, summary.json and pictures.
     ///
     /// Prints, per formation state, the final error and the largest |error| after the
     /// scenario's settle time, beside the scenario's bounds. Exit status 2 on a bad
@@ -46,15 +46,19 @@ enum Command {
     },
     /// List the robot presets (published θ₁..θ₆) usable in scenarios.
     Robots,
-    /// Redraw trajectory, errors and commands (.svg, .png) from DIR/trajectory.csv
-    /// (and DIR/summary.json for names, units, bounds, limits and links).
+    /// Redraw a run's pictures from DIR/trajectory.csv.
+    ///
+    /// Writes trajectory, errors and commands (.svg and .png) into DIR, reading
+    /// DIR/summary.json (if present) for names, units, bounds, limits and links.
     Plot {
         /// A run's output directory.
         dir: PathBuf,
     },
-    /// Run the scenario's controller for real robots over standard input and output,
-    /// one JSON object per line (measured states in, commands out; see the README's
-    /// "JSON-lines protocol"). Bad lines get an error line; end of input ends it.
+    /// Run a scenario's controller for real robots over JSON lines on stdin/stdout.
+    ///
+    /// One JSON object per line: measured states in, commands out (see the README's
+    /// "JSON-lines protocol"). Bad lines get an error line and the loop goes on; end of
+    /// input ends it.
     Control {
         /// Scenario file in RON (its robots, formation, gains, desired trajectory, limits).
         file: PathBuf,
