@@ -1,10 +1,13 @@
 //! # formation-cli
 //!
 //! The library behind the `formation` command: scenario files ([`scenario`]) and runs
-//! with their outputs ([`run`]), identification from logs ([`identify`]).
+//! with their outputs ([`run`]), their pictures ([`plot`]), the control loop for
+//! real robots over JSON lines ([`control`]), and identification from logs ([`identify`]).
 #![warn(missing_docs)]
 
+pub mod control;
 pub mod identify;
+pub mod plot;
 pub mod run;
 pub mod scenario;
 

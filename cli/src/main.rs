@@ -18,11 +18,14 @@ use std::process::ExitCode;
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+    /// Do not draw trajectory/errors/commands .svg and .png beside the CSV.
+    #[arg(long, global = true)]
+    no_plots: bool,
 }
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Run a scenario file (RON) and write trajectory.csv and summary.json.
+    /// Run a scenario file (RON) and write trajectory.csv, summary.json and pictures.
     ///
     /// Prints, per formation state, the final error and the largest |error| after the
     /// scenario's settle time, beside the scenario's bounds. Exit status 2 on a bad
@@ -43,6 +46,23 @@ enum Command {
     },
     /// List the robot presets (published θ₁..θ₆) usable in scenarios.
     Robots,
+    /// Redraw a run's pictures from DIR/trajectory.csv.
+    ///
+    /// Writes trajectory, errors and commands (.svg and .png) into DIR, reading
+    /// DIR/summary.json (if present) for names, units, bounds, limits and links.
+    Plot {
+        /// A run's output directory.
+        dir: PathBuf,
+    },
+    /// Run a scenario's controller for real robots over JSON lines on stdin/stdout.
+    ///
+    /// One JSON object per line: measured states in, commands out (see the README's
+    /// "JSON-lines protocol"). Bad lines get an error line and the loop goes on; end of
+    /// input ends it.
+    Control {
+        /// Scenario file in RON (its robots, formation, gains, desired trajectory, limits).
+        file: PathBuf,
+    },
     /// Identify θ₁..θ₆ of model (7) from a velocity log (t,u_ref,w_ref,u,w) by filtered
     /// least squares on eq. (10); report standard errors, residual, condition number and
     /// a hold-out validation. Exit status 2 on a bad log or when the data cannot
@@ -55,11 +75,12 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let plots = !cli.no_plots;
     match cli.command {
-        None => paper(Path::new("out/paper")),
-        Some(Command::Paper { out }) => paper(&out),
+        None => paper(Path::new("out/paper"), plots),
+        Some(Command::Paper { out }) => paper(&out, plots),
         Some(Command::Run { file, out }) => match Scenario::load(&file) {
-            Ok(sc) => execute(&sc, &out),
+            Ok(sc) => execute(&sc, &out, plots),
             Err(e) => {
                 eprintln!("error: {e}");
                 ExitCode::from(2)
@@ -69,19 +90,21 @@ fn main() -> ExitCode {
             list_robots();
             ExitCode::SUCCESS
         }
+        Some(Command::Plot { dir }) => formation_cli::plot::command(&dir),
+        Some(Command::Control { file }) => formation_cli::control::command(&file),
         Some(Command::Identify(args)) => formation_cli::identify::run_identify(&args),
         Some(Command::Excite(args)) => formation_cli::identify::run_excite(&args),
     }
 }
 
-fn paper(out: &Path) -> ExitCode {
+fn paper(out: &Path, plots: bool) -> ExitCode {
     let sc = Scenario::paper();
     println!("Running the paper's experiment (De La Cruz & Carelli, Section V): two Pioneer 3-DX,");
     println!(
         "T = {} s, |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, {} s simulated.",
         sc.control_period, sc.duration
     );
-    execute(&sc, out)
+    execute(&sc, out, plots)
 }
 
 fn print_summary(s: &Summary) {
@@ -98,8 +121,12 @@ fn print_summary(s: &Summary) {
     }
 }
 
-fn execute(sc: &Scenario, out: &Path) -> ExitCode {
-    match run_scenario(sc, Some(out)) {
+fn execute(sc: &Scenario, out: &Path, plots: bool) -> ExitCode {
+    let result = run_scenario(sc, Some(out));
+    if plots && !matches!(result, Err(RunError::Parameter(_) | RunError::Io { .. })) {
+        formation_cli::plot::after_run(out);
+    }
+    match result {
         Ok(report) => {
             print_summary(&report.summary);
             println!(
