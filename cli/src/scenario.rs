@@ -217,6 +217,7 @@ impl Scenario {
     /// Checks every value (names the field and the value on failure).
     pub fn validate(&self) -> Result<(), ParameterError> {
         use formation_core::error::{require_finite, require_positive};
+        self.formation.validate()?;
         let map = self.formation_map();
         if self.robots.len() != map.robot_count() {
             return Err(ParameterError::new(

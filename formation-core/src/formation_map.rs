@@ -193,8 +193,8 @@ pub trait FormationMap: Send + Sync {
             ws.d_in[k] = Dual64::new(z1[k], r[k]);
         }
         self.inverse(&ws.d_in, &mut ws.d_out)?;
-        for k in 0..m {
-            mu[k] += ws.d_out[k].eps;
+        for (o, d) in mu.iter_mut().zip(&ws.d_out) {
+            *o += d.eps;
         }
         Ok(())
     }
@@ -293,8 +293,8 @@ pub mod derived {
             ws.d_in[k] = Dual64::new(z1[k], r[k]);
         }
         map.inverse(&ws.d_in, &mut ws.d_out)?;
-        for k in 0..m {
-            out[k] = ws.d_out[k].eps;
+        for (o, d) in out.iter_mut().zip(&ws.d_out) {
+            *o = d.eps;
         }
         Ok(())
     }
@@ -318,8 +318,8 @@ pub mod derived {
             ws.h_in[k] = HyperDual64::new(z1[k], z2[k], z2[k], 0.0);
         }
         map.inverse(&ws.h_in, &mut ws.h_out)?;
-        for k in 0..m {
-            out[k] = ws.h_out[k].eps1eps2;
+        for (o, h) in out.iter_mut().zip(&ws.h_out) {
+            *o = h.eps1eps2;
         }
         Ok(())
     }

@@ -10,11 +10,26 @@
 //!
 //! [`check_random`] runs it on proptest-generated configurations and fails if it was
 //! given no cases, so it cannot pass vacuously.
+//!
+//! # The conformance suite
+//! [`Conformance`] bundles everything a formation must pass: proptest-generated
+//! configurations on the domain (shrunk and persisted on failure), curated edge cases
+//! (angles at their branch cut, nearly coincident robots, collinear chains, …) and
+//! inputs that must be rejected (by `forward`, `state`, `inverse`, `jbar_mul`,
+//! `jbar_dot_z2` and `acceleration` alike, as an error, never a panic or NaN). It fails
+//! if any of the three lists is empty. One line per formation runs it as a test:
+//!
+//! ```ignore
+//! formation_core::conformance_test!(chain_5, my_cases::chain(5));
+//! ```
+//!
+//! where the expression builds a [`Conformance`]; [`strategies::via_inverse`] turns a
+//! strategy on `z¹` into one on `(ξ, ξ̇)`.
 
 use crate::angle::wrap_to_pi;
 use crate::formation_map::{FormationMap, Workspace, derived};
-use proptest::strategy::{Strategy, ValueTree};
-use proptest::test_runner::{Config, TestRunner};
+use proptest::strategy::{BoxedStrategy, Strategy, ValueTree};
+use proptest::test_runner::{Config, FileFailurePersistence, TestCaseError, TestRunner};
 
 /// Tolerances of the checks.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -248,4 +263,273 @@ where
         checked += 1;
     }
     Ok(checked)
+}
+
+/// A curated configuration `(ξ, ξ̇)` in the domain, with a name for messages.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EdgeCase {
+    /// What it exercises (e.g. "bearing exactly at the branch cut").
+    pub name: String,
+    /// Stacked points ξ [m].
+    pub xi: Vec<f64>,
+    /// Stacked velocities ξ̇ [m/s].
+    pub xi_dot: Vec<f64>,
+}
+
+/// An input that the map must reject with an error.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Rejection {
+    /// A configuration ξ outside the domain of φ₁ (`forward` and `state` must fail).
+    Forward {
+        /// What it is.
+        name: String,
+        /// The configuration.
+        xi: Vec<f64>,
+    },
+    /// A formation state z¹ outside the domain of φ₁⁻¹ (`inverse`, `jbar_mul`,
+    /// `jbar_dot_z2` and `acceleration` must fail).
+    Inverse {
+        /// What it is.
+        name: String,
+        /// The formation state.
+        z: Vec<f64>,
+    },
+}
+
+/// What a passing suite checked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Report {
+    /// Random configurations checked.
+    pub random: u32,
+    /// Edge cases checked.
+    pub edge: usize,
+    /// Rejections checked.
+    pub rejected: usize,
+}
+
+/// The conformance suite of one formation: a map, a strategy for random
+/// configurations, curated edge cases and inputs that must be rejected.
+pub struct Conformance<F> {
+    map: F,
+    strategy: Option<BoxedStrategy<(Vec<f64>, Vec<f64>)>>,
+    cases: u32,
+    edges: Vec<EdgeCase>,
+    rejections: Vec<Rejection>,
+    tol: Tolerances,
+    persistence: Option<&'static str>,
+}
+
+impl<F: FormationMap> Conformance<F> {
+    /// An empty suite for `map` (it fails until given cases of every kind).
+    pub fn new(map: F) -> Self {
+        Self {
+            map,
+            strategy: None,
+            cases: 0,
+            edges: Vec::new(),
+            rejections: Vec::new(),
+            tol: Tolerances::default(),
+            persistence: None,
+        }
+    }
+    /// The map under test.
+    pub fn map(&self) -> &F {
+        &self.map
+    }
+    /// Random configurations `(ξ, ξ̇)` from `strategy`, `cases` of them (the environment
+    /// variable `PROPTEST_CASES` raises the count, as in CI).
+    pub fn random<S>(mut self, strategy: S, cases: u32) -> Self
+    where
+        S: Strategy<Value = (Vec<f64>, Vec<f64>)> + 'static,
+    {
+        self.strategy = Some(strategy.boxed());
+        self.cases = cases;
+        self
+    }
+    /// A curated configuration in the domain.
+    pub fn edge(mut self, name: impl Into<String>, xi: Vec<f64>, xi_dot: Vec<f64>) -> Self {
+        self.edges.push(EdgeCase {
+            name: name.into(),
+            xi,
+            xi_dot,
+        });
+        self
+    }
+    /// A configuration ξ that `forward` must reject.
+    pub fn reject_forward(mut self, name: impl Into<String>, xi: Vec<f64>) -> Self {
+        self.rejections.push(Rejection::Forward {
+            name: name.into(),
+            xi,
+        });
+        self
+    }
+    /// A formation state z¹ that `inverse` must reject.
+    pub fn reject_inverse(mut self, name: impl Into<String>, z: Vec<f64>) -> Self {
+        self.rejections.push(Rejection::Inverse {
+            name: name.into(),
+            z,
+        });
+        self
+    }
+    /// Tolerances (default [`Tolerances::default`]).
+    pub fn tolerances(mut self, tol: Tolerances) -> Self {
+        self.tol = tol;
+        self
+    }
+    /// Persist failing random cases to this file (proptest's regression format; the
+    /// [`conformance_test!`](crate::conformance_test) macro sets
+    /// `<crate>/proptest-regressions/<test name>.txt`). Seeds in it are replayed first.
+    pub fn persist_failures(mut self, path: &'static str) -> Self {
+        self.persistence = Some(path);
+        self
+    }
+
+    /// Runs every check.
+    ///
+    /// # Errors
+    /// A message naming the failed case and property, or an empty list of random cases,
+    /// edge cases or rejections (a suite that checks nothing must not pass).
+    pub fn run(&self) -> Result<Report, String> {
+        let strategy = match (&self.strategy, self.cases) {
+            (Some(s), c) if c > 0 => s,
+            _ => return err("the conformance suite was given no random cases".into()),
+        };
+        if self.edges.is_empty() {
+            return err("the conformance suite was given no edge cases".into());
+        }
+        if self.rejections.is_empty() {
+            return err("the conformance suite was given no inputs that must be rejected".into());
+        }
+        for e in &self.edges {
+            check_point(&self.map, &e.xi, &e.xi_dot, self.tol)
+                .map_err(|m| format!("edge case {:?}: {m}", e.name))?;
+        }
+        for r in &self.rejections {
+            check_rejection(&self.map, r)?;
+        }
+        let cases = std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|v| v.parse::<u32>().ok())
+            .map_or(self.cases, |c| c.max(self.cases));
+        let mut config = Config::with_cases(cases);
+        config.failure_persistence = self
+            .persistence
+            .map(|p| Box::new(FileFailurePersistence::Direct(p)) as _);
+        let mut runner = TestRunner::new(config);
+        let map = &self.map;
+        let tol = self.tol;
+        runner
+            .run(strategy, |(xi, xid)| {
+                check_point(map, &xi, &xid, tol).map_err(TestCaseError::fail)
+            })
+            .map_err(|e| format!("random configurations: {e}"))?;
+        Ok(Report {
+            random: cases,
+            edge: self.edges.len(),
+            rejected: self.rejections.len(),
+        })
+    }
+}
+
+/// Checks that `rejection` is rejected with an error by every entry point it reaches.
+///
+/// # Errors
+/// The entry point that accepted it (or returned a non-finite value silently).
+pub fn check_rejection<F: FormationMap>(map: &F, rejection: &Rejection) -> Result<(), String> {
+    let m = map.dim();
+    let mut ws = Workspace::new(m);
+    match rejection {
+        Rejection::Forward { name, xi } => {
+            let mut z = vec![0.0; m];
+            if map.forward(xi, &mut z).is_ok() {
+                return err(format!(
+                    "rejection {name:?}: forward accepted ξ = {xi:?} (gave z¹ = {z:?})"
+                ));
+            }
+            let (mut z1, mut z2) = (vec![0.0; m], vec![0.0; m]);
+            let xid = vec![0.1; xi.len()];
+            if map.state(xi, &xid, &mut z1, &mut z2, &mut ws).is_ok() {
+                return err(format!("rejection {name:?}: state accepted ξ = {xi:?}"));
+            }
+        }
+        Rejection::Inverse { name, z } => {
+            let mut xi = vec![0.0; m];
+            if map.inverse(z, &mut xi).is_ok() {
+                return err(format!(
+                    "rejection {name:?}: inverse accepted z¹ = {z:?} (gave ξ = {xi:?})"
+                ));
+            }
+            let v = vec![0.1; z.len()];
+            let mut out = vec![0.0; m];
+            if map.jbar_mul(z, &v, &mut out, &mut ws).is_ok() {
+                return err(format!("rejection {name:?}: jbar_mul accepted z¹ = {z:?}"));
+            }
+            if map.jbar_dot_z2(z, &v, &mut out, &mut ws).is_ok() {
+                return err(format!(
+                    "rejection {name:?}: jbar_dot_z2 accepted z¹ = {z:?}"
+                ));
+            }
+            if map.acceleration(z, &v, &v, &mut out, &mut ws).is_ok() {
+                return err(format!(
+                    "rejection {name:?}: acceleration accepted z¹ = {z:?}"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Strategies for configurations.
+pub mod strategies {
+    use super::*;
+    use proptest::collection::vec;
+
+    /// Configurations `(ξ, ξ̇)` with `ξ = φ₁⁻¹(z¹)` for `z¹` drawn from `z` (so every case
+    /// lies in the domain by construction) and `ξ̇` uniform in `[−speed, speed]²ⁿ` [m/s].
+    /// States that `inverse` rejects are discarded.
+    pub fn via_inverse<F, S>(
+        map: F,
+        z: S,
+        speed: f64,
+    ) -> impl Strategy<Value = (Vec<f64>, Vec<f64>)>
+    where
+        F: FormationMap + Clone + 'static,
+        S: Strategy<Value = Vec<f64>> + 'static,
+    {
+        let m = map.dim();
+        (z, vec(-speed..=speed, m)).prop_filter_map(
+            "z¹ outside the domain of the inverse",
+            move |(z, xid)| {
+                let mut xi = vec![0.0; m];
+                map.inverse(&z, &mut xi).ok().map(|_| (xi, xid))
+            },
+        )
+    }
+}
+
+/// Defines a `#[test]` that runs a [`Conformance`] suite, persisting failing random
+/// cases to `<crate>/proptest-regressions/<name>.txt`:
+///
+/// ```ignore
+/// formation_core::conformance_test!(chain_5, cases::chain(5));
+/// ```
+#[macro_export]
+macro_rules! conformance_test {
+    ($name:ident, $suite:expr) => {
+        #[test]
+        fn $name() {
+            let suite = $suite.persist_failures(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/proptest-regressions/",
+                stringify!($name),
+                ".txt"
+            ));
+            match suite.run() {
+                Ok(report) => {
+                    assert!(report.random > 0 && report.edge > 0 && report.rejected > 0);
+                }
+                Err(e) => panic!("{}: {e}", stringify!($name)),
+            }
+        }
+    };
 }

@@ -1,7 +1,7 @@
 //! Run-time selection of a built-in formation (for scenario files).
 
-use crate::PaperPair;
-use formation_core::{Component, FormationError, FormationMap, Real, Workspace};
+use crate::{CentroidAndSpread, Chain, LeaderDistanceAngle, PaperPair};
+use formation_core::{Component, FormationError, FormationMap, ParameterError, Real, Workspace};
 use serde::{Deserialize, Serialize};
 
 /// A formation as written in a scenario file.
@@ -14,13 +14,68 @@ pub enum FormationSpec {
         #[serde(default)]
         zeta: f64,
     },
+    /// [`LeaderDistanceAngle`]: `z¹ = [x1, y1, d1_2, θ1_2, …, d1_n, θ1_n]`.
+    LeaderDistanceAngle {
+        /// Number of robots n ≥ 2.
+        robots: usize,
+        /// Branch start ζ [rad] of the bearings. Default 0.
+        #[serde(default)]
+        zeta: f64,
+    },
+    /// [`Chain`]: `z¹ = [x1, y1, d1_2, θ1_2, d2_3, θ2_3, …]`.
+    Chain {
+        /// Number of robots n ≥ 2.
+        robots: usize,
+        /// Branch start ζ [rad] of the bearings. Default 0.
+        #[serde(default)]
+        zeta: f64,
+    },
+    /// [`CentroidAndSpread`]: `z¹ = [cx, cy, heading, spread, q2x, q2y, …]`.
+    CentroidAndSpread {
+        /// Number of robots n ≥ 2.
+        robots: usize,
+        /// Branch start ζ [rad] of the heading. Default 0.
+        #[serde(default)]
+        zeta: f64,
+    },
 }
 
 impl FormationSpec {
-    /// Builds the formation.
+    /// Checks the robot count (≥ 2) and ζ (finite); names the field on failure.
+    pub fn validate(&self) -> Result<(), ParameterError> {
+        match *self {
+            FormationSpec::PaperPair { zeta } => {
+                formation_core::error::require_finite("formation.zeta", zeta)
+            }
+            FormationSpec::LeaderDistanceAngle { robots, zeta }
+            | FormationSpec::Chain { robots, zeta }
+            | FormationSpec::CentroidAndSpread { robots, zeta } => {
+                if robots < 2 {
+                    return Err(ParameterError::new(
+                        "formation.robots",
+                        robots,
+                        "a formation needs at least 2 robots",
+                    ));
+                }
+                formation_core::error::require_finite("formation.zeta", zeta)
+            }
+        }
+    }
+
+    /// Builds the formation. Call [`validate`](Self::validate) first: an unvalidated
+    /// robot count below 2 builds a formation that `FormationController::new` rejects.
     pub fn build(&self) -> AnyFormation {
         match *self {
             FormationSpec::PaperPair { zeta } => AnyFormation::PaperPair(PaperPair { zeta }),
+            FormationSpec::LeaderDistanceAngle { robots, zeta } => {
+                AnyFormation::LeaderDistanceAngle(LeaderDistanceAngle::unchecked(robots, zeta))
+            }
+            FormationSpec::Chain { robots, zeta } => {
+                AnyFormation::Chain(Chain::unchecked(robots, zeta))
+            }
+            FormationSpec::CentroidAndSpread { robots, zeta } => {
+                AnyFormation::CentroidAndSpread(CentroidAndSpread::unchecked(robots, zeta))
+            }
         }
     }
 }
@@ -30,12 +85,21 @@ impl FormationSpec {
 pub enum AnyFormation {
     /// See [`PaperPair`].
     PaperPair(PaperPair),
+    /// See [`LeaderDistanceAngle`].
+    LeaderDistanceAngle(LeaderDistanceAngle),
+    /// See [`Chain`].
+    Chain(Chain),
+    /// See [`CentroidAndSpread`].
+    CentroidAndSpread(CentroidAndSpread),
 }
 
 macro_rules! dispatch {
     ($self:ident, $f:ident => $e:expr) => {
         match $self {
             AnyFormation::PaperPair($f) => $e,
+            AnyFormation::LeaderDistanceAngle($f) => $e,
+            AnyFormation::Chain($f) => $e,
+            AnyFormation::CentroidAndSpread($f) => $e,
         }
     };
 }

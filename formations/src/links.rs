@@ -1,0 +1,308 @@
+//! Shared kernels of the distance-and-bearing formations ([`Chain`](crate::Chain),
+//! [`LeaderDistanceAngle`](crate::LeaderDistanceAngle)): robot `i+1` placed by a link
+//! `(d, θ)` from its parent robot `p(i+1)`,
+//!
+//! ```text
+//! x_{i+1} = x_p − d cos θ,   y_{i+1} = y_p − d sin θ,   θ = f_ζ(x_p − x_{i+1}, y_p − y_{i+1})
+//! ```
+//!
+//! the paper's convention (39)-(41) applied link by link. The parent is `i` for the
+//! chain and robot 1 for the leader formation. Every formula here is O(1) per link, so
+//! the maps, their Jacobian products and the fused acceleration (31) are O(n).
+
+use crate::MIN_DISTANCE;
+use formation_core::{FormationError, Real, angle_on_branch};
+
+/// How a robot's parent is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Topology {
+    /// Robot `i+1` hangs on robot `i`.
+    Chain,
+    /// Every robot hangs on robot 1.
+    Star,
+}
+
+impl Topology {
+    /// The parent (0-based) of robot `j ≥ 1` (0-based).
+    #[inline]
+    pub(crate) fn parent(self, j: usize) -> usize {
+        match self {
+            Topology::Chain => j - 1,
+            Topology::Star => 0,
+        }
+    }
+}
+
+/// One link's formation state and rates, computed from the relative position
+/// `(Δx, Δy) = h_p − h_j` [m] and relative velocity `(Δẋ, Δẏ)` [m/s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkState {
+    /// Distance `d = |h_p − h_j|` [m].
+    pub d: f64,
+    /// `cos θ = Δx / d`.
+    pub cos: f64,
+    /// `sin θ = Δy / d`.
+    pub sin: f64,
+    /// `ḋ = (Δx Δẋ + Δy Δẏ) / d` [m/s].
+    pub d_dot: f64,
+    /// `θ̇ = (Δx Δẏ − Δy Δẋ) / d²` [rad/s].
+    pub theta_dot: f64,
+}
+
+impl LinkState {
+    /// The link's `d, cos θ, sin θ, ḋ, θ̇` (rows of `z² = J ξ̇`, eqs. 27 and 38, for
+    /// one link). Singular at `d = 0`: the caller checks `d ≥ MIN_DISTANCE`.
+    #[inline(always)]
+    pub fn new(dx: f64, dy: f64, dvx: f64, dvy: f64) -> Self {
+        let d2 = dx * dx + dy * dy;
+        let d = d2.sqrt();
+        let inv_d = 1.0 / d;
+        let inv_d2 = inv_d * inv_d;
+        Self {
+            d,
+            cos: dx * inv_d,
+            sin: dy * inv_d,
+            d_dot: (dx * dvx + dy * dvy) * inv_d,
+            theta_dot: (dx * dvy - dy * dvx) * inv_d2,
+        }
+    }
+
+    /// The link's contribution to the commanded acceleration (31):
+    /// `ξ̈_j − ξ̈_p = J̄_link [r_d; r_θ] + (J̄̇ z²)_link`, i.e. the second time derivative
+    /// of `−d (cos θ, sin θ)` with `d̈ → r_d`, `θ̈ → r_θ`:
+    ///
+    /// ```text
+    /// a_x = −(r_d cos θ − d sin θ r_θ) + 2 ḋ θ̇ sin θ + d θ̇² cos θ
+    /// a_y = −(r_d sin θ + d cos θ r_θ) − 2 ḋ θ̇ cos θ + d θ̇² sin θ
+    /// ```
+    /// Units: m/s².
+    #[inline(always)]
+    pub fn acceleration(&self, r_d: f64, r_theta: f64) -> (f64, f64) {
+        let (d, c, s, dd, td) = (self.d, self.cos, self.sin, self.d_dot, self.theta_dot);
+        let dtt = d * td * td;
+        let cross = 2.0 * dd * td;
+        (
+            -(r_d * c - d * s * r_theta) + cross * s + dtt * c,
+            -(r_d * s + d * c * r_theta) - cross * c + dtt * s,
+        )
+    }
+}
+
+pub(crate) fn check_finite<T: Real>(what: &'static str, v: &[T]) -> Result<(), FormationError> {
+    match v.iter().position(|x| !x.re().is_finite()) {
+        None => Ok(()),
+        Some(k) => Err(FormationError::NonFinite {
+            what,
+            index: k + 1,
+            value: v[k].re(),
+        }),
+    }
+}
+
+pub(crate) fn check_len(
+    what: &'static str,
+    expected: usize,
+    got: usize,
+) -> Result<(), FormationError> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(FormationError::Dimension {
+            what,
+            expected,
+            got,
+        })
+    }
+}
+
+/// φ₁: `z = [x1, y1, d_2, θ_2, …, d_n, θ_n]` where link `j` joins robot `j` to its parent.
+pub(crate) fn forward<T: Real>(
+    top: Topology,
+    n: usize,
+    zeta: f64,
+    xi: &[T],
+    z: &mut [T],
+) -> Result<(), FormationError> {
+    check_len("ξ", 2 * n, xi.len())?;
+    check_len("z¹", 2 * n, z.len())?;
+    check_finite("ξ", xi)?;
+    z[0] = xi[0];
+    z[1] = xi[1];
+    for j in 1..n {
+        let p = top.parent(j);
+        let dx = xi[2 * p] - xi[2 * j];
+        let dy = xi[2 * p + 1] - xi[2 * j + 1];
+        let d = (dx * dx + dy * dy).sqrt();
+        if !(d.re() >= MIN_DISTANCE) {
+            return Err(FormationError::Coincident {
+                i: p + 1,
+                j: j + 1,
+                distance: d.re(),
+                min: MIN_DISTANCE,
+            });
+        }
+        z[2 * j] = d;
+        z[2 * j + 1] = angle_on_branch(dx, dy, zeta);
+    }
+    Ok(())
+}
+
+/// Checks the domain of φ₁⁻¹: every distance finite and > 0, every angle finite.
+pub(crate) fn check_inverse_domain<T: Real>(n: usize, z: &[T]) -> Result<(), FormationError> {
+    check_len("z¹", 2 * n, z.len())?;
+    check_finite("z¹", z)?;
+    for j in 1..n {
+        let d = z[2 * j].re();
+        if !(d > 0.0) {
+            return Err(FormationError::OutOfDomain {
+                component: 2 * j + 1,
+                value: d,
+                reason: "a link distance must be > 0",
+            });
+        }
+    }
+    Ok(())
+}
+
+/// φ₁⁻¹: `h_j = h_p − d_j (cos θ_j, sin θ_j)`.
+pub(crate) fn inverse<T: Real>(
+    top: Topology,
+    n: usize,
+    z: &[T],
+    xi: &mut [T],
+) -> Result<(), FormationError> {
+    check_inverse_domain(n, z)?;
+    check_len("ξ", 2 * n, xi.len())?;
+    xi[0] = z[0];
+    xi[1] = z[1];
+    for j in 1..n {
+        let p = top.parent(j);
+        let (d, th) = (z[2 * j], z[2 * j + 1]);
+        let (s, c) = th.sin_cos();
+        xi[2 * j] = xi[2 * p] - d * c;
+        xi[2 * j + 1] = xi[2 * p + 1] - d * s;
+    }
+    Ok(())
+}
+
+/// Hand-written `z¹ = φ₁(ξ)`, `z² = J(ξ)ξ̇` in one O(n) pass.
+pub(crate) fn state(
+    top: Topology,
+    n: usize,
+    zeta: f64,
+    xi: &[f64],
+    xi_dot: &[f64],
+    z1: &mut [f64],
+    z2: &mut [f64],
+) -> Result<(), FormationError> {
+    forward(top, n, zeta, xi, z1)?;
+    check_len("ξ̇", 2 * n, xi_dot.len())?;
+    check_len("z²", 2 * n, z2.len())?;
+    check_finite("ξ̇", xi_dot)?;
+    z2[0] = xi_dot[0];
+    z2[1] = xi_dot[1];
+    for j in 1..n {
+        let p = top.parent(j);
+        let l = LinkState::new(
+            xi[2 * p] - xi[2 * j],
+            xi[2 * p + 1] - xi[2 * j + 1],
+            xi_dot[2 * p] - xi_dot[2 * j],
+            xi_dot[2 * p + 1] - xi_dot[2 * j + 1],
+        );
+        z2[2 * j] = l.d_dot;
+        z2[2 * j + 1] = l.theta_dot;
+    }
+    Ok(())
+}
+
+/// Hand-written `J̄(z¹) r`: `ξ̇_j = ξ̇_p − ṙ_d (cos θ, sin θ) − d ṙ_θ (−sin θ, cos θ)`.
+pub(crate) fn jbar_mul(
+    top: Topology,
+    n: usize,
+    z1: &[f64],
+    r: &[f64],
+    out: &mut [f64],
+) -> Result<(), FormationError> {
+    check_inverse_domain(n, z1)?;
+    check_len("r", 2 * n, r.len())?;
+    out[0] = r[0];
+    out[1] = r[1];
+    for j in 1..n {
+        let p = top.parent(j);
+        let (d, (s, c)) = (z1[2 * j], z1[2 * j + 1].sin_cos());
+        let (rd, rt) = (r[2 * j], r[2 * j + 1]);
+        out[2 * j] = out[2 * p] - (rd * c - d * s * rt);
+        out[2 * j + 1] = out[2 * p + 1] - (rd * s + d * c * rt);
+    }
+    Ok(())
+}
+
+/// Hand-written fused `μ = J̄(z¹) r + J̄̇(z)z²` (31) in one O(n) pass; with `r = 0` it is
+/// `J̄̇(z)z²` alone.
+pub(crate) fn acceleration(
+    top: Topology,
+    n: usize,
+    z1: &[f64],
+    z2: &[f64],
+    r: Option<&[f64]>,
+    mu: &mut [f64],
+) -> Result<(), FormationError> {
+    check_inverse_domain(n, z1)?;
+    check_len("z²", 2 * n, z2.len())?;
+    check_len("μ", 2 * n, mu.len())?;
+    if let Some(r) = r {
+        check_len("r", 2 * n, r.len())?;
+        mu[0] = r[0];
+        mu[1] = r[1];
+    } else {
+        mu[0] = 0.0;
+        mu[1] = 0.0;
+    }
+    for j in 1..n {
+        let p = top.parent(j);
+        let (s, c) = z1[2 * j + 1].sin_cos();
+        let l = LinkState {
+            d: z1[2 * j],
+            cos: c,
+            sin: s,
+            d_dot: z2[2 * j],
+            theta_dot: z2[2 * j + 1],
+        };
+        let (rd, rt) = r.map_or((0.0, 0.0), |r| (r[2 * j], r[2 * j + 1]));
+        let (ax, ay) = l.acceleration(rd, rt);
+        mu[2 * j] = mu[2 * p] + ax;
+        mu[2 * j + 1] = mu[2 * p + 1] + ay;
+    }
+    Ok(())
+}
+
+/// Components `x1, y1, d{p}_{j}, theta{p}_{j}` (1-based robot numbers).
+pub(crate) fn components(top: Topology, n: usize, zeta: f64) -> Vec<formation_core::Component> {
+    use formation_core::{Component, ComponentKind};
+    let mut v = Vec::with_capacity(2 * n);
+    v.push(Component::new("x1", ComponentKind::Position));
+    v.push(Component::new("y1", ComponentKind::Position));
+    for j in 1..n {
+        let p = top.parent(j);
+        v.push(Component::new(
+            format!("d{}_{}", p + 1, j + 1),
+            ComponentKind::Length,
+        ));
+        v.push(Component::new(
+            format!("theta{}_{}", p + 1, j + 1),
+            ComponentKind::Angle { zeta },
+        ));
+    }
+    v
+}
+
+pub(crate) fn validate(n: usize, zeta: f64) -> Result<(), formation_core::ParameterError> {
+    if n < 2 {
+        return Err(formation_core::ParameterError::new(
+            "formation.robots",
+            n,
+            "a formation needs at least 2 robots",
+        ));
+    }
+    formation_core::error::require_finite("formation.zeta", zeta)
+}

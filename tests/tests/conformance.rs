@@ -1,0 +1,333 @@
+//! The public conformance suite (`formation_core::testing`) run on every built-in
+//! formation, one line each, plus checks that the suite itself can fail.
+
+use formation_core::testing::{Conformance, strategies::via_inverse};
+use formation_core::{FormationError, FormationMap, Real, Workspace, conformance_test};
+use formations::{CentroidAndSpread, Chain, LeaderDistanceAngle, MIN_DISTANCE, PaperPair};
+use proptest::collection::vec;
+use proptest::prelude::*;
+use std::f64::consts::PI;
+
+/// `z¹` strategy of the link formations: `[x1, y1, (d, θ) per link]`, d in [0.05, 3] m,
+/// θ anywhere in [−7, 7] rad (every branch position).
+fn link_z(n: usize) -> impl Strategy<Value = Vec<f64>> {
+    (
+        -5.0..5.0f64,
+        -5.0..5.0f64,
+        vec((0.05..3.0f64, -7.0..7.0f64), n - 1),
+    )
+        .prop_map(|(x, y, links)| {
+            let mut z = vec![x, y];
+            for (d, t) in links {
+                z.push(d);
+                z.push(t);
+            }
+            z
+        })
+}
+
+/// Points of a chain/star given the per-link offsets `h_j = h_parent − v_j`.
+fn placed(n: usize, chain: bool, offsets: &[(f64, f64)]) -> Vec<f64> {
+    let mut xi = vec![0.3, -0.2];
+    for j in 1..n {
+        let p = if chain { j - 1 } else { 0 };
+        let (vx, vy) = offsets[(j - 1) % offsets.len()];
+        xi.push(xi[2 * p] - vx);
+        xi.push(xi[2 * p + 1] - vy);
+    }
+    xi
+}
+
+fn velocities(m: usize) -> Vec<f64> {
+    (0..m).map(|k| 0.3 * ((k as f64) * 1.3).sin()).collect()
+}
+
+/// Edge cases and rejections shared by the link formations.
+fn link_suite<F: FormationMap + Clone + 'static>(map: F, chain: bool) -> Conformance<F> {
+    let n = map.robot_count();
+    let m = 2 * n;
+    let mut bad_nan = placed(n, chain, &[(1.0, 0.5)]);
+    bad_nan[m - 1] = f64::NAN;
+    let mut coincident = placed(n, chain, &[(1.0, 0.5)]);
+    // last robot on top of its parent
+    let p = if chain { n - 2 } else { 0 };
+    coincident[m - 2] = coincident[2 * p];
+    coincident[m - 1] = coincident[2 * p + 1];
+    let mut almost = coincident.clone();
+    almost[m - 2] += 0.4 * MIN_DISTANCE;
+    let good_z = {
+        let mut z = vec![0.0; m];
+        map.forward(&placed(n, chain, &[(1.0, 0.5)]), &mut z)
+            .unwrap();
+        z
+    };
+    let with = |k: usize, v: f64| {
+        let mut z = good_z.clone();
+        z[k] = v;
+        z
+    };
+    Conformance::new(map.clone())
+        .random(via_inverse(map, link_z(n), 1.0), 64)
+        .edge(
+            "bearing exactly at the branch cut ζ = 0",
+            placed(n, chain, &[(1.0, 0.0)]),
+            velocities(m),
+        )
+        .edge(
+            "bearing just below the branch cut (2π − 1e-12)",
+            placed(n, chain, &[(1.0, -1e-12)]),
+            velocities(m),
+        )
+        .edge(
+            "bearing at atan2's own cut (π)",
+            placed(n, chain, &[(-1.0, 0.0), (-1.0, -1e-13)]),
+            velocities(m),
+        )
+        .edge(
+            "nearly coincident robots (1e-3 m)",
+            placed(n, chain, &[(1e-3, 2e-4), (0.7, 0.1)]),
+            velocities(m),
+        )
+        .edge(
+            "collinear robots (all on a line, alternating sides)",
+            placed(n, chain, &[(1.2, 0.0), (-0.8, 0.0)]),
+            velocities(m),
+        )
+        .edge("at rest", placed(n, chain, &[(0.5, 0.9)]), vec![0.0; m])
+        .reject_forward("coincident robots", coincident)
+        .reject_forward("robots closer than MIN_DISTANCE", almost)
+        .reject_forward("NaN in ξ", bad_nan)
+        .reject_inverse("zero distance", with(m - 2, 0.0))
+        .reject_inverse("negative distance", with(2, -1.0))
+        .reject_inverse("NaN bearing", with(m - 1, f64::NAN))
+        .reject_inverse("infinite position", with(0, f64::INFINITY))
+}
+
+fn chain(n: usize) -> Conformance<Chain> {
+    link_suite(Chain::new(n, 0.0).unwrap(), true)
+}
+
+fn leader(n: usize) -> Conformance<LeaderDistanceAngle> {
+    link_suite(LeaderDistanceAngle::new(n, 0.0).unwrap(), false)
+}
+
+fn paper() -> Conformance<PaperPair> {
+    let map = PaperPair { zeta: 0.0 };
+    // The paper's z¹ = [d12, x1, y1, θc].
+    let z = (0.05..3.0f64, -5.0..5.0f64, -5.0..5.0f64, -7.0..7.0f64)
+        .prop_map(|(d, x, y, t)| vec![d, x, y, t]);
+    Conformance::new(map)
+        .random(via_inverse(map, z, 1.0), 64)
+        .edge(
+            "θc at the branch cut",
+            vec![1.0, 0.0, 0.0, 0.0],
+            velocities(4),
+        )
+        .edge(
+            "θc = π (Section V)",
+            vec![0.5, 0.0, 1.7, 0.0],
+            velocities(4),
+        )
+        .edge(
+            "nearly coincident",
+            vec![0.0, 0.0, -1e-3, 0.0],
+            velocities(4),
+        )
+        .reject_forward("coincident", vec![1.0, 2.0, 1.0, 2.0])
+        .reject_forward("NaN", vec![f64::NAN, 0.0, 1.0, 0.0])
+        .reject_inverse("zero distance", vec![0.0, 0.0, 0.0, 1.0])
+        .reject_inverse("negative distance", vec![-1.2, 0.0, 0.0, 1.0])
+}
+
+/// `z¹` strategy of centroid-and-spread: `|q| < 0.9`.
+fn centroid_z(n: usize) -> impl Strategy<Value = Vec<f64>> {
+    let k = (2 * n - 4).max(1) as f64;
+    let a = 0.9 / k.sqrt();
+    (
+        -5.0..5.0f64,
+        -5.0..5.0f64,
+        -7.0..7.0f64,
+        0.1..3.0f64,
+        vec(-a..a, 2 * n - 4),
+    )
+        .prop_map(|(x, y, h, s, q)| {
+            let mut z = vec![x, y, h, s];
+            z.extend(q);
+            z
+        })
+}
+
+fn centroid(n: usize) -> Conformance<CentroidAndSpread> {
+    let map = CentroidAndSpread::new(n, 0.0).unwrap();
+    let m = 2 * n;
+    let ring = |r: f64| -> Vec<f64> {
+        (0..n)
+            .flat_map(|i| {
+                let a = 2.0 * PI * i as f64 / n as f64 + 0.3;
+                [1.0 + r * a.cos(), -0.5 + r * a.sin()]
+            })
+            .collect()
+    };
+    let line: Vec<f64> = (0..n).flat_map(|i| [0.7 * i as f64 - 1.0, 0.25]).collect();
+    let mut cut = ring(1.0);
+    // robot 1 exactly +x of robot 2: heading at the branch cut
+    cut[0] = cut[2] + 0.8;
+    cut[1] = cut[3];
+    let mut close = ring(1.0);
+    if n > 3 {
+        close[6] = close[4] + 1e-3;
+        close[7] = close[5];
+    }
+    let mut near12 = ring(1.0);
+    near12[2] = near12[0] + 0.2;
+    near12[3] = near12[1];
+    let mut coincident = ring(1.0);
+    coincident[2] = coincident[0];
+    coincident[3] = coincident[1];
+    let zero_spread = vec![0.4; m];
+    let mut nan = ring(1.0);
+    nan[1] = f64::NAN;
+    let mut good_z = vec![0.0; m];
+    map.forward(&ring(1.0), &mut good_z).unwrap();
+    let with = |k: usize, v: f64| {
+        let mut z = good_z.clone();
+        z[k] = v;
+        z
+    };
+    let mut suite = Conformance::new(map)
+        .random(via_inverse(map, centroid_z(n), 1.0), 64)
+        .edge("robots on a ring", ring(1.3), velocities(m))
+        .edge("collinear robots", line, velocities(m))
+        .edge("heading exactly at the branch cut", cut, velocities(m))
+        .edge("robots 1 and 2 close (0.2 m)", near12, velocities(m))
+        .edge("small spread (1e-3 m)", ring(1e-3), velocities(m))
+        .reject_forward("robots 1 and 2 coincide", coincident)
+        .reject_forward("zero spread (all robots at one point)", zero_spread)
+        .reject_forward("NaN", nan)
+        .reject_inverse("zero spread", with(3, 0.0))
+        .reject_inverse("negative spread", with(3, -1.0));
+    if n > 2 {
+        suite = suite
+            .edge(
+                "robots 3 and 4 nearly coincide (1e-3 m)",
+                close,
+                velocities(m),
+            )
+            .reject_inverse("|q| = 1 (robots 1 and 2 coincide)", with(4, 1.0))
+            .reject_inverse("|q| > 1", with(4, 1.5));
+    }
+    suite
+}
+
+conformance_test!(paper_pair, paper());
+conformance_test!(leader_2, leader(2));
+conformance_test!(leader_4, leader(4));
+conformance_test!(leader_9, leader(9));
+conformance_test!(chain_2, chain(2));
+conformance_test!(chain_5, chain(5));
+conformance_test!(chain_12, chain(12));
+conformance_test!(centroid_2, centroid(2));
+conformance_test!(centroid_3, centroid(3));
+conformance_test!(centroid_6, centroid(6));
+
+#[test]
+fn suite_without_cases_fails() {
+    let map = Chain::new(3, 0.0).unwrap();
+    let e = Conformance::new(map).run().unwrap_err();
+    assert!(e.contains("no random cases"), "{e}");
+    let e = Conformance::new(map)
+        .random(via_inverse(map, link_z(3), 1.0), 4)
+        .run()
+        .unwrap_err();
+    assert!(e.contains("no edge cases"), "{e}");
+    let e = chain(3)
+        .random(via_inverse(map, link_z(3), 1.0), 0)
+        .run()
+        .unwrap_err();
+    assert!(e.contains("no random cases"), "{e}");
+}
+
+/// A chain whose hand-written J̄̇z² is off by 1 %: the suite must catch it.
+#[derive(Clone, Copy)]
+struct WrongChain(Chain);
+
+impl FormationMap for WrongChain {
+    fn robot_count(&self) -> usize {
+        self.0.robot_count()
+    }
+    fn components(&self) -> Vec<formation_core::Component> {
+        self.0.components()
+    }
+    fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
+        self.0.forward(xi, z)
+    }
+    fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
+        self.0.inverse(z, xi)
+    }
+    fn jbar_dot_z2(
+        &self,
+        z1: &[f64],
+        z2: &[f64],
+        out: &mut [f64],
+        ws: &mut Workspace,
+    ) -> Result<(), FormationError> {
+        self.0.jbar_dot_z2(z1, z2, out, ws)?;
+        out.iter_mut().for_each(|v| *v *= 1.01);
+        Ok(())
+    }
+}
+
+/// A chain whose inverse forgets to reject negative distances.
+#[derive(Clone, Copy)]
+struct Lenient(Chain);
+
+impl FormationMap for Lenient {
+    fn robot_count(&self) -> usize {
+        self.0.robot_count()
+    }
+    fn components(&self) -> Vec<formation_core::Component> {
+        self.0.components()
+    }
+    fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
+        self.0.forward(xi, z)
+    }
+    fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
+        xi[0] = z[0];
+        xi[1] = z[1];
+        for j in 1..self.robot_count() {
+            let (s, c) = z[2 * j + 1].sin_cos();
+            xi[2 * j] = xi[2 * j - 2] - z[2 * j] * c;
+            xi[2 * j + 1] = xi[2 * j - 1] - z[2 * j] * s;
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn suite_catches_wrong_maps() {
+    let c = Chain::new(4, 0.0).unwrap();
+    let wrong = WrongChain(c);
+    let e = link_suite(wrong, true).run().unwrap_err();
+    assert!(e.contains("jbar_dot_z2") || e.contains("J̄̇z²"), "{e}");
+    let lenient = Lenient(c);
+    let e = link_suite(lenient, true).run().unwrap_err();
+    assert!(e.contains("rejection"), "{e}");
+}
+
+/// For n = 2 the leader–distance–angle map and the chain are the paper's map with the
+/// components reordered `[x1, y1, d12, θc] ↔ [d12, x1, y1, θc]`.
+#[test]
+fn two_robots_are_the_paper_pair() {
+    let xi = [0.4, -0.3, 1.5, 0.2];
+    let (mut a, mut b, mut c) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+    PaperPair { zeta: 0.0 }.forward(&xi, &mut a).unwrap();
+    LeaderDistanceAngle::new(2, 0.0)
+        .unwrap()
+        .forward(&xi, &mut b)
+        .unwrap();
+    Chain::new(2, 0.0).unwrap().forward(&xi, &mut c).unwrap();
+    let reordered = [a[1], a[2], a[0], a[3]];
+    for k in 0..4 {
+        assert!((reordered[k] - b[k]).abs() < 1e-15 && (b[k] - c[k]).abs() < 1e-15);
+    }
+}
