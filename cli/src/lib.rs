@@ -4,6 +4,7 @@
 //! with their outputs ([`run`]).
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod run;
 pub mod scenario;
 

@@ -43,6 +43,21 @@ enum Command {
     },
     /// List the robot presets (published θ₁..θ₆) usable in scenarios.
     Robots,
+    /// Time the closed loop of an n-robot chain on the workload of
+    /// shared/bench/chain_numpy.py and print one JSON line
+    /// {"robots":N,"steps":S,"threads":K,"wall_s":…,"robot_steps_per_s":…}
+    /// (the final formation error follows on stderr).
+    Bench {
+        /// Number of robots n (≥ 2).
+        #[arg(long)]
+        robots: usize,
+        /// Number of timed steps (dt = 0.01 s; the state resets every 6000 steps).
+        #[arg(long)]
+        steps: usize,
+        /// Worker threads.
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+    },
 }
 
 fn main() -> ExitCode {
@@ -57,6 +72,11 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Some(Command::Bench {
+            robots,
+            steps,
+            threads,
+        }) => formation_cli::bench::main(robots, steps, threads),
         Some(Command::Robots) => {
             list_robots();
             ExitCode::SUCCESS
