@@ -4,7 +4,8 @@
 
 use formation_core::{
     CentralizedController, CommandLimits, ControlMode, DesiredTrajectory, FormationMap, Gains,
-    ParameterError, PerComponent, Profile, RobotModel, SimConfig, Simulator, Telemetry,
+    ParameterError, PathTrajectory, PerComponent, Profile, RobotModel, SimConfig, Simulator,
+    Telemetry,
 };
 use formations::{AnyFormation, FormationSpec};
 use robots::{Theta, Unicycle, preset};
@@ -70,6 +71,18 @@ pub struct RobotEntry {
 pub enum DesiredSpec {
     /// One profile per component of z¹, in the formation's order.
     PerComponent(Vec<Profile>),
+    /// The formation's reference point (components `reference`, `reference + 1`, e.g.
+    /// `x1, y1` of a chain or `cx, cy` of centroid-and-spread) follows `path` (Line,
+    /// Circle, Lemniscate, Waypoints); `shape` gives the other components in order.
+    Path {
+        /// The reference point's path.
+        path: formation_core::Path,
+        /// Index of the reference point's x component (0-based). Default 0.
+        #[serde(default)]
+        reference: usize,
+        /// Profiles of the other components, in the formation's order.
+        shape: Vec<Profile>,
+    },
 }
 
 /// Bounds to judge the errors after the settle time against (the paper's claim).
@@ -263,6 +276,28 @@ impl Scenario {
                     prof.validate(&format!("desired[{k}]"))?;
                 }
             }
+            DesiredSpec::Path {
+                path,
+                reference,
+                shape,
+            } => {
+                if shape.len() + 2 != m || *reference + 2 > m {
+                    return Err(ParameterError::new(
+                        "desired",
+                        format!(
+                            "a path at components {reference}, {} and {} shape profiles",
+                            reference + 1,
+                            shape.len()
+                        ),
+                        format!(
+                            "the formation has {m} components ({}): the path takes 2, shape the other {}",
+                            component_names(&map),
+                            m.saturating_sub(2)
+                        ),
+                    ));
+                }
+                PathTrajectory::new(path.clone(), *reference, shape.clone())?;
+            }
         }
         self.k1.validate("k1", m)?;
         self.k2.validate("k2", m)?;
@@ -340,6 +375,14 @@ impl Scenario {
     pub fn desired_trajectory(&self) -> Box<dyn DesiredTrajectory> {
         match &self.desired {
             DesiredSpec::PerComponent(p) => Box::new(PerComponent(p.clone())),
+            DesiredSpec::Path {
+                path,
+                reference,
+                shape,
+            } => Box::new(
+                PathTrajectory::new(path.clone(), *reference, shape.clone())
+                    .expect("validated by Scenario::validate"),
+            ),
         }
     }
 

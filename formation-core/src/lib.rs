@@ -34,7 +34,7 @@ pub use scalar::Real;
 pub use simulation::{
     ControlMode, Disturbance, NoObserver, Observer, Outcome, SimConfig, Simulator, Snapshot,
 };
-pub use trajectory::{DesiredTrajectory, PerComponent, Profile};
+pub use trajectory::{DesiredTrajectory, Path, PathEval, PathTrajectory, PerComponent, Profile};
 
 pub use nalgebra;
 pub use num_dual;
