@@ -342,7 +342,7 @@ impl Scenario {
                     (None, Some(p)) => p.theta,
                     (None, None) => {
                         return Err(ParameterError::new(
-                            format!("{f}"),
+                            f.clone(),
                             "Unicycle without preset or theta",
                             "give `preset: \"...\"` or `theta: [θ1, ..., θ6]`",
                         ));

@@ -323,7 +323,7 @@ impl Path {
                 }
                 for (i, t) in times.iter().enumerate() {
                     require_finite(format!("{field}.times[{i}]"), *t)?;
-                    if i > 0 && !(*t > times[i - 1]) {
+                    if i > 0 && *t <= times[i - 1] {
                         return Err(ParameterError::new(
                             format!("{field}.times[{i}]"),
                             t,

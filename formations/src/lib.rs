@@ -16,6 +16,8 @@
 //!
 //! [`AnyFormation`] selects one at run time (scenario files).
 #![warn(missing_docs)]
+// Domain checks are written `!(d >= MIN)` on purpose: they reject NaN as well.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod any;
 pub mod centroid_and_spread;

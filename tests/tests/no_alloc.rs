@@ -56,7 +56,10 @@ fn desired(map: &AnyFormation, path: bool) -> Box<dyn DesiredTrajectory> {
         .flat_map(|s| [s[0] + 0.05, s[1] - 0.03])
         .collect();
     map.forward(&xi, &mut z).unwrap();
-    let prof = |v: f64| Profile::ConstantRate { value: v, rate: 0.0 };
+    let prof = |v: f64| Profile::ConstantRate {
+        value: v,
+        rate: 0.0,
+    };
     if path {
         Box::new(
             PathTrajectory::new(
@@ -76,10 +79,16 @@ fn desired(map: &AnyFormation, path: bool) -> Box<dyn DesiredTrajectory> {
     }
 }
 
-fn controller(map: AnyFormation, path: bool) -> CentralizedController<robots::Unicycle, AnyFormation> {
+fn controller(
+    map: AnyFormation,
+    path: bool,
+) -> CentralizedController<robots::Unicycle, AnyFormation> {
     let n = map.robot_count();
     let m = map.dim();
-    let robot = robots::preset("pioneer3dx-camera").unwrap().robot(0.12).unwrap();
+    let robot = robots::preset("pioneer3dx-camera")
+        .unwrap()
+        .robot(0.12)
+        .unwrap();
     let d = desired(&map, path);
     CentralizedController::new(
         vec![robot; n],
@@ -144,7 +153,10 @@ fn simulation_loop_allocates_independently_of_its_length() {
         allocations() - before
     };
     let (short, long) = (count(0.5), count(20.0));
-    assert_eq!(short, long, "10 periods: {short} allocations, 400 periods: {long}");
+    assert_eq!(
+        short, long,
+        "10 periods: {short} allocations, 400 periods: {long}"
+    );
 }
 
 #[test]
@@ -153,8 +165,14 @@ fn bench_fast_path_does_not_allocate() {
     let n = 1000;
     let init = initial_layout(n, &work);
     let s0 = Soa::from_stacked(&init);
-    let mut fast =
-        FastChain::new(Chain::new(n, 0.0).unwrap(), bench_robot(&work), work, &init, 1).unwrap();
+    let mut fast = FastChain::new(
+        Chain::new(n, 0.0).unwrap(),
+        bench_robot(&work),
+        work,
+        &init,
+        1,
+    )
+    .unwrap();
     fast.step(0.0);
     let before = allocations();
     fast.run(&s0, 50);
@@ -197,6 +215,10 @@ fn controller_step_cost_is_linear() {
     };
     for kind in 0..3 {
         let (a, b) = (time(build(kind, 1000)), time(build(kind, 10000)));
-        assert!(b / a < 30.0, "formation {kind}: n = 1000 {a:e} s, n = 10000 {b:e} s, ratio {}", b / a);
+        assert!(
+            b / a < 30.0,
+            "formation {kind}: n = 1000 {a:e} s, n = 10000 {b:e} s, ratio {}",
+            b / a
+        );
     }
 }

@@ -10,6 +10,8 @@
 //!
 //! Accuracy: within 2 ulp of the C library for `|x| < 1e8` (tested below); beyond that
 //! the three-part reduction by π/2 loses bits, so callers keep angles below that.
+// The coefficients are quoted as published (Cephes), digits beyond f64 included.
+#![allow(clippy::excessive_precision)]
 
 const FRAC_2_PI: f64 = std::f64::consts::FRAC_2_PI;
 /// 1.5 · 2⁵²: adding it rounds a double in `[0, 2⁵¹)` to an integer held in the low
