@@ -756,13 +756,13 @@ impl FastChain {
         let w = &self.work;
         let st = &self.state;
         // robot 1's z̃ and ż̃ on x1, y1 (needs only its own ḣ)
-        let (s, c) = st.psi[0].sin_cos();
+        let (s, c) = lanes::sin_cos(st.psi[0]);
         let aw = a * st.w[0];
         let (hx, hy) = (st.u[0] * c - aw * s, st.u[0] * s + aw * c);
         let (xd, vxd) = (w.x0 + w.vx * t, w.vx);
         let r1x = w.pos.0 * (xd - st.x[0]) + w.pos.1 * (vxd - hx);
         let r1y = w.pos.0 * (0.0 - st.y[0]) + w.pos.1 * (0.0 - hy);
-        let (sin_td, cos_td) = w.theta.sin_cos();
+        let (sin_td, cos_td) = lanes::sin_cos(w.theta);
         Ctx {
             a,
             th,
@@ -1038,7 +1038,16 @@ mod tests {
     #[test]
     fn fast_path_matches_library_simulator() {
         let work = Workload::default();
-        for (n, threads) in [(2, 1), (7, 1), (300, 1), (300, 2), (600, 3), (513, 2)] {
+        for (n, threads) in [
+            (2, 1),
+            (7, 1),
+            (256, 1),
+            (257, 2),
+            (300, 1),
+            (300, 2),
+            (600, 3),
+            (513, 2),
+        ] {
             let init = initial_layout(n, &work);
             let steps = 400;
             let want = generic_run(n, &work, &init, steps).unwrap();
