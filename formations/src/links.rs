@@ -99,11 +99,20 @@ pub(crate) fn check_finite<T: Real>(what: &'static str, v: &[T]) -> Result<(), F
     }
 }
 
+/// Lengths must match, and a formation has at least 2 robots (an unvalidated
+/// `FormationSpec` may build one with fewer: it is rejected here, not by a panic).
 pub(crate) fn check_len(
     what: &'static str,
     expected: usize,
     got: usize,
 ) -> Result<(), FormationError> {
+    if expected < 4 {
+        return Err(FormationError::Dimension {
+            what: "robots (at least 2)",
+            expected: 2,
+            got: expected / 2,
+        });
+    }
     if expected == got {
         Ok(())
     } else {

@@ -331,3 +331,27 @@ fn two_robots_are_the_paper_pair() {
         assert!((reordered[k] - b[k]).abs() < 1e-15 && (b[k] - c[k]).abs() < 1e-15);
     }
 }
+
+/// A scenario spec with too few robots is rejected by `validate`, and a map built from
+/// it anyway returns errors instead of panicking.
+#[test]
+fn too_few_robots_are_errors() {
+    use formations::FormationSpec;
+    for robots in [0, 1] {
+        for spec in [
+            FormationSpec::Chain { robots, zeta: 0.0 },
+            FormationSpec::LeaderDistanceAngle { robots, zeta: 0.0 },
+            FormationSpec::CentroidAndSpread { robots, zeta: 0.0 },
+        ] {
+            let e = spec.validate().unwrap_err();
+            assert_eq!(e.field, "formation.robots");
+            let map = spec.build();
+            let m = map.dim();
+            let (xi, mut z) = (vec![0.5; m], vec![0.0; m]);
+            assert!(map.forward(&xi, &mut z).is_err(), "{spec:?}");
+            assert!(map.inverse(&xi, &mut z).is_err(), "{spec:?}");
+        }
+    }
+    assert!(Chain::new(1, 0.0).is_err());
+    assert!(CentroidAndSpread::new(2, f64::NAN).is_err());
+}
