@@ -951,6 +951,9 @@ pub fn run_bench(robots: usize, steps: usize, threads: usize) -> Result<BenchRes
     if steps == 0 {
         return Err("invalid --steps = 0: must be at least 1".into());
     }
+    if threads == 0 {
+        return Err("invalid --threads = 0: must be at least 1".into());
+    }
     let work = Workload::default();
     let chain = Chain::new(robots, 0.0).map_err(|e| format!("invalid --robots: {e}"))?;
     let init = initial_layout(robots, &work);
@@ -1085,7 +1088,7 @@ mod tests {
     fn rejects_bad_arguments() {
         assert!(run_bench(1, 10, 1).unwrap_err().contains("--robots"));
         assert!(run_bench(5, 0, 1).unwrap_err().contains("--steps"));
-        assert!(run_bench(5, 10, 0).unwrap_err().contains("threads"));
+        assert!(run_bench(5, 10, 0).unwrap_err().contains("--threads"));
     }
 
     #[test]
