@@ -724,6 +724,13 @@ impl FastChain {
         })
     }
 
+    /// Uses the code compiled for the baseline instruction set even where AVX2 is
+    /// available (for testing both paths).
+    pub fn portable(mut self) -> Self {
+        self.avx2 = false;
+        self
+    }
+
     /// The chain map.
     pub fn chain(&self) -> &Chain {
         &self.chain
@@ -1062,13 +1069,25 @@ mod tests {
                 threads,
             )
             .unwrap();
+            let mut portable = FastChain::new(
+                Chain::new(n, 0.0).unwrap(),
+                bench_robot(&work),
+                work,
+                &init,
+                threads,
+            )
+            .unwrap()
+            .portable();
             fast.run(&Soa::from_stacked(&init), steps);
-            let got = fast.state().to_stacked();
-            let d = max_diff(&got, &want);
-            assert!(
-                d < 1e-9,
-                "n = {n}, threads = {threads}: max |Δstate| = {d:e}"
-            );
+            portable.run(&Soa::from_stacked(&init), steps);
+            for (path, f) in [("vector", &fast), ("portable", &portable)] {
+                let got = f.state().to_stacked();
+                let d = max_diff(&got, &want);
+                assert!(
+                    d < 1e-9,
+                    "{path}: n = {n}, threads = {threads}: max |Δstate| = {d:e}"
+                );
+            }
         }
     }
 
