@@ -24,7 +24,8 @@
 //! ```
 //!
 //! where the expression builds a [`Conformance`]; [`strategies::via_inverse`] turns a
-//! strategy on `z¹` into one on `(ξ, ξ̇)`.
+//! strategy on `z¹` into one on `(ξ, ξ̇)`. [`check_closed_loop`] checks the controller
+//! (31) with the map against the linear error dynamics (32).
 
 use crate::angle::wrap_to_pi;
 use crate::formation_map::{FormationMap, Workspace, derived};
@@ -532,4 +533,124 @@ macro_rules! conformance_test {
             }
         }
     };
+}
+
+/// Checks the closed loop (31)-(32) of `map` against its linear oracle.
+///
+/// The robots are ideal double integrators `ξ̈ = μ` (Π = 0 in (26)); the controller (31)
+/// with diagonal gains `k1`, `k2` drives them from `(ξ₀, ξ̇₀)` towards the constant
+/// formation `z1d`, and then each error component obeys `z̃'' + K2 z̃' + K1 z̃ = 0`
+/// exactly (32). Both systems are integrated by classical RK4 with step `dt` for
+/// `duration` seconds (control evaluated at every stage) and compared at every step.
+///
+/// Returns the largest deviation found.
+///
+/// # Errors
+/// The largest deviation of `z̃(t)` (angles wrapped) from the oracle exceeds `tol`, the
+/// target `z1d` is outside the domain of φ₁⁻¹, or the run leaves the map's domain.
+#[allow(clippy::too_many_arguments)]
+pub fn check_closed_loop<F: FormationMap + Clone>(
+    map: &F,
+    xi0: &[f64],
+    xi_dot0: &[f64],
+    z1d: &[f64],
+    k1: &[f64],
+    k2: &[f64],
+    duration: f64,
+    dt: f64,
+    tol: f64,
+) -> Result<f64, String> {
+    use crate::controller::{FormationController, Gains};
+    use crate::trajectory::{PerComponent, Profile};
+    let m = map.dim();
+    let comps = map.components();
+    let mut target = vec![0.0; m];
+    map.inverse(z1d, &mut target)
+        .map_err(|e| format!("the target z¹_d = {z1d:?} is outside the domain: {e}"))?;
+    let mut ctrl = FormationController::new(
+        map.clone(),
+        Gains::Diagonal(k1.to_vec()),
+        Gains::Diagonal(k2.to_vec()),
+    )
+    .map_err(|e| e.to_string())?;
+    let desired = PerComponent(
+        z1d.iter()
+            .map(|&v| Profile::ConstantRate {
+                value: v,
+                rate: 0.0,
+            })
+            .collect(),
+    );
+    ctrl.set_desired(&desired, 0.0);
+    let wrap = |k: usize, e: f64| {
+        if comps[k].kind.is_angle() {
+            wrap_to_pi(e)
+        } else {
+            e
+        }
+    };
+    // initial errors from the map
+    let (mut z1, mut z2) = (vec![0.0; m], vec![0.0; m]);
+    let mut ws = Workspace::new(m);
+    map.state(xi0, xi_dot0, &mut z1, &mut z2, &mut ws)
+        .map_err(|e| format!("initial state: {e}"))?;
+    let mut e: Vec<f64> = (0..m).map(|k| wrap(k, z1d[k] - z1[k])).collect();
+    let mut ed: Vec<f64> = z2.iter().map(|v| -v).collect();
+    let (mut x, mut v) = (xi0.to_vec(), xi_dot0.to_vec());
+    let steps = (duration / dt).round() as usize;
+    let mut worst = 0.0f64;
+    let mut acc = |x: &[f64], v: &[f64], out: &mut [f64]| -> Result<(), String> {
+        let mu = ctrl.compute(x, v).map_err(|e| e.to_string())?;
+        out.copy_from_slice(mu);
+        Ok(())
+    };
+    let (mut kx, mut kv) = (vec![vec![0.0; m]; 4], vec![vec![0.0; m]; 4]);
+    let (mut xs, mut vs) = (vec![0.0; m], vec![0.0; m]);
+    for step in 0..steps {
+        // RK4 of (ξ, ξ̇)' = (ξ̇, μ) and of the oracle (z̃, z̃')' = (z̃', −K2 z̃' − K1 z̃)
+        let c = [0.0, 0.5 * dt, 0.5 * dt, dt];
+        let (mut ke, mut ked) = (
+            [vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]],
+            [vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]],
+        );
+        for s in 0..4 {
+            for j in 0..m {
+                let (dx, dv, de, dde) = if s == 0 {
+                    (0.0, 0.0, 0.0, 0.0)
+                } else {
+                    (kx[s - 1][j], kv[s - 1][j], ke[s - 1][j], ked[s - 1][j])
+                };
+                xs[j] = x[j] + c[s] * dx;
+                vs[j] = v[j] + c[s] * dv;
+                let (es, eds) = (e[j] + c[s] * de, ed[j] + c[s] * dde);
+                ke[s][j] = eds;
+                ked[s][j] = -k2[j] * eds - k1[j] * es;
+            }
+            kx[s].copy_from_slice(&vs);
+            acc(&xs, &vs, &mut kv[s]).map_err(|err| format!("step {step}: {err}"))?;
+        }
+        for j in 0..m {
+            let w = dt / 6.0;
+            x[j] += w * (kx[0][j] + 2.0 * (kx[1][j] + kx[2][j]) + kx[3][j]);
+            v[j] += w * (kv[0][j] + 2.0 * (kv[1][j] + kv[2][j]) + kv[3][j]);
+            e[j] += w * (ke[0][j] + 2.0 * (ke[1][j] + ke[2][j]) + ke[3][j]);
+            ed[j] += w * (ked[0][j] + 2.0 * (ked[1][j] + ked[2][j]) + ked[3][j]);
+        }
+        map.forward(&x, &mut z1)
+            .map_err(|err| format!("t = {}: {err}", (step + 1) as f64 * dt))?;
+        for k in 0..m {
+            let got = wrap(k, z1d[k] - z1[k]);
+            let d = (got - e[k]).abs();
+            worst = worst.max(d);
+            if d > tol {
+                return err(format!(
+                    "closed loop (32): at t = {:.3} s the error z̃{} = {got} but the linear oracle gives {}",
+                    (step + 1) as f64 * dt,
+                    k + 1,
+                    e[k]
+                ));
+            }
+        }
+    }
+    Ok(worst)
 }

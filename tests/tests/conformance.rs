@@ -355,3 +355,53 @@ fn too_few_robots_are_errors() {
     assert!(Chain::new(1, 0.0).is_err());
     assert!(CentroidAndSpread::new(2, f64::NAN).is_err());
 }
+
+/// Eq. (31) on ideal double integrators obeys the linear error dynamics (32) exactly,
+/// for every formation (`formation_core::testing::check_closed_loop`).
+#[test]
+fn closed_loop_matches_the_linear_oracle() {
+    use formation_core::testing::check_closed_loop;
+    fn run<F: FormationMap + Clone>(map: F, xi: Vec<f64>) {
+        let m = map.dim();
+        let mut z = vec![0.0; m];
+        map.forward(&xi, &mut z).unwrap();
+        // aim a little off the start: ±4 cm / ±0.04 rad, shape coordinates 5 % towards
+        // the centre of their domain |q| < 1 (the target must lie in the domain)
+        let comps = map.components();
+        let zd: Vec<f64> = z
+            .iter()
+            .enumerate()
+            .map(|(k, v)| match comps[k].kind {
+                formation_core::ComponentKind::Dimensionless => 0.95 * v,
+                _ => v + 0.04 * if k % 2 == 0 { 1.0 } else { -0.5 },
+            })
+            .collect();
+        let xid: Vec<f64> = (0..m).map(|k| 0.05 * ((k as f64) * 0.9).sin()).collect();
+        let k1: Vec<f64> = (0..m).map(|k| 0.25 + 0.02 * k as f64).collect();
+        let k2: Vec<f64> = (0..m).map(|k| 1.0 + 0.05 * k as f64).collect();
+        let worst = check_closed_loop(&map, &xi, &xid, &zd, &k1, &k2, 10.0, 0.0025, 1e-10)
+            .unwrap_or_else(|e| panic!("{e}"));
+        eprintln!("closed loop: worst deviation from (32) {worst:.2e}");
+        assert!(worst < 1e-10);
+    }
+    run(PaperPair { zeta: 0.0 }, vec![0.3, 0.1, -0.8, 0.4]);
+    run(
+        Chain::new(5, 0.0).unwrap(),
+        placed(5, true, &[(1.0, 0.3), (0.8, -0.4)]),
+    );
+    run(
+        LeaderDistanceAngle::new(5, 0.0).unwrap(),
+        placed(
+            5,
+            false,
+            &[(1.0, 0.3), (-0.8, 0.9), (0.2, -1.1), (-1.0, -0.7)],
+        ),
+    );
+    let ring: Vec<f64> = (0..6)
+        .flat_map(|i| {
+            let a = i as f64 + 0.2;
+            [a.cos() * (1.0 + 0.1 * a), a.sin()]
+        })
+        .collect();
+    run(CentroidAndSpread::new(6, 0.0).unwrap(), ring);
+}
