@@ -804,27 +804,29 @@ impl FastChain {
                 }
                 step_serial(&ctx, &mut self.state, &mut self.bufs[0])
             }
-            Some(_) => self.step_parallel(&ctx),
+            Some(_) => {
+                let pool = self.pool.take().expect("several parts have a pool");
+                pool.install(|| self.step_parallel(&ctx));
+                self.pool = Some(pool);
+            }
         }
     }
 
+    /// One step on several threads; called inside the thread pool, so that the two
+    /// passes' `rayon::join`s only hand work to the pool's other threads.
     fn step_parallel(&mut self, ctx: &Ctx) {
         let Self {
             state,
             scratch,
             parts,
-            pool,
             avx2,
             sums,
             bufs,
             ..
         } = self;
-        let pool = pool.as_ref().expect("several parts have a pool");
         let avx2 = *avx2;
         let Scratch { sn, cs, ax, ay } = scratch;
-        pool.install(|| {
-            pass1(ctx, state, parts, sn, cs, ax, ay, sums, bufs, avx2);
-        });
+        pass1(ctx, state, parts, sn, cs, ax, ay, sums, bufs, avx2);
         // carries: robot 1's r plus the sums of the parts before
         let (mut cx, mut cy) = (ctx.r1x, ctx.r1y);
         for s in sums.iter_mut() {
@@ -834,27 +836,43 @@ impl FastChain {
             cy += b;
         }
         let Soa { x, y, psi, u, w } = state;
-        pool.install(|| {
-            pass2(
-                ctx,
-                parts,
-                sums,
-                (sn, cs, ax, ay),
-                (x, y, psi, u, w),
-                bufs,
-                avx2,
-            );
-        });
+        pass2(
+            ctx,
+            parts,
+            sums,
+            (sn, cs, ax, ay),
+            (x, y, psi, u, w),
+            bufs,
+            avx2,
+        );
     }
 
     /// Runs `steps` steps from the current state, returning to `initial` (and t = 0)
     /// every [`RESET_EVERY`] steps, as the numpy benchmark does.
     pub fn run(&mut self, initial: &Soa, steps: usize) {
-        for k in 0..steps {
-            if k > 0 && k % RESET_EVERY == 0 {
-                self.copy_state_from(initial);
+        match self.pool.take() {
+            None => {
+                for k in 0..steps {
+                    if k > 0 && k % RESET_EVERY == 0 {
+                        self.copy_state_from(initial);
+                    }
+                    self.step((k % RESET_EVERY) as f64 * DT);
+                }
             }
-            self.step((k % RESET_EVERY) as f64 * DT);
+            Some(pool) => {
+                // the whole run inside the pool: no hand-over to and from the caller's
+                // thread per step
+                pool.install(|| {
+                    for k in 0..steps {
+                        if k > 0 && k % RESET_EVERY == 0 {
+                            self.copy_state_from(initial);
+                        }
+                        let ctx = self.ctx((k % RESET_EVERY) as f64 * DT);
+                        self.step_parallel(&ctx);
+                    }
+                });
+                self.pool = Some(pool);
+            }
         }
     }
 
