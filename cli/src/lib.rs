@@ -5,6 +5,7 @@
 //! real robots over JSON lines ([`control`]), and identification from logs ([`identify`]).
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod control;
 pub mod identify;
 pub mod plot;

@@ -71,6 +71,21 @@ enum Command {
     /// Simulate a robot under a rich excitation (sums of sinusoids within its command
     /// limits) and write a velocity log for `identify`.
     Excite(formation_cli::identify::ExciteArgs),
+    /// Time the closed loop of an n-robot chain on the workload of
+    /// shared/bench/chain_numpy.py and print one JSON line
+    /// {"robots":N,"steps":S,"threads":K,"wall_s":…,"robot_steps_per_s":…}
+    /// (the final formation error follows on stderr).
+    Bench {
+        /// Number of robots n (≥ 2).
+        #[arg(long)]
+        robots: usize,
+        /// Number of timed steps (dt = 0.01 s; the state resets every 6000 steps).
+        #[arg(long)]
+        steps: usize,
+        /// Worker threads.
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+    },
 }
 
 fn main() -> ExitCode {
@@ -86,6 +101,11 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Some(Command::Bench {
+            robots,
+            steps,
+            threads,
+        }) => formation_cli::bench::main(robots, steps, threads),
         Some(Command::Robots) => {
             list_robots();
             ExitCode::SUCCESS

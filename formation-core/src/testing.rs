@@ -10,11 +10,27 @@
 //!
 //! [`check_random`] runs it on proptest-generated configurations and fails if it was
 //! given no cases, so it cannot pass vacuously.
+//!
+//! # The conformance suite
+//! [`Conformance`] bundles everything a formation must pass: proptest-generated
+//! configurations on the domain (shrunk and persisted on failure), curated edge cases
+//! (angles at their branch cut, nearly coincident robots, collinear chains, …) and
+//! inputs that must be rejected (by `forward`, `state`, `inverse`, `jbar_mul`,
+//! `jbar_dot_z2` and `acceleration` alike, as an error, never a panic or NaN). It fails
+//! if any of the three lists is empty. One line per formation runs it as a test:
+//!
+//! ```ignore
+//! formation_core::conformance_test!(chain_5, my_cases::chain(5));
+//! ```
+//!
+//! where the expression builds a [`Conformance`]; [`strategies::via_inverse`] turns a
+//! strategy on `z¹` into one on `(ξ, ξ̇)`. [`check_closed_loop`] checks the controller
+//! (31) with the map against the linear error dynamics (32).
 
 use crate::angle::wrap_to_pi;
 use crate::formation_map::{FormationMap, Workspace, derived};
-use proptest::strategy::{Strategy, ValueTree};
-use proptest::test_runner::{Config, TestRunner};
+use proptest::strategy::{BoxedStrategy, Strategy, ValueTree};
+use proptest::test_runner::{Config, FileFailurePersistence, TestCaseError, TestRunner};
 
 /// Tolerances of the checks.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -248,4 +264,393 @@ where
         checked += 1;
     }
     Ok(checked)
+}
+
+/// A curated configuration `(ξ, ξ̇)` in the domain, with a name for messages.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EdgeCase {
+    /// What it exercises (e.g. "bearing exactly at the branch cut").
+    pub name: String,
+    /// Stacked points ξ [m].
+    pub xi: Vec<f64>,
+    /// Stacked velocities ξ̇ [m/s].
+    pub xi_dot: Vec<f64>,
+}
+
+/// An input that the map must reject with an error.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Rejection {
+    /// A configuration ξ outside the domain of φ₁ (`forward` and `state` must fail).
+    Forward {
+        /// What it is.
+        name: String,
+        /// The configuration.
+        xi: Vec<f64>,
+    },
+    /// A formation state z¹ outside the domain of φ₁⁻¹ (`inverse`, `jbar_mul`,
+    /// `jbar_dot_z2` and `acceleration` must fail).
+    Inverse {
+        /// What it is.
+        name: String,
+        /// The formation state.
+        z: Vec<f64>,
+    },
+}
+
+/// What a passing suite checked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Report {
+    /// Random configurations checked.
+    pub random: u32,
+    /// Edge cases checked.
+    pub edge: usize,
+    /// Rejections checked.
+    pub rejected: usize,
+}
+
+/// The conformance suite of one formation: a map, a strategy for random
+/// configurations, curated edge cases and inputs that must be rejected.
+pub struct Conformance<F> {
+    map: F,
+    strategy: Option<BoxedStrategy<(Vec<f64>, Vec<f64>)>>,
+    cases: u32,
+    edges: Vec<EdgeCase>,
+    rejections: Vec<Rejection>,
+    tol: Tolerances,
+    persistence: Option<&'static str>,
+}
+
+impl<F: FormationMap> Conformance<F> {
+    /// An empty suite for `map` (it fails until given cases of every kind).
+    pub fn new(map: F) -> Self {
+        Self {
+            map,
+            strategy: None,
+            cases: 0,
+            edges: Vec::new(),
+            rejections: Vec::new(),
+            tol: Tolerances::default(),
+            persistence: None,
+        }
+    }
+    /// The map under test.
+    pub fn map(&self) -> &F {
+        &self.map
+    }
+    /// Random configurations `(ξ, ξ̇)` from `strategy`, `cases` of them (the environment
+    /// variable `PROPTEST_CASES` raises the count, as in CI).
+    pub fn random<S>(mut self, strategy: S, cases: u32) -> Self
+    where
+        S: Strategy<Value = (Vec<f64>, Vec<f64>)> + 'static,
+    {
+        self.strategy = Some(strategy.boxed());
+        self.cases = cases;
+        self
+    }
+    /// A curated configuration in the domain.
+    pub fn edge(mut self, name: impl Into<String>, xi: Vec<f64>, xi_dot: Vec<f64>) -> Self {
+        self.edges.push(EdgeCase {
+            name: name.into(),
+            xi,
+            xi_dot,
+        });
+        self
+    }
+    /// A configuration ξ that `forward` must reject.
+    pub fn reject_forward(mut self, name: impl Into<String>, xi: Vec<f64>) -> Self {
+        self.rejections.push(Rejection::Forward {
+            name: name.into(),
+            xi,
+        });
+        self
+    }
+    /// A formation state z¹ that `inverse` must reject.
+    pub fn reject_inverse(mut self, name: impl Into<String>, z: Vec<f64>) -> Self {
+        self.rejections.push(Rejection::Inverse {
+            name: name.into(),
+            z,
+        });
+        self
+    }
+    /// Tolerances (default [`Tolerances::default`]).
+    pub fn tolerances(mut self, tol: Tolerances) -> Self {
+        self.tol = tol;
+        self
+    }
+    /// Persist failing random cases to this file (proptest's regression format; the
+    /// [`conformance_test!`](crate::conformance_test) macro sets
+    /// `<crate>/proptest-regressions/<test name>.txt`). Seeds in it are replayed first.
+    pub fn persist_failures(mut self, path: &'static str) -> Self {
+        self.persistence = Some(path);
+        self
+    }
+
+    /// Runs every check.
+    ///
+    /// # Errors
+    /// A message naming the failed case and property, or an empty list of random cases,
+    /// edge cases or rejections (a suite that checks nothing must not pass).
+    pub fn run(&self) -> Result<Report, String> {
+        let strategy = match (&self.strategy, self.cases) {
+            (Some(s), c) if c > 0 => s,
+            _ => return err("the conformance suite was given no random cases".into()),
+        };
+        if self.edges.is_empty() {
+            return err("the conformance suite was given no edge cases".into());
+        }
+        if self.rejections.is_empty() {
+            return err("the conformance suite was given no inputs that must be rejected".into());
+        }
+        for e in &self.edges {
+            check_point(&self.map, &e.xi, &e.xi_dot, self.tol)
+                .map_err(|m| format!("edge case {:?}: {m}", e.name))?;
+        }
+        for r in &self.rejections {
+            check_rejection(&self.map, r)?;
+        }
+        let cases = std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|v| v.parse::<u32>().ok())
+            .map_or(self.cases, |c| c.max(self.cases));
+        let mut config = Config::with_cases(cases);
+        config.failure_persistence = self
+            .persistence
+            .map(|p| Box::new(FileFailurePersistence::Direct(p)) as _);
+        let mut runner = TestRunner::new(config);
+        let map = &self.map;
+        let tol = self.tol;
+        runner
+            .run(strategy, |(xi, xid)| {
+                check_point(map, &xi, &xid, tol).map_err(TestCaseError::fail)
+            })
+            .map_err(|e| format!("random configurations: {e}"))?;
+        Ok(Report {
+            random: cases,
+            edge: self.edges.len(),
+            rejected: self.rejections.len(),
+        })
+    }
+}
+
+/// Checks that `rejection` is rejected with an error by every entry point it reaches.
+///
+/// # Errors
+/// The entry point that accepted it (or returned a non-finite value silently).
+pub fn check_rejection<F: FormationMap>(map: &F, rejection: &Rejection) -> Result<(), String> {
+    let m = map.dim();
+    let mut ws = Workspace::new(m);
+    match rejection {
+        Rejection::Forward { name, xi } => {
+            let mut z = vec![0.0; m];
+            if map.forward(xi, &mut z).is_ok() {
+                return err(format!(
+                    "rejection {name:?}: forward accepted ξ = {xi:?} (gave z¹ = {z:?})"
+                ));
+            }
+            let (mut z1, mut z2) = (vec![0.0; m], vec![0.0; m]);
+            let xid = vec![0.1; xi.len()];
+            if map.state(xi, &xid, &mut z1, &mut z2, &mut ws).is_ok() {
+                return err(format!("rejection {name:?}: state accepted ξ = {xi:?}"));
+            }
+        }
+        Rejection::Inverse { name, z } => {
+            let mut xi = vec![0.0; m];
+            if map.inverse(z, &mut xi).is_ok() {
+                return err(format!(
+                    "rejection {name:?}: inverse accepted z¹ = {z:?} (gave ξ = {xi:?})"
+                ));
+            }
+            let v = vec![0.1; z.len()];
+            let mut out = vec![0.0; m];
+            if map.jbar_mul(z, &v, &mut out, &mut ws).is_ok() {
+                return err(format!("rejection {name:?}: jbar_mul accepted z¹ = {z:?}"));
+            }
+            if map.jbar_dot_z2(z, &v, &mut out, &mut ws).is_ok() {
+                return err(format!(
+                    "rejection {name:?}: jbar_dot_z2 accepted z¹ = {z:?}"
+                ));
+            }
+            if map.acceleration(z, &v, &v, &mut out, &mut ws).is_ok() {
+                return err(format!(
+                    "rejection {name:?}: acceleration accepted z¹ = {z:?}"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Strategies for configurations.
+pub mod strategies {
+    use super::*;
+    use proptest::collection::vec;
+
+    /// Configurations `(ξ, ξ̇)` with `ξ = φ₁⁻¹(z¹)` for `z¹` drawn from `z` (so every case
+    /// lies in the domain by construction) and `ξ̇` uniform in `[−speed, speed]²ⁿ` [m/s].
+    /// States that `inverse` rejects are discarded.
+    pub fn via_inverse<F, S>(
+        map: F,
+        z: S,
+        speed: f64,
+    ) -> impl Strategy<Value = (Vec<f64>, Vec<f64>)>
+    where
+        F: FormationMap + Clone + 'static,
+        S: Strategy<Value = Vec<f64>> + 'static,
+    {
+        let m = map.dim();
+        (z, vec(-speed..=speed, m)).prop_filter_map(
+            "z¹ outside the domain of the inverse",
+            move |(z, xid)| {
+                let mut xi = vec![0.0; m];
+                map.inverse(&z, &mut xi).ok().map(|_| (xi, xid))
+            },
+        )
+    }
+}
+
+/// Defines a `#[test]` that runs a [`Conformance`] suite, persisting failing random
+/// cases to `<crate>/proptest-regressions/<name>.txt`:
+///
+/// ```ignore
+/// formation_core::conformance_test!(chain_5, cases::chain(5));
+/// ```
+#[macro_export]
+macro_rules! conformance_test {
+    ($name:ident, $suite:expr) => {
+        #[test]
+        fn $name() {
+            let suite = $suite.persist_failures(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/proptest-regressions/",
+                stringify!($name),
+                ".txt"
+            ));
+            match suite.run() {
+                Ok(report) => {
+                    assert!(report.random > 0 && report.edge > 0 && report.rejected > 0);
+                }
+                Err(e) => panic!("{}: {e}", stringify!($name)),
+            }
+        }
+    };
+}
+
+/// Checks the closed loop (31)-(32) of `map` against its linear oracle.
+///
+/// The robots are ideal double integrators `ξ̈ = μ` (Π = 0 in (26)); the controller (31)
+/// with diagonal gains `k1`, `k2` drives them from `(ξ₀, ξ̇₀)` towards the constant
+/// formation `z1d`, and then each error component obeys `z̃'' + K2 z̃' + K1 z̃ = 0`
+/// exactly (32). Both systems are integrated by classical RK4 with step `dt` for
+/// `duration` seconds (control evaluated at every stage) and compared at every step.
+///
+/// Returns the largest deviation found.
+///
+/// # Errors
+/// The largest deviation of `z̃(t)` (angles wrapped) from the oracle exceeds `tol`, the
+/// target `z1d` is outside the domain of φ₁⁻¹, or the run leaves the map's domain.
+#[allow(clippy::too_many_arguments)]
+pub fn check_closed_loop<F: FormationMap + Clone>(
+    map: &F,
+    xi0: &[f64],
+    xi_dot0: &[f64],
+    z1d: &[f64],
+    k1: &[f64],
+    k2: &[f64],
+    duration: f64,
+    dt: f64,
+    tol: f64,
+) -> Result<f64, String> {
+    use crate::controller::{FormationController, Gains};
+    use crate::trajectory::{PerComponent, Profile};
+    let m = map.dim();
+    let comps = map.components();
+    let mut target = vec![0.0; m];
+    map.inverse(z1d, &mut target)
+        .map_err(|e| format!("the target z¹_d = {z1d:?} is outside the domain: {e}"))?;
+    let mut ctrl = FormationController::new(
+        map.clone(),
+        Gains::Diagonal(k1.to_vec()),
+        Gains::Diagonal(k2.to_vec()),
+    )
+    .map_err(|e| e.to_string())?;
+    let desired = PerComponent(
+        z1d.iter()
+            .map(|&v| Profile::ConstantRate {
+                value: v,
+                rate: 0.0,
+            })
+            .collect(),
+    );
+    ctrl.set_desired(&desired, 0.0);
+    let wrap = |k: usize, e: f64| {
+        if comps[k].kind.is_angle() {
+            wrap_to_pi(e)
+        } else {
+            e
+        }
+    };
+    // initial errors from the map
+    let (mut z1, mut z2) = (vec![0.0; m], vec![0.0; m]);
+    let mut ws = Workspace::new(m);
+    map.state(xi0, xi_dot0, &mut z1, &mut z2, &mut ws)
+        .map_err(|e| format!("initial state: {e}"))?;
+    let mut e: Vec<f64> = (0..m).map(|k| wrap(k, z1d[k] - z1[k])).collect();
+    let mut ed: Vec<f64> = z2.iter().map(|v| -v).collect();
+    let (mut x, mut v) = (xi0.to_vec(), xi_dot0.to_vec());
+    let steps = (duration / dt).round() as usize;
+    let mut worst = 0.0f64;
+    let mut acc = |x: &[f64], v: &[f64], out: &mut [f64]| -> Result<(), String> {
+        let mu = ctrl.compute(x, v).map_err(|e| e.to_string())?;
+        out.copy_from_slice(mu);
+        Ok(())
+    };
+    let (mut kx, mut kv) = (vec![vec![0.0; m]; 4], vec![vec![0.0; m]; 4]);
+    let (mut xs, mut vs) = (vec![0.0; m], vec![0.0; m]);
+    for step in 0..steps {
+        // RK4 of (ξ, ξ̇)' = (ξ̇, μ) and of the oracle (z̃, z̃')' = (z̃', −K2 z̃' − K1 z̃)
+        let c = [0.0, 0.5 * dt, 0.5 * dt, dt];
+        let (mut ke, mut ked) = (
+            [vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]],
+            [vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]],
+        );
+        for s in 0..4 {
+            for j in 0..m {
+                let (dx, dv, de, dde) = if s == 0 {
+                    (0.0, 0.0, 0.0, 0.0)
+                } else {
+                    (kx[s - 1][j], kv[s - 1][j], ke[s - 1][j], ked[s - 1][j])
+                };
+                xs[j] = x[j] + c[s] * dx;
+                vs[j] = v[j] + c[s] * dv;
+                let (es, eds) = (e[j] + c[s] * de, ed[j] + c[s] * dde);
+                ke[s][j] = eds;
+                ked[s][j] = -k2[j] * eds - k1[j] * es;
+            }
+            kx[s].copy_from_slice(&vs);
+            acc(&xs, &vs, &mut kv[s]).map_err(|err| format!("step {step}: {err}"))?;
+        }
+        for j in 0..m {
+            let w = dt / 6.0;
+            x[j] += w * (kx[0][j] + 2.0 * (kx[1][j] + kx[2][j]) + kx[3][j]);
+            v[j] += w * (kv[0][j] + 2.0 * (kv[1][j] + kv[2][j]) + kv[3][j]);
+            e[j] += w * (ke[0][j] + 2.0 * (ke[1][j] + ke[2][j]) + ke[3][j]);
+            ed[j] += w * (ked[0][j] + 2.0 * (ked[1][j] + ked[2][j]) + ked[3][j]);
+        }
+        map.forward(&x, &mut z1)
+            .map_err(|err| format!("t = {}: {err}", (step + 1) as f64 * dt))?;
+        for k in 0..m {
+            let got = wrap(k, z1d[k] - z1[k]);
+            let d = (got - e[k]).abs();
+            worst = worst.max(d);
+            if d > tol {
+                return err(format!(
+                    "closed loop (32): at t = {:.3} s the error z̃{} = {got} but the linear oracle gives {}",
+                    (step + 1) as f64 * dt,
+                    k + 1,
+                    e[k]
+                ));
+            }
+        }
+    }
+    Ok(worst)
 }
