@@ -9,11 +9,14 @@
 //!   exactly by dual numbers, or hand-written.
 //! - [`FormationController`] / [`CentralizedController`]: eq. (31) on the stacked
 //!   system (26).
-//! - [`Simulator`]: sampled-data loop with zero-order hold, RK4, saturation.
+//! - [`Simulator`]: sampled-data loop with zero-order hold, RK4, saturation; plant
+//!   mismatch, measurement noise and delay, disturbances ([`disturbance`]).
+//! - [`analysis`]: A_z (34), Lyapunov P (36) and the ultimate bound (37).
 //!
 //! Units are SI: metres, seconds, radians.
 #![warn(missing_docs)]
 
+pub mod analysis;
 pub mod angle;
 pub mod controller;
 pub mod error;
@@ -24,6 +27,7 @@ pub mod simulation;
 #[cfg(feature = "testing")]
 pub mod testing;
 pub mod trajectory;
+pub mod uncertainty;
 
 pub use angle::{angle_on_branch, wrap_to_pi};
 pub use controller::{CentralizedController, Fleet, FormationController, Gains};
@@ -32,9 +36,11 @@ pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, deriv
 pub use robot_model::{Command, CommandLimits, Output, RobotModel, Telemetry};
 pub use scalar::Real;
 pub use simulation::{
-    ControlMode, Disturbance, NoObserver, Observer, Outcome, SimConfig, Simulator, Snapshot,
+    ControlMode, Disturbance, NoObserver, Observer, Outcome, SensorNoise, SimConfig, Simulator,
+    Snapshot,
 };
 pub use trajectory::{DesiredTrajectory, PerComponent, Profile};
+pub use uncertainty::{DeltaSpec, NoiseSpec, Signal, UnicycleDelta, UniformNoise};
 
 pub use nalgebra;
 pub use num_dual;

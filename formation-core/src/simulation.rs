@@ -3,8 +3,20 @@
 //! per-robot command saturation, and a continuous-control mode for checking theory.
 //!
 //! Logging and stopping are [`Observer`]s, not branches in the loop.
+//!
+//! # Uncertainty
+//! The simulator can run the controller on a model that differs from the plant:
+//! - [`Simulator::with_plant`]: the plant integrates its own robot models (e.g. other θ)
+//!   while the controller's models are used in (14);
+//! - [`Simulator::with_disturbance`]: the δ terms of (7) ([`crate::uncertainty`]);
+//! - [`Simulator::with_noise`]: the controller sees measured, not true, poses and
+//!   velocities (a [`SensorNoise`] corrupts each robot's [`Telemetry`]);
+//! - [`Simulator::with_delay`]: the controller at period p uses the measurement taken at
+//!   period `p − d` (the first measurement until then).
+//!
+//! Noise and delay model a sampled system and need [`ControlMode::Sampled`].
 
-use crate::controller::CentralizedController;
+use crate::controller::{CentralizedController, Fleet};
 use crate::error::{ParameterError, SimError, require_positive};
 use crate::formation_map::FormationMap;
 use crate::robot_model::{Command, RobotModel, Telemetry};
@@ -74,12 +86,19 @@ pub trait Disturbance: Send {
     fn delta(&mut self, t: f64, robot: usize, state: &[f64], out: &mut [f64]);
 }
 
+/// Measurement noise: corrupts what the controller sees of one robot.
+pub trait SensorNoise: Send {
+    /// Adds the measurement error of control period `period` (0-based) for robot `robot`
+    /// (0-based) to its true pose and velocities `telemetry`.
+    fn corrupt(&mut self, period: usize, robot: usize, telemetry: &mut Telemetry);
+}
+
 /// What an observer sees once per control period (and at the end).
 #[derive(Debug)]
 pub struct Snapshot<'a> {
     /// Time [s].
     pub t: f64,
-    /// Stacked robot states.
+    /// Stacked robot states (the plant's true states).
     pub states: &'a [f64],
     /// Each robot's pose and velocities (from [`RobotModel::telemetry`]).
     pub telemetry: &'a [Telemetry],
@@ -128,6 +147,11 @@ pub struct Simulator<R, F> {
     config: SimConfig,
     substeps: usize,
     disturbance: Option<Box<dyn Disturbance>>,
+    plant: Option<Fleet<R>>,
+    noise: Option<Box<dyn SensorNoise>>,
+    delay: usize,
+    /// Ring buffer of `delay + 1` stacked measurements.
+    history: Vec<f64>,
     state: Vec<f64>,
     stage: Vec<f64>,
     k: [Vec<f64>; 4],
@@ -154,6 +178,10 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             config,
             substeps,
             disturbance: None,
+            plant: None,
+            noise: None,
+            delay: 0,
+            history: vec![0.0; len],
             state: vec![0.0; len],
             stage: vec![0.0; len],
             k: [
@@ -175,6 +203,51 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         self
     }
 
+    /// Integrates `robots` as the plant instead of the controller's own models: the
+    /// controller keeps using its models in (14) (parametric uncertainty, model mismatch).
+    ///
+    /// # Errors
+    /// A different number of robots or a robot with another state dimension.
+    pub fn with_plant(mut self, robots: Vec<R>) -> Result<Self, ParameterError> {
+        let ctl = self.controller.fleet();
+        if robots.len() != ctl.len() {
+            return Err(ParameterError::new(
+                "plant",
+                format!("{} robots", robots.len()),
+                format!("the controller has {}", ctl.len()),
+            ));
+        }
+        for (i, (p, c)) in robots.iter().zip(ctl.robots()).enumerate() {
+            if p.state_dim() != c.state_dim() {
+                return Err(ParameterError::new(
+                    format!("plant[{i}]"),
+                    format!("state dimension {}", p.state_dim()),
+                    format!("the controller's model has {}", c.state_dim()),
+                ));
+            }
+        }
+        self.plant = Some(Fleet::new(robots));
+        Ok(self)
+    }
+
+    /// Adds measurement noise (sampled mode only).
+    pub fn with_noise(mut self, noise: Box<dyn SensorNoise>) -> Self {
+        self.noise = Some(noise);
+        self
+    }
+
+    /// Delays every measurement by `periods` whole control periods (sampled mode only).
+    pub fn with_delay(mut self, periods: usize) -> Self {
+        self.delay = periods;
+        self.history = vec![0.0; (periods + 1) * self.state.len()];
+        self
+    }
+
+    /// The plant's robots (the controller's own unless [`with_plant`](Self::with_plant)).
+    pub fn plant(&self) -> &Fleet<R> {
+        self.plant.as_ref().unwrap_or(self.controller.fleet())
+    }
+
     /// The controller.
     pub fn controller(&self) -> &CentralizedController<R, F> {
         &self.controller
@@ -188,16 +261,52 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         &self.state
     }
 
-    /// Computes and limits the commands for `states` at `t` into `self.sent`.
-    fn control(&mut self, t: f64, use_stage: bool, first: bool) -> Result<usize, SimError> {
-        let states = if use_stage { &self.stage } else { &self.state };
+    /// Takes the measurement of period `p` (noise) into the ring buffer and returns the
+    /// slot the controller uses now (delay), or `None` when it sees the true state.
+    fn measure(&mut self, p: usize) -> Option<usize> {
+        if self.noise.is_none() && self.delay == 0 {
+            return None;
+        }
+        let len = self.state.len();
+        let d = self.delay;
+        let slot = p % (d + 1);
+        let buf = &mut self.history[slot * len..(slot + 1) * len];
+        buf.copy_from_slice(&self.state);
+        if let Some(noise) = self.noise.as_mut() {
+            let fleet = self.plant.as_ref().unwrap_or(self.controller.fleet());
+            for (i, r) in fleet.robots().iter().enumerate() {
+                let rg = fleet.range(i);
+                let mut tel = r.telemetry(&self.state[rg.clone()]);
+                noise.corrupt(p, i, &mut tel);
+                r.state_from_telemetry(&tel, &mut buf[rg]);
+            }
+        }
+        Some(if p >= d { (p - d) % (d + 1) } else { 0 })
+    }
+
+    /// Computes and limits the commands for `states` at `t` into `self.sent`: the stage
+    /// state, the measurement in history slot `slot`, or the true state.
+    fn control(
+        &mut self,
+        t: f64,
+        use_stage: bool,
+        first: bool,
+        slot: Option<usize>,
+    ) -> Result<usize, SimError> {
+        let len = self.state.len();
+        let states = match (use_stage, slot) {
+            (true, _) => &self.stage[..],
+            (false, Some(k)) => &self.history[k * len..(k + 1) * len],
+            (false, None) => &self.state[..],
+        };
         self.controller
             .step(t, states)
             .map_err(|source| SimError::LeftDomain { t, source })?;
         let mut count = 0;
         for (i, c) in self.controller.commands().iter().enumerate() {
             let (out, active) = if self.config.saturate {
-                let lim = self.controller.fleet().robots()[i].limits();
+                let plant = self.plant.as_ref().unwrap_or(self.controller.fleet());
+                let lim = plant.robots()[i].limits();
                 let prev = if first { None } else { Some(self.sent[i]) };
                 lim.apply(*c, prev, self.config.control_period)
             } else {
@@ -211,7 +320,7 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
     }
 
     fn observe(&mut self, t: f64, obs: &mut dyn Observer) -> Result<(), SimError> {
-        let fleet = self.controller.fleet();
+        let fleet = self.plant.as_ref().unwrap_or(self.controller.fleet());
         self.telemetry.clear();
         for (i, r) in fleet.robots().iter().enumerate() {
             self.telemetry
@@ -235,7 +344,7 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
 
     /// Stage derivative of the whole fleet at `t` for `self.stage` into `self.k[idx]`.
     fn derivative(&mut self, t: f64, idx: usize) {
-        let fleet = self.controller.fleet();
+        let fleet = self.plant.as_ref().unwrap_or(self.controller.fleet());
         for (i, r) in fleet.robots().iter().enumerate() {
             let rg = fleet.range(i);
             let s = &self.stage[rg.clone()];
@@ -251,19 +360,19 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
     fn rk4(&mut self, t: f64, dt: f64) -> Result<(), SimError> {
         let continuous = self.config.mode == ControlMode::Continuous;
         let c = [0.0, 0.5 * dt, 0.5 * dt, dt];
-        for s in 0..4 {
+        for (s, &h) in c.iter().enumerate() {
             if s == 0 {
                 self.stage.copy_from_slice(&self.state);
             } else {
-                let (prev, h) = (s - 1, c[s]);
-                for j in 0..self.state.len() {
-                    self.stage[j] = self.state[j] + h * self.k[prev][j];
+                let prev = &self.k[s - 1];
+                for ((st, x), k) in self.stage.iter_mut().zip(&self.state).zip(prev) {
+                    *st = x + h * k;
                 }
             }
             if continuous {
-                self.control(t + c[s], true, false)?;
+                self.control(t + h, true, false, None)?;
             }
-            self.derivative(t + c[s], s);
+            self.derivative(t + h, s);
         }
         let w = dt / 6.0;
         for j in 0..self.state.len() {
@@ -307,6 +416,14 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             )
             .into());
         }
+        if self.config.mode == ControlMode::Continuous && (self.noise.is_some() || self.delay > 0) {
+            return Err(ParameterError::new(
+                "control_mode",
+                "Continuous",
+                "measurement noise and delay need Sampled control (they act per control period)",
+            )
+            .into());
+        }
         self.state.copy_from_slice(initial);
         self.check_finite(0.0)?;
         let periods = self.config.periods();
@@ -314,7 +431,8 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         let mut saturated = 0;
         for p in 0..periods {
             let t = p as f64 * self.config.control_period;
-            saturated += self.control(t, false, p == 0)?;
+            let slot = self.measure(p);
+            saturated += self.control(t, false, p == 0, slot)?;
             self.observe(t, observer)?;
             for s in 0..self.substeps {
                 self.rk4(t + s as f64 * dt, dt)?;
@@ -322,7 +440,8 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             self.check_finite(t + self.config.control_period)?;
         }
         let t_end = periods as f64 * self.config.control_period;
-        self.control(t_end, false, false)?;
+        let slot = self.measure(periods);
+        self.control(t_end, false, false, slot)?;
         self.observe(t_end, observer)?;
         Ok(Outcome {
             t: t_end,

@@ -1,0 +1,572 @@
+//! Stability analysis of the closed loop (32)-(37): the error-dynamics matrix A_z (34),
+//! the Lyapunov matrix P of (36), and the ultimate bound of (37) for bounded uncertainty.
+//!
+//! # Math
+//! With the controller (31) and `ξ̈ = μ + Π` (26), the formation error
+//! `z̃ = [z̃¹; z̃²]` (angle components of `z̃¹` wrapped into `(−π, π]`) obeys
+//!
+//! ```text
+//! z̃' = A_z z̃ − [0; Π̄],   A_z = [[0, I], [−K1, −K2]]   (34),   Π̄ = J̄⁻¹ Π
+//! ```
+//!
+//! `A_z` is Hurwitz for symmetric positive definite K1, K2. `P` solves the Lyapunov
+//! equation `A_zᵀ P + P A_z = −Q` (36), `Q` symmetric positive definite (`Q = I` in the
+//! paper). Along solutions, `V = z̃ᵀ P z̃` has
+//! `V̇ = −z̃ᵀ Q z̃ − 2 z̃ᵀ P [0; Π̄] ≤ −λmin(Q) ‖z̃‖² + 2 ‖z̃‖ ‖P [0; Π̄]‖`,
+//! so with `‖Π̄‖ ≤ π̄` V decreases outside the ball (37)
+//!
+//! ```text
+//! ‖z̃‖ > r = 2 π̄ σmax(P_R) / λmin(Q),   P_R = P[:, m..2m] (P's right block column)
+//! ```
+//!
+//! and the error ends up in the smallest level set `{V ≤ λmax(P) r²}` containing that ball,
+//! inside `‖z̃‖ ≤ r √(λmax(P) / λmin(P))` (the *ultimate bound*). With `π̄ = 0`, `z̃ → 0`.
+//!
+//! # Solvers
+//! - [`lyapunov_diagonal`]: for diagonal K1, K2 and Q the equation decouples into one 2 × 2
+//!   problem per formation coordinate with the closed form given there.
+//! - [`lyapunov_schur`]: Bartels–Stewart for any Hurwitz A: real Schur form `A = U T Uᵀ`,
+//!   then the quasi-triangular equation `Tᵀ Y + Y T = −Uᵀ Q U` block by block
+//!   (1 × 1 and 2 × 2 diagonal blocks), `P = U Y Uᵀ`.
+//!
+//! faer 0.24 keeps its real Schur decomposition crate-private, so the Schur factor comes
+//! from nalgebra's Francis double-shift QR; the spectrum of A_z (Hurwitz test), the
+//! eigenvalues of P and the singular values of P_R come from faer, independently.
+//!
+//! # References
+//! De La Cruz & Carelli (2006), Section IV, eqs. (32)-(37); R. H. Bartels and
+//! G. W. Stewart, "Solution of the matrix equation AX + XB = C", CACM 15 (1972).
+
+use crate::controller::Gains;
+use nalgebra::DMatrix;
+use serde::Serialize;
+use thiserror::Error;
+
+/// Why an analysis could not be done.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum AnalysisError {
+    /// A_z (34) has an eigenvalue with non-negative real part: no P solves (36) with P
+    /// positive definite, and the closed loop is not asymptotically stable.
+    #[error(
+        "A_z (34) is not Hurwitz: eigenvalue {re:+.6e} {im:+.6e}i has real part >= 0, so no positive definite P solves (36); check that K1 and K2 are symmetric positive definite"
+    )]
+    NotHurwitz {
+        /// Real part of the rightmost eigenvalue.
+        re: f64,
+        /// Its imaginary part.
+        im: f64,
+    },
+    /// Matrices of incompatible or wrong shapes, or non-finite entries.
+    #[error("invalid {what}: {reason}")]
+    Invalid {
+        /// Which argument.
+        what: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A numerical step failed (Schur iteration did not converge, singular block).
+    #[error("numerical failure in {step}")]
+    Numerical {
+        /// Which step.
+        step: &'static str,
+    },
+}
+
+/// A_z of (34): `[[0, I], [−K1, −K2]]`, size `2m × 2m` for `m × m` gains.
+///
+/// # Errors
+/// Non-square or mismatched gains, non-finite entries.
+pub fn closed_loop_matrix(
+    k1: &DMatrix<f64>,
+    k2: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, AnalysisError> {
+    let m = k1.nrows();
+    if k1.ncols() != m || k2.nrows() != m || k2.ncols() != m {
+        return Err(AnalysisError::Invalid {
+            what: "gains",
+            reason: format!(
+                "K1 is {}×{}, K2 is {}×{}: both must be m×m",
+                k1.nrows(),
+                k1.ncols(),
+                k2.nrows(),
+                k2.ncols()
+            ),
+        });
+    }
+    if k1.iter().chain(k2.iter()).any(|v| !v.is_finite()) {
+        return Err(AnalysisError::Invalid {
+            what: "gains",
+            reason: "non-finite entry".into(),
+        });
+    }
+    let mut a = DMatrix::zeros(2 * m, 2 * m);
+    for i in 0..m {
+        a[(i, m + i)] = 1.0;
+        for j in 0..m {
+            a[(m + i, j)] = -k1[(i, j)];
+            a[(m + i, m + j)] = -k2[(i, j)];
+        }
+    }
+    Ok(a)
+}
+
+fn to_faer(a: &DMatrix<f64>) -> faer::Mat<f64> {
+    faer::Mat::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)])
+}
+
+/// Eigenvalues `(re, im)` of a square matrix, by faer's dense eigensolver.
+///
+/// # Errors
+/// The eigenvalue iteration did not converge.
+pub fn eigenvalues(a: &DMatrix<f64>) -> Result<Vec<(f64, f64)>, AnalysisError> {
+    let ev = to_faer(a)
+        .eigenvalues()
+        .map_err(|_| AnalysisError::Numerical {
+            step: "eigenvalues of A_z",
+        })?;
+    Ok(ev.iter().map(|c| (c.re, c.im)).collect())
+}
+
+/// Eigenvalues of a symmetric matrix in non-decreasing order (faer).
+///
+/// # Errors
+/// The iteration did not converge.
+pub fn symmetric_eigenvalues(p: &DMatrix<f64>) -> Result<Vec<f64>, AnalysisError> {
+    to_faer(p)
+        .self_adjoint_eigenvalues(faer::Side::Lower)
+        .map_err(|_| AnalysisError::Numerical {
+            step: "eigenvalues of P",
+        })
+}
+
+/// Largest singular value of a matrix (faer's SVD).
+///
+/// # Errors
+/// The SVD did not converge.
+pub fn sigma_max(a: &DMatrix<f64>) -> Result<f64, AnalysisError> {
+    let s = to_faer(a)
+        .singular_values()
+        .map_err(|_| AnalysisError::Numerical {
+            step: "singular values",
+        })?;
+    Ok(s.first().copied().unwrap_or(0.0))
+}
+
+/// Checks that `a` is Hurwitz: every eigenvalue has a negative real part. Returns the
+/// rightmost eigenvalue `(re, im)`.
+///
+/// # Errors
+/// [`AnalysisError::NotHurwitz`] naming the rightmost eigenvalue.
+pub fn require_hurwitz(a: &DMatrix<f64>) -> Result<(f64, f64), AnalysisError> {
+    let ev = eigenvalues(a)?;
+    let right = ev
+        .iter()
+        .copied()
+        .max_by(|x, y| x.0.total_cmp(&y.0))
+        .unwrap_or((f64::NEG_INFINITY, 0.0));
+    if right.0 < 0.0 {
+        Ok(right)
+    } else {
+        Err(AnalysisError::NotHurwitz {
+            re: right.0,
+            im: right.1,
+        })
+    }
+}
+
+/// Closed-form solution of (36) for diagonal gains `K1 = diag(k1)`, `K2 = diag(k2)` and
+/// `Q = diag(q1, q2)` (`q1` weighting z̃¹, `q2` weighting z̃², each of length m).
+///
+/// # Math
+/// Per coordinate, `A = [[0, 1], [−a, −b]]` (a = k1ᵢ [1/s²], b = k2ᵢ [1/s]) and
+/// `Q = diag(q₁, q₂)`; `AᵀP + PA = −Q` gives
+///
+/// ```text
+/// p₁₂ = q₁ / (2a),   p₂₂ = (q₁/a + q₂) / (2b),   p₁₁ = b p₁₂ + a p₂₂
+/// ```
+///
+/// (for `Q = I`: `p₁₂ = 1/(2a)`, `p₂₂ = (1 + a)/(2ab)`, `p₁₁ = (1 + a)/(2b) + b/(2a)`).
+/// P is assembled in the order `z̃ = [z̃¹; z̃²]`: `P = [[diag p₁₁, diag p₁₂], [diag p₁₂, diag p₂₂]]`.
+///
+/// # Errors
+/// Lengths differ, or an entry of k1, k2 is not finite and > 0 (then A_z is not
+/// Hurwitz: [`AnalysisError::NotHurwitz`] with the offending eigenvalue), or q not > 0.
+pub fn lyapunov_diagonal(
+    k1: &[f64],
+    k2: &[f64],
+    q1: &[f64],
+    q2: &[f64],
+) -> Result<DMatrix<f64>, AnalysisError> {
+    let m = k1.len();
+    if k2.len() != m || q1.len() != m || q2.len() != m {
+        return Err(AnalysisError::Invalid {
+            what: "diagonal gains",
+            reason: format!(
+                "lengths k1 {}, k2 {}, q1 {}, q2 {} must agree",
+                m,
+                k2.len(),
+                q1.len(),
+                q2.len()
+            ),
+        });
+    }
+    let mut p = DMatrix::zeros(2 * m, 2 * m);
+    for i in 0..m {
+        let (a, b) = (k1[i], k2[i]);
+        if !(a.is_finite() && b.is_finite() && a > 0.0 && b > 0.0) {
+            // roots of s² + b s + a: report the rightmost
+            let disc = b * b - 4.0 * a;
+            let (re, im) = if disc >= 0.0 {
+                ((-b + disc.sqrt()) / 2.0, 0.0)
+            } else {
+                (-b / 2.0, (-disc).sqrt() / 2.0)
+            };
+            return Err(AnalysisError::NotHurwitz { re, im });
+        }
+        if !(q1[i] > 0.0 && q2[i] > 0.0 && q1[i].is_finite() && q2[i].is_finite()) {
+            return Err(AnalysisError::Invalid {
+                what: "Q",
+                reason: format!("diagonal entries must be finite and > 0 (coordinate {i})"),
+            });
+        }
+        let p12 = q1[i] / (2.0 * a);
+        let p22 = (q1[i] / a + q2[i]) / (2.0 * b);
+        let p11 = b * p12 + a * p22;
+        p[(i, i)] = p11;
+        p[(i, m + i)] = p12;
+        p[(m + i, i)] = p12;
+        p[(m + i, m + i)] = p22;
+    }
+    Ok(p)
+}
+
+/// Solves the Lyapunov equation `AᵀP + PA = −Q` (36) by Bartels–Stewart on the real Schur
+/// form of A. Returns the symmetric P.
+///
+/// # Errors
+/// A not square, Q of another size or not symmetric, A not Hurwitz (checked first), or
+/// the Schur iteration failing.
+pub fn lyapunov_schur(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>, AnalysisError> {
+    let n = a.nrows();
+    if a.ncols() != n || q.nrows() != n || q.ncols() != n {
+        return Err(AnalysisError::Invalid {
+            what: "Lyapunov equation",
+            reason: format!(
+                "A is {}×{} and Q is {}×{}: both must be n×n",
+                a.nrows(),
+                a.ncols(),
+                q.nrows(),
+                q.ncols()
+            ),
+        });
+    }
+    check_symmetric(q, "Q")?;
+    require_hurwitz(a)?;
+    let schur = nalgebra::linalg::Schur::try_new(a.clone(), f64::EPSILON, 10_000).ok_or(
+        AnalysisError::Numerical {
+            step: "real Schur decomposition of A_z",
+        },
+    )?;
+    let (u, t) = schur.unpack();
+    let c = -(u.transpose() * q * &u);
+    // diagonal blocks of the quasi-triangular T
+    let mut starts = Vec::new();
+    let mut i = 0;
+    while i < n {
+        starts.push(i);
+        let two = i + 1 < n
+            && t[(i + 1, i)].abs() > f64::EPSILON * (t[(i, i)].abs() + t[(i + 1, i + 1)].abs());
+        i += if two { 2 } else { 1 };
+    }
+    starts.push(n);
+    let nb = starts.len() - 1;
+    let mut y = DMatrix::<f64>::zeros(n, n);
+    for bi in 0..nb {
+        let (i0, i1) = (starts[bi], starts[bi + 1]);
+        for bj in 0..nb {
+            let (j0, j1) = (starts[bj], starts[bj + 1]);
+            let (p, qn) = (i1 - i0, j1 - j0);
+            // rhs = C_IJ − Σ_{K<I} T_KIᵀ Y_KJ − Σ_{K<J} Y_IK T_KJ
+            let mut rhs = c.view((i0, j0), (p, qn)).clone_owned();
+            if i0 > 0 {
+                rhs -= t.view((0, i0), (i0, p)).transpose() * y.view((0, j0), (i0, qn));
+            }
+            if j0 > 0 {
+                rhs -= y.view((i0, 0), (p, j0)) * t.view((0, j0), (j0, qn));
+            }
+            // T_IIᵀ Y + Y T_JJ = rhs, vectorized column-major:
+            // (I_q ⊗ T_IIᵀ + T_JJᵀ ⊗ I_p) vec(Y) = vec(rhs)
+            let tii = t.view((i0, i0), (p, p));
+            let tjj = t.view((j0, j0), (qn, qn));
+            let mut k = DMatrix::<f64>::zeros(p * qn, p * qn);
+            for col in 0..qn {
+                for r in 0..p {
+                    for s in 0..p {
+                        k[(col * p + r, col * p + s)] += tii[(s, r)];
+                    }
+                }
+                for col2 in 0..qn {
+                    let v = tjj[(col2, col)];
+                    for r in 0..p {
+                        k[(col * p + r, col2 * p + r)] += v;
+                    }
+                }
+            }
+            let b = nalgebra::DVector::from_column_slice(rhs.as_slice());
+            let sol = k.lu().solve(&b).ok_or(AnalysisError::Numerical {
+                step: "Bartels–Stewart block solve (λi + λj = 0)",
+            })?;
+            for col in 0..qn {
+                for r in 0..p {
+                    y[(i0 + r, j0 + col)] = sol[col * p + r];
+                }
+            }
+        }
+    }
+    let x = &u * y * u.transpose();
+    Ok((&x + x.transpose()) * 0.5)
+}
+
+fn check_symmetric(q: &DMatrix<f64>, what: &'static str) -> Result<(), AnalysisError> {
+    let n = q.nrows();
+    for i in 0..n {
+        for j in 0..n {
+            let (a, b) = (q[(i, j)], q[(j, i)]);
+            if !a.is_finite() || (a - b).abs() > 1e-12 * (1.0 + a.abs()) {
+                return Err(AnalysisError::Invalid {
+                    what,
+                    reason: format!(
+                        "must be finite and symmetric: [{i}][{j}] = {a}, [{j}][{i}] = {b}"
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The relative residual `‖AᵀP + PA + Q‖_F / ‖Q‖_F` of (36).
+pub fn lyapunov_residual(a: &DMatrix<f64>, p: &DMatrix<f64>, q: &DMatrix<f64>) -> f64 {
+    let r = a.transpose() * p + p * a + q;
+    r.norm() / q.norm().max(f64::MIN_POSITIVE)
+}
+
+/// How P was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LyapunovMethod {
+    /// [`lyapunov_diagonal`], cross-checked against [`lyapunov_schur`].
+    ClosedForm,
+    /// [`lyapunov_schur`] (general SPD gains or non-diagonal Q).
+    BartelsStewart,
+}
+
+/// A_z, P and their spectra for given gains and Q.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lyapunov {
+    /// Number of formation components m.
+    pub m: usize,
+    /// A_z (34), `2m × 2m`.
+    pub a_z: DMatrix<f64>,
+    /// Q of (36).
+    pub q: DMatrix<f64>,
+    /// P of (36), symmetric positive definite.
+    pub p: DMatrix<f64>,
+    /// Eigenvalues of A_z `(re, im)`.
+    pub a_z_eigenvalues: Vec<(f64, f64)>,
+    /// Eigenvalues of P, non-decreasing.
+    pub p_eigenvalues: Vec<f64>,
+    /// Eigenvalues of Q, non-decreasing.
+    pub q_eigenvalues: Vec<f64>,
+    /// Method used for P.
+    pub method: LyapunovMethod,
+    /// Relative residual of (36) for P.
+    pub residual: f64,
+    /// Largest relative difference between the closed form and Bartels–Stewart, when
+    /// both apply (diagonal gains and Q).
+    pub cross_check: Option<f64>,
+    /// σmax of P's right block column `P[:, m..2m]` (the factor of Π̄ in (37)).
+    pub sigma_p_right: f64,
+}
+
+/// The bound (37) for a given `π̄ ≥ ‖Π̄‖`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct UltimateBound {
+    /// π̄, the bound on ‖Π̄‖ = ‖J̄⁻¹Π‖ [m/s², rad/s² mixed as z̃² is].
+    pub pibar: f64,
+    /// Worst case of `2‖P[0; Π̄]‖` over `‖Π̄‖ ≤ π̄`: `2 π̄ σmax(P_R)`.
+    pub worst_case: f64,
+    /// Radius r of the ball outside which V decreases: `worst_case / λmin(Q)`.
+    pub ball_radius: f64,
+    /// The level `c = λmax(P) r²` of the smallest level set `{V ≤ c}` containing the ball.
+    pub level: f64,
+    /// The ultimate bound on ‖z̃‖: `r √(λmax(P)/λmin(P))`.
+    pub ultimate_bound: f64,
+}
+
+impl Lyapunov {
+    /// Builds A_z from the gains and solves (36) for `q` (`None`: Q = I).
+    ///
+    /// Diagonal K1, K2 and Q use the closed form, cross-checked against Bartels–Stewart;
+    /// anything else uses Bartels–Stewart alone.
+    ///
+    /// # Errors
+    /// Mismatched sizes, a non-Hurwitz A_z ([`AnalysisError::NotHurwitz`]), Q not
+    /// symmetric positive definite, a numerical failure, or the two solvers disagreeing
+    /// beyond 1e-8 relative.
+    pub fn new(k1: &Gains, k2: &Gains, q: Option<&DMatrix<f64>>) -> Result<Self, AnalysisError> {
+        let (k1m, k2m) = (k1.matrix(), k2.matrix());
+        let m = k1m.nrows();
+        let a_z = closed_loop_matrix(&k1m, &k2m)?;
+        let q = q
+            .cloned()
+            .unwrap_or_else(|| DMatrix::identity(2 * m, 2 * m));
+        if q.nrows() != 2 * m || q.ncols() != 2 * m {
+            return Err(AnalysisError::Invalid {
+                what: "Q",
+                reason: format!("is {}×{}, A_z is {}×{}", q.nrows(), q.ncols(), 2 * m, 2 * m),
+            });
+        }
+        check_symmetric(&q, "Q")?;
+        let q_eigenvalues = symmetric_eigenvalues(&q)?;
+        if q_eigenvalues.first().is_none_or(|&l| l <= 0.0) {
+            return Err(AnalysisError::Invalid {
+                what: "Q",
+                reason: format!(
+                    "must be positive definite (smallest eigenvalue {:?})",
+                    q_eigenvalues.first()
+                ),
+            });
+        }
+        let a_z_eigenvalues = eigenvalues(&a_z)?;
+        require_hurwitz(&a_z)?;
+        let q_diag = is_diagonal(&q);
+        let (p, method, cross_check) = match (k1, k2, q_diag) {
+            (Gains::Diagonal(d1), Gains::Diagonal(d2), true) => {
+                let qd: Vec<f64> = q.diagonal().iter().copied().collect();
+                let closed = lyapunov_diagonal(d1, d2, &qd[..m], &qd[m..])?;
+                let bs = lyapunov_schur(&a_z, &q)?;
+                let diff = (&closed - &bs).norm() / closed.norm();
+                if diff > 1e-8 {
+                    return Err(AnalysisError::Numerical {
+                        step: "cross-check of the closed form against Bartels–Stewart",
+                    });
+                }
+                (closed, LyapunovMethod::ClosedForm, Some(diff))
+            }
+            _ => (
+                lyapunov_schur(&a_z, &q)?,
+                LyapunovMethod::BartelsStewart,
+                None,
+            ),
+        };
+        let p_eigenvalues = symmetric_eigenvalues(&p)?;
+        if p_eigenvalues.first().is_none_or(|&l| l <= 0.0) {
+            return Err(AnalysisError::Numerical {
+                step: "P is not positive definite",
+            });
+        }
+        let residual = lyapunov_residual(&a_z, &p, &q);
+        let sigma_p_right = sigma_max(&p.columns(m, m).clone_owned())?;
+        Ok(Self {
+            m,
+            a_z,
+            q,
+            p,
+            a_z_eigenvalues,
+            p_eigenvalues,
+            q_eigenvalues,
+            method,
+            residual,
+            cross_check,
+            sigma_p_right,
+        })
+    }
+
+    /// λmin(P).
+    pub fn p_min(&self) -> f64 {
+        self.p_eigenvalues[0]
+    }
+    /// λmax(P).
+    pub fn p_max(&self) -> f64 {
+        *self.p_eigenvalues.last().expect("P is 2m × 2m, m ≥ 1")
+    }
+
+    /// The bound (37) for `‖Π̄‖ ≤ pibar` (see the module docs).
+    ///
+    /// # Panics
+    /// `pibar` negative or NaN (a documented precondition; validate user input first).
+    pub fn bound(&self, pibar: f64) -> UltimateBound {
+        assert!(pibar >= 0.0, "pibar must be >= 0, got {pibar}");
+        let worst_case = 2.0 * pibar * self.sigma_p_right;
+        let ball_radius = worst_case / self.q_eigenvalues[0];
+        UltimateBound {
+            pibar,
+            worst_case,
+            ball_radius,
+            level: self.p_max() * ball_radius * ball_radius,
+            ultimate_bound: ball_radius * (self.p_max() / self.p_min()).sqrt(),
+        }
+    }
+
+    /// `V = z̃ᵀ P z̃` for `z̃ = [e1; e2]` (each of length m).
+    pub fn v(&self, e1: &[f64], e2: &[f64]) -> f64 {
+        let m = self.m;
+        let mut v = 0.0;
+        for i in 0..2 * m {
+            let zi = if i < m { e1[i] } else { e2[i - m] };
+            for j in 0..2 * m {
+                let zj = if j < m { e1[j] } else { e2[j - m] };
+                v += zi * self.p[(i, j)] * zj;
+            }
+        }
+        v
+    }
+}
+
+fn is_diagonal(q: &DMatrix<f64>) -> bool {
+    (0..q.nrows()).all(|i| (0..q.ncols()).all(|j| i == j || q[(i, j)] == 0.0))
+}
+
+/// The internal-dynamics bound (25): `|ψ̇| = |ω| ≤ (C_γ3 + C_γ4) / |a|` [rad/s], with
+/// `C_γ3 = C_xpe + C_xpd + C_δx` and `C_γ4 = C_ype + C_ypd + C_δy` [m/s] (23)-(24): bounds
+/// of the velocity tracking error, of the desired velocity and of the slip terms of h's
+/// x and y velocities. `a ≠ 0` [m]; returns +∞ for `a = 0`.
+pub fn internal_dynamics_bound(a: f64, c_gamma3: f64, c_gamma4: f64) -> f64 {
+    (c_gamma3 + c_gamma4) / a.abs()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_gains_closed_form_matches_schur() {
+        let k1 = Gains::Diagonal(vec![0.36, 0.25, 0.25, 0.25]);
+        let k2 = Gains::Diagonal(vec![1.2, 1.0, 1.0, 1.0]);
+        let l = Lyapunov::new(&k1, &k2, None).unwrap();
+        assert_eq!(l.method, LyapunovMethod::ClosedForm);
+        assert!(l.residual < 1e-12, "{}", l.residual);
+        assert!(l.cross_check.unwrap() < 1e-10);
+        // coordinate 2: a = 0.25, b = 1: p12 = 2, p22 = 1.25 / 0.5 = 2.5, p11 = 2 + 0.625
+        assert!((l.p[(1, 5)] - 2.0).abs() < 1e-14);
+        assert!((l.p[(5, 5)] - 2.5).abs() < 1e-14);
+        assert!((l.p[(1, 1)] - 2.625).abs() < 1e-14);
+    }
+
+    #[test]
+    fn non_hurwitz_is_an_error() {
+        let e = lyapunov_diagonal(&[0.3, -0.1], &[1.0, 1.0], &[1.0; 2], &[1.0; 2]).unwrap_err();
+        assert!(
+            matches!(e, AnalysisError::NotHurwitz { re, .. } if re > 0.0),
+            "{e}"
+        );
+        let a = closed_loop_matrix(
+            &DMatrix::from_diagonal_element(2, 2, 1.0),
+            &DMatrix::from_diagonal_element(2, 2, 0.0),
+        )
+        .unwrap();
+        let e = lyapunov_schur(&a, &DMatrix::identity(4, 4)).unwrap_err();
+        assert!(e.to_string().contains("not Hurwitz"), "{e}");
+    }
+}
