@@ -4,6 +4,8 @@
 //! with their outputs ([`run`]).
 #![warn(missing_docs)]
 
+pub mod analyze;
+pub mod montecarlo;
 pub mod run;
 pub mod scenario;
 

@@ -43,6 +43,42 @@ enum Command {
     },
     /// List the robot presets (published θ₁..θ₆) usable in scenarios.
     Robots,
+    /// Stability analysis (34)-(37), bound (16) on a and (25) on ω for a scenario.
+    ///
+    /// Prints whether A_z is Hurwitz, P of (36) and its eigenvalues, the ball radius and
+    /// ultimate bound of (37) for ‖J̄⁻¹Π‖ <= pibar (given, or implied by the scenario's
+    /// disturbance), a_min of (16) and the ω bound of (25). Exit status 2 on bad input.
+    Analyze {
+        /// Scenario file in RON.
+        file: PathBuf,
+        /// Print one JSON object instead of the report.
+        #[arg(long)]
+        json: bool,
+        /// Bound on the Euclidean norm of Π̄ = J̄⁻¹Π (overrides the disturbance's).
+        #[arg(long)]
+        pibar: Option<f64>,
+        /// Q of (36): one value (multiple of I) or 2m comma-separated diagonal entries.
+        #[arg(long)]
+        q: Option<String>,
+    },
+    /// Run N randomized copies of a scenario in parallel; write DIR/runs.csv and
+    /// DIR/summary.json. Reproducible bit for bit for a seed, whatever --threads.
+    Montecarlo {
+        /// Scenario file in RON (its `montecarlo` field gives the ranges).
+        file: PathBuf,
+        /// Number of runs.
+        #[arg(long)]
+        runs: usize,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Master seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output directory (created if missing).
+        #[arg(long, default_value = "out/montecarlo")]
+        out: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -61,6 +97,19 @@ fn main() -> ExitCode {
             list_robots();
             ExitCode::SUCCESS
         }
+        Some(Command::Analyze {
+            file,
+            json,
+            pibar,
+            q,
+        }) => formation_cli::analyze::command(&file, json, pibar, q.as_deref()),
+        Some(Command::Montecarlo {
+            file,
+            runs,
+            threads,
+            seed,
+            out,
+        }) => formation_cli::montecarlo::command(&file, runs, threads, seed, &out),
     }
 }
 

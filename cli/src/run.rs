@@ -49,6 +49,15 @@ pub struct StateError {
     pub bound: Option<f64>,
     /// Whether `max_abs_error_after_settle < bound`.
     pub within_bound: Option<bool>,
+    /// Integral of the absolute error, IAE = ∫ |e| dt [unit·s] (trapezoid rule on the
+    /// control-period samples, over the whole run).
+    pub iae: f64,
+    /// Integral of time-weighted absolute error, ITAE = ∫ t |e| dt [unit·s²].
+    pub itae: f64,
+    /// Integral of the squared error, ISE = ∫ e² dt [unit²·s].
+    pub ise: f64,
+    /// Integral of time-weighted squared error, ITSE = ∫ t e² dt [unit²·s²].
+    pub itse: f64,
 }
 
 /// `summary.json`.
@@ -72,6 +81,14 @@ pub struct Summary {
     pub states: Vec<StateError>,
     /// Whether every bounded component is within its bound (None without bounds).
     pub within_bounds: Option<bool>,
+    /// Control-energy index `∫ Σᵢ (u_ref,i² + ω_ref,i²) dt` of the commands sent (after
+    /// saturation), exact for the zero-order hold [m²/s + rad²/s, summed numerically].
+    pub control_energy: f64,
+    /// `‖z̃‖ = ‖[z̃¹; z̃²]‖` (Euclidean, angles wrapped) at the final time: the norm bounded
+    /// by (37).
+    pub final_error_norm: f64,
+    /// Largest `‖z̃‖` at or after the settle time.
+    pub max_error_norm_after_settle: f64,
 }
 
 /// An observer that streams `trajectory.csv` and accumulates error statistics.
@@ -87,6 +104,22 @@ pub struct Recorder {
     periods: usize,
     saturated: usize,
     io_error: Option<std::io::Error>,
+    /// IAE, ITAE, ISE, ITSE accumulators per component.
+    indices: Vec<[f64; 4]>,
+    /// The previous sample's time and |e| per component, for the trapezoid rule.
+    prev: Option<f64>,
+    prev_abs: Vec<f64>,
+    /// Control energy and the previous sample's Σ(u_ref² + ω_ref²) (held over the period).
+    energy: f64,
+    prev_power: f64,
+    final_norm: f64,
+    max_norm_after: f64,
+}
+
+/// Columns appended after the [`csv_header`] contract: `sat{i}` (1 when a limit clipped
+/// robot i's command in that period, else 0), one per robot.
+pub fn saturation_header(robots: usize) -> Vec<String> {
+    (1..=robots).map(|i| format!("sat{i}")).collect()
 }
 
 /// The header of `trajectory.csv`: `t`, per robot `x{i},y{i},psi{i},u{i},w{i},u_ref{i},w_ref{i}`,
@@ -121,12 +154,12 @@ impl Recorder {
                     source,
                 })?;
                 let mut w = BufWriter::new(f);
-                writeln!(w, "{}", csv_header(robots, components.len()).join(",")).map_err(
-                    |source| RunError::Io {
-                        path: path.clone(),
-                        source,
-                    },
-                )?;
+                let mut header = csv_header(robots, components.len());
+                header.extend(saturation_header(robots));
+                writeln!(w, "{}", header.join(",")).map_err(|source| RunError::Io {
+                    path: path.clone(),
+                    source,
+                })?;
                 Some(w)
             }
             None => None,
@@ -143,6 +176,13 @@ impl Recorder {
             periods: 0,
             saturated: 0,
             io_error: None,
+            indices: vec![[0.0; 4]; m],
+            prev: None,
+            prev_abs: vec![0.0; m],
+            energy: 0.0,
+            prev_power: 0.0,
+            final_norm: f64::NAN,
+            max_norm_after: 0.0,
         })
     }
 
@@ -185,6 +225,10 @@ impl Recorder {
                     max_abs_error_after_settle: self.max_after[k],
                     bound,
                     within_bound: bound.map(|b| self.max_after[k] < b),
+                    iae: self.indices[k][0],
+                    itae: self.indices[k][1],
+                    ise: self.indices[k][2],
+                    itse: self.indices[k][3],
                 }
             })
             .collect();
@@ -199,6 +243,9 @@ impl Recorder {
             saturated_commands: self.saturated,
             states,
             within_bounds,
+            control_energy: self.energy,
+            final_error_norm: self.final_norm,
+            max_error_norm_after_settle: self.max_norm_after,
         })
     }
 }
@@ -208,16 +255,45 @@ impl Observer for Recorder {
         self.last_t = s.t;
         self.periods += 1;
         self.saturated += s.saturated.iter().filter(|&&b| b).count();
+        let after = s.t >= self.settle - 1e-9;
+        let dt = self.prev.map(|t0| s.t - t0);
+        let mut norm2 = 0.0;
         for k in 0..self.components.len() {
             let mut e = s.z1_desired[k] - s.z1[k];
             if self.components[k].kind.is_angle() {
                 e = formation_core::wrap_to_pi(e);
             }
             self.final_err[k] = e;
-            if s.t >= self.settle - 1e-9 {
+            if after {
                 self.max_after[k] = self.max_after[k].max(e.abs());
             }
+            let e2 = s.z2_desired[k] - s.z2[k];
+            norm2 += e * e + e2 * e2;
+            let a = e.abs();
+            if let (Some(dt), Some(t0)) = (dt, self.prev) {
+                let a0 = self.prev_abs[k];
+                let acc = &mut self.indices[k];
+                acc[0] += 0.5 * dt * (a0 + a);
+                acc[1] += 0.5 * dt * (t0 * a0 + s.t * a);
+                acc[2] += 0.5 * dt * (a0 * a0 + a * a);
+                acc[3] += 0.5 * dt * (t0 * a0 * a0 + s.t * a * a);
+            }
+            self.prev_abs[k] = a;
         }
+        let norm = norm2.sqrt();
+        self.final_norm = norm;
+        if after {
+            self.max_norm_after = self.max_norm_after.max(norm);
+        }
+        if let Some(dt) = dt {
+            self.energy += self.prev_power * dt;
+        }
+        self.prev_power = s
+            .commands
+            .iter()
+            .map(|c| c.u_ref * c.u_ref + c.w_ref * c.w_ref + c.v_ref * c.v_ref)
+            .sum();
+        self.prev = Some(s.t);
         if let Some(w) = self.csv.as_mut() {
             let r = write_row(w, s, self.components.len());
             if let Err(e) = r {
@@ -242,6 +318,9 @@ fn write_row(w: &mut BufWriter<File>, s: &Snapshot<'_>, m: usize) -> std::io::Re
     }
     for k in 0..m {
         write!(w, ",{},{}", s.z1[k], s.z1_desired[k])?;
+    }
+    for &sat in s.saturated {
+        write!(w, ",{}", sat as u8)?;
     }
     writeln!(w)
 }

@@ -3,8 +3,9 @@
 //! See the README's "Scenario format" for every field with its unit and default.
 
 use formation_core::{
-    CentralizedController, CommandLimits, ControlMode, DesiredTrajectory, FormationMap, Gains,
-    ParameterError, PerComponent, Profile, RobotModel, SimConfig, Simulator, Telemetry,
+    CentralizedController, CommandLimits, ControlMode, DeltaSpec, DesiredTrajectory, FormationMap,
+    Gains, NoiseSpec, ParameterError, PerComponent, Profile, RobotModel, SimConfig, Simulator,
+    Telemetry, UnicycleDelta, UniformNoise,
 };
 use formations::{AnyFormation, FormationSpec};
 use robots::{Theta, Unicycle, preset};
@@ -121,6 +122,84 @@ pub struct Scenario {
     /// Bounds to judge the post-settle errors against.
     #[serde(default)]
     pub bounds: Option<Bounds>,
+    /// Which control law computes the commands (default the paper's `Dynamic`).
+    #[serde(default)]
+    pub controller: ControllerKind,
+    /// Simulated uncertainty: disturbances, plant mismatch, noise, delay (default none).
+    #[serde(default)]
+    pub uncertainty: Option<Uncertainty>,
+    /// Ranges for `formation montecarlo`'s randomized copies (default: none randomized).
+    #[serde(default)]
+    pub montecarlo: Option<MonteCarloSpec>,
+}
+
+/// The control law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ControllerKind {
+    /// The paper's controller: (31) with the dynamic compensation (14) using each robot's θ.
+    #[default]
+    Dynamic,
+    /// The kinematic baseline: the same formation law (31) and map, but the robot is
+    /// treated as if its velocities followed the commands within one control period T,
+    /// i.e. (14) with `θ = [T, T, 0, 1, 0, 1]`: `u_ref = u + T u̇*`, `ω_ref = ω + T ω̇*`
+    /// where `[u̇*; ω̇*] = M⁻¹(ψ)(υ − drift)` are the accelerations (31) asks for. No
+    /// knowledge of the robot's dynamics; the plant keeps its own θ.
+    Kinematic,
+}
+
+/// How the plant's θ differs from the θ the controller uses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum PlantSpec {
+    /// Every robot's plant has this θ₁..θ₆.
+    Theta([f64; 6]),
+    /// Every robot's plant has this preset's θ.
+    Preset(String),
+    /// Relative mismatch: `θ_plant,k = θ_k (1 + r_k)` for every robot.
+    Relative([f64; 6]),
+    /// Relative mismatch per robot (one entry per robot, in order).
+    RelativePerRobot(Vec<[f64; 6]>),
+    /// θ₁..θ₆ per robot (one entry per robot, in order).
+    ThetaPerRobot(Vec<[f64; 6]>),
+}
+
+/// Simulated uncertainty (all off by default, all seeded).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Uncertainty {
+    /// Seed of every random signal and of the noise. Default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// The δ terms of (7): slip speeds, tool and castor accelerations.
+    #[serde(default)]
+    pub disturbance: DeltaSpec,
+    /// Plant parameters different from the controller's.
+    #[serde(default)]
+    pub plant: Option<PlantSpec>,
+    /// Uniform measurement noise bounds on positions, heading and velocities.
+    #[serde(default)]
+    pub noise: NoiseSpec,
+    /// Measurement delay in whole control periods. Default 0.
+    #[serde(default)]
+    pub delay: usize,
+}
+
+/// Ranges of the Monte Carlo draws (uniform, independent; all default 0 = fixed).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MonteCarloSpec {
+    /// Largest offset of each robot's initial x and y [m].
+    #[serde(default)]
+    pub initial_position: f64,
+    /// Largest offset of each robot's initial heading [rad].
+    #[serde(default)]
+    pub initial_heading: f64,
+    /// Largest relative plant mismatch of each θ_k, per robot (e.g. 0.2 for ±20 %),
+    /// composed with the scenario's own `uncertainty.plant`.
+    #[serde(default)]
+    pub theta_relative: f64,
+    /// Disturbance amplitudes are scaled by a factor drawn from `[1 − s, 1 + s]`.
+    #[serde(default)]
+    pub disturbance_scale: f64,
 }
 
 fn yes() -> bool {
@@ -278,11 +357,103 @@ impl Scenario {
             require_positive("bounds.length", b.length)?;
             require_positive("bounds.angle", b.angle)?;
         }
+        if let Some(u) = &self.uncertainty {
+            u.disturbance.validate("uncertainty.disturbance")?;
+            u.noise.validate("uncertainty.noise")?;
+            if self.control_mode == ControlMode::Continuous && (!u.noise.is_off() || u.delay > 0) {
+                return Err(ParameterError::new(
+                    "uncertainty",
+                    "noise or delay",
+                    "measurement noise and delay act per control period: use control_mode: Sampled",
+                ));
+            }
+            if let Some(PlantSpec::RelativePerRobot(v) | PlantSpec::ThetaPerRobot(v)) = &u.plant
+                && v.len() != self.robots.len()
+            {
+                return Err(ParameterError::new(
+                    "uncertainty.plant",
+                    format!("{} entries", v.len()),
+                    format!("needs one entry per robot ({})", self.robots.len()),
+                ));
+            }
+            self.plant_robots()?;
+        }
+        if let Some(mc) = &self.montecarlo {
+            for (n, v) in [
+                ("initial_position", mc.initial_position),
+                ("initial_heading", mc.initial_heading),
+                ("theta_relative", mc.theta_relative),
+                ("disturbance_scale", mc.disturbance_scale),
+            ] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(ParameterError::new(
+                        format!("montecarlo.{n}"),
+                        v,
+                        "must be finite and >= 0",
+                    ));
+                }
+            }
+            if mc.theta_relative >= 1.0 {
+                return Err(ParameterError::new(
+                    "montecarlo.theta_relative",
+                    mc.theta_relative,
+                    "must be < 1 (θ1, θ2 must stay positive)",
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The plant's robots when they differ from the controller's (plant mismatch in
+    /// `uncertainty.plant`), else `None`.
+    pub fn plant_robots(&self) -> Result<Option<Vec<Unicycle>>, ParameterError> {
+        let Some(spec) = self.uncertainty.as_ref().and_then(|u| u.plant.as_ref()) else {
+            return Ok(None);
+        };
+        let mut out = Vec::with_capacity(self.robots.len());
+        for i in 0..self.robots.len() {
+            let nominal = self.unicycle(i)?;
+            let th = nominal.theta().0;
+            let f = "uncertainty.plant";
+            let plant = match spec {
+                PlantSpec::Theta(t) => Theta(*t),
+                PlantSpec::Preset(n) => {
+                    preset(n)
+                        .ok_or_else(|| {
+                            ParameterError::new(
+                                format!("{f}.Preset"),
+                                format!("{n:?}"),
+                                "unknown preset (`formation robots` lists them)",
+                            )
+                        })?
+                        .theta
+                }
+                PlantSpec::Relative(r) => Theta(std::array::from_fn(|k| th[k] * (1.0 + r[k]))),
+                PlantSpec::RelativePerRobot(v) => {
+                    Theta(std::array::from_fn(|k| th[k] * (1.0 + v[i][k])))
+                }
+                PlantSpec::ThetaPerRobot(v) => Theta(v[i]),
+            };
+            let field = format!("{f} (robot {})", i + 1);
+            plant.validate(&field)?;
+            let r = Unicycle::new(plant, nominal.a(), *nominal.limits()).map_err(|e| {
+                ParameterError {
+                    field: format!("{field}.{}", e.field),
+                    ..e
+                }
+            })?;
+            out.push(r.named(format!("{} (plant)", nominal.name())));
+        }
+        Ok(Some(out))
     }
 
     /// Builds robot `i` (0-based).
     pub fn robot(&self, i: usize) -> Result<Box<dyn RobotModel>, ParameterError> {
+        Ok(Box::new(self.unicycle(i)?))
+    }
+
+    /// Builds robot `i` (0-based) as the concrete unicycle.
+    pub fn unicycle(&self, i: usize) -> Result<Unicycle, ParameterError> {
         let e = &self.robots[i];
         let f = format!("robots[{i}].model");
         match &e.model {
@@ -330,7 +501,7 @@ impl Scenario {
                     Some(n) => r.named(n.clone()),
                     None => r,
                 };
-                Ok(Box::new(r))
+                Ok(r)
             }
         }
     }
@@ -362,11 +533,71 @@ impl Scenario {
     }
 
     /// Builds the simulator and the initial state.
+    ///
+    /// With `controller: Kinematic` the controller's models are the kinematic baseline's
+    /// (see [`ControllerKind::Kinematic`]) and the scenario's robots become the plant;
+    /// `uncertainty` adds plant mismatch, disturbances, noise and delay.
     pub fn build(&self) -> Result<(BuiltSimulator, Vec<f64>), ParameterError> {
         let robots = (0..self.robots.len())
             .map(|i| self.robot(i))
             .collect::<Result<Vec<_>, _>>()?;
         let x0 = self.initial_state(&robots);
+        let plant: Option<Vec<Box<dyn RobotModel>>> = match self.plant_robots()? {
+            Some(p) => Some(p.into_iter().map(|r| Box::new(r) as _).collect()),
+            None if self.controller == ControllerKind::Kinematic => Some(
+                (0..self.robots.len())
+                    .map(|i| self.robot(i))
+                    .collect::<Result<Vec<_>, _>>()?,
+            ),
+            None => None,
+        };
+        let robots: Vec<Box<dyn RobotModel>> = match self.controller {
+            ControllerKind::Dynamic => robots,
+            ControllerKind::Kinematic => {
+                let t = self.control_period;
+                let th = Theta([t, t, 0.0, 1.0, 0.0, 1.0]);
+                (0..self.robots.len())
+                    .map(|i| {
+                        let u = self.unicycle(i)?;
+                        Ok(
+                            Box::new(Unicycle::new(th, u.a(), *u.limits())?.named("kinematic"))
+                                as Box<dyn RobotModel>,
+                        )
+                    })
+                    .collect::<Result<Vec<_>, ParameterError>>()?
+            }
+        };
+        let sim = self.build_controller(robots)?;
+        let sim = match plant {
+            Some(p) => sim.with_plant(p)?,
+            None => sim,
+        };
+        let sim = match &self.uncertainty {
+            None => sim,
+            Some(u) => {
+                let mut sim = sim;
+                if !u.disturbance.is_off() {
+                    sim = sim.with_disturbance(Box::new(UnicycleDelta::new(
+                        u.disturbance.clone(),
+                        u.seed,
+                    )?));
+                }
+                if !u.noise.is_off() {
+                    sim = sim.with_noise(Box::new(UniformNoise::new(u.noise, u.seed)?));
+                }
+                if u.delay > 0 {
+                    sim = sim.with_delay(u.delay);
+                }
+                sim
+            }
+        };
+        Ok((sim, x0))
+    }
+
+    fn build_controller(
+        &self,
+        robots: Vec<Box<dyn RobotModel>>,
+    ) -> Result<BuiltSimulator, ParameterError> {
         let ctrl = CentralizedController::new(
             robots,
             self.formation_map(),
@@ -374,7 +605,7 @@ impl Scenario {
             self.k2.clone(),
             self.desired_trajectory(),
         )?;
-        Ok((Simulator::new(ctrl, self.sim_config())?, x0))
+        Simulator::new(ctrl, self.sim_config())
     }
 }
 

@@ -1,0 +1,455 @@
+//! `formation analyze`: the paper's stability analysis for a scenario's gains and robots.
+//!
+//! - A_z (34) Hurwitz, P of (36) and its eigenvalues ([`formation_core::analysis`]);
+//! - for `‖Π̄‖ ≤ π̄` (`--pibar`, or the bound implied by the scenario's disturbance): the
+//!   ball radius of (37), the worst case `2 π̄ σmax(P_R)` and the ultimate bound;
+//! - the bound (16) on the offset a and the internal-dynamics bound (25) on ω.
+//!
+//! # Math
+//! The implied π̄: per robot, `‖η‖ ≤ η̄` by [`DeltaSpec::eta_bound`] (η of (15)), so
+//! `‖Π‖ ≤ √(Σ η̄ᵢ²)` for the stacked Π of (26), and `‖Π̄‖ = ‖J̄⁻¹Π‖ ≤ ‖Π‖ / σmin(J̄)`,
+//! with `σmin(J̄)` the smallest over the desired trajectory sampled every control period
+//! (an approximation: the bound holds where the formation stays near z¹_d). Plant
+//! mismatch, noise and delay are not δ terms and are not part of this π̄.
+//!
+//! Desired output velocities `ξ̇_d = J̄(z¹_d) z²_d` (28) give `C_xpd`, `C_ypd` of (23)-(24)
+//! and `max‖ḣ_d‖`; the velocity tracking error is bounded to first order by
+//! `C_pe = σmax(J̄) · ultimate bound` (0 without uncertainty). Then (16):
+//! `a_min = C_hδ / ω_max` with `C_hδ = max‖ḣ_d‖ + C_pe + max|ū^s|`, and (25):
+//! `|ω| ≤ (C_γ3 + C_γ4)/|a|`, `C_γ3 = C_pe + C_xpd + C_δ`, `C_γ4 = C_pe + C_ypd + C_δ`,
+//! `C_δ` the bound of the slip speed `√(σ_l² + ū^s²)`.
+
+use crate::scenario::Scenario;
+use formation_core::analysis::{
+    AnalysisError, Lyapunov, LyapunovMethod, UltimateBound, internal_dynamics_bound,
+};
+use formation_core::nalgebra::{DMatrix, DVector};
+use formation_core::{DeltaSpec, FormationMap, RobotModel, Workspace};
+use serde::Serialize;
+use thiserror::Error;
+
+/// Why an analysis failed.
+#[derive(Debug, Error)]
+pub enum AnalyzeError {
+    /// The analysis itself (e.g. A_z not Hurwitz).
+    #[error("{0}")]
+    Analysis(#[from] AnalysisError),
+    /// A bad option or scenario value.
+    #[error("{0}")]
+    Parameter(#[from] formation_core::ParameterError),
+    /// The formation map failed on the desired trajectory.
+    #[error("at t = {t:.3} s the desired trajectory is outside the formation's domain: {source}")]
+    Domain {
+        /// Time [s].
+        t: f64,
+        /// What happened.
+        source: formation_core::FormationError,
+    },
+}
+
+/// Per-robot bounds (16) and (25).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RobotBounds {
+    /// Robot (1-based).
+    pub robot: usize,
+    /// Its offset a [m].
+    pub a: f64,
+    /// Whether `|a| ≥ a_min` (16).
+    pub a_ok: bool,
+    /// Its ω limit [rad/s] (∞ when unlimited).
+    pub w_max: f64,
+    /// `max |ẋ_d|` over the desired trajectory [m/s].
+    pub c_xpd: f64,
+    /// `max |ẏ_d|` [m/s].
+    pub c_ypd: f64,
+    /// `max ‖ḣ_d‖` [m/s].
+    pub max_speed: f64,
+    /// Bound (25) on |ω| [rad/s].
+    pub omega_bound: f64,
+    /// Bound η̄ on ‖η‖ of (15) implied by the disturbance [m/s²] (None if unbounded).
+    pub eta_bound: Option<f64>,
+}
+
+/// The result of `formation analyze` (`--json` prints this object).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Analysis {
+    /// Scenario name.
+    pub scenario: String,
+    /// Whether A_z (34) is Hurwitz (always true when this object exists).
+    pub hurwitz: bool,
+    /// Eigenvalues of A_z as `[re, im]`.
+    pub a_z_eigenvalues: Vec<[f64; 2]>,
+    /// How P was computed.
+    pub method: LyapunovMethod,
+    /// Q of (36), row-major.
+    pub q: Vec<Vec<f64>>,
+    /// P of (36), row-major.
+    pub p: Vec<Vec<f64>>,
+    /// Eigenvalues of P, non-decreasing.
+    pub p_eigenvalues: Vec<f64>,
+    /// Relative residual `‖A_zᵀP + PA_z + Q‖_F / ‖Q‖_F`.
+    pub lyapunov_residual: f64,
+    /// Relative difference closed form vs Bartels–Stewart (diagonal gains only).
+    pub cross_check: Option<f64>,
+    /// σmax of P's right block column.
+    pub sigma_p_right: f64,
+    /// π̄ used (None when no bound is known: random slip without `--pibar`).
+    pub pibar: Option<f64>,
+    /// Where π̄ came from: `option`, `disturbance` or `none`.
+    pub pibar_source: String,
+    /// `2 π̄ σmax(P_R)`.
+    pub worst_case: Option<f64>,
+    /// Radius of (37) outside which V decreases.
+    pub ball_radius: Option<f64>,
+    /// Level `λmax(P) r²` of the smallest level set of V containing the ball.
+    pub level: Option<f64>,
+    /// Ultimate bound on ‖z̃‖.
+    pub ultimate_bound: Option<f64>,
+    /// Smallest σ of J̄(z¹_d) over the desired trajectory.
+    pub sigma_min_jbar: f64,
+    /// Largest σ of J̄(z¹_d).
+    pub sigma_max_jbar: f64,
+    /// Velocity tracking error bound C_pe used in (16), (25) [m/s].
+    pub c_pe: f64,
+    /// C_hδ of (16) [m/s].
+    pub c_hd: f64,
+    /// Smallest ω limit of the robots [rad/s].
+    pub w_max: f64,
+    /// Bound (16): `a_min = C_hδ / ω_max` [m] (0 without an ω limit).
+    pub a_min: f64,
+    /// Per robot.
+    pub robots: Vec<RobotBounds>,
+}
+
+impl Analysis {
+    /// The bound (37) as the library computes it (for programmatic use).
+    pub fn bound(&self) -> Option<UltimateBound> {
+        Some(UltimateBound {
+            pibar: self.pibar?,
+            worst_case: self.worst_case?,
+            ball_radius: self.ball_radius?,
+            level: self.level?,
+            ultimate_bound: self.ultimate_bound?,
+        })
+    }
+}
+
+fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
+}
+
+/// Parses `--q`: one value (a multiple of I) or `2m` comma-separated diagonal entries.
+///
+/// # Errors
+/// Not numbers, wrong count, or not > 0.
+pub fn parse_q(text: &str, m: usize) -> Result<DMatrix<f64>, formation_core::ParameterError> {
+    let vals: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| {
+            formation_core::ParameterError::new("--q", text, format!("not a number: {e}"))
+        })?;
+    let d = match vals.len() {
+        1 => vec![vals[0]; 2 * m],
+        n if n == 2 * m => vals,
+        n => {
+            return Err(formation_core::ParameterError::new(
+                "--q",
+                format!("{n} values"),
+                format!("give 1 value or 2m = {} diagonal entries", 2 * m),
+            ));
+        }
+    };
+    for (i, &v) in d.iter().enumerate() {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(formation_core::ParameterError::new(
+                format!("--q[{i}]"),
+                v,
+                "must be finite and > 0",
+            ));
+        }
+    }
+    Ok(DMatrix::from_diagonal(&DVector::from_vec(d)))
+}
+
+/// Runs the analysis of `scenario` with optional `pibar` (≥ 0) and `q`.
+///
+/// # Errors
+/// `pibar` negative or NaN, A_z not Hurwitz, a numerical failure, or the desired
+/// trajectory leaving the formation's domain.
+pub fn analyze(
+    scenario: &Scenario,
+    pibar: Option<f64>,
+    q: Option<&DMatrix<f64>>,
+) -> Result<Analysis, AnalyzeError> {
+    if let Some(p) = pibar
+        && !(p.is_finite() && p >= 0.0)
+    {
+        return Err(
+            formation_core::ParameterError::new("--pibar", p, "must be finite and >= 0").into(),
+        );
+    }
+    let lyap = Lyapunov::new(&scenario.k1, &scenario.k2, q)?;
+    let map = scenario.formation_map();
+    let m = map.dim();
+    let n = map.robot_count();
+    let desired = scenario.desired_trajectory();
+    let (mut z1, mut z2, mut z2dot) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+    let mut xi_dot = vec![0.0; 2 * n];
+    let mut col = vec![0.0; m];
+    let mut out = vec![0.0; 2 * n];
+    let mut ws = Workspace::new(m);
+    let mut c_xpd = vec![0.0f64; n];
+    let mut c_ypd = vec![0.0f64; n];
+    let mut speed = vec![0.0f64; n];
+    let (mut smin, mut smax) = (f64::INFINITY, 0.0f64);
+    let steps = (scenario.duration / scenario.control_period).round() as usize;
+    for k in 0..=steps {
+        let t = k as f64 * scenario.control_period;
+        desired.sample(t, &mut z1, &mut z2, &mut z2dot);
+        map.jbar_mul(&z1, &z2, &mut xi_dot, &mut ws)
+            .map_err(|source| AnalyzeError::Domain { t, source })?;
+        for i in 0..n {
+            let (vx, vy) = (xi_dot[2 * i], xi_dot[2 * i + 1]);
+            c_xpd[i] = c_xpd[i].max(vx.abs());
+            c_ypd[i] = c_ypd[i].max(vy.abs());
+            speed[i] = speed[i].max(vx.hypot(vy));
+        }
+        let mut jbar = DMatrix::zeros(2 * n, m);
+        for j in 0..m {
+            col.iter_mut().for_each(|c| *c = 0.0);
+            col[j] = 1.0;
+            map.jbar_mul(&z1, &col, &mut out, &mut ws)
+                .map_err(|source| AnalyzeError::Domain { t, source })?;
+            for r in 0..2 * n {
+                jbar[(r, j)] = out[r];
+            }
+        }
+        let sv = jbar.singular_values();
+        smin = smin.min(sv.min());
+        smax = smax.max(sv.max());
+    }
+    let delta = scenario
+        .uncertainty
+        .as_ref()
+        .map(|u| u.disturbance.clone())
+        .unwrap_or_default();
+    let mut robots = Vec::with_capacity(n);
+    let mut etas = Vec::with_capacity(n);
+    for i in 0..n {
+        let r = scenario.unicycle(i)?;
+        let w_max = r.limits().w_max;
+        let eta = delta.eta_bound(r.a(), w_max);
+        etas.push(eta);
+        robots.push((r.a(), w_max, eta));
+    }
+    let (pibar, source) = match pibar {
+        Some(p) => (Some(p), "option"),
+        None if delta.is_off() => (Some(0.0), "none"),
+        None => {
+            let s: Option<f64> = etas.iter().map(|e| e.map(|e| e * e)).sum();
+            (s.map(|s| s.sqrt() / smin), "disturbance")
+        }
+    };
+    let bound = pibar.map(|p| lyap.bound(p));
+    let c_pe = bound
+        .map(|b| smax * b.ultimate_bound)
+        .unwrap_or(f64::INFINITY);
+    let slip = slip_bound(&delta);
+    let w_max = robots.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
+    let max_speed = speed.iter().copied().fold(0.0, f64::max);
+    let c_hd = max_speed + c_pe + slip;
+    let a_min = if w_max.is_finite() {
+        robots::min_offset_for_turn_rate(c_hd, w_max)
+    } else {
+        0.0
+    };
+    let robots = robots
+        .into_iter()
+        .enumerate()
+        .map(|(i, (a, w, eta))| RobotBounds {
+            robot: i + 1,
+            a,
+            a_ok: a.abs() >= a_min,
+            w_max: w,
+            c_xpd: c_xpd[i],
+            c_ypd: c_ypd[i],
+            max_speed: speed[i],
+            omega_bound: internal_dynamics_bound(a, c_pe + c_xpd[i] + slip, c_pe + c_ypd[i] + slip),
+            eta_bound: eta,
+        })
+        .collect();
+    Ok(Analysis {
+        scenario: scenario.name.clone(),
+        hurwitz: true,
+        a_z_eigenvalues: lyap.a_z_eigenvalues.iter().map(|&(r, i)| [r, i]).collect(),
+        method: lyap.method,
+        q: rows(&lyap.q),
+        p: rows(&lyap.p),
+        p_eigenvalues: lyap.p_eigenvalues.clone(),
+        lyapunov_residual: lyap.residual,
+        cross_check: lyap.cross_check,
+        sigma_p_right: lyap.sigma_p_right,
+        pibar,
+        pibar_source: source.to_string(),
+        worst_case: bound.map(|b| b.worst_case),
+        ball_radius: bound.map(|b| b.ball_radius),
+        level: bound.map(|b| b.level),
+        ultimate_bound: bound.map(|b| b.ultimate_bound),
+        sigma_min_jbar: smin,
+        sigma_max_jbar: smax,
+        c_pe,
+        c_hd,
+        w_max,
+        a_min,
+        robots,
+    })
+}
+
+fn slip_bound(d: &DeltaSpec) -> f64 {
+    d.slip_longitudinal.bound().hypot(d.slip_lateral.bound())
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.6}"))
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// The human-readable report.
+pub fn format_analysis(a: &Analysis) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "Stability analysis of scenario {:?} (De La Cruz & Carelli, (34)-(37))",
+        a.scenario
+    );
+    let right = a
+        .a_z_eigenvalues
+        .iter()
+        .map(|e| e[0])
+        .fold(f64::NEG_INFINITY, f64::max);
+    let _ = writeln!(
+        s,
+        "A_z (34): Hurwitz = {} (rightmost real part {right:.6})",
+        if a.hurwitz { "yes" } else { "no" }
+    );
+    let _ = writeln!(
+        s,
+        "P (36), Q = {}: {} (residual {:.2e}{})",
+        if a.q.iter().enumerate().all(|(i, r)| r
+            .iter()
+            .enumerate()
+            .all(|(j, &v)| v == if i == j { 1.0 } else { 0.0 }))
+        {
+            "I"
+        } else {
+            "given"
+        },
+        match a.method {
+            LyapunovMethod::ClosedForm => "closed form per coordinate",
+            LyapunovMethod::BartelsStewart => "Bartels–Stewart (Schur)",
+        },
+        a.lyapunov_residual,
+        a.cross_check
+            .map(|c| format!(", Bartels–Stewart agrees to {c:.1e}"))
+            .unwrap_or_default()
+    );
+    let ev: Vec<String> = a.p_eigenvalues.iter().map(|v| format!("{v:.6}")).collect();
+    let _ = writeln!(s, "eigenvalues of P: [{}]", ev.join(", "));
+    let _ = writeln!(s, "σmax(P[:, m..2m]) = {:.6}", a.sigma_p_right);
+    let _ = writeln!(
+        s,
+        "π̄ (bound on ‖J̄⁻¹Π‖) = {} ({})",
+        opt(a.pibar),
+        match a.pibar_source.as_str() {
+            "option" => "--pibar",
+            "disturbance" => "implied by the scenario's disturbance, σmin(J̄) along z1_d",
+            _ => "no disturbance",
+        }
+    );
+    if a.pibar.is_none() {
+        let _ = writeln!(
+            s,
+            "  (random slip has no bounded rate, so δ̇ in η of (15) is unbounded: pass --pibar)"
+        );
+    }
+    let _ = writeln!(
+        s,
+        "worst case 2‖P[0; Π̄]‖ = 2 π̄ σmax = {}",
+        opt(a.worst_case)
+    );
+    let _ = writeln!(
+        s,
+        "ball radius (37), V decreases outside: {}",
+        opt(a.ball_radius)
+    );
+    let _ = writeln!(
+        s,
+        "ultimate bound on ‖z̃‖ (level set of V): {}",
+        opt(a.ultimate_bound)
+    );
+    let _ = writeln!(
+        s,
+        "(16): C_hδ = {:.4} m/s, ω_max = {} rad/s → a ≥ a_min = {:.4} m",
+        a.c_hd, a.w_max, a.a_min
+    );
+    for r in &a.robots {
+        let _ = writeln!(
+            s,
+            "  robot {}: a = {} m ({}), max‖ḣ_d‖ = {:.4} m/s, (25): |ω| ≤ {:.4} rad/s (limit {})",
+            r.robot,
+            r.a,
+            if r.a_ok { "ok" } else { "BELOW a_min" },
+            r.max_speed,
+            r.omega_bound,
+            r.w_max
+        );
+    }
+    s
+}
+
+/// `formation analyze FILE [--json] [--pibar X] [--q Q]`: prints the analysis; exit
+/// status 2 on a bad scenario, option or a failed analysis.
+pub fn command(
+    file: &std::path::Path,
+    json: bool,
+    pibar: Option<f64>,
+    q: Option<&str>,
+) -> std::process::ExitCode {
+    use std::process::ExitCode;
+    let sc = match Scenario::load(file) {
+        Ok(sc) => sc,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let q = match q.map(|t| parse_q(t, sc.formation_map().dim())).transpose() {
+        Ok(q) => q,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match analyze(&sc, pibar, q.as_ref()) {
+        Ok(a) => {
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&a).expect("analysis serializes")
+                );
+            } else {
+                print!("{}", format_analysis(&a));
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {}: {e}", file.display());
+            ExitCode::from(2)
+        }
+    }
+}
