@@ -117,6 +117,9 @@ pub struct Analysis {
     pub w_max: f64,
     /// Bound (16): `a_min = C_hδ / ω_max` [m] (0 without an ω limit).
     pub a_min: f64,
+    /// (16) without the tracking-error allowance: `(max‖ḣ_d‖ + max|ū^s|) / ω_max` [m], the
+    /// bound once the formation tracks exactly.
+    pub a_min_nominal: f64,
     /// Per robot.
     pub robots: Vec<RobotBounds>,
 }
@@ -262,11 +265,14 @@ pub fn analyze(
     let w_max = robots.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
     let max_speed = speed.iter().copied().fold(0.0, f64::max);
     let c_hd = max_speed + c_pe + slip;
-    let a_min = if w_max.is_finite() {
-        robots::min_offset_for_turn_rate(c_hd, w_max)
-    } else {
-        0.0
+    let offset = |c: f64| {
+        if w_max.is_finite() {
+            robots::min_offset_for_turn_rate(c, w_max)
+        } else {
+            0.0
+        }
     };
+    let (a_min, a_min_nominal) = (offset(c_hd), offset(max_speed + slip));
     let robots = robots
         .into_iter()
         .enumerate()
@@ -305,6 +311,7 @@ pub fn analyze(
         c_hd,
         w_max,
         a_min,
+        a_min_nominal,
         robots,
     })
 }
@@ -396,6 +403,11 @@ pub fn format_analysis(a: &Analysis) -> String {
         s,
         "(16): C_hδ = {:.4} m/s, ω_max = {} rad/s → a ≥ a_min = {:.4} m",
         a.c_hd, a.w_max, a.a_min
+    );
+    let _ = writeln!(
+        s,
+        "     (without the tracking-error allowance C_pe = {:.4} m/s: a_min = {:.4} m)",
+        a.c_pe, a.a_min_nominal
     );
     for r in &a.robots {
         let _ = writeln!(

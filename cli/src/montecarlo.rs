@@ -12,7 +12,7 @@
 
 use crate::analyze::analyze;
 use crate::run::{RunError, Summary, run_scenario};
-use crate::scenario::{PlantSpec, Scenario, Uncertainty};
+use crate::scenario::{PlantSpec, Scenario};
 use formation_core::uncertainty::mix64;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::StdRng;
@@ -169,7 +169,7 @@ pub fn randomized(
         e.initial.y += pm(mc.initial_position, &mut rng);
         e.initial.psi += pm(mc.initial_heading, &mut rng);
     }
-    let mut u = sc.uncertainty.take().unwrap_or_else(Uncertainty::default);
+    let mut u = sc.uncertainty.take().unwrap_or_default();
     u.seed = s;
     if mc.theta_relative > 0.0 {
         let plant = base.plant_robots()?;

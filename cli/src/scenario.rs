@@ -477,7 +477,7 @@ impl Scenario {
                     (None, Some(p)) => p.theta,
                     (None, None) => {
                         return Err(ParameterError::new(
-                            format!("{f}"),
+                            f.to_string(),
                             "Unicycle without preset or theta",
                             "give `preset: \"...\"` or `theta: [θ1, ..., θ6]`",
                         ));

@@ -203,15 +203,9 @@ fn delay_feeds_the_controller_the_state_of_d_periods_ago() {
         let t = p as f64 * sc.control_period;
         let src = &w.states[p.saturating_sub(d)];
         let cmd = c.step(t, src).unwrap();
-        for i in 0..2 {
-            assert!(
-                (cmd[i].u_ref - w.commands[p][i].0).abs() < 1e-12,
-                "period {p}"
-            );
-            assert!(
-                (cmd[i].w_ref - w.commands[p][i].1).abs() < 1e-12,
-                "period {p}"
-            );
+        for (c, logged) in cmd.iter().zip(&w.commands[p]) {
+            assert!((c.u_ref - logged.0).abs() < 1e-12, "period {p}");
+            assert!((c.w_ref - logged.1).abs() < 1e-12, "period {p}");
         }
     }
     // and the delay changes the run
@@ -253,9 +247,9 @@ fn noise_is_bounded_and_reproducible() {
     let mut max_dev = [0.0f64; 5];
     for (p, st) in w.states.iter().enumerate() {
         let mut meas = st.clone();
-        for i in 0..2 {
+        for (i, robot) in robots.iter().enumerate() {
             let rg = 5 * i..5 * i + 5;
-            let truth: Telemetry = robots[i].telemetry(&st[rg.clone()]);
+            let truth: Telemetry = robot.telemetry(&st[rg.clone()]);
             let mut tel = truth;
             noise.corrupt(p, i, &mut tel);
             for (k, (a, b)) in [
@@ -270,15 +264,12 @@ fn noise_is_bounded_and_reproducible() {
             {
                 max_dev[k] = max_dev[k].max((a - b).abs());
             }
-            robots[i].state_from_telemetry(&tel, &mut meas[rg]);
+            robot.state_from_telemetry(&tel, &mut meas[rg]);
         }
         let cmd = c.step(p as f64 * sc.control_period, &meas).unwrap();
-        for i in 0..2 {
-            assert_eq!(
-                cmd[i].u_ref.to_bits(),
-                w.commands[p][i].0.to_bits(),
-                "period {p}"
-            );
+        for (c, logged) in cmd.iter().zip(&w.commands[p]) {
+            assert_eq!(c.u_ref.to_bits(), logged.0.to_bits(), "period {p}");
+            assert_eq!(c.w_ref.to_bits(), logged.1.to_bits(), "period {p}");
         }
     }
     let bounds = [0.01, 0.01, 0.02, 0.03, 0.04];
