@@ -89,6 +89,9 @@ pub struct Summary {
     pub final_error_norm: f64,
     /// Largest `‖z̃‖` at or after the settle time.
     pub max_error_norm_after_settle: f64,
+    /// Formation, limits and links of the run, for `formation plot DIR`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub setup: Option<crate::plot::RunSetup>,
 }
 
 /// An observer that streams `trajectory.csv` and accumulates error statistics.
@@ -246,6 +249,7 @@ impl Recorder {
             control_energy: self.energy,
             final_error_norm: self.final_norm,
             max_error_norm_after_settle: self.max_norm_after,
+            setup: None,
         })
     }
 }
@@ -350,7 +354,8 @@ pub fn run_scenario(scenario: &Scenario, out_dir: Option<&Path>) -> Result<RunRe
     let mut rec = Recorder::new(out_dir, n, components, scenario.settle_time)?;
     let result = sim.run(&x0, &mut rec);
     let err = result.as_ref().err();
-    let summary = rec.finish(&scenario.name, scenario.bounds, err)?;
+    let mut summary = rec.finish(&scenario.name, scenario.bounds, err)?;
+    summary.setup = crate::plot::RunSetup::from_scenario(scenario).ok();
     if let Some(d) = out_dir {
         let path = d.join("summary.json");
         let text = serde_json::to_string_pretty(&summary).expect("summary serializes");

@@ -10,7 +10,8 @@
 //! - [`FormationController`] / [`CentralizedController`]: eq. (31) on the stacked
 //!   system (26).
 //! - [`Simulator`]: sampled-data loop with zero-order hold, RK4, saturation; plant
-//!   mismatch, measurement noise and delay, disturbances ([`disturbance`]).
+//!   mismatch, measurement noise and delay, disturbances ([`uncertainty`]).
+//! - [`ControlLoop`]: the same controller for real robots, one call per control period.
 //! - [`analysis`]: A_z (34), Lyapunov P (36) and the ultimate bound (37).
 //!
 //! Units are SI: metres, seconds, radians.
@@ -18,6 +19,7 @@
 
 pub mod analysis;
 pub mod angle;
+pub mod control_loop;
 pub mod controller;
 pub mod error;
 pub mod formation_map;
@@ -30,6 +32,7 @@ pub mod trajectory;
 pub mod uncertainty;
 
 pub use angle::{angle_on_branch, wrap_to_pi};
+pub use control_loop::{ControlLoop, ControlLoopError, LoopConfig};
 pub use controller::{CentralizedController, Fleet, FormationController, Gains};
 pub use error::{FormationError, ParameterError, SimError};
 pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, derived};
