@@ -75,6 +75,10 @@ pub struct RobotBounds {
 pub struct Analysis {
     /// Scenario name.
     pub scenario: String,
+    /// The scenario's control law. The analysis is that of (31) with the exact
+    /// compensation (14); for the kinematic baseline the neglected dynamics are part of Π
+    /// and not covered by π̄.
+    pub controller: crate::scenario::ControllerKind,
     /// Whether A_z (34) is Hurwitz (always true when this object exists).
     pub hurwitz: bool,
     /// Eigenvalues of A_z as `[re, im]`.
@@ -290,6 +294,7 @@ pub fn analyze(
         .collect();
     Ok(Analysis {
         scenario: scenario.name.clone(),
+        controller: scenario.controller,
         hurwitz: true,
         a_z_eigenvalues: lyap.a_z_eigenvalues.iter().map(|&(r, i)| [r, i]).collect(),
         method: lyap.method,
@@ -365,6 +370,12 @@ pub fn format_analysis(a: &Analysis) -> String {
             .map(|c| format!(", Bartels–Stewart agrees to {c:.1e}"))
             .unwrap_or_default()
     );
+    if a.controller == crate::scenario::ControllerKind::Kinematic {
+        let _ = writeln!(
+            s,
+            "note: the scenario uses the kinematic baseline; its neglected dynamics are part of Π and not in π̄ below"
+        );
+    }
     let ev: Vec<String> = a.p_eigenvalues.iter().map(|v| format!("{v:.6}")).collect();
     let _ = writeln!(s, "eigenvalues of P: [{}]", ev.join(", "));
     let _ = writeln!(s, "σmax(P[:, m..2m]) = {:.6}", a.sigma_p_right);
