@@ -99,6 +99,14 @@ enum Command {
         /// Scenario file in RON (its robots, formation, gains, desired trajectory, limits).
         file: PathBuf,
     },
+    /// Identify θ₁..θ₆ of model (7) from a velocity log (t,u_ref,w_ref,u,w) by filtered
+    /// least squares on eq. (10); report standard errors, residual, condition number and
+    /// a hold-out validation. Exit status 2 on a bad log or when the data cannot
+    /// determine θ.
+    Identify(formation_cli::identify::IdentifyArgs),
+    /// Simulate a robot under a rich excitation (sums of sinusoids within its command
+    /// limits) and write a velocity log for `identify`.
+    Excite(formation_cli::identify::ExciteArgs),
 }
 
 fn main() -> ExitCode {
@@ -133,6 +141,8 @@ fn main() -> ExitCode {
         }) => formation_cli::montecarlo::command(&file, runs, threads, seed, &out),
         Some(Command::Plot { dir }) => formation_cli::plot::command(&dir),
         Some(Command::Control { file }) => formation_cli::control::command(&file),
+        Some(Command::Identify(args)) => formation_cli::identify::run_identify(&args),
+        Some(Command::Excite(args)) => formation_cli::identify::run_excite(&args),
     }
 }
 
@@ -210,5 +220,14 @@ fn list_robots() {
     }
     println!(
         "\nSources: see `robots::presets` (De La Cruz & Carelli 2006; Martins, MATLAB File Exchange 44850)."
+    );
+    println!(
+        "Pioneer 3-DX presets carry |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, |du| <= 0.3 m/s², |dw| <= 1.745 rad/s²."
+    );
+    println!(
+        "Also in scenarios: Unicycle(file: Some(\"robot.ron\"), a: ..) (a file from `formation identify --out`),"
+    );
+    println!(
+        "Omnidirectional(tau: (u: .., v: .., w: ..), a: .., heading: .., heading_gain: ..), KinematicUnicycle(a: ..)."
     );
 }

@@ -179,9 +179,11 @@ pub fn randomized(
                 Some(p) => p[i].theta().0,
                 None => base.unicycle(i)?.theta().0,
             };
-            thetas.push(std::array::from_fn(|k| {
-                th[k] * (1.0 + pm(mc.theta_relative, &mut rng))
-            }));
+            thetas.push(
+                th.iter()
+                    .map(|&t| t * (1.0 + pm(mc.theta_relative, &mut rng)))
+                    .collect(),
+            );
         }
         u.plant = Some(PlantSpec::ThetaPerRobot(thetas));
     }

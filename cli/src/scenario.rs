@@ -8,9 +8,11 @@ use formation_core::{
     Telemetry, UnicycleDelta, UniformNoise,
 };
 use formations::{AnyFormation, FormationSpec};
-use robots::{Theta, Unicycle, preset};
+use robots::{
+    KinematicUnicycle, Omnidirectional, RobotFile, Theta, TimeConstants, Unicycle, preset,
+};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 /// The scenario of the paper's Section V, embedded in the binary.
@@ -40,17 +42,51 @@ pub struct Initial {
 #[serde(deny_unknown_fields)]
 pub enum ModelSpec {
     /// The dynamic unicycle (7): `preset` names a published θ (see `formation robots`),
-    /// or `theta` gives θ₁..θ₆ directly; `a` [m] is the output point's offset (≠ 0).
+    /// or `file` a robot preset file (RON, e.g. written by `formation identify --out`;
+    /// a relative path is taken from the scenario file's folder), or `theta` gives
+    /// θ₁..θ₆ directly; `a` [m] is the output point's offset (≠ 0).
     Unicycle {
         /// A preset name.
         #[serde(default)]
         preset: Option<String>,
-        /// θ₁..θ₆ (overrides the preset's), six numbers.
+        /// A robot preset file (RON, [`RobotFile`]); exclusive with `preset`.
+        #[serde(default)]
+        file: Option<String>,
+        /// θ₁..θ₆ (overrides the preset's or the file's), six numbers.
         #[serde(default)]
         theta: Option<Vec<f64>>,
         /// Offset a [m] of the output point ahead of the axle.
         a: f64,
     },
+    /// An omnidirectional robot whose velocity loop is a first-order lag
+    /// ([`Omnidirectional`]): time constants `tau: (u: .., v: .., w: ..)` [s], output offset
+    /// `a` [m] (default 0), heading set-point `heading` [rad] (default 0) held with gain
+    /// `heading_gain` [1/s] (default 1).
+    Omnidirectional {
+        /// Time constants τ_u, τ_v, τ_ω [s].
+        tau: TimeConstants,
+        /// Offset a [m] of the output point ahead of the centre. Default 0.
+        #[serde(default)]
+        a: f64,
+        /// Heading set-point ψ_d [rad]. Default 0.
+        #[serde(default)]
+        heading: f64,
+        /// Heading gain k_ψ [1/s]. Default 1.
+        #[serde(default = "one")]
+        heading_gain: f64,
+    },
+    /// The kinematic unicycle ([`KinematicUnicycle`]): velocities follow commands
+    /// instantly; `a` [m] is the output point's offset (≠ 0). Its limits keep their usual
+    /// meaning (speeds `u_max`, `w_max`; accelerations `du_max`, `dw_max`); the speed
+    /// bounds act inside the model and are dropped with `saturate: false`.
+    KinematicUnicycle {
+        /// Offset a [m] of the output point ahead of the axle.
+        a: f64,
+    },
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// One robot of the scenario.
@@ -122,6 +158,10 @@ pub struct Scenario {
     /// Bounds to judge the post-settle errors against.
     #[serde(default)]
     pub bounds: Option<Bounds>,
+    /// Folder that relative robot `file` paths are taken from (the scenario file's own
+    /// folder when loaded by [`Scenario::load`]; the working directory otherwise).
+    #[serde(skip)]
+    pub base_dir: Option<PathBuf>,
     /// Which control law computes the commands (default the paper's `Dynamic`).
     #[serde(default)]
     pub controller: ControllerKind,
@@ -131,6 +171,13 @@ pub struct Scenario {
     /// Ranges for `formation montecarlo`'s randomized copies (default: none randomized).
     #[serde(default)]
     pub montecarlo: Option<MonteCarloSpec>,
+}
+
+/// A built robot: the dynamic unicycle, whose θ plant mismatch and the kinematic
+/// baseline change, or any other model.
+enum RobotBuild {
+    Unicycle(Unicycle),
+    Other(Box<dyn RobotModel>),
 }
 
 /// The control law.
@@ -150,16 +197,16 @@ pub enum ControllerKind {
 /// How the plant's θ differs from the θ the controller uses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum PlantSpec {
-    /// Every robot's plant has this θ₁..θ₆.
-    Theta([f64; 6]),
+    /// Every robot's plant has this θ₁..θ₆ (six numbers).
+    Theta(Vec<f64>),
     /// Every robot's plant has this preset's θ.
     Preset(String),
-    /// Relative mismatch: `θ_plant,k = θ_k (1 + r_k)` for every robot.
-    Relative([f64; 6]),
-    /// Relative mismatch per robot (one entry per robot, in order).
-    RelativePerRobot(Vec<[f64; 6]>),
-    /// θ₁..θ₆ per robot (one entry per robot, in order).
-    ThetaPerRobot(Vec<[f64; 6]>),
+    /// Relative mismatch: `θ_plant,k = θ_k (1 + r_k)` for every robot (six numbers).
+    Relative(Vec<f64>),
+    /// Relative mismatch per robot (one list of six per robot, in order).
+    RelativePerRobot(Vec<Vec<f64>>),
+    /// θ₁..θ₆ per robot (one list of six per robot, in order).
+    ThetaPerRobot(Vec<Vec<f64>>),
 }
 
 /// Simulated uncertainty (all off by default, all seeded).
@@ -248,12 +295,25 @@ impl Scenario {
     /// # Errors
     /// Syntax errors with line:column, then any invalid value with its field.
     pub fn from_ron(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        let sc: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Syntax {
+        Self::from_ron_in(text, file, None)
+    }
+
+    /// Parses RON text whose relative robot `file` paths are taken from `base_dir`.
+    ///
+    /// # Errors
+    /// As [`from_ron`](Self::from_ron).
+    pub fn from_ron_in(
+        text: &str,
+        file: &str,
+        base_dir: Option<&Path>,
+    ) -> Result<Self, ScenarioError> {
+        let mut sc: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Syntax {
             file: file.to_string(),
             line: e.span.start.line,
             col: e.span.start.col,
             message: e.code.to_string(),
         })?;
+        sc.base_dir = base_dir.map(Path::to_path_buf);
         sc.validate().map_err(|source| ScenarioError::Invalid {
             file: file.to_string(),
             source,
@@ -268,7 +328,7 @@ impl Scenario {
             file: file.clone(),
             source,
         })?;
-        Self::from_ron(&text, &file)
+        Self::from_ron_in(&text, &file, path.parent())
     }
 
     /// The embedded paper scenario.
@@ -378,6 +438,11 @@ impl Scenario {
             }
             self.plant_robots()?;
         }
+        if self.controller == ControllerKind::Kinematic {
+            for i in 0..self.robots.len() {
+                self.unicycle(i)?;
+            }
+        }
         if let Some(mc) = &self.montecarlo {
             for (n, v) in [
                 ("initial_position", mc.initial_position),
@@ -441,8 +506,17 @@ impl Scenario {
             let nominal = self.unicycle(i)?;
             let th = nominal.theta().0;
             let f = "uncertainty.plant";
+            let six = |v: &[f64], what: &str| -> Result<[f64; 6], ParameterError> {
+                v.try_into().map_err(|_| {
+                    ParameterError::new(
+                        format!("{f}.{what}"),
+                        format!("{} numbers", v.len()),
+                        "θ has six entries θ1..θ6",
+                    )
+                })
+            };
             let plant = match spec {
-                PlantSpec::Theta(t) => Theta(*t),
+                PlantSpec::Theta(t) => Theta(six(t, "Theta")?),
                 PlantSpec::Preset(n) => {
                     preset(n)
                         .ok_or_else(|| {
@@ -454,11 +528,15 @@ impl Scenario {
                         })?
                         .theta
                 }
-                PlantSpec::Relative(r) => Theta(std::array::from_fn(|k| th[k] * (1.0 + r[k]))),
-                PlantSpec::RelativePerRobot(v) => {
-                    Theta(std::array::from_fn(|k| th[k] * (1.0 + v[i][k])))
+                PlantSpec::Relative(r) => {
+                    let r = six(r, "Relative")?;
+                    Theta(std::array::from_fn(|k| th[k] * (1.0 + r[k])))
                 }
-                PlantSpec::ThetaPerRobot(v) => Theta(v[i]),
+                PlantSpec::RelativePerRobot(v) => {
+                    let r = six(&v[i], &format!("RelativePerRobot[{i}]"))?;
+                    Theta(std::array::from_fn(|k| th[k] * (1.0 + r[k])))
+                }
+                PlantSpec::ThetaPerRobot(v) => Theta(six(&v[i], &format!("ThetaPerRobot[{i}]"))?),
             };
             let field = format!("{f} (robot {})", i + 1);
             plant.validate(&field)?;
@@ -475,16 +553,96 @@ impl Scenario {
 
     /// Builds robot `i` (0-based).
     pub fn robot(&self, i: usize) -> Result<Box<dyn RobotModel>, ParameterError> {
-        Ok(Box::new(self.unicycle(i)?))
+        Ok(match self.build_robot(i)? {
+            RobotBuild::Unicycle(r) => Box::new(r),
+            RobotBuild::Other(r) => r,
+        })
     }
 
-    /// Builds robot `i` (0-based) as the concrete unicycle.
+    /// Builds robot `i` (0-based) as the concrete dynamic unicycle (7), for plant
+    /// mismatch and the kinematic baseline, which change its θ.
+    ///
+    /// # Errors
+    /// As [`robot`](Self::robot), and a robot that is not a `Unicycle`.
     pub fn unicycle(&self, i: usize) -> Result<Unicycle, ParameterError> {
+        match self.build_robot(i)? {
+            RobotBuild::Unicycle(r) => Ok(r),
+            RobotBuild::Other(r) => Err(ParameterError::new(
+                format!("robots[{i}].model"),
+                r.name().to_string(),
+                "plant mismatch (`uncertainty.plant`, `montecarlo.theta_relative`) and `controller: Kinematic` need Unicycle models (θ of (7))",
+            )),
+        }
+    }
+
+    fn build_robot(&self, i: usize) -> Result<RobotBuild, ParameterError> {
         let e = &self.robots[i];
         let f = format!("robots[{i}].model");
         match &e.model {
             ModelSpec::Unicycle {
+                preset: Some(_),
+                file: Some(_),
+                ..
+            } => Err(ParameterError::new(
+                f.to_string(),
+                "Unicycle with both preset and file",
+                "give one of `preset: Some(\"...\")` or `file: Some(\"robot.ron\")`",
+            )),
+            ModelSpec::Unicycle {
+                preset: None,
+                file: Some(path),
+                theta,
+                a,
+            } => {
+                let full = match &self.base_dir {
+                    Some(d) => d.join(path),
+                    None => PathBuf::from(path),
+                };
+                let rf = RobotFile::load(&full).map_err(|err| {
+                    ParameterError::new(format!("{f}.file"), format!("{path:?}"), err.to_string())
+                })?;
+                let th = match theta {
+                    Some(t) => Theta(t.as_slice().try_into().map_err(|_| {
+                        ParameterError::new(
+                            format!("{f}.theta"),
+                            format!("{} numbers", t.len()),
+                            "θ has six entries θ1..θ6",
+                        )
+                    })?),
+                    None => rf.theta(),
+                };
+                let limits = e.limits.or(self.limits).or(rf.limits).unwrap_or_default();
+                let r = Unicycle::new(th, *a, limits)
+                    .map_err(|err| self.prefix_error(i, err))?
+                    .named(rf.name.clone());
+                Ok(RobotBuild::Unicycle(r))
+            }
+            ModelSpec::Omnidirectional {
+                tau,
+                a,
+                heading,
+                heading_gain,
+            } => {
+                let limits = e.limits.or(self.limits).unwrap_or_default();
+                let r = Omnidirectional::new(*tau, *a, *heading, *heading_gain, limits)
+                    .map_err(|err| self.prefix_error(i, err))?;
+                Ok(RobotBuild::Other(Box::new(r)))
+            }
+            ModelSpec::KinematicUnicycle { a } => {
+                // the speed bounds act inside the model (saturated integrator), so
+                // `saturate: false` must remove them here
+                let limits = if self.saturate {
+                    e.limits.or(self.limits).unwrap_or_default()
+                } else {
+                    CommandLimits::unbounded()
+                };
+                let r =
+                    KinematicUnicycle::new(*a, limits).map_err(|err| self.prefix_error(i, err))?;
+                Ok(RobotBuild::Other(Box::new(r)))
+            }
+            ModelSpec::Unicycle {
                 preset: name,
+                file: None,
                 theta,
                 a,
             } => {
@@ -533,8 +691,21 @@ impl Scenario {
                     Some(n) => r.named(n.clone()),
                     None => r,
                 };
-                Ok(r)
+                Ok(RobotBuild::Unicycle(r))
             }
+        }
+    }
+
+    /// Prefixes a robot constructor's error field with `robots[i].` (limits) or
+    /// `robots[i].model.` (model parameters).
+    fn prefix_error(&self, i: usize, err: ParameterError) -> ParameterError {
+        ParameterError {
+            field: if err.field.starts_with("limits") {
+                format!("robots[{i}].{}", err.field)
+            } else {
+                format!("robots[{i}].model.{}", err.field)
+            },
+            ..err
         }
     }
 

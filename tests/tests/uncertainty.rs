@@ -299,12 +299,12 @@ fn plant_equal_to_model_changes_nothing_and_mismatch_changes_the_run() {
     };
     let base = run(&sc);
     sc.uncertainty = Some(Uncertainty {
-        plant: Some(PlantSpec::Relative([0.0; 6])),
+        plant: Some(PlantSpec::Relative(vec![0.0; 6])),
         ..Default::default()
     });
     assert_eq!(run(&sc), base, "a zero mismatch plant is the model");
     sc.uncertainty = Some(Uncertainty {
-        plant: Some(PlantSpec::Relative([0.3, -0.2, 0.0, 0.1, 0.0, 0.1])),
+        plant: Some(PlantSpec::Relative(vec![0.3, -0.2, 0.0, 0.1, 0.0, 0.1])),
         ..Default::default()
     });
     let mis = run(&sc);
@@ -323,10 +323,19 @@ fn plant_equal_to_model_changes_nothing_and_mismatch_changes_the_run() {
     let e = sc.validate().unwrap_err();
     assert!(e.field.contains("uncertainty.plant"), "{e}");
     sc.uncertainty = Some(Uncertainty {
-        plant: Some(PlantSpec::Relative([-1.5, 0.0, 0.0, 0.0, 0.0, 0.0])),
+        plant: Some(PlantSpec::Relative(vec![-1.5, 0.0, 0.0, 0.0, 0.0, 0.0])),
         ..Default::default()
     });
     assert!(sc.validate().is_err(), "θ1 would be negative");
+    sc.uncertainty = Some(Uncertainty {
+        plant: Some(PlantSpec::Relative(vec![0.1; 5])),
+        ..Default::default()
+    });
+    let e = sc.validate().unwrap_err();
+    assert!(
+        e.field.contains("Relative") && e.reason.contains("six"),
+        "{e}"
+    );
 }
 
 #[test]
