@@ -419,6 +419,18 @@ impl Scenario {
         }
         if let Some(u) = &self.uncertainty {
             u.disturbance.validate("uncertainty.disturbance")?;
+            if !u.disturbance.is_off() {
+                // the δ of (7) are defined for the unicycle's state [x, y, ψ, u, ω]
+                for i in 0..self.robots.len() {
+                    self.unicycle(i).map_err(|e| ParameterError {
+                        reason: format!(
+                            "uncertainty.disturbance needs Unicycle models: {}",
+                            e.reason
+                        ),
+                        ..e
+                    })?;
+                }
+            }
             u.noise.validate("uncertainty.noise")?;
             if self.control_mode == ControlMode::Continuous && (!u.noise.is_off() || u.delay > 0) {
                 return Err(ParameterError::new(

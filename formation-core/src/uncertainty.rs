@@ -273,8 +273,13 @@ impl UnicycleDelta {
 }
 
 impl Disturbance for UnicycleDelta {
+    /// Writes zeros for a state shorter than `[x, y, ψ, u, ω]` (not a unicycle).
     #[inline]
     fn delta(&mut self, t: f64, robot: usize, state: &[f64], out: &mut [f64]) {
+        if out.len() < 5 || state.len() < 5 {
+            out.fill(0.0);
+            return;
+        }
         let s = &self.spec;
         let (lat, lon) = (
             s.slip_lateral.value(t, self.seed, robot, 0),

@@ -463,3 +463,38 @@ fn kinematic_baseline_is_worse_at_speed_under_pioneer_dynamics() {
     assert_eq!(sim.controller().fleet().robots()[0].name(), "kinematic");
     assert_eq!(sim.plant().robots()[0].name(), "pioneer3dx-camera");
 }
+
+#[test]
+fn unicycle_only_options_reject_other_models_clearly() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let base = Scenario::load(&root.join("mixed.ron")).unwrap();
+    let mut sc = base.clone();
+    sc.uncertainty = Some(Uncertainty {
+        disturbance: DeltaSpec {
+            du: Signal::Constant(0.01),
+            ..Default::default()
+        },
+        ..Default::default()
+    });
+    let e = sc.validate().unwrap_err();
+    assert!(
+        e.field.starts_with("robots[") && e.reason.contains("Unicycle"),
+        "{e}"
+    );
+    let mut sc = base.clone();
+    sc.controller = ControllerKind::Kinematic;
+    let e = sc.validate().unwrap_err();
+    assert!(e.reason.contains("Kinematic"), "{e}");
+    // noise and delay work on any model
+    let mut sc = base;
+    sc.uncertainty = Some(Uncertainty {
+        noise: NoiseSpec {
+            position: 0.001,
+            ..Default::default()
+        },
+        delay: 1,
+        ..Default::default()
+    });
+    sc.validate().unwrap();
+    formation_cli::run_scenario(&sc, None).unwrap();
+}
