@@ -5,9 +5,11 @@
 //! real robots over JSON lines ([`control`]), and identification from logs ([`identify`]).
 #![warn(missing_docs)]
 
+pub mod analyze;
 pub mod bench;
 pub mod control;
 pub mod identify;
+pub mod montecarlo;
 pub mod plot;
 pub mod run;
 pub mod scenario;
