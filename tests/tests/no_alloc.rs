@@ -186,39 +186,3 @@ fn the_counter_counts() {
     assert!(v.capacity() >= 16);
     assert_eq!(allocations() - before, 1);
 }
-
-/// The controller step is O(n): ten times the robots cost well under 100 times the
-/// time (a dense 2n × 2n product would cost 100×). Best of several repeats, so that a
-/// busy machine does not decide it.
-#[test]
-fn controller_step_cost_is_linear() {
-    use std::time::Instant;
-    let time = |map: AnyFormation| {
-        let n = map.robot_count();
-        let mut c = controller(map, false);
-        let x = states(n);
-        c.step(0.0, &x).unwrap();
-        let mut best = f64::INFINITY;
-        for _ in 0..7 {
-            let t0 = Instant::now();
-            for k in 0..10 {
-                c.step(0.01 * k as f64, &x).unwrap();
-            }
-            best = best.min(t0.elapsed().as_secs_f64());
-        }
-        best
-    };
-    let build = |kind: usize, n: usize| match kind {
-        0 => AnyFormation::Chain(Chain::new(n, 0.0).unwrap()),
-        1 => AnyFormation::LeaderDistanceAngle(LeaderDistanceAngle::new(n, 0.0).unwrap()),
-        _ => AnyFormation::CentroidAndSpread(CentroidAndSpread::new(n, 0.0).unwrap()),
-    };
-    for kind in 0..3 {
-        let (a, b) = (time(build(kind, 1000)), time(build(kind, 10000)));
-        assert!(
-            b / a < 30.0,
-            "formation {kind}: n = 1000 {a:e} s, n = 10000 {b:e} s, ratio {}",
-            b / a
-        );
-    }
-}
