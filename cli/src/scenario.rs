@@ -13,7 +13,6 @@ use robots::{
 };
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use thiserror::Error;
 
 /// The scenario of the paper's Section V, embedded in the binary.
 pub const PAPER_SCENARIO: &str = include_str!("../../scenarios/paper.ron");
@@ -265,38 +264,8 @@ fn yes() -> bool {
     true
 }
 
-/// Why a scenario could not be loaded.
-#[derive(Debug, Error)]
-pub enum ScenarioError {
-    /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// The file.
-        file: String,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// Malformed RON.
-    #[error("{file}:{line}:{col}: {message}")]
-    Syntax {
-        /// The file.
-        file: String,
-        /// 1-based line.
-        line: usize,
-        /// 1-based column.
-        col: usize,
-        /// What is wrong.
-        message: String,
-    },
-    /// A well-formed file with a bad value.
-    #[error("{file}: {source}")]
-    Invalid {
-        /// The file.
-        file: String,
-        /// The field, its value and the requirement.
-        source: ParameterError,
-    },
-}
+/// Why a scenario could not be loaded (file, line:column or field and value).
+pub type ScenarioError = formation_core::LoadError;
 
 /// The built objects of a scenario, ready to simulate.
 pub type BuiltSimulator = Simulator<Box<dyn RobotModel>, AnyFormation>;
@@ -336,10 +305,7 @@ impl Scenario {
     /// Reads and parses a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let text = formation_core::LoadError::read(path)?;
         Self::from_ron_in(&text, &file, path.parent())
     }
 

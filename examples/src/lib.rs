@@ -10,8 +10,8 @@ pub use triangle::Triangle;
 use formation_cli::run::{Recorder, Summary};
 use formation_cli::scenario::{Bounds, DesiredSpec, Initial, ModelSpec, RobotEntry};
 use formation_core::{
-    CentralizedController, CommandLimits, ControlMode, DesiredTrajectory, Gains, PathTrajectory,
-    PerComponent, RobotModel, SimConfig, Simulator, Telemetry,
+    CentralizedController, CommandLimits, ControlMode, DesiredTrajectory, Gains, LoadError,
+    PathTrajectory, PerComponent, RobotModel, SimConfig, Simulator, Telemetry,
 };
 use robots::{Theta, Unicycle, preset};
 use serde::Deserialize;
@@ -115,16 +115,13 @@ impl TriangleScenario {
     ///
     /// # Errors
     /// I/O or RON errors (with line and column), naming the file.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        ron::from_str(&text).map_err(|e| {
-            format!(
-                "{}:{}:{}: {}",
-                path.display(),
-                e.span.start.line,
-                e.span.start.col,
-                e.code
-            )
+    pub fn load(path: &Path) -> Result<Self, LoadError> {
+        let text = LoadError::read(path)?;
+        ron::from_str(&text).map_err(|e| LoadError::Syntax {
+            file: path.display().to_string(),
+            line: e.span.start.line,
+            col: e.span.start.col,
+            message: e.code.to_string(),
         })
     }
 

@@ -138,3 +138,47 @@ pub enum SimError {
         message: String,
     },
 }
+
+/// Why a text file (a scenario, a robot file) could not be loaded: the messages name the
+/// file, and the line and column of a syntax error.
+#[derive(Debug, Error)]
+pub enum LoadError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Malformed text.
+    #[error("{file}:{line}:{col}: {message}")]
+    Syntax {
+        /// The file.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        col: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A well-formed file with a bad value.
+    #[error("{file}: {source}")]
+    Invalid {
+        /// The file.
+        file: String,
+        /// The field, its value and the requirement.
+        source: ParameterError,
+    },
+}
+
+impl LoadError {
+    /// Reads `path` to a string; the error names the file.
+    pub fn read(path: &std::path::Path) -> Result<String, LoadError> {
+        std::fs::read_to_string(path).map_err(|source| LoadError::Io {
+            file: path.display().to_string(),
+            source,
+        })
+    }
+}

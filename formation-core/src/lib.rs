@@ -34,7 +34,7 @@ pub mod uncertainty;
 pub use angle::{angle_on_branch, wrap_to_pi};
 pub use control_loop::{ControlLoop, ControlLoopError, LoopConfig};
 pub use controller::{CentralizedController, Fleet, FormationController, Gains};
-pub use error::{FormationError, ParameterError, SimError};
+pub use error::{FormationError, LoadError, ParameterError, SimError};
 pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, derived};
 pub use robot_model::{Command, CommandLimits, Output, RobotModel, Telemetry};
 pub use scalar::Real;

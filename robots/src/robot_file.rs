@@ -18,9 +18,8 @@
 
 use crate::presets::Preset;
 use crate::unicycle::Theta;
-use formation_core::{CommandLimits, ParameterError};
+use formation_core::CommandLimits;
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
 /// A robot preset file (see the module docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,38 +46,8 @@ pub struct RobotFile {
     pub limits: Option<CommandLimits>,
 }
 
-/// Why a robot file could not be loaded.
-#[derive(Debug, Error)]
-pub enum RobotFileError {
-    /// Unreadable file.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// The file.
-        file: String,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// Malformed RON.
-    #[error("{file}:{line}:{col}: {message}")]
-    Syntax {
-        /// The file.
-        file: String,
-        /// 1-based line.
-        line: usize,
-        /// 1-based column.
-        col: usize,
-        /// What is wrong.
-        message: String,
-    },
-    /// A bad value.
-    #[error("{file}: {source}")]
-    Invalid {
-        /// The file.
-        file: String,
-        /// The field and value.
-        source: ParameterError,
-    },
-}
+/// Why a robot file could not be loaded (file, line:column or field and value).
+pub type RobotFileError = formation_core::LoadError;
 
 impl RobotFile {
     /// θ.
@@ -127,10 +96,7 @@ impl RobotFile {
     /// See [`from_ron`](Self::from_ron); an unreadable file.
     pub fn load(path: &std::path::Path) -> Result<Self, RobotFileError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| RobotFileError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let text = formation_core::LoadError::read(path)?;
         Self::from_ron(&text, &file)
     }
 
