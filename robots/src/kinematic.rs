@@ -29,6 +29,7 @@
 //! outward is set to 0 (a saturated integrator; an integrator step that crosses the bound
 //! overshoots it by at most |rate|·dt). Inside the speed bounds the linearization is exact.
 
+use crate::unicycle::{point_accelerations, point_output, unicycle_telemetry};
 use formation_core::error::require_finite;
 use formation_core::nalgebra::Vector2;
 use formation_core::{Command, CommandLimits, Output, ParameterError, RobotModel, Telemetry};
@@ -125,23 +126,14 @@ impl RobotModel for KinematicUnicycle {
     /// `h = (x, y)`, `ḣ = M(ψ)[u; ω]` (12).
     #[inline]
     fn output(&self, x: &[f64]) -> Output {
-        let (s, c) = x[2].sin_cos();
-        let (u, w) = (x[3], x[4]);
-        Output {
-            h: Vector2::new(x[0], x[1]),
-            h_dot: Vector2::new(u * c - self.a * w * s, u * s + self.a * w * c),
-        }
+        point_output(x, self.a)
     }
 
     /// `[u̇; ω̇] = M⁻¹(ψ)(υ − drift)`, `drift = [−uω sin ψ − aω² cos ψ; uω cos ψ − aω² sin ψ]`.
     #[inline]
     fn linearizing_input(&self, x: &[f64], upsilon: Vector2<f64>) -> Command {
-        let (psi, u, w) = (x[2], x[3], x[4]);
-        let (s, c) = psi.sin_cos();
-        let aw2 = self.a * w * w;
-        let rx = upsilon.x - (-u * w * s - aw2 * c);
-        let ry = upsilon.y - (u * w * c - aw2 * s);
-        Command::new(c * rx + s * ry, (-s * rx + c * ry) / self.a)
+        let (du, dw) = point_accelerations(x, self.a, upsilon);
+        Command::new(du, dw)
     }
 
     /// Bounds on the command, i.e. on the accelerations (see the module docs).
@@ -150,13 +142,7 @@ impl RobotModel for KinematicUnicycle {
     }
 
     fn telemetry(&self, x: &[f64]) -> Telemetry {
-        Telemetry {
-            x: x[0],
-            y: x[1],
-            psi: x[2],
-            u: x[3],
-            w: x[4],
-        }
+        unicycle_telemetry(x)
     }
 
     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {

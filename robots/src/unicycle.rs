@@ -105,6 +105,44 @@ pub fn min_offset_for_turn_rate(c_hd: f64, w_max: f64) -> f64 {
     c_hd / w_max
 }
 
+/// `h = (x, y)` and `ḣ = M(ψ)[u; ω] = [u cos ψ − a ω sin ψ; u sin ψ + a ω cos ψ]` (12) for a
+/// unicycle-like state `[x, y, ψ, u, ω, …]` with output offset `a` [m]. Shared by every
+/// unicycle model.
+#[inline]
+pub fn point_output(x: &[f64], a: f64) -> Output {
+    let (s, c) = x[2].sin_cos();
+    let (u, w) = (x[3], x[4]);
+    Output {
+        h: Vector2::new(x[0], x[1]),
+        h_dot: Vector2::new(u * c - a * w * s, u * s + a * w * c),
+    }
+}
+
+/// The accelerations `[u̇; ω̇] = M⁻¹(ψ)(υ − drift)` that give `ḧ = υ` (13), with
+/// `drift = [−uω sin ψ − aω² cos ψ; uω cos ψ − aω² sin ψ]` and
+/// `M⁻¹ = [[cos ψ, sin ψ], [−sin ψ / a, cos ψ / a]]`. Singular at `a = 0`.
+#[inline]
+pub fn point_accelerations(x: &[f64], a: f64, upsilon: Vector2<f64>) -> (f64, f64) {
+    let (psi, u, w) = (x[2], x[3], x[4]);
+    let (s, c) = psi.sin_cos();
+    let aw2 = a * w * w;
+    let rx = upsilon.x - (-u * w * s - aw2 * c);
+    let ry = upsilon.y - (u * w * c - aw2 * s);
+    (c * rx + s * ry, (-s * rx + c * ry) / a)
+}
+
+/// Telemetry of a unicycle-like state `[x, y, ψ, u, ω, …]`.
+#[inline]
+pub fn unicycle_telemetry(x: &[f64]) -> Telemetry {
+    Telemetry {
+        x: x[0],
+        y: x[1],
+        psi: x[2],
+        u: x[3],
+        w: x[4],
+    }
+}
+
 /// The dynamic unicycle (7) with output point at distance `a` ahead of the axle.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unicycle {
@@ -152,14 +190,6 @@ impl Unicycle {
     pub fn a(&self) -> f64 {
         self.a
     }
-
-    /// The drift term of ḧ in (13): `ḧ = drift + M(ψ) [u̇; ω̇]` with
-    /// `drift = [−u ω sin ψ − a ω² cos ψ; u ω cos ψ − a ω² sin ψ]`.
-    #[inline]
-    fn drift(&self, s: f64, c: f64, u: f64, w: f64) -> Vector2<f64> {
-        let aw2 = self.a * w * w;
-        Vector2::new(-u * w * s - aw2 * c, u * w * c - aw2 * s)
-    }
 }
 
 impl RobotModel for Unicycle {
@@ -188,12 +218,7 @@ impl RobotModel for Unicycle {
     /// `h = (x, y)`, `ḣ = [u cos ψ − a ω sin ψ; u sin ψ + a ω cos ψ]` (12).
     #[inline]
     fn output(&self, x: &[f64]) -> Output {
-        let (s, c) = x[2].sin_cos();
-        let (u, w) = (x[3], x[4]);
-        Output {
-            h: Vector2::new(x[0], x[1]),
-            h_dot: Vector2::new(u * c - self.a * w * s, u * s + self.a * w * c),
-        }
+        point_output(x, self.a)
     }
 
     /// Eq. (14): `[u_ref; ω_ref] = diag(θ₁, θ₂) M⁻¹(ψ) (υ − drift) + [−θ₃ω² + θ₄u; θ₅uω + θ₆ω]`
@@ -201,11 +226,8 @@ impl RobotModel for Unicycle {
     #[inline]
     fn linearizing_input(&self, x: &[f64], upsilon: Vector2<f64>) -> Command {
         let [t1, t2, t3, t4, t5, t6] = self.theta.0;
-        let (psi, u, w) = (x[2], x[3], x[4]);
-        let (s, c) = psi.sin_cos();
-        let r = upsilon - self.drift(s, c, u, w);
-        let du = c * r.x + s * r.y;
-        let dw = (-s * r.x + c * r.y) / self.a;
+        let (u, w) = (x[3], x[4]);
+        let (du, dw) = point_accelerations(x, self.a, upsilon);
         Command::new(t1 * du - t3 * w * w + t4 * u, t2 * dw + t5 * u * w + t6 * w)
     }
 
@@ -214,13 +236,7 @@ impl RobotModel for Unicycle {
     }
 
     fn telemetry(&self, x: &[f64]) -> Telemetry {
-        Telemetry {
-            x: x[0],
-            y: x[1],
-            psi: x[2],
-            u: x[3],
-            w: x[4],
-        }
+        unicycle_telemetry(x)
     }
 
     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {
