@@ -158,7 +158,7 @@ fn main() -> ExitCode {
             threads,
             seed,
             out,
-        }) => formation_cli::montecarlo::command(&file, runs, threads, seed, &out),
+        }) => formation_cli::montecarlo::command(&file, runs, threads, seed, &out, plots),
         Some(Command::Plot { dir }) => formation_cli::plot::command(&dir),
         Some(Command::Control { file }) => formation_cli::control::command(&file),
         Some(Command::Identify(args)) => formation_cli::identify::run_identify(&args),

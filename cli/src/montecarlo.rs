@@ -8,12 +8,17 @@
 //! uncertainty seed (random slip/forces, noise) is the run's seed.
 //!
 //! Outputs: `DIR/runs.csv` (one row per run, in run order) and `DIR/summary.json`
-//! ([`MonteCarloSummary`]); error statistics are over the runs that completed.
+//! ([`MonteCarloSummary`]); error statistics are over the runs that completed. Unless
+//! plots are off, also `DIR/errors_histogram.svg/.png` and `DIR/paths.svg/.png`
+//! ([`crate::plot::montecarlo`]); for the latter the first [`PATH_RUNS`] runs record a
+//! decimated path of each robot's point h (at most [`PATH_POINTS`] points per robot),
+//! into buffers allocated before the run starts.
 
 use crate::analyze::analyze;
-use crate::run::{RunError, Summary, run_scenario};
+use crate::run::{Recorder, RunError, Summary};
 use crate::scenario::{PlantSpec, Scenario};
 use formation_core::uncertainty::mix64;
+use formation_core::{FormationMap, Observer, Snapshot};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -60,6 +65,148 @@ pub struct RunResult {
     pub left_domain: bool,
     /// Whether `max‖z̃‖` after the settle time is within the ultimate bound (37).
     pub inside_bound: Option<bool>,
+    /// The decimated path (only for the first [`PATH_RUNS`] runs, when recorded).
+    pub path: Option<RunPath>,
+}
+
+/// How many runs (the first ones, in run order) record their path for `paths.svg`.
+pub const PATH_RUNS: usize = 200;
+/// The most points recorded per robot per run.
+pub const PATH_POINTS: usize = 500;
+
+/// One run's decimated path: every `stride`-th control period, plus the last one.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunPath {
+    /// Times [s].
+    pub t: Vec<f64>,
+    /// Per robot, the point h `(x, y)` [m] at those times.
+    pub h: Vec<Vec<(f64, f64)>>,
+    /// The desired formation state z¹_d at those times (units of each component).
+    pub z1_desired: Vec<Vec<f64>>,
+}
+
+/// An [`Observer`] filling a [`RunPath`] whose buffers are allocated up front: it never
+/// allocates while the run goes on.
+#[derive(Debug)]
+pub struct PathRecorder {
+    path: RunPath,
+    stride: usize,
+    capacity: usize,
+    seen: usize,
+    /// Whether the last sample seen was stored.
+    last_stored: bool,
+    last_t: f64,
+    last_h: Vec<(f64, f64)>,
+    last_z: Vec<f64>,
+}
+
+impl PathRecorder {
+    /// Room for a run of `periods` control periods of `robots` robots and `states`
+    /// formation states, keeping at most `max_points` (≥ 2) samples.
+    pub fn new(periods: usize, robots: usize, states: usize, max_points: usize) -> Self {
+        let max_points = max_points.max(2);
+        // Every stride-th sample plus the last: ⌈periods / stride⌉ + 1 ≤ max_points.
+        let stride = periods.div_ceil(max_points - 1).max(1);
+        let capacity = periods.div_ceil(stride) + 1;
+        Self {
+            path: RunPath {
+                t: Vec::with_capacity(capacity),
+                h: vec![Vec::with_capacity(capacity); robots],
+                z1_desired: (0..capacity).map(|_| vec![0.0; states]).collect(),
+            },
+            stride,
+            capacity,
+            seen: 0,
+            last_stored: false,
+            last_t: f64::NAN,
+            last_h: vec![(f64::NAN, f64::NAN); robots],
+            last_z: vec![f64::NAN; states],
+        }
+    }
+
+    fn store(&mut self, t: f64) {
+        let k = self.path.t.len();
+        if k >= self.capacity {
+            return;
+        }
+        self.path.t.push(t);
+        for (p, &h) in self.path.h.iter_mut().zip(&self.last_h) {
+            p.push(h);
+        }
+        self.path.z1_desired[k].copy_from_slice(&self.last_z);
+    }
+
+    /// The recorded path (with the last sample seen).
+    pub fn finish(mut self) -> RunPath {
+        if !self.last_stored && self.seen > 0 {
+            self.store(self.last_t);
+        }
+        let n = self.path.t.len();
+        self.path.z1_desired.truncate(n);
+        self.path
+    }
+}
+
+impl Observer for PathRecorder {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+        self.last_t = s.t;
+        for (h, tel) in self.last_h.iter_mut().zip(s.telemetry) {
+            *h = (tel.x, tel.y);
+        }
+        self.last_z.copy_from_slice(s.z1_desired);
+        self.last_stored = self.seen.is_multiple_of(self.stride);
+        if self.last_stored {
+            self.store(s.t);
+        }
+        self.seen += 1;
+        Ok(())
+    }
+}
+
+/// Feeds every snapshot to the statistics recorder, then to the path recorder.
+struct Both<'a> {
+    rec: &'a mut Recorder,
+    path: Option<&'a mut PathRecorder>,
+}
+
+impl Observer for Both<'_> {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+        self.rec.observe(s)?;
+        match self.path.as_deref_mut() {
+            Some(p) => p.observe(s),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Runs one scenario without files (as [`crate::run::run_scenario`] with no output
+/// directory), recording its path when `record` is set. Returns the summary, whether
+/// the run left the formation's domain, and the path.
+fn run_one(
+    sc: &Scenario,
+    record: bool,
+) -> Result<(Summary, bool, Option<RunPath>), formation_core::ParameterError> {
+    let (mut sim, x0) = sc.build()?;
+    let components = sim.controller().formation().map().components();
+    let (n, m) = (sim.controller().fleet().len(), components.len());
+    let io = |e: RunError| formation_core::ParameterError::new("run", &sc.name, e.to_string());
+    let mut rec = Recorder::new(None, n, components, sc.settle_time).map_err(io)?;
+    let mut path = record.then(|| {
+        let periods = (sc.duration / sc.control_period).ceil().max(0.0) as usize + 1;
+        PathRecorder::new(periods, n, m, PATH_POINTS)
+    });
+    let result = sim.run(
+        &x0,
+        &mut Both {
+            rec: &mut rec,
+            path: path.as_mut(),
+        },
+    );
+    let err = result.as_ref().err();
+    let mut summary = rec.finish(&sc.name, sc.bounds, err).map_err(io)?;
+    summary.setup = crate::plot::RunSetup::from_scenario(sc).ok();
+    let left = matches!(err, Some(formation_core::SimError::LeftDomain { .. }));
+    Ok((summary, left, path.map(PathRecorder::finish)))
 }
 
 /// Median, 95th percentile (nearest rank) and maximum of a sample.
@@ -197,6 +344,7 @@ pub fn randomized(
 
 /// Runs `runs` randomized copies of `base` on `threads` threads (all cores if None),
 /// returning the results in run order and the ultimate bound used to judge them.
+/// No paths are recorded (see [`run_all_paths`]).
 ///
 /// # Errors
 /// Invalid draws, or the thread pool failing.
@@ -206,6 +354,22 @@ pub fn run_all(
     threads: Option<usize>,
     seed: u64,
     progress: bool,
+) -> Result<(Vec<RunResult>, Option<f64>), MonteCarloError> {
+    run_all_paths(base, runs, threads, seed, progress, false)
+}
+
+/// As [`run_all`]; when `paths` is set, the first [`PATH_RUNS`] runs also record their
+/// decimated path ([`RunResult::path`]). Recording does not change any result.
+///
+/// # Errors
+/// Invalid draws, or the thread pool failing.
+pub fn run_all_paths(
+    base: &Scenario,
+    runs: usize,
+    threads: Option<usize>,
+    seed: u64,
+    progress: bool,
+    paths: bool,
 ) -> Result<(Vec<RunResult>, Option<f64>), MonteCarloError> {
     let bound = ultimate_bound(base);
     let mut builder = rayon::ThreadPoolBuilder::new();
@@ -232,21 +396,7 @@ pub fn run_all(
             .into_par_iter()
             .map(|r| {
                 let sc = randomized(base, seed, r)?;
-                let (summary, left_domain) = match run_scenario(&sc, None) {
-                    Ok(rep) => (rep.summary, false),
-                    Err(RunError::Simulation { source, summary }) => (
-                        *summary,
-                        matches!(source, formation_core::SimError::LeftDomain { .. }),
-                    ),
-                    Err(RunError::Parameter(e)) => return Err(e),
-                    Err(RunError::Io { path, source }) => {
-                        return Err(formation_core::ParameterError::new(
-                            "output",
-                            path.display(),
-                            source.to_string(),
-                        ));
-                    }
-                };
+                let (summary, left_domain, path) = run_one(&sc, paths && r < PATH_RUNS)?;
                 bar.inc(1);
                 let inside_bound =
                     bound.map(|b| summary.completed && summary.max_error_norm_after_settle <= b);
@@ -256,6 +406,7 @@ pub fn run_all(
                     summary,
                     left_domain,
                     inside_bound,
+                    path,
                 })
             })
             .collect()
@@ -477,7 +628,7 @@ pub fn format_summary(s: &MonteCarloSummary) -> String {
 }
 
 /// `formation montecarlo`: runs, writes, prints. Progress bar only when stderr is a
-/// terminal.
+/// terminal. No pictures (see [`montecarlo_plots`]).
 ///
 /// # Errors
 /// See [`run_all`] and [`write_outputs`].
@@ -488,6 +639,30 @@ pub fn montecarlo(
     seed: u64,
     out: &Path,
 ) -> Result<MonteCarloSummary, MonteCarloError> {
+    montecarlo_plots(base, runs, threads, seed, out, false).map(|(s, _)| s)
+}
+
+/// As [`montecarlo`]; with `plots`, also draws `errors_histogram` and `paths` (SVG and
+/// PNG) into `out` and returns what was drawn, or why drawing failed (the tables are
+/// written either way).
+///
+/// # Errors
+/// See [`run_all`] and [`write_outputs`].
+#[allow(clippy::type_complexity)]
+pub fn montecarlo_plots(
+    base: &Scenario,
+    runs: usize,
+    threads: Option<usize>,
+    seed: u64,
+    out: &Path,
+    plots: bool,
+) -> Result<
+    (
+        MonteCarloSummary,
+        Option<Result<crate::plot::montecarlo::McFigures, crate::plot::PlotError>>,
+    ),
+    MonteCarloError,
+> {
     if runs == 0 {
         return Err(formation_core::ParameterError::new("--runs", 0, "must be >= 1").into());
     }
@@ -495,20 +670,24 @@ pub fn montecarlo(
         return Err(formation_core::ParameterError::new("--threads", 0, "must be >= 1").into());
     }
     let progress = std::io::stderr().is_terminal();
-    let (results, bound) = run_all(base, runs, threads, seed, progress)?;
+    let (results, bound) = run_all_paths(base, runs, threads, seed, progress, plots)?;
     let summary = summarize(base, seed, &results, bound);
     write_outputs(out, &results, &summary)?;
-    Ok(summary)
+    let figs =
+        plots.then(|| crate::plot::montecarlo::plot_montecarlo(out, base, &results, &summary));
+    Ok((summary, figs))
 }
 
 /// `formation montecarlo FILE --runs N [--threads K] [--seed S] [--out DIR]`: exit status
-/// 2 on a bad scenario or option, 1 when the outputs cannot be written.
+/// 2 on a bad scenario or option, 1 when the outputs cannot be written. With `plots`
+/// the two pictures are drawn too (a drawing failure is a warning).
 pub fn command(
     file: &Path,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
     out: &Path,
+    plots: bool,
 ) -> std::process::ExitCode {
     use std::process::ExitCode;
     let sc = match Scenario::load(file) {
@@ -518,14 +697,22 @@ pub fn command(
             return ExitCode::from(2);
         }
     };
-    match montecarlo(&sc, runs, threads, seed, out) {
-        Ok(s) => {
+    match montecarlo_plots(&sc, runs, threads, seed, out, plots) {
+        Ok((s, figs)) => {
             print!("{}", format_summary(&s));
             println!(
                 "Wrote {}/runs.csv and {}/summary.json",
                 out.display(),
                 out.display()
             );
+            match figs {
+                Some(Ok(_)) => println!(
+                    "Wrote errors_histogram.svg/.png, paths.svg/.png in {}",
+                    out.display()
+                ),
+                Some(Err(e)) => eprintln!("warning: no pictures: {e}"),
+                None => {}
+            }
             ExitCode::SUCCESS
         }
         Err(e @ MonteCarloError::Io { .. }) => {

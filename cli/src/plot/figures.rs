@@ -15,15 +15,15 @@ pub const ERRORS_SIZE: (u32, u32) = (1200, 820);
 /// Size of `commands.svg/.png` [px].
 pub const COMMANDS_SIZE: (u32, u32) = (1100, 760);
 
-const MARGIN: u32 = 12;
-const X_LABEL: u32 = 48;
-const Y_LABEL: u32 = 72;
+pub(super) const MARGIN: u32 = 12;
+pub(super) const X_LABEL: u32 = 48;
+pub(super) const Y_LABEL: u32 = 72;
 
-type R<T> = Result<T, String>;
-type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+pub(super) type R<T> = Result<T, String>;
+pub(super) type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// Series colours (no red: red marks bounds and limits).
-const PALETTE: [RGBColor; 6] = [
+pub(super) const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -31,24 +31,24 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
     RGBColor(23, 190, 207),
 ];
-const BOUND: RGBColor = RGBColor(214, 39, 40);
+pub(super) const BOUND: RGBColor = RGBColor(214, 39, 40);
 const LINK: RGBColor = RGBColor(90, 90, 90);
 
-fn color(i: usize) -> RGBColor {
+pub(super) fn color(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
 /// The darker tone of a colour (desired paths, drawn dashed over the actual ones).
-fn dark(c: RGBColor) -> RGBColor {
+pub(super) fn dark(c: RGBColor) -> RGBColor {
     let f = |v: u8| (u16::from(v) * 11 / 20) as u8;
     RGBColor(f(c.0), f(c.1), f(c.2))
 }
 
-fn hex(c: RGBColor) -> String {
+pub(super) fn hex(c: RGBColor) -> String {
     format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2)
 }
 
-fn de<E: std::fmt::Display>(e: E) -> String {
+pub(super) fn de<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
@@ -123,7 +123,7 @@ pub(crate) fn render(
 }
 
 /// Smallest and largest finite value.
-fn extent(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
+pub(super) fn extent(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
     values
         .into_iter()
         .filter(|v| v.is_finite())
@@ -133,7 +133,7 @@ fn extent(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
         })
 }
 
-fn merge(a: Option<(f64, f64)>, b: Option<(f64, f64)>) -> Option<(f64, f64)> {
+pub(super) fn merge(a: Option<(f64, f64)>, b: Option<(f64, f64)>) -> Option<(f64, f64)> {
     match (a, b) {
         (Some(a), Some(b)) => Some((a.0.min(b.0), a.1.max(b.1))),
         (a, None) => a,
@@ -142,7 +142,7 @@ fn merge(a: Option<(f64, f64)>, b: Option<(f64, f64)>) -> Option<(f64, f64)> {
 }
 
 /// `range` widened by `frac` of its span on each side (and made non-empty).
-fn pad((lo, hi): (f64, f64), frac: f64) -> (f64, f64) {
+pub(super) fn pad((lo, hi): (f64, f64), frac: f64) -> (f64, f64) {
     let span = hi - lo;
     let p = if span > 0.0 {
         span * frac
@@ -152,7 +152,7 @@ fn pad((lo, hi): (f64, f64), frac: f64) -> (f64, f64) {
     (lo - p, hi + p)
 }
 
-fn series_info(label: String, c: RGBColor, pts: &[(f64, f64)]) -> SeriesInfo {
+pub(super) fn series_info(label: String, c: RGBColor, pts: &[(f64, f64)]) -> SeriesInfo {
     SeriesInfo {
         label,
         color: hex(c),
@@ -162,7 +162,7 @@ fn series_info(label: String, c: RGBColor, pts: &[(f64, f64)]) -> SeriesInfo {
     }
 }
 
-fn panel_info<DB: DrawingBackend>(
+pub(super) fn panel_info<DB: DrawingBackend>(
     chart: &Chart<'_, DB>,
     title: &str,
     x: (f64, f64),
@@ -180,7 +180,11 @@ fn panel_info<DB: DrawingBackend>(
 }
 
 /// The legend corner with the fewest data points near it.
-fn legend_corner(x: (f64, f64), y: (f64, f64), pts: &[(f64, f64)]) -> SeriesLabelPosition {
+pub(super) fn legend_corner(
+    x: (f64, f64),
+    y: (f64, f64),
+    pts: &[(f64, f64)],
+) -> SeriesLabelPosition {
     let fx = |v: f64| (v - x.0) / (x.1 - x.0);
     let fy = |v: f64| (v - y.0) / (y.1 - y.0);
     let count = |right: bool, upper: bool| {
@@ -204,7 +208,7 @@ fn legend_corner(x: (f64, f64), y: (f64, f64), pts: &[(f64, f64)]) -> SeriesLabe
     .unwrap_or(SeriesLabelPosition::UpperRight)
 }
 
-fn draw_legend<'a, DB: DrawingBackend + 'a>(
+pub(super) fn draw_legend<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart<'a, DB>,
     pos: SeriesLabelPosition,
 ) -> R<()> {
@@ -218,7 +222,10 @@ fn draw_legend<'a, DB: DrawingBackend + 'a>(
         .map_err(de)
 }
 
-fn line_legend(c: RGBColor, width: u32) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+pub(super) fn line_legend(
+    c: RGBColor,
+    width: u32,
+) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(width))
 }
 

@@ -17,6 +17,7 @@
 
 mod data;
 mod figures;
+pub mod montecarlo;
 
 pub use data::{RobotSetup, RobotTrace, RunData, RunInfo, RunSetup, StateInfo, StateTrace};
 pub use figures::{COMMANDS_SIZE, ERRORS_SIZE, TRAJECTORY_SIZE};

@@ -1,0 +1,522 @@
+//! Pictures of a Monte Carlo study (`formation montecarlo`):
+//!
+//! - `errors_histogram.svg`/`.png`: histograms over the completed runs of each run's
+//!   largest post-settle error — the norm `max‖z̃‖` for `t ≥ settle time` (the
+//!   `max_error_norm_after_settle` column of `runs.csv`) with the ultimate bound (37)
+//!   marked when known, and per formation-state component the largest `|z̃_k|`
+//!   (`z{k}_max_abs_error_after_settle`), distances/positions [m] and angles [rad] on
+//!   separate panels.
+//! - `paths.svg`/`.png`: every recorded run's path of each robot's point h (thin
+//!   semi-transparent lines, one colour per robot; at most the first
+//!   [`PATH_RUNS`](crate::montecarlo::PATH_RUNS) runs), with the desired paths
+//!   `φ₁⁻¹(z¹_d(t))` (eq. 28). Equal aspect.
+
+use super::figures::{
+    BOUND, Chart, MARGIN, R, X_LABEL, Y_LABEL, color, dark, de, draw_legend, extent, legend_corner,
+    line_legend, pad, panel_info, series_info,
+};
+use super::{FONT, Figure, PanelInfo, PlotError, RunSetup, SeriesInfo, register_fonts};
+use crate::montecarlo::{MonteCarloSummary, PATH_RUNS, RunResult};
+use crate::scenario::Scenario;
+use formation_core::FormationMap;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// Size of `errors_histogram.svg/.png` [px].
+pub const HISTOGRAM_SIZE: (u32, u32) = (1200, 900);
+/// Size of `paths.svg/.png` [px].
+pub const PATHS_SIZE: (u32, u32) = (1000, 760);
+
+/// One histogram drawn: `counts[b]` values lie in `[edges[b], edges[b+1])` (the last bin
+/// is closed on the right).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Histogram {
+    /// Title of the panel it is drawn in.
+    pub panel: String,
+    /// The `runs.csv` column it counts.
+    pub column: String,
+    /// Legend label.
+    pub label: String,
+    /// Bin edges (one more than the counts), in the column's unit.
+    pub edges: Vec<f64>,
+    /// Runs per bin.
+    pub counts: Vec<usize>,
+}
+
+/// What [`plot_montecarlo`] drew.
+#[derive(Debug, Clone, PartialEq)]
+pub struct McFigures {
+    /// `errors_histogram.svg/.png`.
+    pub histogram: Figure,
+    /// The histograms in it.
+    pub histograms: Vec<Histogram>,
+    /// `paths.svg/.png`.
+    pub paths: Figure,
+    /// How many runs' paths are overlaid.
+    pub runs_drawn: usize,
+}
+
+/// Counts of `values` in `bins` equal bins over `[lo, hi]` (the last closed). Values
+/// outside, or not finite, are not counted.
+pub fn bin_counts(values: &[f64], lo: f64, hi: f64, bins: usize) -> Vec<usize> {
+    let mut counts = vec![0; bins];
+    let w = (hi - lo) / bins as f64;
+    for &v in values {
+        if !(v.is_finite() && v >= lo && v <= hi) {
+            continue;
+        }
+        let b = (((v - lo) / w).floor() as usize).min(bins - 1);
+        counts[b] += 1;
+    }
+    counts
+}
+
+/// Equal bin edges covering `values`: `⌈√n⌉` bins clamped to 5…30; a single value gets
+/// a bin of ±5 % around it.
+fn edges_for(values: &[f64]) -> Option<Vec<f64>> {
+    let (lo, hi) = extent(values.iter().copied())?;
+    let (lo, hi) = if hi > lo {
+        (lo, hi)
+    } else {
+        let p = (lo.abs() * 0.05).max(1e-12);
+        (lo - p, hi + p)
+    };
+    let bins = ((values.len() as f64).sqrt().ceil() as usize).clamp(5, 30);
+    let w = (hi - lo) / bins as f64;
+    let mut e: Vec<f64> = (0..bins).map(|b| lo + b as f64 * w).collect();
+    e.push(hi);
+    Some(e)
+}
+
+/// One panel's worth of histograms: `(column, label, values)` binned on shared edges.
+fn make_panel(panel: &str, cols: Vec<(String, String, Vec<f64>)>) -> Vec<Histogram> {
+    let all: Vec<f64> = cols.iter().flat_map(|c| c.2.iter().copied()).collect();
+    let Some(edges) = edges_for(&all) else {
+        return Vec::new();
+    };
+    let (lo, hi, bins) = (edges[0], edges[edges.len() - 1], edges.len() - 1);
+    cols.into_iter()
+        .map(|(column, label, v)| Histogram {
+            panel: panel.to_string(),
+            column,
+            label,
+            counts: bin_counts(&v, lo, hi, bins),
+            edges: edges.clone(),
+        })
+        .collect()
+}
+
+/// The histograms of the completed runs: the norm, then per component grouped by unit.
+pub fn histograms(results: &[RunResult]) -> Vec<Histogram> {
+    let done: Vec<&RunResult> = results.iter().filter(|r| r.summary.completed).collect();
+    let mut out = make_panel(
+        "max ‖z̃‖ after settle",
+        vec![(
+            "max_error_norm_after_settle".into(),
+            "max ‖z̃‖ after settle".into(),
+            done.iter()
+                .map(|r| r.summary.max_error_norm_after_settle)
+                .collect(),
+        )],
+    );
+    let Some(first) = results.first() else {
+        return out;
+    };
+    for (unit, title) in [
+        ("m", "distances and positions [m]"),
+        ("rad", "angles [rad]"),
+        ("", "dimensionless components"),
+    ] {
+        let cols: Vec<(String, String, Vec<f64>)> = first
+            .summary
+            .states
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.unit == unit)
+            .map(|(k, s)| {
+                (
+                    format!("z{}_max_abs_error_after_settle", k + 1),
+                    format!("max |z̃{}| = |{}_d − {}|", k + 1, s.name, s.name),
+                    done.iter()
+                        .map(|r| r.summary.states[k].max_abs_error_after_settle)
+                        .collect(),
+                )
+            })
+            .collect();
+        if !cols.is_empty() {
+            out.extend(make_panel(title, cols));
+        }
+    }
+    out
+}
+
+/// Draws both figures into `dir` from the study's results.
+///
+/// # Errors
+/// Drawing or writing failed.
+pub fn plot_montecarlo(
+    dir: &Path,
+    base: &Scenario,
+    results: &[RunResult],
+    summary: &MonteCarloSummary,
+) -> Result<McFigures, PlotError> {
+    register_fonts()?;
+    let hists = histograms(results);
+    let histogram = render(
+        dir,
+        "errors_histogram",
+        HISTOGRAM_SIZE,
+        &Fig::Histograms(&hists, summary),
+    )?;
+    let desired = desired_paths(base, results);
+    let runs_drawn = results
+        .iter()
+        .take(PATH_RUNS)
+        .filter(|r| r.path.is_some())
+        .count();
+    let paths = render(
+        dir,
+        "paths",
+        PATHS_SIZE,
+        &Fig::Paths(results, desired.as_deref(), summary),
+    )?;
+    Ok(McFigures {
+        histogram,
+        histograms: hists,
+        paths,
+        runs_drawn,
+    })
+}
+
+enum Fig<'a> {
+    Histograms(&'a [Histogram], &'a MonteCarloSummary),
+    Paths(
+        &'a [RunResult],
+        Option<&'a [Vec<(f64, f64)>]>,
+        &'a MonteCarloSummary,
+    ),
+}
+
+impl Fig<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> R<Vec<PanelInfo>> {
+        match *self {
+            Fig::Histograms(h, s) => draw_histograms(root, h, s),
+            Fig::Paths(r, d, s) => draw_paths(root, r, d, s),
+        }
+    }
+}
+
+/// Draws `fig` into `dir/{name}.svg` and `dir/{name}.png`.
+fn render(dir: &Path, name: &str, size: (u32, u32), fig: &Fig<'_>) -> Result<Figure, PlotError> {
+    let svg = dir.join(format!("{name}.svg"));
+    let png = dir.join(format!("{name}.png"));
+    let fail = |file: &Path| {
+        let file = file.display().to_string();
+        move |message: String| PlotError::Draw { file, message }
+    };
+    let panels = {
+        let root = SVGBackend::new(&svg, size).into_drawing_area();
+        let panels = fig.draw(&root).map_err(fail(&svg))?;
+        root.present().map_err(de).map_err(fail(&svg))?;
+        panels
+    };
+    {
+        let root = BitMapBackend::new(&png, size).into_drawing_area();
+        fig.draw(&root).map_err(fail(&png))?;
+        root.present().map_err(de).map_err(fail(&png))?;
+    }
+    Ok(Figure {
+        svg,
+        png,
+        size,
+        panels,
+    })
+}
+
+fn draw_histograms<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    hists: &[Histogram],
+    summary: &MonteCarloSummary,
+) -> R<Vec<PanelInfo>> {
+    root.fill(&WHITE).map_err(de)?;
+    let title = format!(
+        "Largest post-settle errors over {} of {} runs (completed) — scenario \"{}\"",
+        summary.completed, summary.runs, summary.scenario
+    );
+    let area = root.titled(&title, (FONT, 22)).map_err(de)?;
+    let mut panels: Vec<&str> = Vec::new();
+    for h in hists {
+        if !panels.contains(&h.panel.as_str()) {
+            panels.push(&h.panel);
+        }
+    }
+    if panels.is_empty() {
+        area.draw(&Text::new(
+            "no completed run: nothing to count",
+            (40, 60),
+            (FONT, 20),
+        ))
+        .map_err(de)?;
+        return Ok(Vec::new());
+    }
+    let (top, bottom) = area.split_vertically(area.dim_in_pixel().1 / 2);
+    let rest = panels.len() - 1;
+    let bottoms: Vec<DrawingArea<DB, Shift>> = if rest > 0 {
+        bottom.split_evenly((1, rest))
+    } else {
+        Vec::new()
+    };
+    let mut infos = Vec::new();
+    for (p, title) in panels.iter().enumerate() {
+        let a = if p == 0 { &top } else { &bottoms[p - 1] };
+        let hs: Vec<&Histogram> = hists.iter().filter(|h| h.panel == *title).collect();
+        let bound = if p == 0 { summary.ultimate_bound } else { None };
+        infos.push(histogram_panel(a, title, &hs, bound)?);
+    }
+    Ok(infos)
+}
+
+fn histogram_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    hs: &[&Histogram],
+    bound: Option<f64>,
+) -> R<PanelInfo> {
+    let edges = &hs[0].edges;
+    let (lo, hi) = (edges[0], edges[edges.len() - 1]);
+    // The bound is drawn on the axis when it is within 3× the largest error, else named.
+    let shown = bound.filter(|&b| b.is_finite() && b <= 3.0 * hi.max(0.0) + 1e-300);
+    let mut x = (lo.min(0.0), hi);
+    if let Some(b) = shown {
+        x.1 = x.1.max(b);
+    }
+    let x = (x.0, x.1 + 0.04 * (x.1 - x.0).max(1e-12));
+    let top = hs
+        .iter()
+        .flat_map(|h| h.counts.iter().copied())
+        .max()
+        .unwrap_or(0);
+    let y = (0.0, (top as f64 * 1.25).max(1.0));
+    let unit = if title.contains("[rad]") {
+        "rad"
+    } else if title.contains("[m]") {
+        "m"
+    } else {
+        ""
+    };
+    let x_desc = if title.contains('‖') {
+        "max ‖z̃‖ after settle (z̃ = [z¹_d − z¹; z²_d − z²], mixed units m, rad, /s)".to_string()
+    } else if unit.is_empty() {
+        "largest |error| after settle".to_string()
+    } else {
+        format!("largest |error| after settle [{unit}]")
+    };
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, (FONT, 18))
+        .margin(MARGIN)
+        .x_label_area_size(X_LABEL)
+        .y_label_area_size(Y_LABEL)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(de)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc("runs")
+        .x_labels(7)
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(RGBColor(242, 242, 242))
+        .draw()
+        .map_err(de)?;
+    let mut series = Vec::new();
+    let mut pts = Vec::new();
+    for (i, h) in hs.iter().enumerate() {
+        let c = color(i);
+        let bars: Vec<[(f64, f64); 2]> = h
+            .counts
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| **n > 0)
+            .map(|(b, &n)| [(h.edges[b], 0.0), (h.edges[b + 1], n as f64)])
+            .collect();
+        let fill = c.mix(if hs.len() > 1 { 0.35 } else { 0.6 }).filled();
+        chart
+            .draw_series(bars.iter().map(|r| Rectangle::new(*r, fill)))
+            .map_err(de)?
+            .label(format!(
+                "{} ({} runs)",
+                h.label,
+                h.counts.iter().sum::<usize>()
+            ))
+            .legend(move |(px, py)| Rectangle::new([(px, py - 6), (px + 20, py + 6)], fill));
+        chart
+            .draw_series(bars.iter().map(|r| Rectangle::new(*r, c.stroke_width(1))))
+            .map_err(de)?;
+        let tops: Vec<(f64, f64)> = bars
+            .iter()
+            .flat_map(|r| [(r[0].0, r[1].1), (r[1].0, r[1].1)])
+            .collect();
+        pts.extend(tops.iter().copied());
+        let mut si = series_info(h.label.clone(), c, &tops);
+        si.points = h.counts.len();
+        si.x = (lo, hi);
+        series.push(si);
+    }
+    if let Some(b) = bound {
+        let label = match shown {
+            Some(_) => format!("ultimate bound (37) = {b:.3e}"),
+            None => format!("ultimate bound (37) = {b:.3e} (off scale, right)"),
+        };
+        let s = chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(shown.unwrap_or(x.1), y.0), (shown.unwrap_or(x.1), y.1)],
+                BOUND.stroke_width(if shown.is_some() { 2 } else { 0 }),
+            )))
+            .map_err(de)?;
+        s.label(label).legend(line_legend(BOUND, 2));
+        if let Some(b) = shown {
+            pts.extend([(b, 0.0), (b, y.1)]);
+        }
+    }
+    draw_legend(&mut chart, legend_corner(x, y, &pts))?;
+    Ok(panel_info(&chart, title, x, y, series))
+}
+
+/// The desired path of each robot, φ₁⁻¹(z¹_d(t)) (28), from the first recorded run
+/// (every run follows the same reference).
+fn desired_paths(base: &Scenario, results: &[RunResult]) -> Option<Vec<Vec<(f64, f64)>>> {
+    let path = results.iter().find_map(|r| r.path.as_ref())?;
+    let map = RunSetup::from_scenario(base).ok()?.formation.build();
+    let (n, m) = (map.robot_count(), map.dim());
+    if n != path.h.len() {
+        return None;
+    }
+    let mut out = vec![Vec::with_capacity(path.t.len()); n];
+    let mut xi = vec![0.0; 2 * n];
+    for z in &path.z1_desired {
+        if z.len() == m && map.inverse::<f64>(z, &mut xi).is_ok() {
+            for (i, p) in out.iter_mut().enumerate() {
+                p.push((xi[2 * i], xi[2 * i + 1]));
+            }
+        }
+    }
+    Some(out)
+}
+
+fn draw_paths<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    results: &[RunResult],
+    desired: Option<&[Vec<(f64, f64)>]>,
+    summary: &MonteCarloSummary,
+) -> R<Vec<PanelInfo>> {
+    root.fill(&WHITE).map_err(de)?;
+    let recorded: Vec<&RunResult> = results
+        .iter()
+        .take(PATH_RUNS)
+        .filter(|r| r.path.is_some())
+        .collect();
+    let title = format!(
+        "Paths of h in {} of {} Monte Carlo runs — scenario \"{}\"",
+        recorded.len(),
+        summary.runs,
+        summary.scenario
+    );
+    let area = root.titled(&title, (FONT, 22)).map_err(de)?;
+    let all = recorded
+        .iter()
+        .filter_map(|r| r.path.as_ref())
+        .flat_map(|p| p.h.iter().flatten().copied())
+        .chain(desired.into_iter().flatten().flatten().copied());
+    let (mut xs, mut ys) = (None, None);
+    for (px, py) in all {
+        xs = super::figures::merge(xs, extent([px]));
+        ys = super::figures::merge(ys, extent([py]));
+    }
+    let x = pad(xs.ok_or("no finite positions")?, 0.08);
+    let y = pad(ys.ok_or("no finite positions")?, 0.08);
+    // Equal aspect: one metre is as many pixels along x as along y.
+    let (w, h) = area.dim_in_pixel();
+    let pw = f64::from(w.saturating_sub(2 * MARGIN + Y_LABEL).max(1));
+    let ph = f64::from(h.saturating_sub(2 * MARGIN + X_LABEL).max(1));
+    let scale = ((x.1 - x.0) / pw).max((y.1 - y.0) / ph);
+    let (cx, cy) = (0.5 * (x.0 + x.1), 0.5 * (y.0 + y.1));
+    let x = (cx - 0.5 * scale * pw, cx + 0.5 * scale * pw);
+    let y = (cy - 0.5 * scale * ph, cy + 0.5 * scale * ph);
+    let mut chart: Chart<'_, DB> = ChartBuilder::on(&area)
+        .margin(MARGIN)
+        .x_label_area_size(X_LABEL)
+        .y_label_area_size(Y_LABEL)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(de)?;
+    chart
+        .configure_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .light_line_style(RGBColor(242, 242, 242))
+        .draw()
+        .map_err(de)?;
+    let robots = recorded
+        .first()
+        .and_then(|r| r.path.as_ref())
+        .map_or(0, |p| p.h.len());
+    let alpha = (8.0 / recorded.len().max(1) as f64).clamp(0.12, 0.6);
+    let mut series = Vec::new();
+    let mut pts = Vec::new();
+    for i in 0..robots {
+        let c = color(i);
+        let mut info: Option<SeriesInfo> = None;
+        for r in &recorded {
+            let Some(p) = r.path.as_ref().and_then(|p| p.h.get(i)) else {
+                continue;
+            };
+            let s = chart
+                .draw_series(LineSeries::new(
+                    p.iter().copied(),
+                    c.mix(alpha).stroke_width(1),
+                ))
+                .map_err(de)?;
+            if info.is_none() {
+                let label = format!(
+                    "robot {} path of h ({} runs{})",
+                    i + 1,
+                    recorded.len(),
+                    if summary.runs > recorded.len() {
+                        format!(", the first {PATH_RUNS} of {}", summary.runs)
+                    } else {
+                        String::new()
+                    }
+                );
+                s.label(label.clone()).legend(line_legend(c, 3));
+                info = Some(series_info(label, c, p));
+            } else if let Some(si) = info.as_mut() {
+                let o = series_info(String::new(), c, p);
+                si.points += o.points;
+                si.x = (si.x.0.min(o.x.0), si.x.1.max(o.x.1));
+                si.y = (si.y.0.min(o.y.0), si.y.1.max(o.y.1));
+            }
+            pts.extend(p.iter().step_by(10).copied());
+        }
+        series.extend(info);
+    }
+    if let Some(desired) = desired {
+        for (i, p) in desired.iter().enumerate() {
+            let c = dark(color(i));
+            chart
+                .draw_series(DashedLineSeries::new(
+                    p.iter().copied(),
+                    8,
+                    6,
+                    c.stroke_width(2),
+                ))
+                .map_err(de)?
+                .label(format!("robot {} desired, φ₁⁻¹(z¹_d)", i + 1))
+                .legend(line_legend(c, 2));
+            pts.extend(p.iter().copied());
+        }
+    }
+    draw_legend(&mut chart, legend_corner(x, y, &pts))?;
+    Ok(vec![panel_info(&chart, "paths of h", x, y, series)])
+}
