@@ -105,9 +105,10 @@ impl PathRecorder {
     /// formation states, keeping at most `max_points` (≥ 2) samples.
     pub fn new(periods: usize, robots: usize, states: usize, max_points: usize) -> Self {
         let max_points = max_points.max(2);
-        // Every stride-th sample plus the last: ⌈periods / stride⌉ + 1 ≤ max_points.
+        // Every stride-th sample plus the last: ⌈periods / stride⌉ + 1 ≤ max_points (one
+        // slot more in case the run takes a period more than estimated).
         let stride = periods.div_ceil(max_points - 1).max(1);
-        let capacity = periods.div_ceil(stride) + 1;
+        let capacity = periods.div_ceil(stride) + 2;
         Self {
             path: RunPath {
                 t: Vec::with_capacity(capacity),
