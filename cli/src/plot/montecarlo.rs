@@ -479,16 +479,16 @@ fn draw_paths<DB: DrawingBackend>(
                 ))
                 .map_err(de)?;
             if info.is_none() {
-                let label = format!(
-                    "robot {} path of h ({} runs{})",
-                    i + 1,
-                    recorded.len(),
-                    if summary.runs > recorded.len() {
-                        format!(", the first {PATH_RUNS} of {}", summary.runs)
-                    } else {
-                        String::new()
-                    }
-                );
+                let label = if summary.runs > recorded.len() {
+                    format!(
+                        "robot {} path of h (first {} of {} runs)",
+                        i + 1,
+                        recorded.len(),
+                        summary.runs
+                    )
+                } else {
+                    format!("robot {} path of h ({} runs)", i + 1, recorded.len())
+                };
                 s.label(label.clone()).legend(line_legend(c, 3));
                 info = Some(series_info(label, c, p));
             } else if let Some(si) = info.as_mut() {
