@@ -330,29 +330,7 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
         extent(all.iter().map(|p| p.1)).ok_or("no finite positions")?,
         0.08,
     );
-    // Equal aspect: one metre is as many pixels along x as along y.
-    let (w, h) = area.dim_in_pixel();
-    let pw = f64::from(w.saturating_sub(2 * MARGIN + Y_LABEL).max(1));
-    let ph = f64::from(h.saturating_sub(2 * MARGIN + X_LABEL).max(1));
-    let scale = ((x.1 - x.0) / pw).max((y.1 - y.0) / ph);
-    let (cx, cy) = (0.5 * (x.0 + x.1), 0.5 * (y.0 + y.1));
-    let x = (cx - 0.5 * scale * pw, cx + 0.5 * scale * pw);
-    let y = (cy - 0.5 * scale * ph, cy + 0.5 * scale * ph);
-    let mut chart = ChartBuilder::on(&area)
-        .margin(MARGIN)
-        .x_label_area_size(X_LABEL)
-        .y_label_area_size(Y_LABEL)
-        .build_cartesian_2d(x.0..x.1, y.0..y.1)
-        .map_err(de)?;
-    chart
-        .configure_mesh()
-        .x_desc("x [m]")
-        .y_desc("y [m]")
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 17))
-        .light_line_style(RGBColor(242, 242, 242))
-        .draw()
-        .map_err(de)?;
+    let (mut chart, scale) = equal_aspect_chart(&area, x, y)?;
 
     let mut series = Vec::new();
     for (i, p) in paths.iter().enumerate() {
@@ -733,6 +711,39 @@ pub(crate) fn commands<DB: DrawingBackend>(
         panels.push(panel_info(&chart, &caption, x, y, infos));
     }
     Ok(panels)
+}
+
+/// An x–y chart in metres with equal aspect (one metre is as many pixels along x as
+/// along y) covering at least the ranges `x` and `y`, its mesh drawn; with the scale in
+/// metres per pixel.
+pub(super) fn equal_aspect_chart<'a, DB: DrawingBackend + 'a>(
+    area: &'a DrawingArea<DB, Shift>,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> Result<(Chart<'a, DB>, f64), String> {
+    let (w, h) = area.dim_in_pixel();
+    let pw = f64::from(w.saturating_sub(2 * MARGIN + Y_LABEL).max(1));
+    let ph = f64::from(h.saturating_sub(2 * MARGIN + X_LABEL).max(1));
+    let scale = ((x.1 - x.0) / pw).max((y.1 - y.0) / ph);
+    let (cx, cy) = (0.5 * (x.0 + x.1), 0.5 * (y.0 + y.1));
+    let x = (cx - 0.5 * scale * pw, cx + 0.5 * scale * pw);
+    let y = (cy - 0.5 * scale * ph, cy + 0.5 * scale * ph);
+    let mut chart = ChartBuilder::on(area)
+        .margin(MARGIN)
+        .x_label_area_size(X_LABEL)
+        .y_label_area_size(Y_LABEL)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(de)?;
+    chart
+        .configure_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .light_line_style(RGBColor(242, 242, 242))
+        .draw()
+        .map_err(de)?;
+    Ok((chart, scale))
 }
 
 #[cfg(test)]

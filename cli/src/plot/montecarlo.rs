@@ -435,29 +435,7 @@ fn draw_paths<DB: DrawingBackend>(
     }
     let x = pad(xs.ok_or("no finite positions")?, 0.08);
     let y = pad(ys.ok_or("no finite positions")?, 0.08);
-    // Equal aspect: one metre is as many pixels along x as along y.
-    let (w, h) = area.dim_in_pixel();
-    let pw = f64::from(w.saturating_sub(2 * MARGIN + Y_LABEL).max(1));
-    let ph = f64::from(h.saturating_sub(2 * MARGIN + X_LABEL).max(1));
-    let scale = ((x.1 - x.0) / pw).max((y.1 - y.0) / ph);
-    let (cx, cy) = (0.5 * (x.0 + x.1), 0.5 * (y.0 + y.1));
-    let x = (cx - 0.5 * scale * pw, cx + 0.5 * scale * pw);
-    let y = (cy - 0.5 * scale * ph, cy + 0.5 * scale * ph);
-    let mut chart: Chart<'_, DB> = ChartBuilder::on(&area)
-        .margin(MARGIN)
-        .x_label_area_size(X_LABEL)
-        .y_label_area_size(Y_LABEL)
-        .build_cartesian_2d(x.0..x.1, y.0..y.1)
-        .map_err(de)?;
-    chart
-        .configure_mesh()
-        .x_desc("x [m]")
-        .y_desc("y [m]")
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 17))
-        .light_line_style(RGBColor(242, 242, 242))
-        .draw()
-        .map_err(de)?;
+    let (mut chart, _): (Chart<'_, DB>, f64) = super::figures::equal_aspect_chart(&area, x, y)?;
     let robots = recorded
         .first()
         .and_then(|r| r.path.as_ref())
