@@ -13,21 +13,30 @@
 //! not its random numbers), and return there (with t = 0) every 6000 steps.
 //!
 //! # Fast path
-//! [`FastChain`] runs this loop on structure-of-arrays state in blocks of
-//! [`BLOCK`] robots. It takes the library's [`Chain`] and [`Unicycle`] and uses the
-//! chain's per-link kernel [`LinkState`] for `z²` and `μ` (the same code as the chain's
-//! hand-written `FormationMap::acceleration`), the unicycle's θ and `a` in (7) and (14),
-//! and the branch-free trigonometry of [`lanes`], so the compiler vectorizes each
-//! block. `sin_cos ψ` is evaluated once per robot per RK4 stage (stage 1 shares it with
-//! the controller); `cos θ, sin θ` of a link are `Δx/d, Δy/d`, and the wrapped bearing
-//! error is one `atan2`. `μ` is a prefix sum over the links: one thread does each block
-//! in one pass; with K threads the robots are split into K parts, a first parallel pass
-//! stores each link's term and each part's sum, and a second parallel pass adds the
-//! parts' offsets and integrates. The test `fast_path_matches_library_simulator`
-//! checks the fast path against [`Simulator`] with the generic controller.
+//! [`FastChain`] runs this loop on structure-of-arrays state in blocks of [`BLOCK`]
+//! robots, each a whole number of groups of [`LANES`]. It takes the library's [`Chain`]
+//! and [`Unicycle`] and uses the chain's per-link kernel [`LinkState`] for `z²` and `μ`
+//! (the same code as the chain's hand-written `FormationMap::acceleration`), the
+//! unicycle's θ and `a` in (7) and (14), and the branch-free trigonometry of [`lanes`].
+//! Every loop runs over whole groups (`[f64; LANES]`), which the compiler turns into
+//! one vector instruction per operation with no scalar remainder; the state is padded
+//! to a multiple of `LANES` with ghost robots after the last one (at the desired links,
+//! at rest), which follow the chain but affect no real robot, since robot i's `μ` sums
+//! only the links before it. They are not counted in `robot_steps_per_s`. `sin_cos ψ`
+//! is evaluated once per robot per RK4 stage (stage 1 shares it with the controller);
+//! `cos θ, sin θ` of a link are `Δx/d, Δy/d`, and the wrapped bearing error is one
+//! `atan2`. `μ` is a prefix sum over the links: one thread does each block in one pass
+//! (links, then μ and the integration). With K threads the robots are split into K
+//! parts, one scoped thread each for the whole run: a first pass stores each robot's
+//! link term and publishes the part's sum, a spin barrier, a second pass adds the
+//! sums of the parts before and integrates, each part publishes its first robot's new
+//! state for its neighbour's last link, and a second barrier ends the step. The test
+//! `fast_path_matches_library_simulator` checks the fast path against [`Simulator`]
+//! with the generic controller, on one and several threads.
 
 pub mod lanes;
 
+use crossbeam_utils::Backoff;
 use formation_core::{
     CentralizedController, CommandLimits, ControlMode, FormationMap, Gains, NoObserver,
     ParameterError, PerComponent, Profile, SimConfig, Simulator, wrap_to_pi,
@@ -36,10 +45,14 @@ use formations::{Chain, LinkState};
 use robots::{Unicycle, preset};
 use serde::Serialize;
 use std::f64::consts::PI;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
 /// Robots per block of the fast path (fits the block's scratch in L1).
 pub const BLOCK: usize = 256;
+/// Robots per group of the kernels (one AVX2 vector of `f64`); the state is padded
+/// with ghost robots to a multiple of it.
+pub const LANES: usize = 4;
 /// The state returns to the initial layout every this many steps (60 s simulated).
 pub const RESET_EVERY: usize = 6000;
 /// Integration and control step [s].
@@ -196,7 +209,7 @@ impl Soa {
     }
 }
 
-/// Per-step constants of the fast path.
+/// Constants of the fast path's kernels (the workload, the robot), built once.
 #[derive(Debug, Clone, Copy)]
 struct Ctx {
     a: f64,
@@ -204,6 +217,10 @@ struct Ctx {
     inv_th1: f64,
     inv_th2: f64,
     inv_a: f64,
+    k1p: f64,
+    k2p: f64,
+    x0: f64,
+    vx: f64,
     k1d: f64,
     k2d: f64,
     k1t: f64,
@@ -214,201 +231,318 @@ struct Ctx {
     u_max: f64,
     w_max: f64,
     dt: f64,
-    /// r of robot 1 = K1 z̃¹ + K2 z̃² (+ ż²_d = 0) for x1, y1.
-    r1x: f64,
-    r1y: f64,
 }
 
-/// Scratch of one block, allocated once (one per thread).
-#[derive(Debug, Clone)]
-struct Buf {
-    hx: Vec<f64>,
-    hy: Vec<f64>,
-    sb: Vec<f64>,
-    cb: Vec<f64>,
-    ax: Vec<f64>,
-    ay: Vec<f64>,
-    mux: Vec<f64>,
-    muy: Vec<f64>,
+/// A group of [`LANES`] robots' values: the kernels' loops run over whole groups (the
+/// state is padded with ghost robots), so the compiler turns each group into vector
+/// instructions with no scalar remainder, whatever n is.
+type Lane = [f64; LANES];
+
+#[inline(always)]
+fn load(s: &[f64], g: usize) -> Lane {
+    s[g..g + LANES].try_into().expect("a whole group")
 }
 
-impl Buf {
-    fn new() -> Self {
-        let v = || vec![0.0; BLOCK + 1];
+#[inline(always)]
+fn store(s: &mut [f64], g: usize, v: &Lane) {
+    s[g..g + LANES].copy_from_slice(v)
+}
+
+/// The robot after a block: its point `h` [m] and `ḣ` [m/s].
+#[derive(Debug, Clone, Copy)]
+struct Next {
+    x: f64,
+    y: f64,
+    hx: f64,
+    hy: f64,
+}
+
+impl Ctx {
+    fn new(robot: &Unicycle, w: &Workload) -> Self {
+        let th = robot.theta().0;
+        let a = robot.a();
+        let (sin_td, cos_td) = lanes::sin_cos(w.theta);
         Self {
-            hx: v(),
-            hy: v(),
-            sb: v(),
-            cb: v(),
-            ax: v(),
-            ay: v(),
-            mux: v(),
-            muy: v(),
+            a,
+            th,
+            inv_th1: 1.0 / th[0],
+            inv_th2: 1.0 / th[1],
+            inv_a: 1.0 / a,
+            k1p: w.pos.0,
+            k2p: w.pos.1,
+            x0: w.x0,
+            vx: w.vx,
+            k1d: w.dist.0,
+            k2d: w.dist.1,
+            k1t: w.bearing.0,
+            k2t: w.bearing.1,
+            d_des: w.d,
+            sin_td,
+            cos_td,
+            u_max: w.u_max,
+            w_max: w.w_max,
+            dt: DT,
         }
     }
-}
 
-/// Phase A of one block: `sin_cos ψ`, `ḣ` of robots `lo..=hi` (hi may be the next
-/// block's first robot) into `buf`, and each link's acceleration term `(a_x, a_y)` into
-/// `buf.ax, buf.ay`. Returns the number of links.
-#[inline(always)]
-fn links_block(ctx: &Ctx, st: &Soa, lo: usize, hi: usize, buf: &mut Buf) -> usize {
-    let n = st.len();
-    let last = (hi + 1).min(n); // robots lo..last
-    let m = last - lo;
-    {
-        let (psi, u, w) = (&st.psi[lo..last], &st.u[lo..last], &st.w[lo..last]);
-        let (hx, hy) = (&mut buf.hx[..m], &mut buf.hy[..m]);
-        let (sb, cb) = (&mut buf.sb[..m], &mut buf.cb[..m]);
-        for i in 0..m {
-            let (s, c) = lanes::sin_cos(psi[i]);
-            let aw = ctx.a * w[i];
-            hx[i] = u[i] * c - aw * s;
-            hy[i] = u[i] * s + aw * c;
-            sb[i] = s;
-            cb[i] = c;
+    /// `sin ψ, cos ψ` and the output point's velocity `ḣ` of (12)-(13) [m/s].
+    #[inline(always)]
+    fn h_dot(&self, psi: f64, u: f64, w: f64) -> (f64, f64, f64, f64) {
+        let (s, c) = lanes::sin_cos(psi);
+        let aw = self.a * w;
+        (s, c, u * c - aw * s, u * s + aw * c)
+    }
+
+    /// The robot `[x, y, ψ, u, ω]` as the next robot of a block.
+    #[inline(always)]
+    fn next_of(&self, r: [f64; 5]) -> Next {
+        let (_, _, hx, hy) = self.h_dot(r[2], r[3], r[4]);
+        Next {
+            x: r[0],
+            y: r[1],
+            hx,
+            hy,
         }
     }
-    let nl = m - 1; // links lo..lo+nl
-    let (x, y) = (&st.x[lo..last], &st.y[lo..last]);
-    let (hx, hy) = (&buf.hx[..m], &buf.hy[..m]);
-    let (ax, ay) = (&mut buf.ax[..nl], &mut buf.ay[..nl]);
-    for i in 0..nl {
-        let l = LinkState::new(
-            x[i] - x[i + 1],
-            y[i] - y[i + 1],
-            hx[i] - hx[i + 1],
-            hy[i] - hy[i + 1],
-        );
-        // wrap(θd − θ) = atan2(sin(θd − θ), cos(θd − θ)), with cos θ = Δx/d, sin θ = Δy/d
+
+    /// After the last robot `r`: a sentinel exactly at the desired link and with `r`'s
+    /// `ḣ`, so that the last group's extra link is well defined (its term is dropped).
+    #[inline(always)]
+    fn sentinel(&self, r: [f64; 5]) -> Next {
+        let n = self.next_of(r);
+        Next {
+            x: n.x - self.d_des * self.cos_td,
+            y: n.y - self.d_des * self.sin_td,
+            ..n
+        }
+    }
+
+    /// Robot 1's `r = K1 z̃¹ + K2 z̃² (+ ż²_d = 0)` on `x1, y1` at time `t` [m/s²].
+    #[inline(always)]
+    fn r1(&self, t: f64, x: f64, y: f64, hx: f64, hy: f64) -> (f64, f64) {
+        (
+            self.k1p * (self.x0 + self.vx * t - x) + self.k2p * (self.vx - hx),
+            self.k1p * (0.0 - y) + self.k2p * (0.0 - hy),
+        )
+    }
+
+    /// One link's term of `μ = J̄ r + J̄̇ z²` (the chain's per-link kernel): the link
+    /// from the robot at `h` to the next at `h − (dx, dy)`, with `ḣ` difference
+    /// `(dvx, dvy)`. The wrapped bearing error is `wrap(θd − θ) = atan2(sin(θd − θ),
+    /// cos(θd − θ))` with `cos θ = Δx/d`, `sin θ = Δy/d`. Units: m/s².
+    #[inline(always)]
+    fn link_term(&self, dx: f64, dy: f64, dvx: f64, dvy: f64) -> (f64, f64) {
+        let l = LinkState::new(dx, dy, dvx, dvy);
         let e_th = lanes::atan2(
-            ctx.sin_td * l.cos - ctx.cos_td * l.sin,
-            ctx.cos_td * l.cos + ctx.sin_td * l.sin,
+            self.sin_td * l.cos - self.cos_td * l.sin,
+            self.cos_td * l.cos + self.sin_td * l.sin,
         );
-        let r_d = ctx.k1d * (ctx.d_des - l.d) - ctx.k2d * l.d_dot;
-        let r_t = ctx.k1t * e_th - ctx.k2t * l.theta_dot;
-        let (a, b) = l.acceleration(r_d, r_t);
-        ax[i] = a;
-        ay[i] = b;
+        let r_d = self.k1d * (self.d_des - l.d) - self.k2d * l.d_dot;
+        let r_t = self.k1t * e_th - self.k2t * l.theta_dot;
+        l.acceleration(r_d, r_t)
     }
-    nl
-}
 
-/// Model (7) with δ = 0 for one robot, given `sin ψ, cos ψ`.
-#[inline(always)]
-fn model(ctx: &Ctx, s: f64, c: f64, u: f64, w: f64, ur: f64, wr: f64) -> [f64; 5] {
-    let [_, _, t3, t4, t5, t6] = ctx.th;
-    let aw = ctx.a * w;
-    [
-        u * c - aw * s,
-        u * s + aw * c,
-        w,
-        (t3 * w * w - t4 * u + ur) * ctx.inv_th1,
-        (-t5 * u * w - t6 * w + wr) * ctx.inv_th2,
-    ]
-}
+    /// Model (7) with δ = 0 for one robot, given `sin ψ, cos ψ`.
+    #[inline(always)]
+    fn model(&self, s: f64, c: f64, u: f64, w: f64, ur: f64, wr: f64) -> [f64; 5] {
+        let [_, _, t3, t4, t5, t6] = self.th;
+        let aw = self.a * w;
+        [
+            u * c - aw * s,
+            u * s + aw * c,
+            w,
+            (t3 * w * w - t4 * u + ur) * self.inv_th1,
+            (-t5 * u * w - t6 * w + wr) * self.inv_th2,
+        ]
+    }
 
-/// Phase C of one block: `μ` from the prefix sum, (14), saturation, one RK4 step.
-/// `mux, muy` hold each robot's μ on entry.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn advance_block(
-    ctx: &Ctx,
-    mux: &[f64],
-    muy: &[f64],
-    sn: &[f64],
-    cs: &[f64],
-    x: &mut [f64],
-    y: &mut [f64],
-    psi: &mut [f64],
-    u: &mut [f64],
-    w: &mut [f64],
-) {
-    let m = x.len();
-    let (mux, muy, sn, cs) = (&mux[..m], &muy[..m], &sn[..m], &cs[..m]);
-    let (y, psi, u, w) = (&mut y[..m], &mut psi[..m], &mut u[..m], &mut w[..m]);
-    let [t1, t2, t3, t4, t5, t6] = ctx.th;
-    let (h, dt) = (0.5 * ctx.dt, ctx.dt);
-    for i in 0..m {
-        let (s, c, ui, wi) = (sn[i], cs[i], u[i], w[i]);
+    /// One robot: (14) from its `μ`, saturation, one RK4 step of (7). `r` is
+    /// `[x, y, ψ, u, ω]`, updated in place.
+    #[inline(always)]
+    fn advance(&self, mux: f64, muy: f64, s: f64, c: f64, r: &mut [f64; 5]) {
+        let [t1, t2, t3, t4, t5, t6] = self.th;
+        let (h, dt) = (0.5 * self.dt, self.dt);
+        let (psi, ui, wi) = (r[2], r[3], r[4]);
         // (14): diag(θ1, θ2) M⁻¹ (μ − drift) + [−θ3 ω² + θ4 u; θ5 u ω + θ6 ω]
-        let aw2 = ctx.a * wi * wi;
-        let rx = mux[i] - (-ui * wi * s - aw2 * c);
-        let ry = muy[i] - (ui * wi * c - aw2 * s);
+        let aw2 = self.a * wi * wi;
+        let rx = mux - (-ui * wi * s - aw2 * c);
+        let ry = muy - (ui * wi * c - aw2 * s);
         let ur = t1 * (c * rx + s * ry) - t3 * wi * wi + t4 * ui;
-        let wr = t2 * ((-s * rx + c * ry) * ctx.inv_a) + t5 * ui * wi + t6 * wi;
-        let ur = ur.clamp(-ctx.u_max, ctx.u_max);
-        let wr = wr.clamp(-ctx.w_max, ctx.w_max);
+        let wr = t2 * ((-s * rx + c * ry) * self.inv_a) + t5 * ui * wi + t6 * wi;
+        let ur = ur.clamp(-self.u_max, self.u_max);
+        let wr = wr.clamp(-self.w_max, self.w_max);
         // RK4 of (7)
-        let k1 = model(ctx, s, c, ui, wi, ur, wr);
-        let (s2, c2) = lanes::sin_cos(psi[i] + h * k1[2]);
-        let k2 = model(ctx, s2, c2, ui + h * k1[3], wi + h * k1[4], ur, wr);
-        let (s3, c3) = lanes::sin_cos(psi[i] + h * k2[2]);
-        let k3 = model(ctx, s3, c3, ui + h * k2[3], wi + h * k2[4], ur, wr);
-        let (s4, c4) = lanes::sin_cos(psi[i] + dt * k3[2]);
-        let k4 = model(ctx, s4, c4, ui + dt * k3[3], wi + dt * k3[4], ur, wr);
+        let k1 = self.model(s, c, ui, wi, ur, wr);
+        let (s2, c2) = lanes::sin_cos(psi + h * k1[2]);
+        let k2 = self.model(s2, c2, ui + h * k1[3], wi + h * k1[4], ur, wr);
+        let (s3, c3) = lanes::sin_cos(psi + h * k2[2]);
+        let k3 = self.model(s3, c3, ui + h * k2[3], wi + h * k2[4], ur, wr);
+        let (s4, c4) = lanes::sin_cos(psi + dt * k3[2]);
+        let k4 = self.model(s4, c4, ui + dt * k3[3], wi + dt * k3[4], ur, wr);
         let g = dt / 6.0;
-        x[i] += g * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]);
-        y[i] += g * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]);
-        psi[i] += g * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]);
-        u[i] += g * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]);
-        w[i] += g * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]);
-    }
-}
-
-/// Prefix sum: `mu[0] = carry`, `mu[i+1] = mu[i] + a[i]`; returns the carry after the
-/// last link.
-#[inline(always)]
-fn prefix(carry: f64, a: &[f64], mu: &mut [f64]) -> f64 {
-    let mut acc = carry;
-    for (m, &v) in mu.iter_mut().zip(a) {
-        *m = acc;
-        acc += v;
-    }
-    acc
-}
-
-/// One step, one thread: each block in one pass (phase A, prefix, phase C).
-#[inline(always)]
-fn step_serial(ctx: &Ctx, st: &mut Soa, buf: &mut Buf) {
-    let n = st.len();
-    let (mut cx, mut cy) = (ctx.r1x, ctx.r1y);
-    let mut lo = 0;
-    while lo < n {
-        let hi = (lo + BLOCK).min(n);
-        let nb = hi - lo;
-        // links lo..hi−1 (the last one crosses into the next block; none at the end)
-        let nl = links_block(ctx, st, lo, hi, buf);
-        let ex = prefix(cx, &buf.ax[..nl], &mut buf.mux[..nl]);
-        let ey = prefix(cy, &buf.ay[..nl], &mut buf.muy[..nl]);
-        if nl < nb {
-            buf.mux[nl] = ex;
-            buf.muy[nl] = ey;
+        for k in 0..5 {
+            r[k] += g * (k1[k] + 2.0 * (k2[k] + k3[k]) + k4[k]);
         }
-        (cx, cy) = (ex, ey);
-        advance_block(
-            ctx,
-            &buf.mux[..nb],
-            &buf.muy[..nb],
-            &buf.sb[..nb],
-            &buf.cb[..nb],
-            &mut st.x[lo..hi],
-            &mut st.y[lo..hi],
-            &mut st.psi[lo..hi],
-            &mut st.u[lo..hi],
-            &mut st.w[lo..hi],
-        );
-        lo = hi;
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn step_serial_avx2(ctx: &Ctx, st: &mut Soa, buf: &mut Buf) {
-    step_serial(ctx, st, buf)
+/// Read-only columns `[x, y, ψ, u, ω]` of some robots.
+#[derive(Clone, Copy)]
+struct Cols<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    psi: &'a [f64],
+    u: &'a [f64],
+    w: &'a [f64],
 }
 
-/// Scratch of the multi-threaded path: per robot `sin ψ, cos ψ`, link terms, μ.
+impl<'a> Cols<'a> {
+    fn of(s: &'a Soa) -> Self {
+        Self {
+            x: &s.x,
+            y: &s.y,
+            psi: &s.psi,
+            u: &s.u,
+            w: &s.w,
+        }
+    }
+    fn robot(&self, i: usize) -> [f64; 5] {
+        [self.x[i], self.y[i], self.psi[i], self.u[i], self.w[i]]
+    }
+    fn sub(&self, lo: usize, hi: usize) -> Self {
+        Self {
+            x: &self.x[lo..hi],
+            y: &self.y[lo..hi],
+            psi: &self.psi[lo..hi],
+            u: &self.u[lo..hi],
+            w: &self.w[lo..hi],
+        }
+    }
+}
+
+/// Mutable columns `[x, y, ψ, u, ω]` of some robots.
+struct ColsMut<'a> {
+    x: &'a mut [f64],
+    y: &'a mut [f64],
+    psi: &'a mut [f64],
+    u: &'a mut [f64],
+    w: &'a mut [f64],
+}
+
+impl<'a> ColsMut<'a> {
+    fn of(s: &'a mut Soa) -> Self {
+        Self {
+            x: &mut s.x,
+            y: &mut s.y,
+            psi: &mut s.psi,
+            u: &mut s.u,
+            w: &mut s.w,
+        }
+    }
+    fn len(&self) -> usize {
+        self.x.len()
+    }
+    fn view(&self) -> Cols<'_> {
+        Cols {
+            x: self.x,
+            y: self.y,
+            psi: self.psi,
+            u: self.u,
+            w: self.w,
+        }
+    }
+    fn sub(&mut self, lo: usize, hi: usize) -> ColsMut<'_> {
+        ColsMut {
+            x: &mut self.x[lo..hi],
+            y: &mut self.y[lo..hi],
+            psi: &mut self.psi[lo..hi],
+            u: &mut self.u[lo..hi],
+            w: &mut self.w[lo..hi],
+        }
+    }
+    fn split_at(self, mid: usize) -> (ColsMut<'a>, ColsMut<'a>) {
+        let (x0, x1) = self.x.split_at_mut(mid);
+        let (y0, y1) = self.y.split_at_mut(mid);
+        let (p0, p1) = self.psi.split_at_mut(mid);
+        let (u0, u1) = self.u.split_at_mut(mid);
+        let (w0, w1) = self.w.split_at_mut(mid);
+        (
+            ColsMut {
+                x: x0,
+                y: y0,
+                psi: p0,
+                u: u0,
+                w: w0,
+            },
+            ColsMut {
+                x: x1,
+                y: y1,
+                psi: p1,
+                u: u1,
+                w: w1,
+            },
+        )
+    }
+    fn copy_from(&mut self, src: Cols<'_>) {
+        self.x.copy_from_slice(src.x);
+        self.y.copy_from_slice(src.y);
+        self.psi.copy_from_slice(src.psi);
+        self.u.copy_from_slice(src.u);
+        self.w.copy_from_slice(src.w);
+    }
+}
+
+/// Per robot: `sin ψ, cos ψ` and the link term `(a_x, a_y)` to the next robot.
+struct Terms<'a> {
+    sn: &'a mut [f64],
+    cs: &'a mut [f64],
+    ax: &'a mut [f64],
+    ay: &'a mut [f64],
+}
+
+impl Terms<'_> {
+    fn sub(&mut self, lo: usize, hi: usize) -> Terms<'_> {
+        Terms {
+            sn: &mut self.sn[lo..hi],
+            cs: &mut self.cs[lo..hi],
+            ax: &mut self.ax[lo..hi],
+            ay: &mut self.ay[lo..hi],
+        }
+    }
+}
+
+/// Read-only [`Terms`].
+#[derive(Clone, Copy)]
+struct TermsRef<'a> {
+    sn: &'a [f64],
+    cs: &'a [f64],
+    ax: &'a [f64],
+    ay: &'a [f64],
+}
+
+impl<'a> TermsRef<'a> {
+    fn sub(&self, lo: usize, hi: usize) -> TermsRef<'a> {
+        TermsRef {
+            sn: &self.sn[lo..hi],
+            cs: &self.cs[lo..hi],
+            ax: &self.ax[lo..hi],
+            ay: &self.ay[lo..hi],
+        }
+    }
+}
+
+impl Terms<'_> {
+    fn view(&self) -> TermsRef<'_> {
+        TermsRef {
+            sn: self.sn,
+            cs: self.cs,
+            ax: self.ax,
+            ay: self.ay,
+        }
+    }
+}
+
+/// Per-robot scratch of a whole part (the multi-threaded path).
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     sn: Vec<f64>,
@@ -417,255 +551,393 @@ struct Scratch {
     ay: Vec<f64>,
 }
 
-/// Phase A over robots `lo..hi` (block by block) into the part's scratch slices;
-/// returns the sum of the part's link terms.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn links_part(
-    ctx: &Ctx,
-    st: &Soa,
-    lo: usize,
-    hi: usize,
-    sn: &mut [f64],
-    cs: &mut [f64],
-    ax: &mut [f64],
-    ay: &mut [f64],
-    buf: &mut Buf,
-) -> (f64, f64) {
-    let n = st.len();
-    let mut b = lo;
-    while b < hi {
-        let e = (b + BLOCK).min(hi);
-        let (o, nb) = (b - lo, e - b);
-        let nl = links_block(ctx, st, b, e, buf);
-        sn[o..o + nb].copy_from_slice(&buf.sb[..nb]);
-        cs[o..o + nb].copy_from_slice(&buf.cb[..nb]);
-        ax[o..o + nl].copy_from_slice(&buf.ax[..nl]);
-        ay[o..o + nl].copy_from_slice(&buf.ay[..nl]);
-        b = e;
+impl Scratch {
+    fn new(n: usize) -> Self {
+        let v = || vec![0.0; n];
+        Self {
+            sn: v(),
+            cs: v(),
+            ax: v(),
+            ay: v(),
+        }
     }
-    let nl = if hi < n { hi - lo } else { hi - lo - 1 };
-    (ax[..nl].iter().sum(), ay[..nl].iter().sum())
+    fn terms(&mut self) -> Terms<'_> {
+        Terms {
+            sn: &mut self.sn,
+            cs: &mut self.cs,
+            ax: &mut self.ax,
+            ay: &mut self.ay,
+        }
+    }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-fn links_part_avx2(
-    ctx: &Ctx,
-    st: &Soa,
-    lo: usize,
-    hi: usize,
-    sn: &mut [f64],
-    cs: &mut [f64],
-    ax: &mut [f64],
-    ay: &mut [f64],
-    buf: &mut Buf,
-) -> (f64, f64) {
-    links_part(ctx, st, lo, hi, sn, cs, ax, ay, buf)
+/// Scratch of one block, allocated once per thread: `ḣ` of the block's robots and the
+/// next robot, and the block's terms on the one-thread path.
+#[derive(Debug, Clone)]
+struct Buf {
+    hx: Vec<f64>,
+    hy: Vec<f64>,
+    terms: Scratch,
 }
 
-/// Phase C over one part: prefix from `carry`, then advance block by block.
+impl Buf {
+    fn new() -> Self {
+        Self {
+            hx: vec![0.0; BLOCK + 1],
+            hy: vec![0.0; BLOCK + 1],
+            terms: Scratch::new(BLOCK),
+        }
+    }
+}
+
+/// Phase A of one block (a whole number of groups): `sin_cos ψ` and `ḣ` of each robot,
+/// then each robot's link term to the next robot (`next` after the block's last).
+/// Returns the sum of the block's link terms.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn advance_part(
+fn links_block(
     ctx: &Ctx,
-    carry: (f64, f64),
-    sn: &[f64],
-    cs: &[f64],
-    ax: &[f64],
-    ay: &[f64],
-    x: &mut [f64],
-    y: &mut [f64],
-    psi: &mut [f64],
-    u: &mut [f64],
-    w: &mut [f64],
-    buf: &mut Buf,
-) {
-    let len = x.len();
+    st: Cols<'_>,
+    next: Next,
+    hx: &mut [f64],
+    hy: &mut [f64],
+    out: Terms<'_>,
+) -> (f64, f64) {
+    let m = st.x.len();
+    debug_assert!(m.is_multiple_of(LANES) && m > 0 && hx.len() > m);
+    for g in (0..m).step_by(LANES) {
+        let (p, u, w) = (load(st.psi, g), load(st.u, g), load(st.w, g));
+        let (mut s4, mut c4, mut hx4, mut hy4) =
+            ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
+        for j in 0..LANES {
+            (s4[j], c4[j], hx4[j], hy4[j]) = ctx.h_dot(p[j], u[j], w[j]);
+        }
+        store(out.sn, g, &s4);
+        store(out.cs, g, &c4);
+        store(hx, g, &hx4);
+        store(hy, g, &hy4);
+    }
+    hx[m] = next.hx;
+    hy[m] = next.hy;
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for g in (0..m).step_by(LANES) {
+        let (x0, y0) = (load(st.x, g), load(st.y, g));
+        let (x1, y1) = if g + LANES < m {
+            (load(st.x, g + 1), load(st.y, g + 1))
+        } else {
+            // the last group's last link reaches the next robot
+            let (mut x1, mut y1) = ([next.x; LANES], [next.y; LANES]);
+            x1[..LANES - 1].copy_from_slice(&st.x[g + 1..m]);
+            y1[..LANES - 1].copy_from_slice(&st.y[g + 1..m]);
+            (x1, y1)
+        };
+        let (hx0, hy0, hx1, hy1) = (load(hx, g), load(hy, g), load(hx, g + 1), load(hy, g + 1));
+        let (mut ax4, mut ay4) = ([0.0; LANES], [0.0; LANES]);
+        for j in 0..LANES {
+            (ax4[j], ay4[j]) = ctx.link_term(
+                x0[j] - x1[j],
+                y0[j] - y1[j],
+                hx0[j] - hx1[j],
+                hy0[j] - hy1[j],
+            );
+        }
+        store(out.ax, g, &ax4);
+        store(out.ay, g, &ay4);
+        sx += (ax4[0] + ax4[1]) + (ax4[2] + ax4[3]);
+        sy += (ay4[0] + ay4[1]) + (ay4[2] + ay4[3]);
+    }
+    (sx, sy)
+}
+
+/// Phase C of one block: each robot's `μ` (the carry plus the link terms before it,
+/// a prefix sum), (14), saturation, one RK4 step of (7). Returns the carry after the
+/// block's last link.
+#[inline(always)]
+fn advance_block(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, st: ColsMut<'_>) -> (f64, f64) {
+    let m = st.x.len();
+    debug_assert!(m.is_multiple_of(LANES));
     let (mut cx, mut cy) = carry;
-    let Buf { mux, muy, .. } = buf;
-    let mut b = 0;
-    while b < len {
-        let e = (b + BLOCK).min(len);
-        let nb = e - b;
-        // every robot's μ is the carry plus the links before it within the part
-        cx = prefix(cx, &ax[b..e], &mut mux[..nb]);
-        cy = prefix(cy, &ay[b..e], &mut muy[..nb]);
-        advance_block(
+    for g in (0..m).step_by(LANES) {
+        let (ax, ay) = (load(terms.ax, g), load(terms.ay, g));
+        let (mut mux, mut muy) = ([0.0; LANES], [0.0; LANES]);
+        for j in 0..LANES {
+            (mux[j], muy[j]) = (cx, cy);
+            cx += ax[j];
+            cy += ay[j];
+        }
+        let (s, c) = (load(terms.sn, g), load(terms.cs, g));
+        let mut r = [
+            load(st.x, g),
+            load(st.y, g),
+            load(st.psi, g),
+            load(st.u, g),
+            load(st.w, g),
+        ];
+        for j in 0..LANES {
+            let mut rj = [r[0][j], r[1][j], r[2][j], r[3][j], r[4][j]];
+            ctx.advance(mux[j], muy[j], s[j], c[j], &mut rj);
+            for k in 0..5 {
+                r[k][j] = rj[k];
+            }
+        }
+        store(st.x, g, &r[0]);
+        store(st.y, g, &r[1]);
+        store(st.psi, g, &r[2]);
+        store(st.u, g, &r[3]);
+        store(st.w, g, &r[4]);
+    }
+    (cx, cy)
+}
+
+/// One step, one thread, at time `t`: each block in one pass (phase A, phase C), so
+/// that its scratch stays in L1.
+#[inline(always)]
+fn step_serial(ctx: &Ctx, t: f64, mut st: ColsMut<'_>, buf: &mut Buf) {
+    let n = st.len();
+    let mut carry = None;
+    let mut lo = 0;
+    while lo < n {
+        let hi = (lo + BLOCK).min(n);
+        let m = hi - lo;
+        let next = if hi < n {
+            ctx.next_of(st.view().robot(hi))
+        } else {
+            ctx.sentinel(st.view().robot(n - 1))
+        };
+        let Buf { hx, hy, terms } = buf;
+        let mut terms = terms.terms();
+        links_block(ctx, st.view().sub(lo, hi), next, hx, hy, terms.sub(0, m));
+        let c = carry.unwrap_or_else(|| ctx.r1(t, st.x[0], st.y[0], hx[0], hy[0]));
+        carry = Some(advance_block(
             ctx,
-            &mux[..nb],
-            &muy[..nb],
-            &sn[b..e],
-            &cs[b..e],
-            &mut x[b..e],
-            &mut y[b..e],
-            &mut psi[b..e],
-            &mut u[b..e],
-            &mut w[b..e],
-        );
-        b = e;
+            c,
+            terms.view().sub(0, m),
+            st.sub(lo, hi),
+        ));
+        lo = hi;
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-fn advance_part_avx2(
-    ctx: &Ctx,
-    carry: (f64, f64),
-    sn: &[f64],
-    cs: &[f64],
-    ax: &[f64],
-    ay: &[f64],
-    x: &mut [f64],
-    y: &mut [f64],
-    psi: &mut [f64],
-    u: &mut [f64],
-    w: &mut [f64],
-    buf: &mut Buf,
-) {
-    advance_part(ctx, carry, sn, cs, ax, ay, x, y, psi, u, w, buf)
+fn step_serial_avx2(ctx: &Ctx, t: f64, st: ColsMut<'_>, buf: &mut Buf) {
+    step_serial(ctx, t, st, buf)
 }
 
-/// Pass 1 over `parts` (recursively split with `rayon::join`, no allocation): link
-/// terms into the scratch slices (which start at `parts[0].0`) and each part's sum.
-#[allow(clippy::too_many_arguments)]
+/// Pass 1 over one part (block by block): the terms of its robots, the sum of its link
+/// terms, and its first robot's `ḣ`.
+#[inline(always)]
 fn pass1(
     ctx: &Ctx,
-    st: &Soa,
-    parts: &[(usize, usize)],
-    sn: &mut [f64],
-    cs: &mut [f64],
-    ax: &mut [f64],
-    ay: &mut [f64],
-    sums: &mut [(f64, f64)],
-    bufs: &mut [Buf],
-    avx2: bool,
-) {
-    if parts.len() == 1 {
-        let (lo, hi) = parts[0];
-        let buf = &mut bufs[0];
-        #[cfg(target_arch = "x86_64")]
-        if avx2 {
-            // SAFETY: AVX2 and FMA were detected at run time in `FastChain::new`.
-            sums[0] = unsafe { links_part_avx2(ctx, st, lo, hi, sn, cs, ax, ay, buf) };
-            return;
+    st: Cols<'_>,
+    next: Next,
+    mut out: Terms<'_>,
+    buf: &mut Buf,
+) -> ((f64, f64), (f64, f64)) {
+    let n = st.x.len();
+    let (mut sx, mut sy) = (0.0, 0.0);
+    let mut h0 = (0.0, 0.0);
+    let mut lo = 0;
+    while lo < n {
+        let hi = (lo + BLOCK).min(n);
+        let nx = if hi < n {
+            ctx.next_of(st.robot(hi))
+        } else {
+            next
+        };
+        let (a, b) = links_block(
+            ctx,
+            st.sub(lo, hi),
+            nx,
+            &mut buf.hx,
+            &mut buf.hy,
+            out.sub(lo, hi),
+        );
+        if lo == 0 {
+            h0 = (buf.hx[0], buf.hy[0]);
         }
-        let _ = avx2;
-        sums[0] = links_part(ctx, st, lo, hi, sn, cs, ax, ay, buf);
-        return;
+        sx += a;
+        sy += b;
+        lo = hi;
     }
-    let mid = parts.len() / 2;
-    let cut = parts[mid].0 - parts[0].0;
-    let (pl, pr) = parts.split_at(mid);
-    let (snl, snr) = sn.split_at_mut(cut);
-    let (csl, csr) = cs.split_at_mut(cut);
-    let (axl, axr) = ax.split_at_mut(cut);
-    let (ayl, ayr) = ay.split_at_mut(cut);
-    let (sl, sr) = sums.split_at_mut(mid);
-    let (bl, br) = bufs.split_at_mut(mid);
-    rayon::join(
-        || pass1(ctx, st, pl, snl, csl, axl, ayl, sl, bl, avx2),
-        || pass1(ctx, st, pr, snr, csr, axr, ayr, sr, br, avx2),
-    );
+    ((sx, sy), h0)
 }
 
-type Columns<'a> = (&'a [f64], &'a [f64], &'a [f64], &'a [f64]);
-type StateColumns<'a> = (
-    &'a mut [f64],
-    &'a mut [f64],
-    &'a mut [f64],
-    &'a mut [f64],
-    &'a mut [f64],
-);
-
-/// Pass 2 over `parts`: μ from each part's carry, (14), saturation, RK4.
-fn pass2(
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn pass1_avx2(
     ctx: &Ctx,
-    parts: &[(usize, usize)],
-    carries: &[(f64, f64)],
-    scratch: Columns<'_>,
-    state: StateColumns<'_>,
-    bufs: &mut [Buf],
+    st: Cols<'_>,
+    next: Next,
+    out: Terms<'_>,
+    buf: &mut Buf,
+) -> ((f64, f64), (f64, f64)) {
+    pass1(ctx, st, next, out, buf)
+}
+
+/// Pass 2 over one part: μ from the part's carry, (14), saturation, RK4.
+#[inline(always)]
+fn pass2(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, mut st: ColsMut<'_>) {
+    let n = st.len();
+    let mut c = carry;
+    let mut lo = 0;
+    while lo < n {
+        let hi = (lo + BLOCK).min(n);
+        c = advance_block(ctx, c, terms.sub(lo, hi), st.sub(lo, hi));
+        lo = hi;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn pass2_avx2(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, st: ColsMut<'_>) {
+    pass2(ctx, carry, terms, st)
+}
+
+/// A sense-counting barrier that spins (then yields, `crossbeam_utils::Backoff`)
+/// instead of sleeping: a step of a part takes tens of microseconds, and waking a
+/// sleeping thread in this VM costs about as much.
+struct SpinBarrier {
+    n: usize,
+    count: AtomicUsize,
+    generation: AtomicUsize,
+}
+
+impl SpinBarrier {
+    fn new(n: usize) -> Self {
+        Self {
+            n,
+            count: AtomicUsize::new(0),
+            generation: AtomicUsize::new(0),
+        }
+    }
+    /// Returns when all `n` threads have called it; everything written before the
+    /// call by any of them is visible after it to all.
+    fn wait(&self) {
+        let generation = self.generation.load(Ordering::Acquire);
+        if self.count.fetch_add(1, Ordering::AcqRel) + 1 == self.n {
+            self.count.store(0, Ordering::Relaxed);
+            self.generation.fetch_add(1, Ordering::Release);
+        } else {
+            let backoff = Backoff::new();
+            while self.generation.load(Ordering::Acquire) == generation {
+                backoff.snooze();
+            }
+        }
+    }
+}
+
+/// An `f64` shared between the parts' threads (ordered by the barrier).
+#[derive(Default)]
+struct Shared(AtomicU64);
+
+impl Shared {
+    fn set(&self, v: f64) {
+        self.0.store(v.to_bits(), Ordering::Relaxed);
+    }
+    fn get(&self) -> f64 {
+        f64::from_bits(self.0.load(Ordering::Relaxed))
+    }
+}
+
+/// What the parts' threads exchange each step.
+struct Exchange {
+    barrier: SpinBarrier,
+    /// Per part: its link sum (part 0: plus robot 1's r), written in pass 1.
+    sums: Vec<[Shared; 2]>,
+    /// Per part: its first robot `[x, y, ψ, u, ω]` after the step.
+    edges: Vec<[Shared; 5]>,
+}
+
+/// One part's thread: `steps` steps, returning to `reset` (the part's slice of the
+/// padded initial layout) every [`RESET_EVERY`] steps.
+#[allow(clippy::too_many_arguments)]
+fn part_worker(
+    ctx: &Ctx,
+    p: usize,
+    ex: &Exchange,
+    mut st: ColsMut<'_>,
+    reset: Cols<'_>,
+    mut scratch: Terms<'_>,
+    buf: &mut Buf,
+    steps: usize,
     avx2: bool,
 ) {
-    let (sn, cs, ax, ay) = scratch;
-    let (x, y, psi, u, w) = state;
-    if parts.len() == 1 {
-        let buf = &mut bufs[0];
+    let k = ex.sums.len();
+    let len = st.len();
+    let publish_edge = |st: &ColsMut<'_>| {
+        for (e, v) in ex.edges[p].iter().zip(st.view().robot(0)) {
+            e.set(v);
+        }
+    };
+    for step in 0..steps {
+        let t = (step % RESET_EVERY) as f64 * DT;
+        let next = if p + 1 < k {
+            ctx.next_of(std::array::from_fn(|i| ex.edges[p + 1][i].get()))
+        } else {
+            ctx.sentinel(st.view().robot(len - 1))
+        };
+        let terms = scratch.sub(0, len);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: AVX2 and FMA were detected at run time in `FastChain::new`.
+        let (sum, h0) = if avx2 {
+            unsafe { pass1_avx2(ctx, st.view(), next, terms, buf) }
+        } else {
+            pass1(ctx, st.view(), next, terms, buf)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let (sum, h0) = pass1(ctx, st.view(), next, terms, buf);
+        let r1 = (p == 0).then(|| ctx.r1(t, st.x[0], st.y[0], h0.0, h0.1));
+        let own = r1.map_or(sum, |r| (r.0 + sum.0, r.1 + sum.1));
+        ex.sums[p][0].set(own.0);
+        ex.sums[p][1].set(own.1);
+        ex.barrier.wait();
+        let carry = r1.unwrap_or_else(|| {
+            ex.sums[..p]
+                .iter()
+                .fold((0.0, 0.0), |(a, b), s| (a + s[0].get(), b + s[1].get()))
+        });
+        let tc = scratch.view();
         #[cfg(target_arch = "x86_64")]
         if avx2 {
-            // SAFETY: AVX2 and FMA were detected at run time in `FastChain::new`.
-            unsafe { advance_part_avx2(ctx, carries[0], sn, cs, ax, ay, x, y, psi, u, w, buf) };
-            return;
+            // SAFETY: as above.
+            unsafe { pass2_avx2(ctx, carry, tc, st.sub(0, len)) }
+        } else {
+            pass2(ctx, carry, tc, st.sub(0, len))
         }
-        let _ = avx2;
-        advance_part(ctx, carries[0], sn, cs, ax, ay, x, y, psi, u, w, buf);
-        return;
+        #[cfg(not(target_arch = "x86_64"))]
+        pass2(ctx, carry, tc, st.sub(0, len));
+        if (step + 1) % RESET_EVERY == 0 && step + 1 < steps {
+            st.copy_from(reset);
+        }
+        publish_edge(&st);
+        ex.barrier.wait();
     }
-    let mid = parts.len() / 2;
-    let cut = parts[mid].0 - parts[0].0;
-    let (pl, pr) = parts.split_at(mid);
-    let (cl, cr) = carries.split_at(mid);
-    let (snl, snr) = sn.split_at(cut);
-    let (csl, csr) = cs.split_at(cut);
-    let (axl, axr) = ax.split_at(cut);
-    let (ayl, ayr) = ay.split_at(cut);
-    let (xl, xr) = x.split_at_mut(cut);
-    let (yl, yr) = y.split_at_mut(cut);
-    let (pl_, pr_) = psi.split_at_mut(cut);
-    let (ul, ur) = u.split_at_mut(cut);
-    let (wl, wr) = w.split_at_mut(cut);
-    let (bl, br) = bufs.split_at_mut(mid);
-    rayon::join(
-        || {
-            pass2(
-                ctx,
-                pl,
-                cl,
-                (snl, csl, axl, ayl),
-                (xl, yl, pl_, ul, wl),
-                bl,
-                avx2,
-            )
-        },
-        || {
-            pass2(
-                ctx,
-                pr,
-                cr,
-                (snr, csr, axr, ayr),
-                (xr, yr, pr_, ur, wr),
-                br,
-                avx2,
-            )
-        },
-    );
+    let _ = avx2;
 }
 
 /// The fast path: the chain workload on structure-of-arrays state (module docs).
 pub struct FastChain {
     chain: Chain,
-    robot: Unicycle,
     work: Workload,
+    ctx: Ctx,
+    /// The state of the n robots and the ghost robots that pad it to whole groups.
     state: Soa,
-    scratch: Scratch,
+    /// The padded state that [`FastChain::run`] returns to.
+    reset: Soa,
+    /// Part boundaries (multiples of [`LANES`]), one part per thread.
     parts: Vec<(usize, usize)>,
-    pool: Option<rayon::ThreadPool>,
     avx2: bool,
-    /// Per part: the sum of its link terms, then its carry.
-    sums: Vec<(f64, f64)>,
+    scratch: Scratch,
     /// Per part: block scratch.
     bufs: Vec<Buf>,
 }
 
 impl FastChain {
     /// A fast chain of `chain.robot_count()` robots of model `robot` from the stacked
-    /// initial state, on `threads ≥ 1` threads.
+    /// initial state, on `threads ≥ 1` threads (at most one per [`BLOCK`] robots).
     ///
     /// # Errors
-    /// A state of the wrong length, `threads = 0`, or a thread pool that cannot start.
+    /// A state of the wrong length or `threads = 0`.
     pub fn new(
         chain: Chain,
         robot: Unicycle,
@@ -684,42 +956,42 @@ impl FastChain {
         if threads == 0 {
             return Err(ParameterError::new("threads", 0, "must be at least 1"));
         }
+        let padded = n.next_multiple_of(LANES);
         let k = threads.min(n.div_ceil(BLOCK)).max(1);
-        let part = n.div_ceil(k).div_ceil(BLOCK) * BLOCK;
+        let part = padded.div_ceil(k).next_multiple_of(LANES);
         let parts: Vec<(usize, usize)> = (0..k)
-            .map(|p| ((p * part).min(n), ((p + 1) * part).min(n)))
+            .map(|p| ((p * part).min(padded), ((p + 1) * part).min(padded)))
             .filter(|(a, b)| a < b)
             .collect();
-        let pool = if parts.len() > 1 {
-            Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(parts.len())
-                    .build()
-                    .map_err(|e| ParameterError::new("threads", threads, e.to_string()))?,
-            )
-        } else {
-            None
-        };
         #[cfg(target_arch = "x86_64")]
         let avx2 = std::arch::is_x86_feature_detected!("avx2")
             && std::arch::is_x86_feature_detected!("fma");
         #[cfg(not(target_arch = "x86_64"))]
         let avx2 = false;
+        let ctx = Ctx::new(&robot, &work);
+        let zeros = || vec![0.0; padded];
+        let mut state = Soa {
+            x: zeros(),
+            y: zeros(),
+            psi: zeros(),
+            u: zeros(),
+            w: zeros(),
+        };
+        let s0 = Soa::from_stacked(initial);
+        place(&ctx, n, &s0, &mut state);
         Ok(Self {
             chain,
-            robot,
             work,
-            state: Soa::from_stacked(initial),
-            scratch: Scratch {
-                sn: vec![0.0; n],
-                cs: vec![0.0; n],
-                ax: vec![0.0; n],
-                ay: vec![0.0; n],
-            },
-            sums: vec![(0.0, 0.0); parts.len()],
+            ctx,
+            reset: state.clone(),
+            state,
             bufs: vec![Buf::new(); parts.len()],
+            scratch: if parts.len() > 1 {
+                Scratch::new(padded)
+            } else {
+                Scratch::default()
+            },
             parts,
-            pool,
             avx2,
         })
     }
@@ -739,141 +1011,110 @@ impl FastChain {
     pub fn threads(&self) -> usize {
         self.parts.len()
     }
-    /// The state.
-    pub fn state(&self) -> &Soa {
-        &self.state
+    /// Number of robots, ghosts included (a multiple of [`LANES`]).
+    pub fn padded_len(&self) -> usize {
+        self.state.len()
     }
-    /// Replaces the state (stacked `[x, y, ψ, u, ω]`).
+    /// The state of the n robots (without the ghosts).
+    pub fn state(&self) -> Soa {
+        let n = self.chain.robot_count();
+        let s = &self.state;
+        Soa {
+            x: s.x[..n].to_vec(),
+            y: s.y[..n].to_vec(),
+            psi: s.psi[..n].to_vec(),
+            u: s.u[..n].to_vec(),
+            w: s.w[..n].to_vec(),
+        }
+    }
+    /// Replaces the state (stacked `[x, y, ψ, u, ω]` of the n robots).
     pub fn set_state(&mut self, stacked: &[f64]) {
-        self.state = Soa::from_stacked(stacked);
+        self.copy_state_from(&Soa::from_stacked(stacked));
     }
-    /// Copies `other` into the state without allocating.
+    /// Copies the n robots' state `other` in (and places the ghosts) without allocating.
     pub fn copy_state_from(&mut self, other: &Soa) {
-        let s = &mut self.state;
-        s.x.copy_from_slice(&other.x);
-        s.y.copy_from_slice(&other.y);
-        s.psi.copy_from_slice(&other.psi);
-        s.u.copy_from_slice(&other.u);
-        s.w.copy_from_slice(&other.w);
+        place(&self.ctx, self.chain.robot_count(), other, &mut self.state);
     }
 
-    fn ctx(&self, t: f64) -> Ctx {
-        let th = self.robot.theta().0;
-        let a = self.robot.a();
-        let w = &self.work;
-        let st = &self.state;
-        // robot 1's z̃ and ż̃ on x1, y1 (needs only its own ḣ)
-        let (s, c) = lanes::sin_cos(st.psi[0]);
-        let aw = a * st.w[0];
-        let (hx, hy) = (st.u[0] * c - aw * s, st.u[0] * s + aw * c);
-        let (xd, vxd) = (w.x0 + w.vx * t, w.vx);
-        let r1x = w.pos.0 * (xd - st.x[0]) + w.pos.1 * (vxd - hx);
-        let r1y = w.pos.0 * (0.0 - st.y[0]) + w.pos.1 * (0.0 - hy);
-        let (sin_td, cos_td) = lanes::sin_cos(w.theta);
-        Ctx {
-            a,
-            th,
-            inv_th1: 1.0 / th[0],
-            inv_th2: 1.0 / th[1],
-            inv_a: 1.0 / a,
-            k1d: w.dist.0,
-            k2d: w.dist.1,
-            k1t: w.bearing.0,
-            k2t: w.bearing.1,
-            d_des: w.d,
-            sin_td,
-            cos_td,
-            u_max: w.u_max,
-            w_max: w.w_max,
-            dt: DT,
-            r1x,
-            r1y,
-        }
-    }
-
-    /// One step at time `t` [s]: control (31)+(14), saturation, RK4 of (7).
+    /// One step at time `t` [s] on one thread: control (31)+(14), saturation, RK4 of (7).
     pub fn step(&mut self, t: f64) {
-        let ctx = self.ctx(t);
-        match &self.pool {
-            None => {
-                #[cfg(target_arch = "x86_64")]
-                if self.avx2 {
-                    // SAFETY: AVX2 and FMA were detected at run time in `new`.
-                    unsafe { step_serial_avx2(&ctx, &mut self.state, &mut self.bufs[0]) };
-                    return;
-                }
-                step_serial(&ctx, &mut self.state, &mut self.bufs[0])
-            }
-            Some(_) => {
-                let pool = self.pool.take().expect("several parts have a pool");
-                pool.install(|| self.step_parallel(&ctx));
-                self.pool = Some(pool);
-            }
+        let (ctx, buf) = (&self.ctx, &mut self.bufs[0]);
+        let st = ColsMut::of(&mut self.state);
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 and FMA were detected at run time in `new`.
+            unsafe { step_serial_avx2(ctx, t, st, buf) };
+            return;
         }
+        step_serial(ctx, t, st, buf)
     }
 
-    /// One step on several threads; called inside the thread pool, so that the two
-    /// passes' `rayon::join`s only hand work to the pool's other threads.
-    fn step_parallel(&mut self, ctx: &Ctx) {
-        let Self {
-            state,
-            scratch,
-            parts,
-            avx2,
-            sums,
-            bufs,
-            ..
-        } = self;
-        let avx2 = *avx2;
-        let Scratch { sn, cs, ax, ay } = scratch;
-        pass1(ctx, state, parts, sn, cs, ax, ay, sums, bufs, avx2);
-        // carries: robot 1's r plus the sums of the parts before
-        let (mut cx, mut cy) = (ctx.r1x, ctx.r1y);
-        for s in sums.iter_mut() {
-            let (a, b) = *s;
-            *s = (cx, cy);
-            cx += a;
-            cy += b;
-        }
-        let Soa { x, y, psi, u, w } = state;
-        pass2(
-            ctx,
-            parts,
-            sums,
-            (sn, cs, ax, ay),
-            (x, y, psi, u, w),
-            bufs,
-            avx2,
-        );
-    }
-
-    /// Runs `steps` steps from the current state, returning to `initial` (and t = 0)
-    /// every [`RESET_EVERY`] steps, as the numpy benchmark does.
+    /// Runs `steps` steps from the current state, returning to `initial` (the n robots,
+    /// and t = 0) every [`RESET_EVERY`] steps, as the numpy benchmark does. With several
+    /// parts, one scoped thread per part runs all the steps, two spin barriers per step.
     pub fn run(&mut self, initial: &Soa, steps: usize) {
-        match self.pool.take() {
-            None => {
-                for k in 0..steps {
-                    if k > 0 && k % RESET_EVERY == 0 {
-                        self.copy_state_from(initial);
-                    }
-                    self.step((k % RESET_EVERY) as f64 * DT);
+        place(
+            &self.ctx,
+            self.chain.robot_count(),
+            initial,
+            &mut self.reset,
+        );
+        if self.parts.len() == 1 {
+            for k in 0..steps {
+                if k > 0 && k % RESET_EVERY == 0 {
+                    let r = Cols::of(&self.reset);
+                    ColsMut::of(&mut self.state).copy_from(r);
                 }
+                self.step((k % RESET_EVERY) as f64 * DT);
             }
-            Some(pool) => {
-                // the whole run inside the pool: no hand-over to and from the caller's
-                // thread per step
-                pool.install(|| {
-                    for k in 0..steps {
-                        if k > 0 && k % RESET_EVERY == 0 {
-                            self.copy_state_from(initial);
-                        }
-                        let ctx = self.ctx((k % RESET_EVERY) as f64 * DT);
-                        self.step_parallel(&ctx);
-                    }
-                });
-                self.pool = Some(pool);
-            }
+            return;
         }
+        let k = self.parts.len();
+        let ex = Exchange {
+            barrier: SpinBarrier::new(k),
+            sums: (0..k).map(|_| Default::default()).collect(),
+            edges: (0..k).map(|_| Default::default()).collect(),
+        };
+        let (ctx, avx2) = (&self.ctx, self.avx2);
+        // split the state, the reset state and the scratch into the parts
+        let mut rest = ColsMut::of(&mut self.state);
+        let mut rest_terms = self.scratch.terms();
+        let reset = Cols::of(&self.reset);
+        let mut pieces = Vec::with_capacity(k);
+        for &(lo, hi) in &self.parts {
+            let (part, r) = rest.split_at(hi - lo);
+            rest = r;
+            let Terms { sn, cs, ax, ay } = rest_terms;
+            let (sn0, sn1) = sn.split_at_mut(hi - lo);
+            let (cs0, cs1) = cs.split_at_mut(hi - lo);
+            let (ax0, ax1) = ax.split_at_mut(hi - lo);
+            let (ay0, ay1) = ay.split_at_mut(hi - lo);
+            rest_terms = Terms {
+                sn: sn1,
+                cs: cs1,
+                ax: ax1,
+                ay: ay1,
+            };
+            for (e, v) in ex.edges[pieces.len()].iter().zip(part.view().robot(0)) {
+                e.set(v);
+            }
+            let terms = Terms {
+                sn: sn0,
+                cs: cs0,
+                ax: ax0,
+                ay: ay0,
+            };
+            pieces.push((part, reset.sub(lo, hi), terms));
+        }
+        let ex = &ex;
+        std::thread::scope(|s| {
+            let mut work = pieces.into_iter().zip(self.bufs.iter_mut()).enumerate();
+            let (_, ((st0, r0, t0), b0)) = work.next().expect("at least two parts");
+            for (p, ((st, r, t), b)) in work {
+                s.spawn(move || part_worker(ctx, p, ex, st, r, t, b, steps, avx2));
+            }
+            part_worker(ctx, 0, ex, st0, r0, t0, b0, steps, avx2);
+        });
     }
 
     /// The formation error at time `t`: `|x̃1|, |ỹ1|, max |d̃|, max |θ̃|` (numpy's
@@ -882,7 +1123,7 @@ impl FastChain {
     /// # Errors
     /// The state is outside the chain's domain or not finite.
     pub fn errors(&self, t: f64) -> Result<[f64; 4], formation_core::FormationError> {
-        let n = self.state.len();
+        let n = self.chain.robot_count();
         let mut xi = vec![0.0; 2 * n];
         for i in 0..n {
             xi[2 * i] = self.state.x[i];
@@ -897,6 +1138,38 @@ impl FastChain {
             e[3] = e[3].max(wrap_to_pi(w.theta - z[2 * j + 1]).abs());
         }
         Ok(e)
+    }
+}
+
+/// Copies the n robots of `src` into the padded `dst` and places the ghost robots after
+/// the last one, at the desired links and at rest. Ghosts follow the chain but no real
+/// robot depends on them (a robot's μ sums only the links before it).
+///
+/// # Panics
+/// If `src` does not hold n robots.
+fn place(ctx: &Ctx, n: usize, src: &Soa, dst: &mut Soa) {
+    assert_eq!(
+        src.len(),
+        n,
+        "the state holds {} robots, not {n}",
+        src.len()
+    );
+    for (d, s) in [
+        (&mut dst.x, &src.x),
+        (&mut dst.y, &src.y),
+        (&mut dst.psi, &src.psi),
+        (&mut dst.u, &src.u),
+        (&mut dst.w, &src.w),
+    ] {
+        d[..n].copy_from_slice(s);
+    }
+    for i in n..dst.len() {
+        let f = (i + 1 - n) as f64 * ctx.d_des;
+        dst.x[i] = src.x[n - 1] - f * ctx.cos_td;
+        dst.y[i] = src.y[n - 1] - f * ctx.sin_td;
+        dst.psi[i] = src.psi[n - 1];
+        dst.u[i] = 0.0;
+        dst.w[i] = 0.0;
     }
 }
 
