@@ -305,15 +305,16 @@ impl Ctx {
         }
     }
 
-    /// After the last robot `r`: a sentinel exactly at the desired link and with `r`'s
-    /// `ḣ`, so that the last group's extra link is well defined (its term is dropped).
+    /// After the last robot (at `(x, y)` with `ḣ`): a sentinel exactly at the desired
+    /// link and with the same `ḣ`, so that the last group's extra link is well defined
+    /// (its term is dropped).
     #[inline(always)]
-    fn sentinel(&self, r: [f64; 5]) -> Next {
-        let n = self.next_of(r);
+    fn sentinel(&self, x: f64, y: f64, hx: f64, hy: f64) -> Next {
         Next {
-            x: n.x - self.d_des * self.cos_td,
-            y: n.y - self.d_des * self.sin_td,
-            ..n
+            x: x - self.d_des * self.cos_td,
+            y: y - self.d_des * self.sin_td,
+            hx,
+            hy,
         }
     }
 
@@ -591,13 +592,14 @@ impl Buf {
 }
 
 /// Phase A of one block (a whole number of groups): `sin_cos ψ` and `ḣ` of each robot,
-/// then each robot's link term to the next robot (`next` after the block's last).
+/// then each robot's link term to the next robot (`next` after the block's last, or
+/// [`Ctx::sentinel`] after the last robot).
 /// Returns the sum of the block's link terms.
 #[inline(always)]
 fn links_block(
     ctx: &Ctx,
     st: Cols<'_>,
-    next: Next,
+    next: Option<Next>,
     hx: &mut [f64],
     hy: &mut [f64],
     out: Terms<'_>,
@@ -616,6 +618,7 @@ fn links_block(
         store(hx, g, &hx4);
         store(hy, g, &hy4);
     }
+    let next = next.unwrap_or_else(|| ctx.sentinel(st.x[m - 1], st.y[m - 1], hx[m - 1], hy[m - 1]));
     hx[m] = next.hx;
     hy[m] = next.hy;
     let (mut sx, mut sy) = (0.0, 0.0);
@@ -698,11 +701,7 @@ fn step_serial(ctx: &Ctx, t: f64, mut st: ColsMut<'_>, buf: &mut Buf) {
     while lo < n {
         let hi = (lo + BLOCK).min(n);
         let m = hi - lo;
-        let next = if hi < n {
-            ctx.next_of(st.view().robot(hi))
-        } else {
-            ctx.sentinel(st.view().robot(n - 1))
-        };
+        let next = (hi < n).then(|| ctx.next_of(st.view().robot(hi)));
         let Buf { hx, hy, terms } = buf;
         let mut terms = terms.terms();
         links_block(ctx, st.view().sub(lo, hi), next, hx, hy, terms.sub(0, m));
@@ -729,7 +728,7 @@ fn step_serial_avx2(ctx: &Ctx, t: f64, st: ColsMut<'_>, buf: &mut Buf) {
 fn pass1(
     ctx: &Ctx,
     st: Cols<'_>,
-    next: Next,
+    next: Option<Next>,
     mut out: Terms<'_>,
     buf: &mut Buf,
 ) -> ((f64, f64), (f64, f64)) {
@@ -740,7 +739,7 @@ fn pass1(
     while lo < n {
         let hi = (lo + BLOCK).min(n);
         let nx = if hi < n {
-            ctx.next_of(st.robot(hi))
+            Some(ctx.next_of(st.robot(hi)))
         } else {
             next
         };
@@ -767,7 +766,7 @@ fn pass1(
 fn pass1_avx2(
     ctx: &Ctx,
     st: Cols<'_>,
-    next: Next,
+    next: Option<Next>,
     out: Terms<'_>,
     buf: &mut Buf,
 ) -> ((f64, f64), (f64, f64)) {
@@ -871,11 +870,8 @@ fn part_worker(
     };
     for step in 0..steps {
         let t = (step % RESET_EVERY) as f64 * DT;
-        let next = if p + 1 < k {
-            ctx.next_of(std::array::from_fn(|i| ex.edges[p + 1][i].get()))
-        } else {
-            ctx.sentinel(st.view().robot(len - 1))
-        };
+        let next =
+            (p + 1 < k).then(|| ctx.next_of(std::array::from_fn(|i| ex.edges[p + 1][i].get())));
         let terms = scratch.sub(0, len);
         #[cfg(target_arch = "x86_64")]
         // SAFETY: AVX2 and FMA were detected at run time in `FastChain::new`.
