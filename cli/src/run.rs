@@ -1,6 +1,6 @@
 //! Running a scenario and writing its results: `trajectory.csv`, `summary.json`.
 
-use crate::scenario::{Bounds, Scenario};
+use crate::scenario::{Bounds, FormationSource, Scenario};
 use formation_core::{Component, ComponentKind, FormationMap, Observer, SimError, Snapshot};
 use serde::Serialize;
 use std::fs::File;
@@ -341,7 +341,13 @@ pub struct RunReport {
 /// Runs `scenario`, writing `trajectory.csv` and `summary.json` into `out_dir` (created
 /// if needed) when given. On a simulation failure the outputs up to the failure are
 /// still written and the error carries the partial summary.
-pub fn run_scenario(scenario: &Scenario, out_dir: Option<&Path>) -> Result<RunReport, RunError> {
+///
+/// Any formation source works (a user's own formation too); the summary's `setup`, which
+/// the pictures need, is filled only for built-in formations.
+pub fn run_scenario<F: FormationSource>(
+    scenario: &Scenario<F>,
+    out_dir: Option<&Path>,
+) -> Result<RunReport, RunError> {
     let (mut sim, x0) = scenario.build()?;
     if let Some(d) = out_dir {
         std::fs::create_dir_all(d).map_err(|source| RunError::Io {

@@ -130,10 +130,46 @@ pub struct Bounds {
     pub angle: f64,
 }
 
-/// A complete scenario.
+/// What a scenario file's `formation:` field holds: a description that validates and
+/// builds a [`FormationMap`]. The built-in [`FormationSpec`] is the default; a crate
+/// with its own formation implements this for its own spec type and reads files as
+/// `Scenario<ItsSpec>`, with every other field, check and output unchanged (see the
+/// triangle example in `examples/`).
+pub trait FormationSource:
+    std::fmt::Debug + Clone + PartialEq + Serialize + serde::de::DeserializeOwned + 'static
+{
+    /// The map it builds.
+    type Map: FormationMap + Clone + 'static;
+    /// Checks the description's values (naming the field on failure).
+    ///
+    /// # Errors
+    /// An invalid value.
+    fn validate(&self) -> Result<(), ParameterError>;
+    /// The map (called after [`validate`](Self::validate) succeeded).
+    fn build(&self) -> Self::Map;
+    /// The built-in description, if this is one (run pictures rebuild the map from it).
+    fn builtin(&self) -> Option<FormationSpec> {
+        None
+    }
+}
+
+impl FormationSource for FormationSpec {
+    type Map = AnyFormation;
+    fn validate(&self) -> Result<(), ParameterError> {
+        FormationSpec::validate(self)
+    }
+    fn build(&self) -> AnyFormation {
+        FormationSpec::build(self)
+    }
+    fn builtin(&self) -> Option<FormationSpec> {
+        Some(self.clone())
+    }
+}
+
+/// A complete scenario; `F` is what its `formation:` field holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Scenario {
+#[serde(deny_unknown_fields, bound = "F: FormationSource")]
+pub struct Scenario<F = FormationSpec> {
     /// Name, used in messages.
     pub name: String,
     /// Free text.
@@ -142,7 +178,7 @@ pub struct Scenario {
     /// The robots, in the formation's order.
     pub robots: Vec<RobotEntry>,
     /// The formation.
-    pub formation: FormationSpec,
+    pub formation: F,
     /// The desired trajectory z¹_d(t).
     pub desired: DesiredSpec,
     /// K1 [1/s²].
@@ -268,7 +304,7 @@ fn yes() -> bool {
 pub type ScenarioError = formation_core::LoadError;
 
 /// The built objects of a scenario, ready to simulate.
-pub type BuiltSimulator = Simulator<Box<dyn RobotModel>, AnyFormation>;
+pub type BuiltSimulator<M = AnyFormation> = Simulator<Box<dyn RobotModel>, M>;
 
 impl Scenario {
     /// Parses RON text; `file` names the source in messages.
@@ -276,7 +312,7 @@ impl Scenario {
     /// # Errors
     /// Syntax errors with line:column, then any invalid value with its field.
     pub fn from_ron(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        Self::from_ron_in(text, file, None)
+        Self::parse(text, file, None)
     }
 
     /// Parses RON text whose relative robot `file` paths are taken from `base_dir`.
@@ -288,7 +324,33 @@ impl Scenario {
         file: &str,
         base_dir: Option<&Path>,
     ) -> Result<Self, ScenarioError> {
-        let mut sc: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Syntax {
+        Self::parse(text, file, base_dir)
+    }
+
+    /// Reads and parses a scenario file.
+    ///
+    /// # Errors
+    /// As [`from_ron`](Self::from_ron), or the file cannot be read.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        Self::read(path)
+    }
+
+    /// The embedded paper scenario.
+    pub fn paper() -> Self {
+        Self::from_ron(PAPER_SCENARIO, "scenarios/paper.ron (embedded)")
+            .expect("the embedded paper scenario is valid (checked by tests)")
+    }
+}
+
+impl<F: FormationSource> Scenario<F> {
+    /// Parses RON text whose `formation:` is an `F`; `file` names the source in
+    /// messages, relative robot `file` paths are taken from `base_dir` (else the working
+    /// directory). For built-in formations [`Scenario::from_ron_in`] says the same.
+    ///
+    /// # Errors
+    /// Syntax errors with line:column, then any invalid value with its field.
+    pub fn parse(text: &str, file: &str, base_dir: Option<&Path>) -> Result<Self, ScenarioError> {
+        let mut sc: Self = ron::from_str(text).map_err(|e| ScenarioError::Syntax {
             file: file.to_string(),
             line: e.span.start.line,
             col: e.span.start.col,
@@ -302,21 +364,19 @@ impl Scenario {
         Ok(sc)
     }
 
-    /// Reads and parses a scenario file.
-    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+    /// Reads and parses a scenario file whose `formation:` is an `F` (for built-in
+    /// formations [`Scenario::load`] says the same).
+    ///
+    /// # Errors
+    /// As [`parse`](Self::parse), or the file cannot be read.
+    pub fn read(path: &Path) -> Result<Self, ScenarioError> {
         let file = path.display().to_string();
         let text = formation_core::LoadError::read(path)?;
-        Self::from_ron_in(&text, &file, path.parent())
-    }
-
-    /// The embedded paper scenario.
-    pub fn paper() -> Self {
-        Self::from_ron(PAPER_SCENARIO, "scenarios/paper.ron (embedded)")
-            .expect("the embedded paper scenario is valid (checked by tests)")
+        Self::parse(&text, &file, path.parent())
     }
 
     /// The formation map.
-    pub fn formation_map(&self) -> AnyFormation {
+    pub fn formation_map(&self) -> F::Map {
         self.formation.build()
     }
 
@@ -485,7 +545,7 @@ impl Scenario {
     /// The desired formation must stay in the domain of φ₁⁻¹ (e.g. distances > 0): checked
     /// at every control period before the run (at most 100 000 instants), so a bad
     /// trajectory is a clear error.
-    fn check_desired_in_domain(&self, map: &AnyFormation) -> Result<(), ParameterError> {
+    fn check_desired_in_domain(&self, map: &F::Map) -> Result<(), ParameterError> {
         let m = map.dim();
         let d = self.desired_trajectory();
         let (mut z1, mut z2, mut z3, mut xi) =
@@ -761,7 +821,7 @@ impl Scenario {
     /// With `controller: Kinematic` the controller's models are the kinematic baseline's
     /// (see [`ControllerKind::Kinematic`]) and the scenario's robots become the plant;
     /// `uncertainty` adds plant mismatch, disturbances, noise and delay.
-    pub fn build(&self) -> Result<(BuiltSimulator, Vec<f64>), ParameterError> {
+    pub fn build(&self) -> Result<(BuiltSimulator<F::Map>, Vec<f64>), ParameterError> {
         let robots = (0..self.robots.len())
             .map(|i| self.robot(i))
             .collect::<Result<Vec<_>, _>>()?;
@@ -821,7 +881,7 @@ impl Scenario {
     fn build_controller(
         &self,
         robots: Vec<Box<dyn RobotModel>>,
-    ) -> Result<BuiltSimulator, ParameterError> {
+    ) -> Result<BuiltSimulator<F::Map>, ParameterError> {
         let ctrl = CentralizedController::new(
             robots,
             self.formation_map(),

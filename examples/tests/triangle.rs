@@ -1,5 +1,6 @@
 //! The user's triangle through the shared conformance suite, and its scenario.
 
+use formation_cli::run::run_scenario;
 use formation_core::testing::{Conformance, strategies::via_inverse};
 use formation_examples::{Triangle, TriangleScenario};
 use proptest::prelude::*;
@@ -59,8 +60,9 @@ formation_core::conformance_test!(triangle, triangle_suite());
 #[test]
 fn triangle_scenario_converges() {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/examples/triangle.ron");
-    let sc = TriangleScenario::load(&p).unwrap();
-    let s = sc.run().unwrap();
+    let sc = TriangleScenario::read(&p).unwrap();
+    let out = std::env::temp_dir().join(format!("formation-triangle-{}", std::process::id()));
+    let s = run_scenario(&sc, Some(&out)).unwrap().summary;
     assert!(s.completed);
     assert!(
         (s.final_time - sc.duration).abs() < 1e-6,
@@ -69,4 +71,22 @@ fn triangle_scenario_converges() {
     );
     eprintln!("{}", formation_cli::run::format_table(&s));
     assert_eq!(s.within_bounds, Some(true), "{s:#?}");
+    // the same outputs as `formation run`: a header and one CSV row per control period
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + s.periods);
+    assert!(csv.starts_with("t,"), "{}", &csv[..40]);
+    assert!(out.join("summary.json").exists());
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn triangle_scenario_errors_name_the_field() {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/examples/triangle.ron");
+    let text = std::fs::read_to_string(&p).unwrap();
+    let bad = text.replace("Triangle(zeta: 0.0)", "Triangle(zeta: inf)");
+    let e = TriangleScenario::parse(&bad, "bad.ron", None).unwrap_err();
+    assert!(e.to_string().contains("formation.zeta"), "{e}");
+    let two = text.replacen("(model: Unicycle", "// (model: Unicycle", 1);
+    let e = TriangleScenario::parse(&two, "two.ron", None).unwrap_err();
+    assert!(e.to_string().contains("robots"), "{e}");
 }

@@ -2,7 +2,7 @@
 //! and `summary.json` (names, units, bounds, settle time and the run's [`RunSetup`]).
 
 use super::PlotError;
-use crate::scenario::Scenario;
+use crate::scenario::{FormationSource, Scenario};
 use formation_core::{FormationMap, ParameterError, RobotModel, wrap_to_pi};
 use formations::FormationSpec;
 use serde::{Deserialize, Serialize};
@@ -39,8 +39,18 @@ impl RunSetup {
     /// The setup of `scenario`.
     ///
     /// # Errors
-    /// An invalid robot (as [`Scenario::robot`]).
-    pub fn from_scenario(scenario: &Scenario) -> Result<Self, ParameterError> {
+    /// An invalid robot (as [`Scenario::robot`]), or a formation that is not built in
+    /// (the pictures rebuild the map from its description).
+    pub fn from_scenario<F: FormationSource>(
+        scenario: &Scenario<F>,
+    ) -> Result<Self, ParameterError> {
+        let formation = scenario.formation.builtin().ok_or_else(|| {
+            ParameterError::new(
+                "formation",
+                format!("{:?}", scenario.formation),
+                "pictures are drawn for built-in formations only",
+            )
+        })?;
         let finite = |v: f64| v.is_finite().then_some(v);
         let robots = (0..scenario.robots.len())
             .map(|i| {
@@ -55,7 +65,7 @@ impl RunSetup {
         let names: Vec<String> = map.components().into_iter().map(|c| c.name).collect();
         Ok(Self {
             control_period: scenario.control_period,
-            formation: scenario.formation.clone(),
+            formation,
             links: links_from_names(&names, map.robot_count()),
             robots,
         })
