@@ -40,7 +40,7 @@ pub enum AnalyzeError {
     /// The formation map failed on the desired trajectory.
     #[error("at t = {t:.3} s the desired trajectory is outside the formation's domain: {source}")]
     Domain {
-        /// Time [s].
+        /// Time \[s\].
         t: f64,
         /// What happened.
         source: formation_core::FormationError,
@@ -52,7 +52,7 @@ pub enum AnalyzeError {
 pub struct RobotBounds {
     /// Robot (1-based).
     pub robot: usize,
-    /// Its offset a [m].
+    /// Its offset a \[m\].
     pub a: f64,
     /// Whether `|a| ≥ a_min` (16).
     pub a_ok: bool,
@@ -119,9 +119,9 @@ pub struct Analysis {
     pub c_hd: f64,
     /// Smallest ω limit of the robots [rad/s].
     pub w_max: f64,
-    /// Bound (16): `a_min = C_hδ / ω_max` [m] (0 without an ω limit).
+    /// Bound (16): `a_min = C_hδ / ω_max` \[m\] (0 without an ω limit).
     pub a_min: f64,
-    /// (16) without the tracking-error allowance: `(max‖ḣ_d‖ + max|ū^s|) / ω_max` [m], the
+    /// (16) without the tracking-error allowance: `(max‖ḣ_d‖ + max|ū^s|) / ω_max` \[m\], the
     /// bound once the formation tracks exactly.
     pub a_min_nominal: f64,
     /// Per robot.

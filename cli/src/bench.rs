@@ -55,7 +55,7 @@ pub const BLOCK: usize = 256;
 pub const LANES: usize = 4;
 /// The state returns to the initial layout every this many steps (60 s simulated).
 pub const RESET_EVERY: usize = 6000;
-/// Integration and control step [s].
+/// Integration and control step \[s\].
 pub const DT: f64 = 0.01;
 
 /// The benchmark's parameters: gains, desired values, limits (module docs).
@@ -67,9 +67,9 @@ pub struct Workload {
     pub dist: (f64, f64),
     /// K1, K2 on each link bearing.
     pub bearing: (f64, f64),
-    /// Desired link distance [m].
+    /// Desired link distance \[m\].
     pub d: f64,
-    /// Desired link bearing [rad].
+    /// Desired link bearing \[rad\].
     pub theta: f64,
     /// `x1d = x0 + vx t` [m, m/s].
     pub x0: f64,
@@ -174,11 +174,11 @@ pub fn initial_layout(n: usize, w: &Workload) -> Vec<f64> {
 /// Structure-of-arrays fleet state.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Soa {
-    /// x of h [m].
+    /// x of h \[m\].
     pub x: Vec<f64>,
-    /// y of h [m].
+    /// y of h \[m\].
     pub y: Vec<f64>,
-    /// Heading ψ [rad].
+    /// Heading ψ \[rad\].
     pub psi: Vec<f64>,
     /// Forward velocity [m/s].
     pub u: Vec<f64>,
@@ -248,7 +248,7 @@ fn store(s: &mut [f64], g: usize, v: &Lane) {
     s[g..g + LANES].copy_from_slice(v)
 }
 
-/// The robot after a block: its point `h` [m] and `ḣ` [m/s].
+/// The robot after a block: its point `h` \[m\] and `ḣ` [m/s].
 #[derive(Debug, Clone, Copy)]
 struct Next {
     x: f64,
@@ -1032,7 +1032,7 @@ impl FastChain {
         place(&self.ctx, self.chain.robot_count(), other, &mut self.state);
     }
 
-    /// One step at time `t` [s] on one thread: control (31)+(14), saturation, RK4 of (7).
+    /// One step at time `t` \[s\] on one thread: control (31)+(14), saturation, RK4 of (7).
     pub fn step(&mut self, t: f64) {
         let (ctx, buf) = (&self.ctx, &mut self.bufs[0]);
         let st = ColsMut::of(&mut self.state);
@@ -1220,7 +1220,7 @@ pub struct BenchLine {
     pub steps: usize,
     /// Threads used.
     pub threads: usize,
-    /// Wall-clock time of the timed steps [s].
+    /// Wall-clock time of the timed steps \[s\].
     pub wall_s: f64,
     /// `robots · steps / wall_s`.
     pub robot_steps_per_s: f64,
@@ -1233,7 +1233,7 @@ pub struct BenchResult {
     pub line: BenchLine,
     /// `|x̃1|, |ỹ1|, max |d̃|, max |θ̃|` at the end (m, m, m, rad).
     pub final_errors: [f64; 4],
-    /// Simulated time of the final state within its 60 s segment [s].
+    /// Simulated time of the final state within its 60 s segment \[s\].
     pub final_time: f64,
 }
 

@@ -9,9 +9,9 @@
 //! {"ready":true,"scenario":"paper","robots":2,"control_period":0.1,"states":["d12","x1","y1","theta_c"],"units":["m","m","m","rad"]}
 //! ```
 //!
-//! Then, for every line it reads, one line back. A request carries the time `t` [s]
+//! Then, for every line it reads, one line back. A request carries the time `t` \[s\]
 //! (strictly increasing) and every robot's measured state, in the formation's order:
-//! `x, y` of the output point `h` [m], heading `psi` [rad], forward velocity `u` [m/s],
+//! `x, y` of the output point `h` \[m\], heading `psi` \[rad\], forward velocity `u` [m/s],
 //! angular velocity `w` [rad/s]:
 //!
 //! ```text

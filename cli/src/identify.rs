@@ -39,7 +39,7 @@ pub struct ExciteArgs {
     /// Robot: a preset name (`formation robots`) or a robot file (RON).
     #[arg(long)]
     pub robot: String,
-    /// Duration [s].
+    /// Duration \[s\].
     #[arg(long)]
     pub duration: f64,
     /// Output log (CSV: t,u_ref,w_ref,u,w,x,y,psi).
@@ -52,7 +52,7 @@ pub struct ExciteArgs {
     /// Seed of the noise generator.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Sampling (and command) period [s].
+    /// Sampling (and command) period \[s\].
     #[arg(long, default_value_t = 0.1)]
     pub period: f64,
 }

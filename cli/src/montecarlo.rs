@@ -77,9 +77,9 @@ pub const PATH_POINTS: usize = 500;
 /// One run's decimated path: every `stride`-th control period, plus the last one.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RunPath {
-    /// Times [s].
+    /// Times \[s\].
     pub t: Vec<f64>,
-    /// Per robot, the point h `(x, y)` [m] at those times.
+    /// Per robot, the point h `(x, y)` \[m\] at those times.
     pub h: Vec<Vec<(f64, f64)>>,
     /// The desired formation state z¹_d at those times (units of each component).
     pub z1_desired: Vec<Vec<f64>>,

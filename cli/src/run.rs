@@ -69,9 +69,9 @@ pub struct Summary {
     pub completed: bool,
     /// The error that stopped it, if any.
     pub error: Option<String>,
-    /// Last simulated time [s].
+    /// Last simulated time \[s\].
     pub final_time: f64,
-    /// Settle time [s].
+    /// Settle time \[s\].
     pub settle_time: f64,
     /// Control periods logged.
     pub periods: usize,

@@ -17,15 +17,15 @@ use std::path::{Path, PathBuf};
 /// The scenario of the paper's Section V, embedded in the binary.
 pub const PAPER_SCENARIO: &str = include_str!("../../scenarios/paper.ron");
 
-/// A robot's initial state: output point `h = (x, y)` [m], heading ψ [rad], velocities.
+/// A robot's initial state: output point `h = (x, y)` \[m\], heading ψ \[rad\], velocities.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Initial {
-    /// x of h [m].
+    /// x of h \[m\].
     pub x: f64,
-    /// y of h [m].
+    /// y of h \[m\].
     pub y: f64,
-    /// Heading ψ [rad]. Default 0.
+    /// Heading ψ \[rad\]. Default 0.
     #[serde(default)]
     pub psi: f64,
     /// Forward velocity u [m/s]. Default 0 (at rest).
@@ -43,7 +43,7 @@ pub enum ModelSpec {
     /// The dynamic unicycle (7): `preset` names a published θ (see `formation robots`),
     /// or `file` a robot preset file (RON, e.g. written by `formation identify --out`;
     /// a relative path is taken from the scenario file's folder), or `theta` gives
-    /// θ₁..θ₆ directly; `a` [m] is the output point's offset (≠ 0).
+    /// θ₁..θ₆ directly; `a` \[m\] is the output point's offset (≠ 0).
     Unicycle {
         /// A preset name.
         #[serde(default)]
@@ -54,20 +54,20 @@ pub enum ModelSpec {
         /// θ₁..θ₆ (overrides the preset's or the file's), six numbers.
         #[serde(default)]
         theta: Option<Vec<f64>>,
-        /// Offset a [m] of the output point ahead of the axle.
+        /// Offset a \[m\] of the output point ahead of the axle.
         a: f64,
     },
     /// An omnidirectional robot whose velocity loop is a first-order lag
-    /// ([`Omnidirectional`]): time constants `tau: (u: .., v: .., w: ..)` [s], output offset
-    /// `a` [m] (default 0), heading set-point `heading` [rad] (default 0) held with gain
+    /// ([`Omnidirectional`]): time constants `tau: (u: .., v: .., w: ..)` \[s\], output offset
+    /// `a` \[m\] (default 0), heading set-point `heading` \[rad\] (default 0) held with gain
     /// `heading_gain` [1/s] (default 1).
     Omnidirectional {
-        /// Time constants τ_u, τ_v, τ_ω [s].
+        /// Time constants τ_u, τ_v, τ_ω \[s\].
         tau: TimeConstants,
-        /// Offset a [m] of the output point ahead of the centre. Default 0.
+        /// Offset a \[m\] of the output point ahead of the centre. Default 0.
         #[serde(default)]
         a: f64,
-        /// Heading set-point ψ_d [rad]. Default 0.
+        /// Heading set-point ψ_d \[rad\]. Default 0.
         #[serde(default)]
         heading: f64,
         /// Heading gain k_ψ [1/s]. Default 1.
@@ -75,11 +75,11 @@ pub enum ModelSpec {
         heading_gain: f64,
     },
     /// The kinematic unicycle ([`KinematicUnicycle`]): velocities follow commands
-    /// instantly; `a` [m] is the output point's offset (≠ 0). Its limits keep their usual
+    /// instantly; `a` \[m\] is the output point's offset (≠ 0). Its limits keep their usual
     /// meaning (speeds `u_max`, `w_max`; accelerations `du_max`, `dw_max`); the speed
     /// bounds act inside the model and are dropped with `saturate: false`.
     KinematicUnicycle {
-        /// Offset a [m] of the output point ahead of the axle.
+        /// Offset a \[m\] of the output point ahead of the axle.
         a: f64,
     },
 }
@@ -124,9 +124,9 @@ pub enum DesiredSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Bounds {
-    /// Largest |error| of distance and position components [m].
+    /// Largest |error| of distance and position components \[m\].
     pub length: f64,
-    /// Largest |error| of angle components [rad].
+    /// Largest |error| of angle components \[rad\].
     pub angle: f64,
 }
 
@@ -185,13 +185,13 @@ pub struct Scenario<F = FormationSpec> {
     pub k1: Gains,
     /// K2 [1/s].
     pub k2: Gains,
-    /// Control period T [s].
+    /// Control period T \[s\].
     pub control_period: f64,
-    /// Integration step dt [s]; T must be a multiple of it.
+    /// Integration step dt \[s\]; T must be a multiple of it.
     pub dt: f64,
-    /// Simulated duration [s].
+    /// Simulated duration \[s\].
     pub duration: f64,
-    /// Errors are judged after this time [s].
+    /// Errors are judged after this time \[s\].
     pub settle_time: f64,
     /// Sampled (default) or Continuous control.
     #[serde(default)]
@@ -281,10 +281,10 @@ pub struct Uncertainty {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MonteCarloSpec {
-    /// Largest offset of each robot's initial x and y [m].
+    /// Largest offset of each robot's initial x and y \[m\].
     #[serde(default)]
     pub initial_position: f64,
-    /// Largest offset of each robot's initial heading [rad].
+    /// Largest offset of each robot's initial heading \[rad\].
     #[serde(default)]
     pub initial_heading: f64,
     /// Largest relative plant mismatch of each θ_k, per robot (e.g. 0.2 for ±20 %),

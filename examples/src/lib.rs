@@ -15,9 +15,9 @@ use serde::{Deserialize, Serialize};
 /// the user's formation (its values' checks and how to build the map).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum TriangleSpec {
-    /// The [`Triangle`] with heading branch start ζ [rad].
+    /// The [`Triangle`] with heading branch start ζ \[rad\].
     Triangle {
-        /// ζ [rad], default 0.
+        /// ζ \[rad\], default 0.
         #[serde(default)]
         zeta: f64,
     },

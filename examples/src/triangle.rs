@@ -22,7 +22,7 @@ use formation_core::{
     Component, ComponentKind, FormationError, FormationMap, Real, angle_on_branch,
 };
 
-/// The triangle formation of three robots; `zeta` is the branch start of φ [rad].
+/// The triangle formation of three robots; `zeta` is the branch start of φ \[rad\].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Triangle {
     /// φ lies in `[zeta, zeta + 2π)`.

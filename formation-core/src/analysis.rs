@@ -531,7 +531,7 @@ fn is_diagonal(q: &DMatrix<f64>) -> bool {
 /// The internal-dynamics bound (25): `|ψ̇| = |ω| ≤ (C_γ3 + C_γ4) / |a|` [rad/s], with
 /// `C_γ3 = C_xpe + C_xpd + C_δx` and `C_γ4 = C_ype + C_ypd + C_δy` [m/s] (23)-(24): bounds
 /// of the velocity tracking error, of the desired velocity and of the slip terms of h's
-/// x and y velocities. `a ≠ 0` [m]; returns +∞ for `a = 0`.
+/// x and y velocities. `a ≠ 0` \[m\]; returns +∞ for `a = 0`.
 pub fn internal_dynamics_bound(a: f64, c_gamma3: f64, c_gamma4: f64) -> f64 {
     (c_gamma3 + c_gamma4) / a.abs()
 }

@@ -101,7 +101,7 @@ use thiserror::Error;
 /// Timing and actuation of a [`ControlLoop`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoopConfig {
-    /// The nominal control period T [s] (> 0). Rate limits use the time actually elapsed
+    /// The nominal control period T \[s\] (> 0). Rate limits use the time actually elapsed
     /// since the previous command; T is used for the first command of a run.
     pub control_period: f64,
     /// Clamp commands to each robot's [`CommandLimits`](crate::CommandLimits).
@@ -143,15 +143,15 @@ pub enum ControlLoopError {
     /// `begin` with a time that is not finite.
     #[error("time t = {t} is not finite")]
     NonFiniteTime {
-        /// The time given [s].
+        /// The time given \[s\].
         t: f64,
     },
     /// `begin` with a time not later than the previous period's.
     #[error("time t = {t} s does not increase (previous period at t = {previous} s)")]
     TimeNotIncreasing {
-        /// The time given [s].
+        /// The time given \[s\].
         t: f64,
-        /// The previous period's time [s].
+        /// The previous period's time \[s\].
         previous: f64,
     },
     /// A robot index outside `0..robots`.
@@ -199,7 +199,7 @@ pub enum ControlLoopError {
     /// The measured configuration is outside the formation map's domain.
     #[error("at t = {t} s the formation is outside its domain: {source}")]
     Formation {
-        /// The period's time [s].
+        /// The period's time \[s\].
         t: f64,
         /// What the map reported.
         source: FormationError,
@@ -213,11 +213,11 @@ pub struct ControlLoop<R, F> {
     controller: CentralizedController<R, F>,
     config: LoopConfig,
     phase: Phase,
-    /// Time of the period being measured (or of the last one) [s].
+    /// Time of the period being measured (or of the last one) \[s\].
     t: f64,
-    /// Time of the last period that began [s].
+    /// Time of the last period that began \[s\].
     last_begin: Option<f64>,
-    /// Time of the last command sent [s].
+    /// Time of the last command sent \[s\].
     last_command: Option<f64>,
     states: Vec<f64>,
     measured: Vec<bool>,
@@ -274,7 +274,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         self.controller.formation().components()
     }
 
-    /// Starts the period at time `t` [s].
+    /// Starts the period at time `t` \[s\].
     ///
     /// # Errors
     /// Called while measuring (the previous period was neither computed nor aborted),
@@ -304,7 +304,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     }
 
     /// Records robot `index`'s measured pose and velocities: `x, y` of its output point
-    /// `h` [m], heading ψ [rad], forward velocity u [m/s], angular velocity ω [rad/s].
+    /// `h` \[m\], heading ψ \[rad\], forward velocity u [m/s], angular velocity ω [rad/s].
     ///
     /// # Errors
     /// Not after `begin`, index out of range, robot already measured in this period, or
@@ -439,7 +439,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     pub fn unsaturated(&self) -> &[Command] {
         self.controller.commands()
     }
-    /// Time of the last computed (or begun) period [s].
+    /// Time of the last computed (or begun) period \[s\].
     pub fn time(&self) -> f64 {
         self.t
     }

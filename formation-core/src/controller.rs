@@ -374,7 +374,7 @@ impl<R: RobotModel, F: FormationMap> CentralizedController<R, F> {
         self.desired.as_ref()
     }
 
-    /// One control step at time `t` [s] from the stacked measured states: eq. (31) for μ,
+    /// One control step at time `t` \[s\] from the stacked measured states: eq. (31) for μ,
     /// then eq. (14) per robot. Returns the unsaturated commands (one per robot).
     ///
     /// # Errors

@@ -16,9 +16,9 @@ pub enum FormationError {
         i: usize,
         /// Second robot (1-based).
         j: usize,
-        /// Their distance [m].
+        /// Their distance \[m\].
         distance: f64,
-        /// The smallest distance the map accepts [m].
+        /// The smallest distance the map accepts \[m\].
         min: f64,
     },
     /// A formation-state component is outside the domain of φ₁⁻¹ (e.g. a negative distance).
@@ -111,7 +111,7 @@ pub enum SimError {
     /// The robots left the formation map's domain at time `t`.
     #[error("at t = {t:.3} s the formation left its domain: {source}")]
     LeftDomain {
-        /// Simulated time [s].
+        /// Simulated time \[s\].
         t: f64,
         /// What happened.
         source: FormationError,
@@ -119,7 +119,7 @@ pub enum SimError {
     /// The state became non-finite (the integration diverged).
     #[error("at t = {t:.3} s robot {robot}'s state became non-finite (component {component})")]
     Diverged {
-        /// Simulated time [s].
+        /// Simulated time \[s\].
         t: f64,
         /// Robot (1-based).
         robot: usize,
@@ -132,7 +132,7 @@ pub enum SimError {
     /// An observer asked to stop with an error (e.g. an I/O failure while logging).
     #[error("observer failed at t = {t:.3} s: {message}")]
     Observer {
-        /// Simulated time [s].
+        /// Simulated time \[s\].
         t: f64,
         /// Its message.
         message: String,

@@ -33,13 +33,13 @@ use num_dual::{Dual64, HyperDual64};
 /// compared.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ComponentKind {
-    /// A position coordinate [m].
+    /// A position coordinate \[m\].
     Position,
-    /// A distance, side length or spread [m]; must stay positive.
+    /// A distance, side length or spread \[m\]; must stay positive.
     Length,
-    /// An angle [rad] on the branch `[zeta, zeta + 2π)`; errors are wrapped into `(−π, π]`.
+    /// An angle \[rad\] on the branch `[zeta, zeta + 2π)`; errors are wrapped into `(−π, π]`.
     Angle {
-        /// Start of the branch ζ [rad].
+        /// Start of the branch ζ \[rad\].
         zeta: f64,
     },
     /// A dimensionless shape coordinate.

@@ -33,10 +33,10 @@ impl Command {
     }
 }
 
-/// The output point and its velocity: `h = (x, y)` [m] and `ḣ` [m/s] (eqs. 12, 26).
+/// The output point and its velocity: `h = (x, y)` \[m\] and `ḣ` [m/s] (eqs. 12, 26).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Output {
-    /// Position of the controlled point `h` [m].
+    /// Position of the controlled point `h` \[m\].
     pub h: Vector2<f64>,
     /// Its velocity `ḣ` [m/s].
     pub h_dot: Vector2<f64>,
@@ -45,11 +45,11 @@ pub struct Output {
 /// What a log of one robot shows: pose and velocities.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Telemetry {
-    /// x of the point `h` [m].
+    /// x of the point `h` \[m\].
     pub x: f64,
-    /// y of the point `h` [m].
+    /// y of the point `h` \[m\].
     pub y: f64,
-    /// Heading ψ [rad].
+    /// Heading ψ \[rad\].
     pub psi: f64,
     /// Forward velocity u [m/s].
     pub u: f64,
@@ -143,7 +143,7 @@ impl CommandLimits {
     }
 
     /// Clamps a command to the speed limits and, given the previously sent command and the
-    /// control period `period` [s], to the rate limits. Returns the command actually sent
+    /// control period `period` \[s\], to the rate limits. Returns the command actually sent
     /// and whether any limit was active.
     pub fn apply(&self, cmd: Command, previous: Option<Command>, period: f64) -> (Command, bool) {
         let mut out = Command {

@@ -40,11 +40,11 @@ pub const MAX_STEPS: f64 = 1e11;
 /// Timing and actuation of a run. Times in seconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimConfig {
-    /// Control period T [s] (> 0, a multiple of `dt`).
+    /// Control period T \[s\] (> 0, a multiple of `dt`).
     pub control_period: f64,
-    /// Integration step dt [s] (> 0, ≤ T).
+    /// Integration step dt \[s\] (> 0, ≤ T).
     pub dt: f64,
-    /// Simulated duration [s] (> 0).
+    /// Simulated duration \[s\] (> 0).
     pub duration: f64,
     /// Sampled (ZOH) or continuous control.
     pub mode: ControlMode,
@@ -96,7 +96,7 @@ impl SimConfig {
 /// Additive disturbances δ of (7): slip, castor and tool terms, per robot.
 pub trait Disturbance: Send {
     /// Fills `out` (length of robot `robot`'s state, 0-based robot index) with δ at time
-    /// `t` [s] and the robot's current `state`. Called at every integrator stage.
+    /// `t` \[s\] and the robot's current `state`. Called at every integrator stage.
     fn delta(&mut self, t: f64, robot: usize, state: &[f64], out: &mut [f64]);
 }
 
@@ -110,7 +110,7 @@ pub trait SensorNoise: Send {
 /// What an observer sees once per control period (and at the end).
 #[derive(Debug)]
 pub struct Snapshot<'a> {
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
     /// Stacked robot states (the plant's true states).
     pub states: &'a [f64],
@@ -147,7 +147,7 @@ impl Observer for NoObserver {}
 /// Summary of a completed run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outcome {
-    /// Final time [s].
+    /// Final time \[s\].
     pub t: f64,
     /// Control periods simulated.
     pub periods: usize,

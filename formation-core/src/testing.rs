@@ -271,7 +271,7 @@ where
 pub struct EdgeCase {
     /// What it exercises (e.g. "bearing exactly at the branch cut").
     pub name: String,
-    /// Stacked points ξ [m].
+    /// Stacked points ξ \[m\].
     pub xi: Vec<f64>,
     /// Stacked velocities ξ̇ [m/s].
     pub xi_dot: Vec<f64>,

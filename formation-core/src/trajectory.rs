@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 pub trait DesiredTrajectory: Send + Sync {
     /// Number of formation-state components.
     fn dim(&self) -> usize;
-    /// Evaluates the trajectory at time `t` [s].
+    /// Evaluates the trajectory at time `t` \[s\].
     fn sample(&self, t: f64, z1: &mut [f64], z2: &mut [f64], z2_dot: &mut [f64]);
 }
 
@@ -42,7 +42,7 @@ pub enum Profile {
         amplitude: f64,
         /// Angular frequency [rad/s].
         omega: f64,
-        /// Phase [rad].
+        /// Phase \[rad\].
         #[serde(default)]
         phase: f64,
     },
@@ -54,9 +54,9 @@ pub enum Profile {
         from: f64,
         /// Value after `start + duration`.
         to: f64,
-        /// Start time [s].
+        /// Start time \[s\].
         start: f64,
-        /// Duration [s], > 0.
+        /// Duration \[s\], > 0.
         duration: f64,
     },
     /// The sum of several profiles.
@@ -161,13 +161,13 @@ impl DesiredTrajectory for PerComponent {
     }
 }
 
-/// A path `p(t) = (x(t), y(t))` [m] for a formation's reference point (e.g. `x1, y1` of a
+/// A path `p(t) = (x(t), y(t))` \[m\] for a formation's reference point (e.g. `x1, y1` of a
 /// chain or the centroid `cx, cy`), with exact first and second time derivatives.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Path {
     /// `p(t) = start + velocity · t`.
     Line {
-        /// Position at t = 0 [m].
+        /// Position at t = 0 \[m\].
         start: [f64; 2],
         /// Velocity [m/s].
         velocity: [f64; 2],
@@ -175,26 +175,26 @@ pub enum Path {
     /// `p(t) = center + radius (cos(ω t + phase), sin(ω t + phase))`; ω > 0 turns
     /// counter-clockwise.
     Circle {
-        /// Centre [m].
+        /// Centre \[m\].
         center: [f64; 2],
-        /// Radius [m], > 0.
+        /// Radius \[m\], > 0.
         radius: f64,
         /// Angular rate ω [rad/s].
         omega: f64,
-        /// Phase at t = 0 [rad].
+        /// Phase at t = 0 \[rad\].
         #[serde(default)]
         phase: f64,
     },
     /// The lemniscate of Gerono, a figure eight:
     /// `p(t) = center + size (sin s, sin s cos s)`, `s = ω t + phase`.
     Lemniscate {
-        /// Centre (the crossing point) [m].
+        /// Centre (the crossing point) \[m\].
         center: [f64; 2],
-        /// Half-width [m], > 0.
+        /// Half-width \[m\], > 0.
         size: f64,
         /// Rate of the parameter ω [rad/s] (one figure eight per 2π/ω s).
         omega: f64,
-        /// Phase at t = 0 [rad].
+        /// Phase at t = 0 \[rad\].
         #[serde(default)]
         phase: f64,
     },
@@ -203,9 +203,9 @@ pub enum Path {
     /// first (last) point before (after) them. Velocity and acceleration are exact
     /// derivatives of the spline.
     Waypoints {
-        /// Times [s], at least 2, strictly increasing.
+        /// Times \[s\], at least 2, strictly increasing.
         times: Vec<f64>,
-        /// Points [m], one per time.
+        /// Points \[m\], one per time.
         points: Vec<[f64; 2]>,
     },
 }

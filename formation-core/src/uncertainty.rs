@@ -50,13 +50,13 @@ pub enum Signal {
     Off,
     /// A constant value.
     Constant(f64),
-    /// `offset + amplitude · sin(omega · t + phase)`; `omega` [rad/s], `phase` [rad].
+    /// `offset + amplitude · sin(omega · t + phase)`; `omega` [rad/s], `phase` \[rad\].
     Sinusoid {
         /// Amplitude.
         amplitude: f64,
         /// Angular frequency [rad/s].
         omega: f64,
-        /// Phase [rad]. Default 0.
+        /// Phase \[rad\]. Default 0.
         #[serde(default)]
         phase: f64,
         /// Mean value. Default 0.
@@ -68,13 +68,13 @@ pub enum Signal {
     Random {
         /// Largest |value|.
         bound: f64,
-        /// Time between new values [s] (> 0).
+        /// Time between new values \[s\] (> 0).
         hold: f64,
     },
 }
 
 impl Signal {
-    /// The value at `t` [s]; `seed`, `robot`, `channel` select the random stream.
+    /// The value at `t` \[s\]; `seed`, `robot`, `channel` select the random stream.
     #[inline]
     pub fn value(&self, t: f64, seed: u64, robot: usize, channel: u64) -> f64 {
         match *self {
@@ -212,7 +212,7 @@ impl DeltaSpec {
         self.dw.validate(&format!("{field}.dw"))
     }
 
-    /// A bound on `‖η‖` of (15) for one robot with offset `a` [m] whose angular speed
+    /// A bound on `‖η‖` of (15) for one robot with offset `a` \[m\] whose angular speed
     /// stays below `w_max` [rad/s]:
     ///
     /// ```text
@@ -301,10 +301,10 @@ impl Disturbance for UnicycleDelta {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NoiseSpec {
-    /// Largest error of each of x, y [m].
+    /// Largest error of each of x, y \[m\].
     #[serde(default)]
     pub position: f64,
-    /// Largest error of ψ [rad].
+    /// Largest error of ψ \[rad\].
     #[serde(default)]
     pub heading: f64,
     /// Largest error of u [m/s].

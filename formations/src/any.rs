@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 pub enum FormationSpec {
     /// The paper's two-robot map (39)-(41), `z¹ = [d12, x1, y1, θc]`.
     PaperPair {
-        /// Branch start ζ [rad] of θc. Default 0 (the paper's).
+        /// Branch start ζ \[rad\] of θc. Default 0 (the paper's).
         #[serde(default)]
         zeta: f64,
     },
@@ -18,7 +18,7 @@ pub enum FormationSpec {
     LeaderDistanceAngle {
         /// Number of robots n ≥ 2.
         robots: usize,
-        /// Branch start ζ [rad] of the bearings. Default 0.
+        /// Branch start ζ \[rad\] of the bearings. Default 0.
         #[serde(default)]
         zeta: f64,
     },
@@ -26,7 +26,7 @@ pub enum FormationSpec {
     Chain {
         /// Number of robots n ≥ 2.
         robots: usize,
-        /// Branch start ζ [rad] of the bearings. Default 0.
+        /// Branch start ζ \[rad\] of the bearings. Default 0.
         #[serde(default)]
         zeta: f64,
     },
@@ -34,7 +34,7 @@ pub enum FormationSpec {
     CentroidAndSpread {
         /// Number of robots n ≥ 2.
         robots: usize,
-        /// Branch start ζ [rad] of the heading. Default 0.
+        /// Branch start ζ \[rad\] of the heading. Default 0.
         #[serde(default)]
         zeta: f64,
     },

@@ -31,7 +31,7 @@
 //! The heading and the shape are defined where robots 1 and 2 do not coincide
 //! (`ρ_1 ≠ 0`); then `s > 0` and `|q| < 1`. The map is singular where `h¹ = h²`
 //! (`|q| → 1`), in particular at zero spread (all robots at one point). `forward` rejects
-//! `|h¹ − h²| <` [`MIN_DISTANCE`](crate::MIN_DISTANCE) and non-finite input; `inverse`
+//! `|h¹ − h²| <` [`MIN_DISTANCE`] and non-finite input; `inverse`
 //! rejects `s ≤ 0`, `|q| ≥ 1` and configurations whose robots 1 and 2 would be closer than
 //! `MIN_DISTANCE`. Other robots may coincide (the map does not see it). φ jumps by 2π
 //! across the direction ζ.
@@ -50,7 +50,7 @@ pub struct CentroidAndSpread {
 }
 
 impl CentroidAndSpread {
-    /// A formation of `n ≥ 2` robots with heading branch start ζ [rad].
+    /// A formation of `n ≥ 2` robots with heading branch start ζ \[rad\].
     ///
     /// # Errors
     /// `n < 2` or ζ not finite.
@@ -62,7 +62,7 @@ impl CentroidAndSpread {
     pub(crate) fn unchecked(n: usize, zeta: f64) -> Self {
         Self { n, zeta }
     }
-    /// ζ [rad].
+    /// ζ \[rad\].
     pub fn zeta(&self) -> f64 {
         self.zeta
     }

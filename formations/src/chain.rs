@@ -37,7 +37,7 @@ pub struct Chain {
 }
 
 impl Chain {
-    /// A chain of `n ≥ 2` robots with bearing branch start ζ [rad].
+    /// A chain of `n ≥ 2` robots with bearing branch start ζ \[rad\].
     ///
     /// # Errors
     /// `n < 2` or ζ not finite.
@@ -49,7 +49,7 @@ impl Chain {
     pub(crate) fn unchecked(n: usize, zeta: f64) -> Self {
         Self { n, zeta }
     }
-    /// ζ [rad].
+    /// ζ \[rad\].
     pub fn zeta(&self) -> f64 {
         self.zeta
     }

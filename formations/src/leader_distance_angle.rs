@@ -33,7 +33,7 @@ pub struct LeaderDistanceAngle {
 }
 
 impl LeaderDistanceAngle {
-    /// A formation of `n ≥ 2` robots around robot 1 with bearing branch start ζ [rad].
+    /// A formation of `n ≥ 2` robots around robot 1 with bearing branch start ζ \[rad\].
     ///
     /// # Errors
     /// `n < 2` or ζ not finite.
@@ -45,7 +45,7 @@ impl LeaderDistanceAngle {
     pub(crate) fn unchecked(n: usize, zeta: f64) -> Self {
         Self { n, zeta }
     }
-    /// ζ [rad].
+    /// ζ \[rad\].
     pub fn zeta(&self) -> f64 {
         self.zeta
     }

@@ -32,6 +32,6 @@ pub use chain::{Chain, LinkState};
 pub use leader_distance_angle::LeaderDistanceAngle;
 pub use paper_pair::PaperPair;
 
-/// The smallest distance between two robots' points that the built-in maps accept [m].
+/// The smallest distance between two robots' points that the built-in maps accept \[m\].
 /// Below it bearings are numerically meaningless and `det J̄` (∝ distance) vanishes.
 pub const MIN_DISTANCE: f64 = 1e-6;

@@ -34,10 +34,10 @@ impl Topology {
 }
 
 /// One link's formation state and rates, computed from the relative position
-/// `(Δx, Δy) = h_p − h_j` [m] and relative velocity `(Δẋ, Δẏ)` [m/s].
+/// `(Δx, Δy) = h_p − h_j` \[m\] and relative velocity `(Δẋ, Δẏ)` [m/s].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinkState {
-    /// Distance `d = |h_p − h_j|` [m].
+    /// Distance `d = |h_p − h_j|` \[m\].
     pub d: f64,
     /// `cos θ = Δx / d`.
     pub cos: f64,

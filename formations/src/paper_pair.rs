@@ -19,10 +19,10 @@ use formation_core::{
     Component, ComponentKind, FormationError, FormationMap, Real, Workspace, angle_on_branch,
 };
 
-/// The two-robot formation of (39)-(41), with branch start ζ [rad] for θc.
+/// The two-robot formation of (39)-(41), with branch start ζ \[rad\] for θc.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PaperPair {
-    /// ζ [rad]: θc lies in `[ζ, ζ + 2π)`. The paper uses ζ = 0.
+    /// ζ \[rad\]: θc lies in `[ζ, ζ + 2π)`. The paper uses ζ = 0.
     pub zeta: f64,
 }
 

@@ -31,9 +31,9 @@ use std::f64::consts::TAU;
 pub struct Sinusoid {
     /// Amplitude (fraction of the channel's scale).
     pub amplitude: f64,
-    /// Frequency [Hz].
+    /// Frequency \[Hz\].
     pub frequency: f64,
-    /// Phase [rad].
+    /// Phase \[rad\].
     pub phase: f64,
 }
 
@@ -77,7 +77,7 @@ pub const W_SHAPE: Multisine = Multisine {
 };
 
 impl Multisine {
-    /// Value at `t` [s].
+    /// Value at `t` \[s\].
     pub fn value(&self, t: f64) -> f64 {
         self.offset
             + self
@@ -135,7 +135,7 @@ impl Excitation {
         }
     }
 
-    /// The command at time `t` [s].
+    /// The command at time `t` \[s\].
     pub fn command(&self, t: f64) -> Command {
         Command::new(
             self.u_scale * U_SHAPE.value(t),
@@ -144,8 +144,8 @@ impl Excitation {
     }
 }
 
-/// Simulates `robot` from rest under `excitation`, commands held over each `period` [s],
-/// for `duration` [s], and returns the log (`t,u_ref,w_ref,u,w` and extra columns
+/// Simulates `robot` from rest under `excitation`, commands held over each `period` \[s\],
+/// for `duration` \[s\], and returns the log (`t,u_ref,w_ref,u,w` and extra columns
 /// `x,y,psi` of the output point and heading). Gaussian noise of standard deviations
 /// `noise = [σ_u, σ_ω]` (m/s, rad/s) is added to the logged velocities, from a generator
 /// seeded with `seed`. The plant is integrated by RK4 with at least 20 steps per period.

@@ -176,7 +176,7 @@ pub struct Identification {
     pub validation_rms: [f64; 2],
     /// Filter pole λ [rad/s].
     pub lambda: f64,
-    /// Sampling period of the log [s].
+    /// Sampling period of the log \[s\].
     pub period: f64,
     /// Samples used for the fit.
     pub fit_samples: usize,

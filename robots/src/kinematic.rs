@@ -44,7 +44,7 @@ pub struct KinematicUnicycle {
 }
 
 impl KinematicUnicycle {
-    /// A kinematic unicycle with offset `a` [m] (≠ 0) and limits in the usual meaning
+    /// A kinematic unicycle with offset `a` \[m\] (≠ 0) and limits in the usual meaning
     /// (speeds `u_max` [m/s], `w_max` [rad/s]; accelerations `du_max` [m/s²],
     /// `dw_max` [rad/s²]).
     ///
@@ -80,7 +80,7 @@ impl KinematicUnicycle {
         self
     }
 
-    /// The offset a [m].
+    /// The offset a \[m\].
     pub fn a(&self) -> f64 {
         self.a
     }

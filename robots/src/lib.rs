@@ -4,7 +4,7 @@
 //! - [`Unicycle`]: the velocity-input dynamic model (7) of De La Cruz & Carelli, with
 //!   parameters θ₁..θ₆ ([`Theta`]), from physics by (8)-(9) ([`PhysicalParameters`]),
 //!   linearized by (14);
-//! - [`presets`]: published parameter sets (the paper's Pioneer 3-DX and others), and
+//! - [`presets`](mod@presets): published parameter sets (the paper's Pioneer 3-DX and others), and
 //!   robot preset files ([`RobotFile`], RON) such as those `formation identify` writes;
 //! - [`identification`]: θ from a velocity log ([`log`]) by filtered least squares on (10);
 //!   [`excitation`]: rich command profiles and simulated logs;

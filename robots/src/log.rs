@@ -1,7 +1,7 @@
 //! Velocity logs: the data of an identification experiment.
 //!
 //! A log is a CSV file with the header `t,u_ref,w_ref,u,w` (in any order; more columns
-//! are allowed and ignored). Each row is one sample at time `t` [s]: the commands
+//! are allowed and ignored). Each row is one sample at time `t` \[s\]: the commands
 //! `u_ref` [m/s], `w_ref` [rad/s] sent at `t` and held until the next sample (as a real
 //! robot's velocity controller holds them), and the measured velocities `u` [m/s],
 //! `w` [rad/s] at `t`. Samples are taken at a constant period `T`.
@@ -72,9 +72,9 @@ pub enum LogError {
         file: String,
         /// 1-based line.
         line: u64,
-        /// Time at this line [s].
+        /// Time at this line \[s\].
         t: f64,
-        /// Time of the previous sample [s].
+        /// Time of the previous sample \[s\].
         previous: f64,
     },
     /// The sampling period is not constant.
@@ -87,9 +87,9 @@ pub enum LogError {
         file: String,
         /// 1-based line of the sample ending the interval.
         line: u64,
-        /// The interval [s].
+        /// The interval \[s\].
         interval: f64,
-        /// The log's period (median interval) [s].
+        /// The log's period (median interval) \[s\].
         period: f64,
     },
     /// Too few samples.
@@ -109,7 +109,7 @@ pub enum LogError {
 /// A velocity log sampled at a constant period (see the module docs).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct VelocityLog {
-    /// Sample times [s], increasing at a constant period.
+    /// Sample times \[s\], increasing at a constant period.
     pub t: Vec<f64>,
     /// Forward velocity command held from `t[k]` to `t[k+1]` [m/s].
     pub u_ref: Vec<f64>,
@@ -134,7 +134,7 @@ impl VelocityLog {
         self.t.is_empty()
     }
 
-    /// The sampling period: `(t[N−1] − t[0]) / (N − 1)` [s] (0 for fewer than 2 samples).
+    /// The sampling period: `(t[N−1] − t[0]) / (N − 1)` \[s\] (0 for fewer than 2 samples).
     pub fn period(&self) -> f64 {
         let n = self.len();
         if n < 2 {

@@ -1,16 +1,16 @@
 //! An omnidirectional (holonomic) robot whose velocity loop is a first-order lag, and its
 //! input-output linearization to `ḧ = υ`.
 //!
-//! The paper's reference [10] controls formations of such robots; here the robot is a
+//! The paper's reference \[10\] controls formations of such robots; here the robot is a
 //! second [`RobotModel`] driven by the same formations and controller (31).
 //!
 //! # Math
-//! State `X = [x, y, ψ, u, v, ω]`: `h = (x, y)` [m] is a point at distance `a` [m] ahead
+//! State `X = [x, y, ψ, u, v, ω]`: `h = (x, y)` \[m\] is a point at distance `a` \[m\] ahead
 //! of the robot's centre along its heading (`a = 0` allowed: a holonomic robot needs no
-//! offset), ψ [rad] the heading, `u`, `v` [m/s] the forward and lateral (leftward)
+//! offset), ψ \[rad\] the heading, `u`, `v` [m/s] the forward and lateral (leftward)
 //! velocities in the body frame, ω [rad/s] the turn rate. Inputs are the references
 //! `(u_ref, v_ref, ω_ref)` of the robot's own velocity loop, which responds as a
-//! first-order lag with time constants `τ_u, τ_v, τ_ω` [s]:
+//! first-order lag with time constants `τ_u, τ_v, τ_ω` \[s\]:
 //!
 //! ```text
 //! ḣ = R(ψ) [u; v + a ω]
@@ -23,7 +23,7 @@
 //!
 //! # Linearization
 //! Three inputs for two outputs: the heading is steered separately,
-//! `ω_ref = k_ψ wrap(ψ_d − ψ)` (`k_ψ ≥ 0` [1/s], ψ_d [rad]; `k_ψ = 0` lets ω decay to 0),
+//! `ω_ref = k_ψ wrap(ψ_d − ψ)` (`k_ψ ≥ 0` [1/s], ψ_d \[rad\]; `k_ψ = 0` lets ω decay to 0),
 //! which gives `ω̇`; then with `b = R(ψ)ᵀ υ`
 //!
 //! ```text
@@ -43,15 +43,15 @@ use formation_core::nalgebra::Vector2;
 use formation_core::{Command, CommandLimits, Output, ParameterError, RobotModel, Telemetry};
 use serde::{Deserialize, Serialize};
 
-/// Time constants of the velocity loop [s], each > 0.
+/// Time constants of the velocity loop \[s\], each > 0.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TimeConstants {
-    /// Forward τ_u [s].
+    /// Forward τ_u \[s\].
     pub u: f64,
-    /// Lateral τ_v [s].
+    /// Lateral τ_v \[s\].
     pub v: f64,
-    /// Rotational τ_ω [s].
+    /// Rotational τ_ω \[s\].
     pub w: f64,
 }
 
@@ -67,8 +67,8 @@ pub struct Omnidirectional {
 }
 
 impl Omnidirectional {
-    /// A robot with time constants `tau` [s], output offset `a` [m], heading set-point
-    /// `heading` [rad] held with gain `heading_gain` [1/s] (≥ 0), and command limits.
+    /// A robot with time constants `tau` \[s\], output offset `a` \[m\], heading set-point
+    /// `heading` \[rad\] held with gain `heading_gain` [1/s] (≥ 0), and command limits.
     ///
     /// # Errors
     /// A time constant ≤ 0, a non-finite value, a negative gain, invalid limits.
@@ -113,7 +113,7 @@ impl Omnidirectional {
     pub fn tau(&self) -> TimeConstants {
         self.tau
     }
-    /// The offset a [m].
+    /// The offset a \[m\].
     pub fn a(&self) -> f64 {
         self.a
     }

@@ -1,6 +1,6 @@
 //! Published parameter sets θ₁..θ₆ of model (7), as data with units and sources.
 //!
-//! Units: θ₁ [s], θ₂ [s], θ₃ [s·m/rad²], θ₄ [–], θ₅ [s/m], θ₆ [–].
+//! Units: θ₁ \[s\], θ₂ \[s\], θ₃ [s·m/rad²], θ₄ [–], θ₅ [s/m], θ₆ [–].
 //!
 //! # References
 //! - De La Cruz & Carelli (2006), Section V: the Pioneer 3-DX with omnidirectional camera.
@@ -30,7 +30,7 @@ pub struct Preset {
 }
 
 impl Preset {
-    /// A [`Unicycle`] with this θ, offset `a` [m] and the preset's limits.
+    /// A [`Unicycle`] with this θ, offset `a` \[m\] and the preset's limits.
     ///
     /// # Errors
     /// `a = 0` or non-finite.

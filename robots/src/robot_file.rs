@@ -7,7 +7,7 @@
 //!     name: "my-pioneer",
 //!     description: "Pioneer 3-DX identified from log.csv",
 //!     source: "formation identify log.csv (λ = 2 rad/s)",
-//!     // θ1 [s], θ2 [s], θ3 [s·m/rad²], θ4 [–], θ5 [s/m], θ6 [–] of model (7)
+//!     // θ1 \[s\], θ2 \[s\], θ3 [s·m/rad²], θ4 [–], θ5 [s/m], θ6 [–] of model (7)
 //!     theta: (0.26038, 0.25095, -0.00049969, 0.99646, 0.002629, 1.0768),
 //!     std_err: Some((0.0004, 0.0003, 0.00002, 0.001, 0.0001, 0.001)),
 //!     poorly_identified: [],

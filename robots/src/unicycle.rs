@@ -2,8 +2,8 @@
 //! parameters (8)-(9) and its input-output linearization (12)-(14).
 //!
 //! # Math
-//! State `X = [x, y, ψ, u, ω]`: `h = (x, y)` [m] is the point at distance `a` ahead of
-//! the wheel axle's centre, ψ [rad] the heading, `u` [m/s] and `ω` [rad/s] the forward
+//! State `X = [x, y, ψ, u, ω]`: `h = (x, y)` \[m\] is the point at distance `a` ahead of
+//! the wheel axle's centre, ψ \[rad\] the heading, `u` [m/s] and `ω` [rad/s] the forward
 //! and angular velocities. Inputs are the references `(u_ref, ω_ref)` sent to the
 //! robot's own PD velocity controller.
 //!
@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 /// The six parameters θ₁..θ₆ of model (7).
 ///
-/// Units: θ₁ [s], θ₂ [s], θ₃ [s·m/rad²], θ₄ [–], θ₅ [s/m], θ₆ [–].
+/// Units: θ₁ \[s\], θ₂ \[s\], θ₃ [s·m/rad²], θ₄ [–], θ₅ [s/m], θ₆ [–].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Theta(pub [f64; 6]);
 
@@ -46,19 +46,19 @@ impl Theta {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PhysicalParameters {
-    /// Mass m [kg].
+    /// Mass m \[kg\].
     pub m: f64,
     /// Moment of inertia about the centre of mass G, Iz [kg·m²].
     pub iz: f64,
-    /// Wheel radius r [m].
+    /// Wheel radius r \[m\].
     pub r: f64,
-    /// Tyre nominal radius Rt [m].
+    /// Tyre nominal radius Rt \[m\].
     pub rt: f64,
-    /// Wheel track d [m].
+    /// Wheel track d \[m\].
     pub d: f64,
-    /// Distance b from the axle centre B to G [m].
+    /// Distance b from the axle centre B to G \[m\].
     pub b: f64,
-    /// Motor armature resistance Ra [Ω].
+    /// Motor armature resistance Ra \[Ω\].
     pub ra: f64,
     /// Motor torque constant ka (gear ratio included) [N·m/A].
     pub ka: f64,
@@ -68,11 +68,11 @@ pub struct PhysicalParameters {
     pub ie: f64,
     /// Viscous friction Be [N·m·s/rad].
     pub be: f64,
-    /// Translational PD gains kPT [–], kDT [s].
+    /// Translational PD gains kPT [–], kDT \[s\].
     pub kpt: f64,
     /// Derivative gain of the translational loop.
     pub kdt: f64,
-    /// Rotational PD gains kPR [–], kDR [s].
+    /// Rotational PD gains kPR [–], kDR \[s\].
     pub kpr: f64,
     /// Derivative gain of the rotational loop.
     pub kdr: f64,
@@ -106,7 +106,7 @@ pub fn min_offset_for_turn_rate(c_hd: f64, w_max: f64) -> f64 {
 }
 
 /// `h = (x, y)` and `ḣ = M(ψ)[u; ω] = [u cos ψ − a ω sin ψ; u sin ψ + a ω cos ψ]` (12) for a
-/// unicycle-like state `[x, y, ψ, u, ω, …]` with output offset `a` [m]. Shared by every
+/// unicycle-like state `[x, y, ψ, u, ω, …]` with output offset `a` \[m\]. Shared by every
 /// unicycle model.
 #[inline]
 pub fn point_output(x: &[f64], a: f64) -> Output {
@@ -153,7 +153,7 @@ pub struct Unicycle {
 }
 
 impl Unicycle {
-    /// A unicycle with parameters `theta`, offset `a` [m] and command limits.
+    /// A unicycle with parameters `theta`, offset `a` \[m\] and command limits.
     ///
     /// # Errors
     /// θ₁ or θ₂ ≤ 0, a non-finite θ, `a = 0` or non-finite, invalid limits.
@@ -186,7 +186,7 @@ impl Unicycle {
     pub fn theta(&self) -> &Theta {
         &self.theta
     }
-    /// The offset a [m].
+    /// The offset a \[m\].
     pub fn a(&self) -> f64 {
         self.a
     }

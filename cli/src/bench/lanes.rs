@@ -22,7 +22,7 @@ const DP2: f64 = 7.94662735614792836714E-9 * 2.0;
 const DP3: f64 = 3.06161699786838294307E-17 * 2.0;
 const SIGN: u64 = 1 << 63;
 
-/// `(sin x, cos x)` for `|x| < 1e8` [rad].
+/// `(sin x, cos x)` for `|x| < 1e8` \[rad\].
 #[inline(always)]
 pub fn sin_cos(x: f64) -> (f64, f64) {
     let xa = x.abs();
@@ -67,7 +67,7 @@ fn select(m: bool, a: f64, b: f64) -> f64 {
     if m { a } else { b }
 }
 
-/// `atan2(y, x)` in `[−π, π]` [rad]; `(0, 0)` gives 0.
+/// `atan2(y, x)` in `[−π, π]` \[rad\]; `(0, 0)` gives 0.
 #[inline(always)]
 pub fn atan2(y: f64, x: f64) -> f64 {
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};

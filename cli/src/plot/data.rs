@@ -24,7 +24,7 @@ pub struct RobotSetup {
 /// `formation plot DIR` can redraw without the scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSetup {
-    /// Control period T [s].
+    /// Control period T \[s\].
     pub control_period: f64,
     /// The formation (to map z¹_d back to each robot's desired point by φ₁⁻¹, eq. 28).
     pub formation: FormationSpec,
@@ -103,11 +103,11 @@ pub fn links_from_names(names: &[String], robots: usize) -> Vec<[usize; 2]> {
 /// One robot's columns of `trajectory.csv`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RobotTrace {
-    /// x of h [m].
+    /// x of h \[m\].
     pub x: Vec<f64>,
-    /// y of h [m].
+    /// y of h \[m\].
     pub y: Vec<f64>,
-    /// Heading ψ [rad].
+    /// Heading ψ \[rad\].
     pub psi: Vec<f64>,
     /// Forward velocity u [m/s].
     pub u: Vec<f64>,
@@ -133,7 +133,7 @@ pub struct StateTrace {
 /// The contents of `trajectory.csv`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RunData {
-    /// Time [s].
+    /// Time \[s\].
     pub t: Vec<f64>,
     /// Per robot.
     pub robots: Vec<RobotTrace>,
@@ -287,7 +287,7 @@ pub struct StateInfo {
 pub struct RunInfo {
     /// Scenario name.
     pub scenario: String,
-    /// Settle time [s].
+    /// Settle time \[s\].
     pub settle_time: Option<f64>,
     /// Per formation state.
     pub states: Vec<StateInfo>,

@@ -8,11 +8,11 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
 
-/// Size of `trajectory.svg/.png` [px].
+/// Size of `trajectory.svg/.png` \[px\].
 pub const TRAJECTORY_SIZE: (u32, u32) = (1000, 720);
-/// Size of `errors.svg/.png` [px].
+/// Size of `errors.svg/.png` \[px\].
 pub const ERRORS_SIZE: (u32, u32) = (1200, 820);
-/// Size of `commands.svg/.png` [px].
+/// Size of `commands.svg/.png` \[px\].
 pub const COMMANDS_SIZE: (u32, u32) = (1100, 760);
 
 pub(super) const MARGIN: u32 = 12;

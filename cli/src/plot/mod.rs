@@ -5,7 +5,7 @@
 //!   regular intervals, joined by the formation's links (the paper's Fig. 4). Equal
 //!   aspect ratio.
 //! - `errors.svg`/`.png`: each formation-state error `z¹_d − z¹` against time (angles
-//!   wrapped into (−π, π]), distances/positions [m] and angles [rad] on separate axes,
+//!   wrapped into (−π, π]), distances/positions \[m\] and angles \[rad\] on separate axes,
 //!   with the settle time and the bounds marked, and a zoom on `t ≥ settle time`
 //!   (the paper's Fig. 5).
 //! - `commands.svg`/`.png`: `u_ref` and `ω_ref` per robot with the limits; intervals in

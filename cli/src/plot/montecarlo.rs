@@ -4,11 +4,11 @@
 //!   largest post-settle error — the norm `max‖z̃‖` for `t ≥ settle time` (the
 //!   `max_error_norm_after_settle` column of `runs.csv`) with the ultimate bound (37)
 //!   marked when known, and per formation-state component the largest `|z̃_k|`
-//!   (`z{k}_max_abs_error_after_settle`), distances/positions [m] and angles [rad] on
+//!   (`z{k}_max_abs_error_after_settle`), distances/positions \[m\] and angles \[rad\] on
 //!   separate panels.
 //! - `paths.svg`/`.png`: every recorded run's path of each robot's point h (thin
 //!   semi-transparent lines, one colour per robot; at most the first
-//!   [`PATH_RUNS`](crate::montecarlo::PATH_RUNS) runs), with the desired paths
+//!   [`PATH_RUNS`] runs), with the desired paths
 //!   `φ₁⁻¹(z¹_d(t))` (eq. 28). Equal aspect.
 
 use super::figures::{
@@ -23,9 +23,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-/// Size of `errors_histogram.svg/.png` [px].
+/// Size of `errors_histogram.svg/.png` \[px\].
 pub const HISTOGRAM_SIZE: (u32, u32) = (1200, 900);
-/// Size of `paths.svg/.png` [px].
+/// Size of `paths.svg/.png` \[px\].
 pub const PATHS_SIZE: (u32, u32) = (1000, 760);
 
 /// One histogram drawn: `counts[b]` values lie in `[edges[b], edges[b+1])` (the last bin
