@@ -1024,10 +1024,16 @@ impl FastChain {
         }
     }
     /// Replaces the state (stacked `[x, y, ψ, u, ω]` of the n robots).
+    ///
+    /// # Panics
+    /// If `stacked` does not hold 5n values.
     pub fn set_state(&mut self, stacked: &[f64]) {
         self.copy_state_from(&Soa::from_stacked(stacked));
     }
     /// Copies the n robots' state `other` in (and places the ghosts) without allocating.
+    ///
+    /// # Panics
+    /// If `other` does not hold n robots.
     pub fn copy_state_from(&mut self, other: &Soa) {
         place(&self.ctx, self.chain.robot_count(), other, &mut self.state);
     }
@@ -1048,6 +1054,9 @@ impl FastChain {
     /// Runs `steps` steps from the current state, returning to `initial` (the n robots,
     /// and t = 0) every [`RESET_EVERY`] steps, as the numpy benchmark does. With several
     /// parts, one scoped thread per part runs all the steps, two spin barriers per step.
+    ///
+    /// # Panics
+    /// If `initial` does not hold n robots.
     pub fn run(&mut self, initial: &Soa, steps: usize) {
         place(
             &self.ctx,
