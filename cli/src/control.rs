@@ -12,13 +12,15 @@
 //! Then, for every line it reads, one line back. A request carries the time `t` \[s\]
 //! (strictly increasing) and every robot's measured state, in the formation's order:
 //! `x, y` of the output point `h` \[m\], heading `psi` \[rad\], forward velocity `u` [m/s],
-//! angular velocity `w` [rad/s]:
+//! angular velocity `w` [rad/s], and for omnidirectional robots the lateral velocity `v`
+//! [m/s] (optional, default 0; unicycles ignore it):
 //!
 //! ```text
 //! {"t":0.0,"robots":[{"x":0.0,"y":-0.3,"psi":0.0,"u":0.0,"w":0.0},{"x":-1.0,"y":1.5,"psi":0.0,"u":0.0,"w":0.0}]}
 //! ```
 //!
-//! The reply gives each robot's commands `(u_ref [m/s], w_ref [rad/s])` after the
+//! The reply gives each robot's commands `(u_ref [m/s], w_ref [rad/s])` (and `v_ref`
+//! [m/s] for an omnidirectional robot) after the
 //! scenario's limits, whether a limit clipped them, and the formation state `z` with its
 //! desired value `z_des` (units as in the ready line):
 //!
@@ -79,6 +81,8 @@ struct RobotState {
     psi: f64,
     u: f64,
     w: f64,
+    #[serde(default)]
+    v: f64,
 }
 
 /// The first line written.
@@ -96,6 +100,9 @@ struct Ready<'a> {
 struct CommandOut {
     u_ref: f64,
     w_ref: f64,
+    /// Only for robots with a lateral velocity (omnidirectional).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    v_ref: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -187,6 +194,7 @@ fn parse_request(text: &str, states: &mut Vec<Telemetry>) -> Result<f64, LineErr
             psi: s.psi,
             u: s.u,
             w: s.w,
+            v: s.v,
         });
     }
     Ok(t)
@@ -238,15 +246,23 @@ pub fn serve(
         match result {
             Ok(t) => {
                 commands.clear();
-                commands.extend(control.commands().iter().map(|c| CommandOut {
-                    u_ref: c.u_ref,
-                    w_ref: c.w_ref,
-                }));
-                if let Some((i, _)) = commands
-                    .iter()
-                    .enumerate()
-                    .find(|(_, c)| !(c.u_ref.is_finite() && c.w_ref.is_finite()))
-                {
+                let robots = control.controller().fleet().robots();
+                commands.extend(
+                    control
+                        .commands()
+                        .iter()
+                        .zip(robots)
+                        .map(|(c, r)| CommandOut {
+                            u_ref: c.u_ref,
+                            w_ref: c.w_ref,
+                            v_ref: r.lateral().then_some(c.v_ref),
+                        }),
+                );
+                if let Some((i, _)) = commands.iter().enumerate().find(|(_, c)| {
+                    !(c.u_ref.is_finite()
+                        && c.w_ref.is_finite()
+                        && c.v_ref.is_none_or(f64::is_finite))
+                }) {
                     session.errors += 1;
                     let message = format!("robot {i}'s command is not finite");
                     write_json(

@@ -34,6 +34,9 @@ pub struct Initial {
     /// Angular velocity ω [rad/s]. Default 0.
     #[serde(default)]
     pub w: f64,
+    /// Lateral velocity v [m/s] (omnidirectional robots; unicycles ignore it). Default 0.
+    #[serde(default)]
+    pub v: f64,
 }
 
 /// A robot model as written in a scenario.
@@ -810,6 +813,7 @@ impl<F: FormationSource> Scenario<F> {
                 psi: i.psi,
                 u: i.u,
                 w: i.w,
+                v: i.v,
             };
             r.state_from_telemetry(&tel, &mut out[start..]);
         }

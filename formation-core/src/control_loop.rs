@@ -54,7 +54,7 @@
 //! #     }
 //! #     fn linearizing_input(&self, _s: &[f64], v: Vector2<f64>) -> Command { Command::new(v.x, v.y) }
 //! #     fn limits(&self) -> &CommandLimits { &self.0 }
-//! #     fn telemetry(&self, s: &[f64]) -> Telemetry { Telemetry { x: s[0], y: s[1], psi: s[2], u: s[3], w: s[4] } }
+//! #     fn telemetry(&self, s: &[f64]) -> Telemetry { Telemetry { x: s[0], y: s[1], psi: s[2], u: s[3], w: s[4], v: 0.0 } }
 //! #     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) { out.copy_from_slice(&[t.x, t.y, t.psi, t.u, t.w]); }
 //! # }
 //! // A controller built in code: robots, formation map, gains K1, K2 and z¹_d(t) of (31).
@@ -72,8 +72,8 @@
 //!
 //! // Each control period: the measured states and the time in, the commands out.
 //! let measured = [
-//!     Telemetry { x: 0.2, y: 0.1, psi: 0.0, u: 0.0, w: 0.0 },
-//!     Telemetry { x: -0.5, y: 0.3, psi: 0.0, u: 0.0, w: 0.0 },
+//!     Telemetry { x: 0.2, y: 0.1, psi: 0.0, u: 0.0, w: 0.0, v: 0.0 },
+//!     Telemetry { x: -0.5, y: 0.3, psi: 0.0, u: 0.0, w: 0.0, v: 0.0 },
 //! ];
 //! let commands = control.update(0.0, &measured)?;
 //! assert_eq!(commands.len(), 2);
@@ -330,6 +330,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
             ("psi", state.psi),
             ("u", state.u),
             ("w", state.w),
+            ("v", state.v),
         ] {
             if !value.is_finite() {
                 return Err(ControlLoopError::NonFinite {

@@ -42,8 +42,9 @@ pub struct Output {
     pub h_dot: Vector2<f64>,
 }
 
-/// What a log of one robot shows: pose and velocities.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// What a log of one robot shows: pose and velocities (`Default`: at the origin, heading
+/// 0, at rest).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Telemetry {
     /// x of the point `h` \[m\].
     pub x: f64,
@@ -55,6 +56,9 @@ pub struct Telemetry {
     pub u: f64,
     /// Angular velocity ω [rad/s].
     pub w: f64,
+    /// Lateral velocity v [m/s] of robots that have one (omnidirectional); 0 for
+    /// unicycle-like robots, whose models ignore it.
+    pub v: f64,
 }
 
 /// Command limits of a robot: `|u_ref| ≤ u_max`, `|ω_ref| ≤ w_max`, `|v_ref| ≤ v_max`,
@@ -207,6 +211,12 @@ pub trait RobotModel: Send + Sync {
     /// The state with the given pose and velocities (the inverse of
     /// [`telemetry`](Self::telemetry); other state components at rest).
     fn state_from_telemetry(&self, telemetry: &Telemetry, out: &mut [f64]);
+
+    /// Whether the robot has a lateral velocity: it takes the command `v_ref` and
+    /// reports `v` in its [`Telemetry`] (omnidirectional robots). Default: no.
+    fn lateral(&self) -> bool {
+        false
+    }
 }
 
 impl<R: RobotModel + ?Sized> RobotModel for Box<R> {
@@ -236,5 +246,8 @@ impl<R: RobotModel + ?Sized> RobotModel for Box<R> {
     }
     fn state_from_telemetry(&self, telemetry: &Telemetry, out: &mut [f64]) {
         (**self).state_from_telemetry(telemetry, out)
+    }
+    fn lateral(&self) -> bool {
+        (**self).lateral()
     }
 }

@@ -175,8 +175,7 @@ impl RobotModel for Omnidirectional {
         &self.limits
     }
 
-    /// Pose, forward velocity and turn rate (the lateral velocity is not part of
-    /// [`Telemetry`]).
+    /// Pose, forward, turn and lateral velocity.
     fn telemetry(&self, x: &[f64]) -> Telemetry {
         Telemetry {
             x: x[0],
@@ -184,11 +183,15 @@ impl RobotModel for Omnidirectional {
             psi: x[2],
             u: x[3],
             w: x[5],
+            v: x[4],
         }
     }
 
-    /// Lateral velocity 0.
     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {
-        out[..6].copy_from_slice(&[t.x, t.y, t.psi, t.u, 0.0, t.w]);
+        out[..6].copy_from_slice(&[t.x, t.y, t.psi, t.u, t.v, t.w]);
+    }
+
+    fn lateral(&self) -> bool {
+        true
     }
 }

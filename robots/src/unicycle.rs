@@ -140,6 +140,7 @@ pub fn unicycle_telemetry(x: &[f64]) -> Telemetry {
         psi: x[2],
         u: x[3],
         w: x[4],
+        v: 0.0,
     }
 }
 

@@ -35,6 +35,7 @@ fn at_rest(x: f64, y: f64) -> Telemetry {
         psi: 0.0,
         u: 0.0,
         w: 0.0,
+        v: 0.0,
     }
 }
 
@@ -62,6 +63,51 @@ fn replays_the_simulators_commands() {
     );
     // the last period's errors are the simulator's final errors, and small
     assert!(control.error(0).abs() < 1e-3 && control.error(3).abs() < 1e-2);
+}
+
+/// The mixed fleet (the paper's Pioneer and an omnidirectional robot): the control loop
+/// gets the omnidirectional robot's lateral velocity `v` from its telemetry, so its
+/// commands, `v_ref` included, are the simulator's (with `v` dropped they are not).
+#[test]
+fn replays_a_mixed_fleet_with_lateral_velocity() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/mixed.ron");
+    let sc = Scenario::load(&path).unwrap();
+    let (mut sim, x0) = sc.build().unwrap();
+    let mut tape = Tape::default();
+    sim.run(&x0, &mut tape).unwrap();
+    let lateral = tape
+        .rows
+        .iter()
+        .flat_map(|(_, tel, _, _)| tel.iter().map(|t| t.v.abs()))
+        .fold(0.0f64, f64::max);
+    assert!(
+        lateral > 1e-3,
+        "the omnidirectional robot moves sideways: {lateral}"
+    );
+    let mut control = control_loop(&sc).unwrap();
+    for (t, tel, cmds, _) in &tape.rows {
+        let out = control.update(*t, tel).unwrap();
+        for (a, b) in out.iter().zip(cmds) {
+            assert_relative_eq!(a.u_ref, b.u_ref, epsilon = 1e-12);
+            assert_relative_eq!(a.w_ref, b.w_ref, epsilon = 1e-12);
+            assert_relative_eq!(a.v_ref, b.v_ref, epsilon = 1e-12);
+        }
+    }
+    // and dropping v changes the omnidirectional robot's command
+    let (t, tel, cmds, _) = tape
+        .rows
+        .iter()
+        .find(|(_, tel, _, _)| tel.iter().any(|x| x.v.abs() > 1e-3))
+        .unwrap();
+    let blind: Vec<Telemetry> = tel.iter().map(|x| Telemetry { v: 0.0, ..*x }).collect();
+    let mut control = control_loop(&sc).unwrap();
+    let out = control.update(*t, &blind).unwrap();
+    let diff = out
+        .iter()
+        .zip(cmds)
+        .map(|(a, b)| (a.u_ref - b.u_ref).abs() + (a.v_ref - b.v_ref).abs())
+        .fold(0.0f64, f64::max);
+    assert!(diff > 1e-6, "{diff}");
 }
 
 #[test]
@@ -222,6 +268,7 @@ fn rate_limits_use_the_elapsed_time() {
             psi: 0.8,
             u: 0.4,
             w: 0.5,
+            v: 0.0,
         },
         Telemetry {
             x: -0.2,
@@ -229,6 +276,7 @@ fn rate_limits_use_the_elapsed_time() {
             psi: -1.0,
             u: 0.6,
             w: -0.9,
+            v: 0.0,
         },
     ];
     let second = c.update(0.25, &moved).unwrap().to_vec();

@@ -43,6 +43,7 @@ fn no_allocation_per_period() {
             psi: 0.0,
             u: 0.0,
             w: 0.0,
+            v: 0.0,
         },
         Telemetry {
             x: -1.0,
@@ -50,6 +51,7 @@ fn no_allocation_per_period() {
             psi: 0.0,
             u: 0.0,
             w: 0.0,
+            v: 0.0,
         },
     ];
     let mut sum = 0.0;

@@ -123,6 +123,7 @@ fn scripted_session_matches_the_library() {
                             psi: r.get("psi")?.as_f64()?,
                             u: r.get("u")?.as_f64()?,
                             w: r.get("w")?.as_f64()?,
+                            v: r.get("v").map_or(Some(0.0), Value::as_f64)?,
                         })
                     })
                     .collect();
@@ -212,4 +213,60 @@ fn end_of_input_ends_cleanly_and_bad_scenarios_exit_2() {
     assert!(replies.is_empty());
     assert!(stderr.contains("bad.ron:3:"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An omnidirectional robot gets `v_ref` and reports `v`; the unicycle gets neither, and
+/// its replies are what the library computes from the same telemetry.
+#[test]
+fn lateral_velocity_in_and_out() {
+    let sc_path = root().join("scenarios/mixed.ron");
+    let sc = Scenario::load(&sc_path).unwrap();
+    let pioneer = robot(0.0, -0.3, 0.1, 0.2, 0.1);
+    let omni = |v: f64| format!(r#"{{"x":-1.0,"y":1.5,"psi":0.2,"u":0.3,"w":0.1,"v":{v}}}"#);
+    let input = [
+        request(0.0, &[pioneer.clone(), omni(0.0)]),
+        request(0.1, &[pioneer.clone(), omni(0.25)]),
+    ]
+    .join("\n")
+        + "\n";
+    let (code, lines, stderr) = session(&input, &sc_path);
+    assert_eq!(code, Some(0), "{stderr}");
+    let mut control = control_loop(&sc).unwrap();
+    for (k, (t, v)) in [(0.0, 0.0), (0.1, 0.25)].into_iter().enumerate() {
+        let reply = &lines[k + 1];
+        let cmds = reply["commands"].as_array().unwrap();
+        assert!(cmds[0].get("v_ref").is_none(), "{reply}");
+        let tel = [
+            Telemetry {
+                x: 0.0,
+                y: -0.3,
+                psi: 0.1,
+                u: 0.2,
+                w: 0.1,
+                v: 0.0,
+            },
+            Telemetry {
+                x: -1.0,
+                y: 1.5,
+                psi: 0.2,
+                u: 0.3,
+                w: 0.1,
+                v,
+            },
+        ];
+        let want = control.update(t, &tel).unwrap().to_vec();
+        for (c, w) in cmds.iter().zip(&want) {
+            assert!(
+                (c["u_ref"].as_f64().unwrap() - w.u_ref).abs() < 1e-12,
+                "{reply}"
+            );
+            assert!(
+                (c["w_ref"].as_f64().unwrap() - w.w_ref).abs() < 1e-12,
+                "{reply}"
+            );
+        }
+        // v_ref = v + τ_v v̇ depends on the measured v: equal only if v got through
+        let v_ref = cmds[1]["v_ref"].as_f64().unwrap();
+        assert!((v_ref - want[1].v_ref).abs() < 1e-12, "{reply}");
+    }
 }
