@@ -1408,28 +1408,29 @@ mod tests {
 
     #[test]
     fn reset_restores_the_layout() {
+        // one thread, and two parts (each resets its own robots and its ghosts)
         let work = Workload::default();
-        let n = 5;
-        let init = initial_layout(n, &work);
-        let s0 = Soa::from_stacked(&init);
-        let mut a = FastChain::new(
-            Chain::new(n, 0.0).unwrap(),
-            bench_robot(&work),
-            work,
-            &init,
-            1,
-        )
-        .unwrap();
-        a.run(&s0, RESET_EVERY + 10);
-        let mut b = FastChain::new(
-            Chain::new(n, 0.0).unwrap(),
-            bench_robot(&work),
-            work,
-            &init,
-            1,
-        )
-        .unwrap();
-        b.run(&s0, 10);
-        assert!(max_diff(&a.state().to_stacked(), &b.state().to_stacked()) < 1e-15);
+        for (n, threads) in [(5, 1), (600, 2)] {
+            let init = initial_layout(n, &work);
+            let s0 = Soa::from_stacked(&init);
+            let fast = || {
+                FastChain::new(
+                    Chain::new(n, 0.0).unwrap(),
+                    bench_robot(&work),
+                    work,
+                    &init,
+                    threads,
+                )
+                .unwrap()
+            };
+            let (mut a, mut b) = (fast(), fast());
+            assert_eq!(a.threads(), threads);
+            a.run(&s0, RESET_EVERY + 10);
+            b.run(&s0, 10);
+            let d = max_diff(&a.state().to_stacked(), &b.state().to_stacked());
+            assert!(d == 0.0, "n = {n}, threads = {threads}: {d:e}");
+            // and the 10 steps moved the robots
+            assert!(max_diff(&b.state().to_stacked(), &init) > 1e-4);
+        }
     }
 }
