@@ -42,7 +42,7 @@ use formation_core::{
     ParameterError, PerComponent, Profile, SimConfig, Simulator, wrap_to_pi,
 };
 use formations::{Chain, LinkState};
-use robots::{Unicycle, preset};
+use robots::{Unicycle, preset, unicycle::body_to_world};
 use serde::Serialize;
 use std::f64::consts::PI;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -289,8 +289,8 @@ impl Ctx {
     #[inline(always)]
     fn h_dot(&self, psi: f64, u: f64, w: f64) -> (f64, f64, f64, f64) {
         let (s, c) = lanes::sin_cos(psi);
-        let aw = self.a * w;
-        (s, c, u * c - aw * s, u * s + aw * c)
+        let (hx, hy) = body_to_world(s, c, u, self.a * w);
+        (s, c, hx, hy)
     }
 
     /// The robot `[x, y, ψ, u, ω]` as the next robot of a block.
@@ -347,10 +347,10 @@ impl Ctx {
     #[inline(always)]
     fn model(&self, s: f64, c: f64, u: f64, w: f64, ur: f64, wr: f64) -> [f64; 5] {
         let [_, _, t3, t4, t5, t6] = self.th;
-        let aw = self.a * w;
+        let (hx, hy) = body_to_world(s, c, u, self.a * w);
         [
-            u * c - aw * s,
-            u * s + aw * c,
+            hx,
+            hy,
             w,
             (t3 * w * w - t4 * u + ur) * self.inv_th1,
             (-t5 * u * w - t6 * w + wr) * self.inv_th2,

@@ -29,7 +29,7 @@
 //! outward is set to 0 (a saturated integrator; an integrator step that crosses the bound
 //! overshoots it by at most |rate|·dt). Inside the speed bounds the linearization is exact.
 
-use crate::unicycle::{point_accelerations, point_output, unicycle_telemetry};
+use crate::unicycle::{body_to_world, point_accelerations, point_output, unicycle_telemetry};
 use formation_core::error::require_finite;
 use formation_core::nalgebra::Vector2;
 use formation_core::{Command, CommandLimits, Output, ParameterError, RobotModel, Telemetry};
@@ -115,9 +115,9 @@ impl RobotModel for KinematicUnicycle {
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
         let (psi, u, w) = (x[2], x[3], x[4]);
         let (s, c) = psi.sin_cos();
-        let aw = self.a * w;
-        out[0] = u * c - aw * s + delta[0];
-        out[1] = u * s + aw * c + delta[1];
+        let (hx, hy) = body_to_world(s, c, u, self.a * w);
+        out[0] = hx + delta[0];
+        out[1] = hy + delta[1];
         out[2] = w + delta[2];
         out[3] = saturated_rate(u, cmd.u_ref, self.speed.u_max) + delta[3];
         out[4] = saturated_rate(w, cmd.w_ref, self.speed.w_max) + delta[4];

@@ -37,6 +37,7 @@
 //! `u_max`, `v_max`, `w_max` bound the three references; `du_max`, `dw_max` their rates
 //! (as the simulator applies them; the lateral rate is not limited).
 
+use crate::unicycle::body_to_world;
 use formation_core::angle::wrap_to_pi;
 use formation_core::error::{require_finite, require_positive};
 use formation_core::nalgebra::Vector2;
@@ -133,9 +134,9 @@ impl RobotModel for Omnidirectional {
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
         let (psi, u, v, w) = (x[2], x[3], x[4], x[5]);
         let (s, c) = psi.sin_cos();
-        let q = v + self.a * w;
-        out[0] = u * c - q * s + delta[0];
-        out[1] = u * s + q * c + delta[1];
+        let (hx, hy) = body_to_world(s, c, u, v + self.a * w);
+        out[0] = hx + delta[0];
+        out[1] = hy + delta[1];
         out[2] = w + delta[2];
         out[3] = (cmd.u_ref - u) / self.tau.u + delta[3];
         out[4] = (cmd.v_ref - v) / self.tau.v + delta[4];
@@ -146,10 +147,10 @@ impl RobotModel for Omnidirectional {
     #[inline]
     fn output(&self, x: &[f64]) -> Output {
         let (s, c) = x[2].sin_cos();
-        let (u, q) = (x[3], x[4] + self.a * x[5]);
+        let (hx, hy) = body_to_world(s, c, x[3], x[4] + self.a * x[5]);
         Output {
             h: Vector2::new(x[0], x[1]),
-            h_dot: Vector2::new(u * c - q * s, u * s + q * c),
+            h_dot: Vector2::new(hx, hy),
         }
     }
 

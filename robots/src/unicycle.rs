@@ -105,16 +105,26 @@ pub fn min_offset_for_turn_rate(c_hd: f64, w_max: f64) -> f64 {
     c_hd / w_max
 }
 
+/// The world-frame velocity `R(ψ)[v_f; v_l] = [v_f cos ψ − v_l sin ψ; v_f sin ψ + v_l cos ψ]`
+/// [m/s] of a point moving at `forward` and `lateral` (to the left) in the body frame,
+/// given `sin ψ` and `cos ψ`. The output point of a unicycle (12) has `forward = u`,
+/// `lateral = a ω`; an omnidirectional robot's has `lateral = v + a ω`. Every robot model
+/// here (and the benchmark's vectorized loop) computes `ḣ` with it.
+#[inline(always)]
+pub fn body_to_world(s: f64, c: f64, forward: f64, lateral: f64) -> (f64, f64) {
+    (forward * c - lateral * s, forward * s + lateral * c)
+}
+
 /// `h = (x, y)` and `ḣ = M(ψ)[u; ω] = [u cos ψ − a ω sin ψ; u sin ψ + a ω cos ψ]` (12) for a
 /// unicycle-like state `[x, y, ψ, u, ω, …]` with output offset `a` \[m\]. Shared by every
 /// unicycle model.
 #[inline]
 pub fn point_output(x: &[f64], a: f64) -> Output {
     let (s, c) = x[2].sin_cos();
-    let (u, w) = (x[3], x[4]);
+    let (hx, hy) = body_to_world(s, c, x[3], a * x[4]);
     Output {
         h: Vector2::new(x[0], x[1]),
-        h_dot: Vector2::new(u * c - a * w * s, u * s + a * w * c),
+        h_dot: Vector2::new(hx, hy),
     }
 }
 
@@ -208,9 +218,9 @@ impl RobotModel for Unicycle {
         let [t1, t2, t3, t4, t5, t6] = self.theta.0;
         let (psi, u, w) = (x[2], x[3], x[4]);
         let (s, c) = psi.sin_cos();
-        let aw = self.a * w;
-        out[0] = u * c - aw * s + delta[0];
-        out[1] = u * s + aw * c + delta[1];
+        let (hx, hy) = body_to_world(s, c, u, self.a * w);
+        out[0] = hx + delta[0];
+        out[1] = hy + delta[1];
         out[2] = w + delta[2];
         out[3] = (t3 * w * w - t4 * u + cmd.u_ref) / t1 + delta[3];
         out[4] = (-t5 * u * w - t6 * w + cmd.w_ref) / t2 + delta[4];
