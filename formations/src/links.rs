@@ -67,6 +67,20 @@ impl LinkState {
         }
     }
 
+    /// The link from its formation state: distance `d` \[m\], bearing `θ` \[rad\] and their
+    /// rates `ḋ` [m/s], `θ̇` [rad/s] (the link's rows of z¹ and z²).
+    #[inline(always)]
+    pub fn polar(d: f64, theta: f64, d_dot: f64, theta_dot: f64) -> Self {
+        let (sin, cos) = theta.sin_cos();
+        Self {
+            d,
+            cos,
+            sin,
+            d_dot,
+            theta_dot,
+        }
+    }
+
     /// The link's contribution to the commanded acceleration (31):
     /// `ξ̈_j − ξ̈_p = J̄_link [r_d; r_θ] + (J̄̇ z²)_link`, i.e. the second time derivative
     /// of `−d (cos θ, sin θ)` with `d̈ → r_d`, `θ̈ → r_θ`:
@@ -269,14 +283,7 @@ pub(crate) fn acceleration(
     }
     for j in 1..n {
         let p = top.parent(j);
-        let (s, c) = z1[2 * j + 1].sin_cos();
-        let l = LinkState {
-            d: z1[2 * j],
-            cos: c,
-            sin: s,
-            d_dot: z2[2 * j],
-            theta_dot: z2[2 * j + 1],
-        };
+        let l = LinkState::polar(z1[2 * j], z1[2 * j + 1], z2[2 * j], z2[2 * j + 1]);
         let (rd, rt) = r.map_or((0.0, 0.0), |r| (r[2 * j], r[2 * j + 1]));
         let (ax, ay) = l.acceleration(rd, rt);
         mu[2 * j] = mu[2 * p] + ax;

@@ -15,6 +15,7 @@
 //! rejects `d12 ≤ 0`.
 
 use crate::MIN_DISTANCE;
+use crate::links::LinkState;
 use formation_core::{
     Component, ComponentKind, FormationError, FormationMap, Real, Workspace, angle_on_branch,
 };
@@ -113,13 +114,16 @@ impl FormationMap for PaperPair {
         _ws: &mut Workspace,
     ) -> Result<(), FormationError> {
         self.forward(xi, z1)?;
-        let (dx, dy) = (xi[0] - xi[2], xi[1] - xi[3]);
-        let (vx, vy) = (xi_dot[0] - xi_dot[2], xi_dot[1] - xi_dot[3]);
-        let d2 = dx * dx + dy * dy;
-        z2[0] = (dx * vx + dy * vy) / z1[0];
+        let l = LinkState::new(
+            xi[0] - xi[2],
+            xi[1] - xi[3],
+            xi_dot[0] - xi_dot[2],
+            xi_dot[1] - xi_dot[3],
+        );
+        z2[0] = l.d_dot;
         z2[1] = xi_dot[0];
         z2[2] = xi_dot[1];
-        z2[3] = (dx * vy - dy * vx) / d2;
+        z2[3] = l.theta_dot;
         Ok(())
     }
 
@@ -150,12 +154,12 @@ impl FormationMap for PaperPair {
         _ws: &mut Workspace,
     ) -> Result<(), FormationError> {
         check_inverse_domain(z1[0])?;
-        let (d, (s, c)) = (z1[0], z1[3].sin_cos());
-        let (dd, thd) = (z2[0], z2[3]);
+        // robot 2's row is the link's acceleration with d̈ = θ̈ = 0
+        let (ax, ay) = LinkState::polar(z1[0], z1[3], z2[0], z2[3]).acceleration(0.0, 0.0);
         out[0] = 0.0;
         out[1] = 0.0;
-        out[2] = 2.0 * dd * thd * s + d * thd * thd * c;
-        out[3] = -2.0 * dd * thd * c + d * thd * thd * s;
+        out[2] = ax;
+        out[3] = ay;
         Ok(())
     }
 }
