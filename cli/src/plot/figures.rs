@@ -343,19 +343,7 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
         series.push(series_info(format!("robot {} path of h", i + 1), c, p));
     }
     if let Some(desired) = &desired {
-        for (i, p) in desired.iter().enumerate() {
-            let c = dark(color(i));
-            chart
-                .draw_series(DashedLineSeries::new(
-                    p.iter().copied(),
-                    7,
-                    7,
-                    c.stroke_width(1),
-                ))
-                .map_err(de)?
-                .label(format!("robot {} desired, φ₁⁻¹(z¹_d)", i + 1))
-                .legend(line_legend(c, 1));
-        }
+        draw_desired_paths(&mut chart, desired, (7, 7), 1)?;
     }
 
     // Robots at regular intervals: links, circles with heading, time labels.
@@ -511,22 +499,13 @@ pub(crate) fn errors<DB: DrawingBackend>(
             } else {
                 format!("{what} [{unit}]")
             };
-            let mut chart = ChartBuilder::on(&cells[g * cols + col])
-                .margin(MARGIN)
-                .caption(&caption, (FONT, 17))
-                .x_label_area_size(X_LABEL)
-                .y_label_area_size(Y_LABEL)
-                .build_cartesian_2d(x.0..x.1, y.0..y.1)
-                .map_err(de)?;
-            chart
-                .configure_mesh()
-                .x_desc("t [s]")
-                .y_desc(format!("z_des − z [{unit}]"))
-                .label_style((FONT, 14))
-                .axis_desc_style((FONT, 16))
-                .light_line_style(RGBColor(242, 242, 242))
-                .draw()
-                .map_err(de)?;
+            let mut chart = time_chart(
+                &cells[g * cols + col],
+                &caption,
+                x,
+                y,
+                &format!("z_des − z [{unit}]"),
+            )?;
             if let Some(b) = bound {
                 let style = BOUND.stroke_width(2);
                 for (j, v) in [b, -b].into_iter().enumerate() {
@@ -634,22 +613,7 @@ pub(crate) fn commands<DB: DrawingBackend>(
         let lim_y = extent(limits.iter().flat_map(|l| [-l, *l]));
         let y = pad(merge(Some(data_y), lim_y).unwrap(), 0.08);
         let caption = format!("{desc} velocity command {name} [{unit}]");
-        let mut chart = ChartBuilder::on(&cells[p])
-            .margin(MARGIN)
-            .caption(&caption, (FONT, 17))
-            .x_label_area_size(X_LABEL)
-            .y_label_area_size(Y_LABEL)
-            .build_cartesian_2d(x.0..x.1, y.0..y.1)
-            .map_err(de)?;
-        chart
-            .configure_mesh()
-            .x_desc("t [s]")
-            .y_desc(format!("{name} [{unit}]"))
-            .label_style((FONT, 14))
-            .axis_desc_style((FONT, 16))
-            .light_line_style(RGBColor(242, 242, 242))
-            .draw()
-            .map_err(de)?;
+        let mut chart = time_chart(&cells[p], &caption, x, y, &format!("{name} [{unit}]"))?;
         // saturated intervals: the CSV's flags if it has them, else command at its limit
         for i in 0..n {
             let r = &data.robots[i];
@@ -711,6 +675,58 @@ pub(crate) fn commands<DB: DrawingBackend>(
         panels.push(panel_info(&chart, &caption, x, y, infos));
     }
     Ok(panels)
+}
+
+/// Each robot's desired path `φ₁⁻¹(z¹_d)` (28), dashed (`dash` = drawn, gap in px) in the
+/// dark shade of its colour, `width` px, with its legend entry.
+pub(super) fn draw_desired_paths<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    desired: &[Vec<(f64, f64)>],
+    dash: (u32, u32),
+    width: u32,
+) -> R<()> {
+    for (i, p) in desired.iter().enumerate() {
+        let c = dark(color(i));
+        chart
+            .draw_series(DashedLineSeries::new(
+                p.iter().copied(),
+                dash.0,
+                dash.1,
+                c.stroke_width(width),
+            ))
+            .map_err(de)?
+            .label(format!("robot {} desired, φ₁⁻¹(z¹_d)", i + 1))
+            .legend(line_legend(c, width));
+    }
+    Ok(())
+}
+
+/// A time-series panel over `x` (time [s]) and `y`, with its caption, axis descriptions
+/// and light mesh drawn (the error and command panels).
+fn time_chart<'a, DB: DrawingBackend + 'a>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    x: (f64, f64),
+    y: (f64, f64),
+    y_desc: &str,
+) -> R<Chart<'a, DB>> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(MARGIN)
+        .caption(caption, (FONT, 17))
+        .x_label_area_size(X_LABEL)
+        .y_label_area_size(Y_LABEL)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(de)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc(y_desc)
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 16))
+        .light_line_style(RGBColor(242, 242, 242))
+        .draw()
+        .map_err(de)?;
+    Ok(chart)
 }
 
 /// An x–y chart in metres with equal aspect (one metre is as many pixels along x as

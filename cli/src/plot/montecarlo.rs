@@ -12,8 +12,8 @@
 //!   `φ₁⁻¹(z¹_d(t))` (eq. 28). Equal aspect.
 
 use super::figures::{
-    BOUND, Chart, MARGIN, R, X_LABEL, Y_LABEL, color, dark, de, draw_legend, extent, legend_corner,
-    line_legend, pad, panel_info, series_info,
+    BOUND, Chart, MARGIN, R, X_LABEL, Y_LABEL, color, de, draw_desired_paths, draw_legend, extent,
+    legend_corner, line_legend, pad, panel_info, series_info,
 };
 use super::{FONT, Figure, PanelInfo, PlotError, RunSetup, SeriesInfo, register_fonts};
 use crate::montecarlo::{MonteCarloSummary, PATH_RUNS, RunResult};
@@ -480,20 +480,8 @@ fn draw_paths<DB: DrawingBackend>(
         series.extend(info);
     }
     if let Some(desired) = desired {
-        for (i, p) in desired.iter().enumerate() {
-            let c = dark(color(i));
-            chart
-                .draw_series(DashedLineSeries::new(
-                    p.iter().copied(),
-                    8,
-                    6,
-                    c.stroke_width(2),
-                ))
-                .map_err(de)?
-                .label(format!("robot {} desired, φ₁⁻¹(z¹_d)", i + 1))
-                .legend(line_legend(c, 2));
-            pts.extend(p.iter().copied());
-        }
+        draw_desired_paths(&mut chart, desired, (8, 6), 2)?;
+        pts.extend(desired.iter().flatten().copied());
     }
     draw_legend(&mut chart, legend_corner(x, y, &pts))?;
     Ok(vec![panel_info(&chart, "paths of h", x, y, series)])
