@@ -446,17 +446,11 @@ pub fn command(
     use std::process::ExitCode;
     let sc = match Scenario::load(file) {
         Ok(sc) => sc,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return crate::bad_input(e),
     };
     let q = match q.map(|t| parse_q(t, sc.formation_map().dim())).transpose() {
         Ok(q) => q,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return crate::bad_input(e),
     };
     match analyze(&sc, pibar, q.as_ref()) {
         Ok(a) => {
@@ -470,9 +464,6 @@ pub fn command(
             }
             ExitCode::SUCCESS
         }
-        Err(e) => {
-            eprintln!("error: {}: {e}", file.display());
-            ExitCode::from(2)
-        }
+        Err(e) => crate::bad_input(format_args!("{}: {e}", file.display())),
     }
 }

@@ -1321,10 +1321,7 @@ pub fn main(robots: usize, steps: usize, threads: usize) -> std::process::ExitCo
             );
             std::process::ExitCode::SUCCESS
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            std::process::ExitCode::from(2)
-        }
+        Err(e) => crate::bad_input(e),
     }
 }
 

@@ -323,17 +323,11 @@ fn describe(e: &ControlLoopError) -> String {
 pub fn command(file: &Path) -> ExitCode {
     let scenario = match Scenario::load(file) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return crate::bad_input(e),
     };
     let mut control = match control_loop(&scenario) {
         Ok(c) => c,
-        Err(e) => {
-            eprintln!("error: {}: {e}", file.display());
-            return ExitCode::from(2);
-        }
+        Err(e) => return crate::bad_input(format_args!("{}: {e}", file.display())),
     };
     let stdin = std::io::stdin().lock();
     let stdout = std::io::BufWriter::new(std::io::stdout().lock());

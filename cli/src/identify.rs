@@ -57,17 +57,12 @@ pub struct ExciteArgs {
     pub period: f64,
 }
 
-fn fail(msg: impl std::fmt::Display) -> ExitCode {
-    eprintln!("error: {msg}");
-    ExitCode::from(2)
-}
-
 /// Runs `formation identify`. Exit status 2 on a bad log or a failed identification,
 /// 1 when the output cannot be written.
 pub fn run_identify(args: &IdentifyArgs) -> ExitCode {
     let log = match VelocityLog::load(&args.log) {
         Ok(l) => l,
-        Err(e) => return fail(e),
+        Err(e) => return crate::bad_input(e),
     };
     let opts = IdentifyOptions {
         lambda: args.lambda,
@@ -76,7 +71,7 @@ pub fn run_identify(args: &IdentifyArgs) -> ExitCode {
     };
     let id = match identify(&log, &opts) {
         Ok(id) => id,
-        Err(e) => return fail(format!("{}: {e}", args.log.display())),
+        Err(e) => return crate::bad_input(format!("{}: {e}", args.log.display())),
     };
     if let Some(out) = &args.out {
         let name = args.name.clone().unwrap_or_else(|| {
@@ -201,17 +196,17 @@ fn robot(name: &str) -> Result<Unicycle, String> {
 pub fn run_excite(args: &ExciteArgs) -> ExitCode {
     let noise = match parse_noise(&args.noise) {
         Ok(n) => n,
-        Err(e) => return fail(e),
+        Err(e) => return crate::bad_input(e),
     };
     let r = match robot(&args.robot) {
         Ok(r) => r,
-        Err(e) => return fail(e),
+        Err(e) => return crate::bad_input(e),
     };
     use formation_core::RobotModel;
     let exc = Excitation::for_limits(r.limits());
     let log = match simulate_log(&r, &exc, args.period, args.duration, noise, args.seed) {
         Ok(l) => l,
-        Err(e) => return fail(e),
+        Err(e) => return crate::bad_input(e),
     };
     let written = std::fs::File::create(&args.out).and_then(|f| {
         let mut w = std::io::BufWriter::new(f);

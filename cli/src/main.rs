@@ -132,10 +132,7 @@ fn main() -> ExitCode {
         Some(Command::Paper { out }) => paper(&out, plots),
         Some(Command::Run { file, out }) => match Scenario::load(&file) {
             Ok(sc) => execute(&sc, &out, plots),
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(2)
-            }
+            Err(e) => formation_cli::bad_input(e),
         },
         Some(Command::Bench {
             robots,
@@ -218,10 +215,7 @@ fn execute(sc: &Scenario, out: &Path, plots: bool) -> ExitCode {
             );
             ExitCode::from(2)
         }
-        Err(RunError::Parameter(e)) => {
-            eprintln!("error: {e}");
-            ExitCode::from(2)
-        }
+        Err(RunError::Parameter(e)) => formation_cli::bad_input(e),
         Err(e @ RunError::Io { .. }) => {
             eprintln!("error: {e}");
             ExitCode::from(1)

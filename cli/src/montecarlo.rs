@@ -693,10 +693,7 @@ pub fn command(
     use std::process::ExitCode;
     let sc = match Scenario::load(file) {
         Ok(sc) => sc,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return crate::bad_input(e),
     };
     match montecarlo_plots(&sc, runs, threads, seed, out, plots) {
         Ok((s, figs)) => {
@@ -720,9 +717,6 @@ pub fn command(
             eprintln!("error: {e}");
             ExitCode::from(1)
         }
-        Err(e) => {
-            eprintln!("error: {}: {e}", file.display());
-            ExitCode::from(2)
-        }
+        Err(e) => crate::bad_input(format_args!("{}: {e}", file.display())),
     }
 }
