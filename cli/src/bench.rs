@@ -691,6 +691,27 @@ fn advance_block(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, st: ColsMut<
     (cx, cy)
 }
 
+/// Calls `$fast` (a wrapper compiled with AVX2 and FMA) when `$avx2`, else `$plain` (the
+/// same code for the baseline instruction set), with the same arguments.
+macro_rules! dispatch {
+    ($avx2:expr, $plain:ident, $fast:ident, ($($arg:expr),* $(,)?)) => {{
+        #[cfg(target_arch = "x86_64")]
+        let out = if $avx2 {
+            // SAFETY: `$avx2` is true only where AVX2 and FMA were detected at run time
+            // (`FastChain::new`).
+            unsafe { $fast($($arg),*) }
+        } else {
+            $plain($($arg),*)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let out = {
+            let _ = $avx2;
+            $plain($($arg),*)
+        };
+        out
+    }};
+}
+
 /// One step, one thread, at time `t`: each block in one pass (phase A, phase C), so
 /// that its scratch stays in L1.
 #[inline(always)]
@@ -873,15 +894,7 @@ fn part_worker(
         let next =
             (p + 1 < k).then(|| ctx.next_of(std::array::from_fn(|i| ex.edges[p + 1][i].get())));
         let terms = scratch.sub(0, len);
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: AVX2 and FMA were detected at run time in `FastChain::new`.
-        let (sum, h0) = if avx2 {
-            unsafe { pass1_avx2(ctx, st.view(), next, terms, buf) }
-        } else {
-            pass1(ctx, st.view(), next, terms, buf)
-        };
-        #[cfg(not(target_arch = "x86_64"))]
-        let (sum, h0) = pass1(ctx, st.view(), next, terms, buf);
+        let (sum, h0) = dispatch!(avx2, pass1, pass1_avx2, (ctx, st.view(), next, terms, buf));
         let r1 = (p == 0).then(|| ctx.r1(t, st.x[0], st.y[0], h0.0, h0.1));
         let own = r1.map_or(sum, |r| (r.0 + sum.0, r.1 + sum.1));
         ex.sums[p][0].set(own.0);
@@ -893,22 +906,13 @@ fn part_worker(
                 .fold((0.0, 0.0), |(a, b), s| (a + s[0].get(), b + s[1].get()))
         });
         let tc = scratch.view();
-        #[cfg(target_arch = "x86_64")]
-        if avx2 {
-            // SAFETY: as above.
-            unsafe { pass2_avx2(ctx, carry, tc, st.sub(0, len)) }
-        } else {
-            pass2(ctx, carry, tc, st.sub(0, len))
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        pass2(ctx, carry, tc, st.sub(0, len));
+        dispatch!(avx2, pass2, pass2_avx2, (ctx, carry, tc, st.sub(0, len)));
         if (step + 1) % RESET_EVERY == 0 && step + 1 < steps {
             st.copy_from(reset);
         }
         publish_edge(&st);
         ex.barrier.wait();
     }
-    let _ = avx2;
 }
 
 /// The fast path: the chain workload on structure-of-arrays state (module docs).
@@ -1042,13 +1046,7 @@ impl FastChain {
     pub fn step(&mut self, t: f64) {
         let (ctx, buf) = (&self.ctx, &mut self.bufs[0]);
         let st = ColsMut::of(&mut self.state);
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: AVX2 and FMA were detected at run time in `new`.
-            unsafe { step_serial_avx2(ctx, t, st, buf) };
-            return;
-        }
-        step_serial(ctx, t, st, buf)
+        dispatch!(self.avx2, step_serial, step_serial_avx2, (ctx, t, st, buf))
     }
 
     /// Runs `steps` steps from the current state, returning to `initial` (the n robots,
@@ -1329,6 +1327,19 @@ pub fn main(robots: usize, steps: usize, threads: usize) -> std::process::ExitCo
 mod tests {
     use super::*;
 
+    /// The benchmark's fast chain of `n` robots from `init` on `threads` threads.
+    fn fast_chain(n: usize, init: &[f64], threads: usize) -> FastChain {
+        let work = Workload::default();
+        FastChain::new(
+            Chain::new(n, 0.0).unwrap(),
+            bench_robot(&work),
+            work,
+            init,
+            threads,
+        )
+        .unwrap()
+    }
+
     fn max_diff(a: &[f64], b: &[f64]) -> f64 {
         a.iter()
             .zip(b)
@@ -1354,23 +1365,8 @@ mod tests {
             let init = initial_layout(n, &work);
             let steps = 400;
             let want = generic_run(n, &work, &init, steps).unwrap();
-            let mut fast = FastChain::new(
-                Chain::new(n, 0.0).unwrap(),
-                bench_robot(&work),
-                work,
-                &init,
-                threads,
-            )
-            .unwrap();
-            let mut portable = FastChain::new(
-                Chain::new(n, 0.0).unwrap(),
-                bench_robot(&work),
-                work,
-                &init,
-                threads,
-            )
-            .unwrap()
-            .portable();
+            let mut fast = fast_chain(n, &init, threads);
+            let mut portable = fast_chain(n, &init, threads).portable();
             fast.run(&Soa::from_stacked(&init), steps);
             portable.run(&Soa::from_stacked(&init), steps);
             for (path, f) in [("vector", &fast), ("portable", &portable)] {
@@ -1410,17 +1406,7 @@ mod tests {
         for (n, threads) in [(5, 1), (600, 2)] {
             let init = initial_layout(n, &work);
             let s0 = Soa::from_stacked(&init);
-            let fast = || {
-                FastChain::new(
-                    Chain::new(n, 0.0).unwrap(),
-                    bench_robot(&work),
-                    work,
-                    &init,
-                    threads,
-                )
-                .unwrap()
-            };
-            let (mut a, mut b) = (fast(), fast());
+            let (mut a, mut b) = (fast_chain(n, &init, threads), fast_chain(n, &init, threads));
             assert_eq!(a.threads(), threads);
             a.run(&s0, RESET_EVERY + 10);
             b.run(&s0, 10);
