@@ -1,18 +1,7 @@
 //! The `formation` binary: default run, `run FILE --out DIR`, exit statuses, help.
 
-use std::path::PathBuf;
-use std::process::Command;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_formation"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("formation-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::*;
 
 #[test]
 fn default_run_writes_the_paper_results() {
@@ -64,17 +53,14 @@ fn default_run_writes_the_paper_results() {
 #[test]
 fn run_file_with_out_dir() {
     let dir = tmp("run");
-    let scen = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/paper.ron");
     let out = bin()
-        .args(["run", scen, "--out"])
+        .arg("run")
+        .arg(scenario("paper.ron"))
+        .arg("--out")
         .arg(dir.join("o"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     assert!(dir.join("o/trajectory.csv").exists() && dir.join("o/summary.json").exists());
     std::fs::remove_dir_all(dir).ok();
 }
@@ -82,11 +68,7 @@ fn run_file_with_out_dir() {
 #[test]
 fn bad_input_exits_with_status_2_and_a_clear_message() {
     let dir = tmp("bad");
-    let paper = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../scenarios/paper.ron"
-    ))
-    .unwrap();
+    let paper = std::fs::read_to_string(scenario("paper.ron")).unwrap();
     let cases = [
         (
             "syntax.ron",

@@ -1,19 +1,8 @@
 //! The `formation excite` and `formation identify` commands as a user runs them: the
 //! `--json` contract, the written robot file, exit statuses.
 
-use std::path::PathBuf;
-use std::process::Command;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_formation"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("formation-identify-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::*;
 
 #[test]
 fn excite_then_identify_json() {
@@ -30,11 +19,7 @@ fn excite_then_identify_json() {
         .args(["--out", "log.csv", "--noise", "0.005,0.01", "--seed", "5"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let log = std::fs::read_to_string(d.join("log.csv")).unwrap();
     assert!(log.starts_with("t,u_ref,w_ref,u,w"));
     let out = bin()
@@ -42,11 +27,7 @@ fn excite_then_identify_json() {
         .args(["identify", "log.csv", "--json", "--out", "robot.ron"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let stdout = String::from_utf8(out.stdout).unwrap();
     assert_eq!(
         stdout.trim().lines().count(),
@@ -89,11 +70,7 @@ fn excite_then_identify_json() {
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
 }
 
 #[test]

@@ -1,15 +1,7 @@
 //! `formation analyze` and `formation montecarlo` as a user runs them.
 
-use std::path::PathBuf;
-use std::process::Command;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_formation"))
-}
-
-fn scenario(name: &str) -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios")).join(name)
-}
+mod common;
+use common::*;
 
 #[test]
 fn analyze_json_has_the_contract_keys() {
@@ -18,11 +10,7 @@ fn analyze_json_has_the_contract_keys() {
         .arg(scenario("paper.ron"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for key in [
         "hurwitz",
@@ -72,7 +60,7 @@ fn bad_input_exits_with_2() {
 
 #[test]
 fn montecarlo_writes_one_row_per_run_and_is_quiet_off_a_terminal() {
-    let dir = std::env::temp_dir().join(format!("formation-issue5-cli-mc-{}", std::process::id()));
+    let dir = tmp("mc");
     let run = |threads: &str, sub: &str| {
         let out = bin()
             .arg("montecarlo")
@@ -81,11 +69,7 @@ fn montecarlo_writes_one_row_per_run_and_is_quiet_off_a_terminal() {
             .arg(dir.join(sub))
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_ok(&out);
         // no progress bar when stderr is not a terminal
         assert!(
             out.stderr.is_empty(),

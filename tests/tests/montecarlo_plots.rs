@@ -5,7 +5,7 @@
 
 mod common6;
 
-use common6::{Csv, formation_exe, png_size, scratch, svg_size};
+use common6::{Csv, assert_ok, check_image, formation_exe, scratch};
 use formation_cli::Scenario;
 use formation_cli::montecarlo::{PATH_POINTS, randomized, run_all, run_all_paths, summarize};
 use formation_cli::plot::montecarlo::{HISTOGRAM_SIZE, PATHS_SIZE, plot_montecarlo};
@@ -41,29 +41,9 @@ fn cli_writes_both_pictures_and_no_plots_skips_them() {
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     for (name, size) in [("errors_histogram", HISTOGRAM_SIZE), ("paths", PATHS_SIZE)] {
-        assert_eq!(
-            svg_size(&dir.join(format!("{name}.svg"))),
-            size,
-            "{name}.svg"
-        );
-        assert_eq!(
-            png_size(&dir.join(format!("{name}.png"))),
-            size,
-            "{name}.png"
-        );
-        let len = std::fs::metadata(dir.join(format!("{name}.png")))
-            .unwrap()
-            .len();
-        assert!(
-            len > 20_000,
-            "{name}.png is only {len} bytes: nothing drawn?"
-        );
+        check_image(&dir, name, size);
     }
     let svg = std::fs::read_to_string(dir.join("errors_histogram.svg")).unwrap();
     assert!(svg.contains("ultimate bound (37)"), "bound not marked");
@@ -77,11 +57,7 @@ fn cli_writes_both_pictures_and_no_plots_skips_them() {
         .arg(&quiet)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     assert!(quiet.join("runs.csv").exists());
     for f in [
         "errors_histogram.svg",

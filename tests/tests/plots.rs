@@ -5,7 +5,7 @@
 
 mod common6;
 
-use common6::{Csv, formation_exe, png_size, polylines, range, scratch, svg_size, wrap};
+use common6::{Csv, assert_ok, check_image, formation_exe, polylines, range, scratch, wrap};
 use formation_cli::plot::{
     COMMANDS_SIZE, ERRORS_SIZE, Figure, PanelInfo, RunData, TRAJECTORY_SIZE, plot_dir,
 };
@@ -23,11 +23,7 @@ fn run_paper(dir: &Path, extra: &[&str]) -> std::process::Output {
         .args(extra)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     out
 }
 
@@ -36,23 +32,7 @@ fn check_images(dir: &Path) {
         .iter()
         .zip([TRAJECTORY_SIZE, ERRORS_SIZE, COMMANDS_SIZE])
     {
-        assert_eq!(
-            svg_size(&dir.join(format!("{name}.svg"))),
-            size,
-            "{name}.svg"
-        );
-        assert_eq!(
-            png_size(&dir.join(format!("{name}.png"))),
-            size,
-            "{name}.png"
-        );
-        let png = std::fs::metadata(dir.join(format!("{name}.png")))
-            .unwrap()
-            .len();
-        assert!(
-            png > 20_000,
-            "{name}.png is only {png} bytes: nothing drawn?"
-        );
+        check_image(dir, name, size);
     }
 }
 

@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 /// The workspace root.
@@ -40,6 +40,16 @@ pub fn formation_exe() -> PathBuf {
         bin
     })
     .clone()
+}
+
+/// Fails the test with the command's stderr unless it succeeded.
+#[track_caller]
+pub fn assert_ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 /// A fresh scratch directory.
@@ -118,6 +128,29 @@ pub fn svg_size(path: &Path) -> (u32, u32) {
     }
     assert!(stack.is_empty(), "{}: unclosed {stack:?}", path.display());
     (w, h)
+}
+
+/// `dir/NAME.svg` and `dir/NAME.png` are well formed and `size` pixels, and the PNG has
+/// something drawn (more than 20 kB).
+#[track_caller]
+pub fn check_image(dir: &Path, name: &str, size: (u32, u32)) {
+    assert_eq!(
+        svg_size(&dir.join(format!("{name}.svg"))),
+        size,
+        "{name}.svg"
+    );
+    assert_eq!(
+        png_size(&dir.join(format!("{name}.png"))),
+        size,
+        "{name}.png"
+    );
+    let len = std::fs::metadata(dir.join(format!("{name}.png")))
+        .unwrap()
+        .len();
+    assert!(
+        len > 20_000,
+        "{name}.png is only {len} bytes: nothing drawn?"
+    );
 }
 
 /// Every `<polyline>` of an SVG: (stroke colour, points in pixels).
