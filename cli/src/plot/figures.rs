@@ -89,6 +89,18 @@ impl Kind {
     }
 }
 
+/// A figure that can draw itself on any backend (it is drawn once as SVG, once as PNG).
+pub(super) trait Draw {
+    /// Draws on `root`, returning what each panel shows.
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> R<Vec<PanelInfo>>;
+}
+
+impl Draw for (Kind, &RunData, &RunInfo) {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> R<Vec<PanelInfo>> {
+        self.0.draw(root, self.1, self.2)
+    }
+}
+
 /// Draws `kind` into `dir/{name}.svg` and `dir/{name}.png`.
 pub(crate) fn render(
     dir: &Path,
@@ -96,22 +108,32 @@ pub(crate) fn render(
     data: &RunData,
     info: &RunInfo,
 ) -> Result<Figure, PlotError> {
-    let size = kind.size();
-    let svg = dir.join(format!("{}.svg", kind.name()));
-    let png = dir.join(format!("{}.png", kind.name()));
+    render_svg_png(dir, kind.name(), kind.size(), &(kind, data, info))
+}
+
+/// Draws `fig` into `dir/{name}.svg` and `dir/{name}.png`, `size` pixels; the panels'
+/// description comes from the SVG pass.
+pub(super) fn render_svg_png(
+    dir: &Path,
+    name: &str,
+    size: (u32, u32),
+    fig: &impl Draw,
+) -> Result<Figure, PlotError> {
+    let svg = dir.join(format!("{name}.svg"));
+    let png = dir.join(format!("{name}.png"));
     let fail = |file: &Path| {
         let file = file.display().to_string();
         move |message: String| PlotError::Draw { file, message }
     };
     let panels = {
         let root = SVGBackend::new(&svg, size).into_drawing_area();
-        let panels = kind.draw(&root, data, info).map_err(fail(&svg))?;
+        let panels = fig.draw(&root).map_err(fail(&svg))?;
         root.present().map_err(de).map_err(fail(&svg))?;
         panels
     };
     {
         let root = BitMapBackend::new(&png, size).into_drawing_area();
-        kind.draw(&root, data, info).map_err(fail(&png))?;
+        fig.draw(&root).map_err(fail(&png))?;
         root.present().map_err(de).map_err(fail(&png))?;
     }
     Ok(Figure {
@@ -160,6 +182,22 @@ pub(super) fn series_info(label: String, c: RGBColor, pts: &[(f64, f64)]) -> Ser
         x: extent(pts.iter().map(|p| p.0)).unwrap_or((f64::NAN, f64::NAN)),
         y: extent(pts.iter().map(|p| p.1)).unwrap_or((f64::NAN, f64::NAN)),
     }
+}
+
+/// A solid line of `width` px in colour `c` with its legend entry; returns what it shows.
+fn draw_line<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    label: String,
+    c: RGBColor,
+    width: u32,
+    pts: &[(f64, f64)],
+) -> R<SeriesInfo> {
+    chart
+        .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(width)))
+        .map_err(de)?
+        .label(label.clone())
+        .legend(line_legend(c, width));
+    Ok(series_info(label, c, pts))
 }
 
 pub(super) fn panel_info<DB: DrawingBackend>(
@@ -334,13 +372,8 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
 
     let mut series = Vec::new();
     for (i, p) in paths.iter().enumerate() {
-        let c = color(i);
-        chart
-            .draw_series(LineSeries::new(p.iter().copied(), c.stroke_width(3)))
-            .map_err(de)?
-            .label(format!("robot {} path of h", i + 1))
-            .legend(line_legend(c, 3));
-        series.push(series_info(format!("robot {} path of h", i + 1), c, p));
+        let label = format!("robot {} path of h", i + 1);
+        series.push(draw_line(&mut chart, label, color(i), 3, p)?);
     }
     if let Some(desired) = &desired {
         draw_desired_paths(&mut chart, desired, (7, 7), 1)?;
@@ -531,16 +564,8 @@ pub(crate) fn errors<DB: DrawingBackend>(
                     .legend(line_legend(BLACK, 1));
             }
             let mut infos = Vec::new();
-            for (j, (&k, p)) in ks.iter().zip(&pts).enumerate() {
-                let c = color(k);
-                let label = state_name(info, k);
-                let _ = j;
-                chart
-                    .draw_series(LineSeries::new(p.iter().copied(), c.stroke_width(2)))
-                    .map_err(de)?
-                    .label(label.clone())
-                    .legend(line_legend(c, 2));
-                infos.push(series_info(label, c, p));
+            for (&k, p) in ks.iter().zip(&pts) {
+                infos.push(draw_line(&mut chart, state_name(info, k), color(k), 2, p)?);
             }
             let all: Vec<(f64, f64)> = pts.iter().flatten().copied().collect();
             draw_legend(&mut chart, legend_corner(x, y, &all))?;
@@ -661,14 +686,8 @@ pub(crate) fn commands<DB: DrawingBackend>(
         }
         let mut infos = Vec::new();
         for (i, pts) in steps.iter().enumerate() {
-            let c = color(i);
             let label = format!("robot {} {name}", i + 1);
-            chart
-                .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
-                .map_err(de)?
-                .label(label.clone())
-                .legend(line_legend(c, 2));
-            infos.push(series_info(label, c, pts));
+            infos.push(draw_line(&mut chart, label, color(i), 2, pts)?);
         }
         let all: Vec<(f64, f64)> = steps.iter().flatten().copied().collect();
         draw_legend(&mut chart, legend_corner(x, y, &all))?;

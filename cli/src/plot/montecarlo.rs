@@ -12,8 +12,8 @@
 //!   `φ₁⁻¹(z¹_d(t))` (eq. 28). Equal aspect.
 
 use super::figures::{
-    BOUND, Chart, MARGIN, R, X_LABEL, Y_LABEL, color, de, draw_desired_paths, draw_legend, extent,
-    legend_corner, line_legend, pad, panel_info, series_info,
+    BOUND, Chart, Draw, MARGIN, R, X_LABEL, Y_LABEL, color, de, draw_desired_paths, draw_legend,
+    extent, legend_corner, line_legend, pad, panel_info, render_svg_png, series_info,
 };
 use super::{FONT, Figure, PanelInfo, PlotError, RunSetup, SeriesInfo, register_fonts};
 use crate::montecarlo::{MonteCarloSummary, PATH_RUNS, RunResult};
@@ -163,7 +163,7 @@ pub fn plot_montecarlo(
 ) -> Result<McFigures, PlotError> {
     register_fonts()?;
     let hists = histograms(results);
-    let histogram = render(
+    let histogram = render_svg_png(
         dir,
         "errors_histogram",
         HISTOGRAM_SIZE,
@@ -175,7 +175,7 @@ pub fn plot_montecarlo(
         .take(PATH_RUNS)
         .filter(|r| r.path.is_some())
         .count();
-    let paths = render(
+    let paths = render_svg_png(
         dir,
         "paths",
         PATHS_SIZE,
@@ -198,40 +198,13 @@ enum Fig<'a> {
     ),
 }
 
-impl Fig<'_> {
+impl Draw for Fig<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> R<Vec<PanelInfo>> {
         match *self {
             Fig::Histograms(h, s) => draw_histograms(root, h, s),
             Fig::Paths(r, d, s) => draw_paths(root, r, d, s),
         }
     }
-}
-
-/// Draws `fig` into `dir/{name}.svg` and `dir/{name}.png`.
-fn render(dir: &Path, name: &str, size: (u32, u32), fig: &Fig<'_>) -> Result<Figure, PlotError> {
-    let svg = dir.join(format!("{name}.svg"));
-    let png = dir.join(format!("{name}.png"));
-    let fail = |file: &Path| {
-        let file = file.display().to_string();
-        move |message: String| PlotError::Draw { file, message }
-    };
-    let panels = {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
-        let panels = fig.draw(&root).map_err(fail(&svg))?;
-        root.present().map_err(de).map_err(fail(&svg))?;
-        panels
-    };
-    {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
-        fig.draw(&root).map_err(fail(&png))?;
-        root.present().map_err(de).map_err(fail(&png))?;
-    }
-    Ok(Figure {
-        svg,
-        png,
-        size,
-        panels,
-    })
 }
 
 fn draw_histograms<DB: DrawingBackend>(
