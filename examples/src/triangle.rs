@@ -29,17 +29,6 @@ pub struct Triangle {
     pub zeta: f64,
 }
 
-fn finite<T: Real>(what: &'static str, v: &[T]) -> Result<(), FormationError> {
-    match v.iter().position(|x| !x.re().is_finite()) {
-        None => Ok(()),
-        Some(k) => Err(FormationError::NonFinite {
-            what,
-            index: k + 1,
-            value: v[k].re(),
-        }),
-    }
-}
-
 fn out_of_domain(component: usize, value: f64, reason: &'static str) -> FormationError {
     FormationError::OutOfDomain {
         component,
@@ -65,7 +54,7 @@ impl FormationMap for Triangle {
     }
 
     fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
-        finite("ξ", xi)?;
+        FormationError::check_finite("ξ", xi)?;
         let (ux, uy) = (xi[2] - xi[0], xi[3] - xi[1]);
         let (vx, vy) = (xi[4] - xi[0], xi[5] - xi[1]);
         let (a, b) = ((ux * ux + uy * uy).sqrt(), (vx * vx + vy * vy).sqrt());
@@ -98,7 +87,7 @@ impl FormationMap for Triangle {
     }
 
     fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
-        finite("z¹", z)?;
+        FormationError::check_finite("z¹", z)?;
         let (a, b, g) = (z[3], z[4], z[5]);
         if !(a.re() > 0.0) {
             return Err(out_of_domain(4, a.re(), "side a must be > 0"));

@@ -63,6 +63,26 @@ pub enum FormationError {
     },
 }
 
+impl FormationError {
+    /// `Ok` if every value of `v` is finite, else [`FormationError::NonFinite`] naming
+    /// `what` (e.g. "ξ", "z¹") and the first bad component (1-based). The check every
+    /// map's `forward` and `inverse` start with, for any scalar (dual parts are not
+    /// checked).
+    ///
+    /// # Errors
+    /// The first NaN or infinite value.
+    pub fn check_finite<T: crate::Real>(what: &'static str, v: &[T]) -> Result<(), Self> {
+        match v.iter().position(|x| !x.re().is_finite()) {
+            None => Ok(()),
+            Some(k) => Err(Self::NonFinite {
+                what,
+                index: k + 1,
+                value: v[k].re(),
+            }),
+        }
+    }
+}
+
 /// Invalid construction parameters (gains, periods, robot parameters...).
 #[derive(Debug, Clone, PartialEq, Error)]
 #[error("invalid {field} = {value}: {reason}")]

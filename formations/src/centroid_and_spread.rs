@@ -37,7 +37,7 @@
 //! across the direction ζ.
 
 use crate::MIN_DISTANCE;
-use crate::links::{check_finite, check_len};
+use crate::links::check_len;
 use formation_core::{
     Component, ComponentKind, FormationError, FormationMap, ParameterError, Real, angle_on_branch,
 };
@@ -97,7 +97,7 @@ impl FormationMap for CentroidAndSpread {
         let n = self.n;
         check_len("ξ", 2 * n, xi.len())?;
         check_len("z¹", 2 * n, z.len())?;
-        check_finite("ξ", xi)?;
+        FormationError::check_finite("ξ", xi)?;
         let (dx, dy) = (xi[0] - xi[2], xi[1] - xi[3]);
         let d12 = (dx * dx + dy * dy).sqrt();
         if !(d12.re() >= MIN_DISTANCE) {
@@ -145,7 +145,7 @@ impl FormationMap for CentroidAndSpread {
         let n = self.n;
         check_len("z¹", 2 * n, z.len())?;
         check_len("ξ", 2 * n, xi.len())?;
-        check_finite("z¹", z)?;
+        FormationError::check_finite("z¹", z)?;
         let s = z[3];
         if !(s.re() > 0.0) {
             return Err(FormationError::OutOfDomain {

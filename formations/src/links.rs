@@ -102,17 +102,6 @@ impl LinkState {
     }
 }
 
-pub(crate) fn check_finite<T: Real>(what: &'static str, v: &[T]) -> Result<(), FormationError> {
-    match v.iter().position(|x| !x.re().is_finite()) {
-        None => Ok(()),
-        Some(k) => Err(FormationError::NonFinite {
-            what,
-            index: k + 1,
-            value: v[k].re(),
-        }),
-    }
-}
-
 /// Lengths must match, and a formation has at least 2 robots (an unvalidated
 /// `FormationSpec` may build one with fewer: it is rejected here, not by a panic).
 pub(crate) fn check_len(
@@ -148,7 +137,7 @@ pub(crate) fn forward<T: Real>(
 ) -> Result<(), FormationError> {
     check_len("ξ", 2 * n, xi.len())?;
     check_len("z¹", 2 * n, z.len())?;
-    check_finite("ξ", xi)?;
+    FormationError::check_finite("ξ", xi)?;
     z[0] = xi[0];
     z[1] = xi[1];
     for j in 1..n {
@@ -173,7 +162,7 @@ pub(crate) fn forward<T: Real>(
 /// Checks the domain of φ₁⁻¹: every distance finite and > 0, every angle finite.
 pub(crate) fn check_inverse_domain<T: Real>(n: usize, z: &[T]) -> Result<(), FormationError> {
     check_len("z¹", 2 * n, z.len())?;
-    check_finite("z¹", z)?;
+    FormationError::check_finite("z¹", z)?;
     for j in 1..n {
         let d = z[2 * j].re();
         if !(d > 0.0) {
@@ -221,7 +210,7 @@ pub(crate) fn state(
     forward(top, n, zeta, xi, z1)?;
     check_len("ξ̇", 2 * n, xi_dot.len())?;
     check_len("z²", 2 * n, z2.len())?;
-    check_finite("ξ̇", xi_dot)?;
+    FormationError::check_finite("ξ̇", xi_dot)?;
     z2[0] = xi_dot[0];
     z2[1] = xi_dot[1];
     for j in 1..n {
