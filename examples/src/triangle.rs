@@ -59,14 +59,7 @@ impl FormationMap for Triangle {
         let (vx, vy) = (xi[4] - xi[0], xi[5] - xi[1]);
         let (a, b) = ((ux * ux + uy * uy).sqrt(), (vx * vx + vy * vy).sqrt());
         for (j, d) in [(2, a), (3, b)] {
-            if !(d.re() >= 1e-6) {
-                return Err(FormationError::Coincident {
-                    i: 1,
-                    j,
-                    distance: d.re(),
-                    min: 1e-6,
-                });
-            }
+            FormationError::check_separated(1, j, d.re(), 1e-6)?;
         }
         let cross = ux * vy - uy * vx;
         if !(cross.re() > 0.0) {

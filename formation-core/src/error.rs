@@ -64,6 +64,24 @@ pub enum FormationError {
 }
 
 impl FormationError {
+    /// `Ok` if robots `i` and `j` (1-based) are at least `min` \[m\] apart, else
+    /// [`FormationError::Coincident`]; a NaN `distance` is rejected too.
+    ///
+    /// # Errors
+    /// `distance < min` or NaN.
+    pub fn check_separated(i: usize, j: usize, distance: f64, min: f64) -> Result<(), Self> {
+        if distance >= min {
+            Ok(())
+        } else {
+            Err(Self::Coincident {
+                i,
+                j,
+                distance,
+                min,
+            })
+        }
+    }
+
     /// `Ok` if every value of `v` is finite, else [`FormationError::NonFinite`] naming
     /// `what` (e.g. "ξ", "z¹") and the first bad component (1-based). The check every
     /// map's `forward` and `inverse` start with, for any scalar (dual parts are not

@@ -100,14 +100,7 @@ impl FormationMap for CentroidAndSpread {
         FormationError::check_finite("ξ", xi)?;
         let (dx, dy) = (xi[0] - xi[2], xi[1] - xi[3]);
         let d12 = (dx * dx + dy * dy).sqrt();
-        if !(d12.re() >= MIN_DISTANCE) {
-            return Err(FormationError::Coincident {
-                i: 1,
-                j: 2,
-                distance: d12.re(),
-                min: MIN_DISTANCE,
-            });
-        }
+        FormationError::check_separated(1, 2, d12.re(), MIN_DISTANCE)?;
         // Jacobi vectors; ρ_k for k ≥ 2 are parked in z[2k..2k+2] until s and φ are known.
         let (mut sx, mut sy) = (xi[0], xi[1]);
         let mut sum2 = T::cst(0.0);
@@ -169,14 +162,7 @@ impl FormationMap for CentroidAndSpread {
         let scale = s * nf.sqrt();
         let sigma1 = (T::cst(1.0) - q2).sqrt();
         let d12 = T::cst(2f64.sqrt()) * scale * sigma1;
-        if !(d12.re() >= MIN_DISTANCE) {
-            return Err(FormationError::Coincident {
-                i: 1,
-                j: 2,
-                distance: d12.re(),
-                min: MIN_DISTANCE,
-            });
-        }
+        FormationError::check_separated(1, 2, d12.re(), MIN_DISTANCE)?;
         let (sn, c) = z[2].sin_cos();
         // ρ_k = s√n R(φ) σ_k; σ_1 = (−σ1, 0)
         let rho = |k: usize| -> (T, T) {

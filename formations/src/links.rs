@@ -145,14 +145,7 @@ pub(crate) fn forward<T: Real>(
         let dx = xi[2 * p] - xi[2 * j];
         let dy = xi[2 * p + 1] - xi[2 * j + 1];
         let d = (dx * dx + dy * dy).sqrt();
-        if !(d.re() >= MIN_DISTANCE) {
-            return Err(FormationError::Coincident {
-                i: p + 1,
-                j: j + 1,
-                distance: d.re(),
-                min: MIN_DISTANCE,
-            });
-        }
+        FormationError::check_separated(p + 1, j + 1, d.re(), MIN_DISTANCE)?;
         z[2 * j] = d;
         z[2 * j + 1] = angle_on_branch(dx, dy, zeta);
     }

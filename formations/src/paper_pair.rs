@@ -77,15 +77,7 @@ impl FormationMap for PaperPair {
     fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
         let (dx, dy) = (xi[0] - xi[2], xi[1] - xi[3]);
         let d = (dx * dx + dy * dy).sqrt();
-        // written so that NaN is rejected too
-        if d.re().is_nan() || d.re() < MIN_DISTANCE {
-            return Err(FormationError::Coincident {
-                i: 1,
-                j: 2,
-                distance: d.re(),
-                min: MIN_DISTANCE,
-            });
-        }
+        FormationError::check_separated(1, 2, d.re(), MIN_DISTANCE)?;
         z[0] = d;
         z[1] = xi[0];
         z[2] = xi[1];
