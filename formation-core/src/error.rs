@@ -64,6 +64,23 @@ pub enum FormationError {
 }
 
 impl FormationError {
+    /// `Ok` if the slice `what` has the `expected` length, else
+    /// [`FormationError::Dimension`].
+    ///
+    /// # Errors
+    /// `got ≠ expected`.
+    pub fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), Self> {
+        if expected == got {
+            Ok(())
+        } else {
+            Err(Self::Dimension {
+                what,
+                expected,
+                got,
+            })
+        }
+    }
+
     /// `Ok` if robots `i` and `j` (1-based) are at least `min` \[m\] apart, else
     /// [`FormationError::Coincident`]; a NaN `distance` is rejected too.
     ///

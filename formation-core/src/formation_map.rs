@@ -239,18 +239,6 @@ pub trait FormationMap: Send + Sync {
 pub mod derived {
     use super::*;
 
-    fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), FormationError> {
-        if expected == got {
-            Ok(())
-        } else {
-            Err(FormationError::Dimension {
-                what,
-                expected,
-                got,
-            })
-        }
-    }
-
     /// `z¹ = φ₁(ξ)`, `z² = J(ξ)ξ̇` by one dual evaluation of `forward` seeded with `ξ̇`.
     pub fn state<F: FormationMap + ?Sized>(
         map: &F,
@@ -261,8 +249,8 @@ pub mod derived {
         ws: &mut Workspace,
     ) -> Result<(), FormationError> {
         let m = map.dim();
-        check_len("ξ", m, xi.len())?;
-        check_len("ξ̇", m, xi_dot.len())?;
+        FormationError::check_len("ξ", m, xi.len())?;
+        FormationError::check_len("ξ̇", m, xi_dot.len())?;
         resize(&mut ws.d_in, m, Dual64::from_re(0.0));
         resize(&mut ws.d_out, m, Dual64::from_re(0.0));
         for k in 0..m {
@@ -285,8 +273,8 @@ pub mod derived {
         ws: &mut Workspace,
     ) -> Result<(), FormationError> {
         let m = map.dim();
-        check_len("z¹", m, z1.len())?;
-        check_len("r", m, r.len())?;
+        FormationError::check_len("z¹", m, z1.len())?;
+        FormationError::check_len("r", m, r.len())?;
         resize(&mut ws.d_in, m, Dual64::from_re(0.0));
         resize(&mut ws.d_out, m, Dual64::from_re(0.0));
         for k in 0..m {
@@ -309,8 +297,8 @@ pub mod derived {
         ws: &mut Workspace,
     ) -> Result<(), FormationError> {
         let m = map.dim();
-        check_len("z¹", m, z1.len())?;
-        check_len("z²", m, z2.len())?;
+        FormationError::check_len("z¹", m, z1.len())?;
+        FormationError::check_len("z²", m, z2.len())?;
         let zero = HyperDual64::from_re(0.0);
         resize(&mut ws.h_in, m, zero);
         resize(&mut ws.h_out, m, zero);

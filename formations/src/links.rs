@@ -116,15 +116,7 @@ pub(crate) fn check_len(
             got: expected / 2,
         });
     }
-    if expected == got {
-        Ok(())
-    } else {
-        Err(FormationError::Dimension {
-            what,
-            expected,
-            got,
-        })
-    }
+    FormationError::check_len(what, expected, got)
 }
 
 /// φ₁: `z = [x1, y1, d_2, θ_2, …, d_n, θ_n]` where link `j` joins robot `j` to its parent.
