@@ -131,11 +131,17 @@ pub struct ParameterError {
 }
 
 impl ParameterError {
-    /// Builds an error for `field = value`.
+    /// Builds an error for `field = value`. A value that prints as a number is written as
+    /// [`Num`](crate::io::Num) writes it (`1e308`, not 309 digits).
     pub fn new(field: impl Into<String>, value: impl ToString, reason: impl Into<String>) -> Self {
+        let value = value.to_string();
+        let value = match value.parse::<f64>() {
+            Ok(x) if x.is_finite() => crate::io::Num(x).to_string(),
+            _ => value,
+        };
         Self {
             field: field.into(),
-            value: value.to_string(),
+            value,
             reason: reason.into(),
         }
     }
@@ -203,8 +209,8 @@ pub enum LoadError {
     Io {
         /// The file.
         file: String,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error, or the file too large or not UTF-8.
+        source: crate::io::ReadError,
     },
     /// Malformed text.
     #[error("{file}:{line}:{col}: {message}")]
@@ -229,9 +235,13 @@ pub enum LoadError {
 }
 
 impl LoadError {
-    /// Reads `path` to a string; the error names the file.
+    /// Reads `path` to a string, at most [`MAX_TEXT_BYTES`](crate::io::MAX_TEXT_BYTES)
+    /// bytes; the error names the file.
+    ///
+    /// # Errors
+    /// [`LoadError::Io`]: unreadable, larger than the limit, or not UTF-8.
     pub fn read(path: &std::path::Path) -> Result<String, LoadError> {
-        std::fs::read_to_string(path).map_err(|source| LoadError::Io {
+        crate::io::read_text(path).map_err(|source| LoadError::Io {
             file: path.display().to_string(),
             source,
         })

@@ -23,6 +23,7 @@ pub mod control_loop;
 pub mod controller;
 pub mod error;
 pub mod formation_map;
+pub mod io;
 pub mod robot_model;
 pub mod scalar;
 pub mod simulation;

@@ -1,0 +1,230 @@
+//! Bounded reads and all-or-nothing writes for every file the project reads or writes.
+//!
+//! - [`read_text`] reads a text file of at most [`MAX_TEXT_BYTES`] bytes: a scenario, a
+//!   robot file or a log can never grow memory without bound (`/dev/zero` given as a
+//!   scenario is an error naming the limit, not an out-of-memory abort).
+//! - [`AtomicFile`] writes an output under a temporary name in the same folder and renames
+//!   it into place only when [`AtomicFile::commit`] is called, so a disk-full error, an
+//!   interrupt or a crash never leaves a truncated file where a good one stood: either the
+//!   previous file is intact, or the new one is complete. Dropping it uncommitted removes
+//!   the temporary file.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+/// A number as messages and text files print it: the shortest decimal that reads back
+/// to the same `f64`, in exponent form when it is very large or very small (`1e308`, not
+/// 309 digits; `2.5e-9`), and `NaN`, `inf`, `-inf` as Rust spells them.
+///
+/// ```
+/// use formation_core::io::Num;
+/// assert_eq!(Num(1e308).to_string(), "1e308");
+/// assert_eq!(Num(0.1).to_string(), "0.1");
+/// assert_eq!(Num(-2.5e-9).to_string(), "-2.5e-9");
+/// assert_eq!(Num(1234.5).to_string(), "1234.5");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Num(pub f64);
+
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let a = self.0.abs();
+        if a.is_finite() && a != 0.0 && !(1e-5..1e16).contains(&a) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
+}
+
+/// The largest text file (scenario, robot file, log, trajectory) the project reads: 256 MiB.
+pub const MAX_TEXT_BYTES: u64 = 256 * 1024 * 1024;
+
+/// Why a bounded read failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReadError {
+    /// The file could not be opened or read.
+    #[error("{0}")]
+    Io(#[from] io::Error),
+    /// The file holds more than the limit.
+    #[error("the file is larger than the limit of {limit} bytes")]
+    TooLarge {
+        /// The limit \[bytes\].
+        limit: u64,
+    },
+    /// The file is not UTF-8 text.
+    #[error("not UTF-8 text (invalid byte at offset {offset})")]
+    NotUtf8 {
+        /// Byte offset of the first invalid byte.
+        offset: usize,
+    },
+}
+
+/// Reads at most `limit` bytes of `path` as UTF-8 text.
+///
+/// # Errors
+/// [`ReadError::TooLarge`] when the file holds more than `limit` bytes (only `limit + 1`
+/// bytes are ever read, so an endless file such as `/dev/zero` is refused quickly),
+/// [`ReadError::NotUtf8`] and I/O errors.
+pub fn read_text_limited(path: &Path, limit: u64) -> Result<String, ReadError> {
+    let file = File::open(path)?;
+    let mut bytes = Vec::new();
+    file.take(limit.saturating_add(1)).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(ReadError::TooLarge { limit });
+    }
+    String::from_utf8(bytes).map_err(|e| ReadError::NotUtf8 {
+        offset: e.utf8_error().valid_up_to(),
+    })
+}
+
+/// Reads a text file of at most [`MAX_TEXT_BYTES`] bytes; see [`read_text_limited`].
+///
+/// # Errors
+/// As [`read_text_limited`].
+pub fn read_text(path: &Path) -> Result<String, ReadError> {
+    read_text_limited(path, MAX_TEXT_BYTES)
+}
+
+/// An output file written under a temporary name and renamed into place on
+/// [`commit`](Self::commit). Implements [`Write`] (buffered).
+///
+/// The temporary file is `.{name}.tmp-{pid}` in the target's folder (same file system,
+/// so the rename is atomic on POSIX). Dropped without `commit`, it is removed and the
+/// target is left as it was.
+#[derive(Debug)]
+pub struct AtomicFile {
+    target: PathBuf,
+    temp: PathBuf,
+    writer: Option<BufWriter<File>>,
+}
+
+impl AtomicFile {
+    /// Creates the temporary file for `target`.
+    ///
+    /// # Errors
+    /// The folder does not exist or is not writable.
+    pub fn create(target: impl AsRef<Path>) -> io::Result<Self> {
+        let target = target.as_ref().to_path_buf();
+        let name = target
+            .file_name()
+            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "no file name"))?
+            .to_string_lossy()
+            .into_owned();
+        let temp = target.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+        let file = File::create(&temp)?;
+        Ok(Self {
+            target,
+            temp,
+            writer: Some(BufWriter::new(file)),
+        })
+    }
+
+    /// The final path.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Flushes, syncs and renames the file into place.
+    ///
+    /// # Errors
+    /// Any write, flush, sync or rename failure (for example a full disk); the temporary
+    /// file is then removed and the target is left as it was.
+    pub fn commit(mut self) -> io::Result<()> {
+        let writer = self.writer.take().expect("writer present until commit");
+        let result = writer
+            .into_inner()
+            .map_err(io::IntoInnerError::into_error)
+            .and_then(|f| f.sync_all())
+            .and_then(|()| std::fs::rename(&self.temp, &self.target));
+        if result.is_err() {
+            let _ = std::fs::remove_file(&self.temp);
+        }
+        result
+    }
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        self.writer
+            .as_mut()
+            .expect("writer present until commit")
+            .write(buf)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.writer
+            .as_mut()
+            .expect("writer present until commit")
+            .flush()
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.writer.take().is_some() {
+            let _ = std::fs::remove_file(&self.temp);
+        }
+    }
+}
+
+/// Writes `bytes` to `target` through an [`AtomicFile`].
+///
+/// # Errors
+/// As [`AtomicFile::create`] and [`AtomicFile::commit`].
+pub fn write_atomic(target: impl AsRef<Path>, bytes: &[u8]) -> io::Result<()> {
+    let mut f = AtomicFile::create(target)?;
+    f.write_all(bytes)?;
+    f.commit()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("formation-io-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn endless_file_is_refused_at_the_limit() {
+        let e = read_text_limited(Path::new("/dev/zero"), 1024).unwrap_err();
+        assert!(matches!(e, ReadError::TooLarge { limit: 1024 }), "{e}");
+    }
+
+    #[test]
+    fn non_utf8_is_named_with_its_offset() {
+        let d = dir("utf8");
+        let p = d.join("bad.txt");
+        std::fs::write(&p, b"ab\xffc").unwrap();
+        let e = read_text(&p).unwrap_err();
+        assert!(matches!(e, ReadError::NotUtf8 { offset: 2 }), "{e}");
+    }
+
+    #[test]
+    fn uncommitted_write_keeps_the_previous_file() {
+        let d = dir("atomic");
+        let p = d.join("out.csv");
+        std::fs::write(&p, "good\n").unwrap();
+        {
+            let mut f = AtomicFile::create(&p).unwrap();
+            f.write_all(b"partial").unwrap();
+            // dropped without commit: an interrupted or failed write
+        }
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "good\n");
+        assert_eq!(
+            std::fs::read_dir(&d).unwrap().count(),
+            1,
+            "temp file removed"
+        );
+        let mut f = AtomicFile::create(&p).unwrap();
+        f.write_all(b"new\n").unwrap();
+        f.commit().unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "new\n");
+        assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1);
+    }
+}
