@@ -5,6 +5,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo run --release --quiet -- paper --out out/paper
 for f in trajectory errors commands; do
-    cp "out/paper/$f.png" "docs/paper-$f.png"
+    cp "out/paper/$f.png" "docs/guide/src/images/paper-$f.png"
 done
-echo "Wrote docs/paper-{trajectory,errors,commands}.png"
+echo "Wrote docs/guide/src/images/paper-{trajectory,errors,commands}.png"
