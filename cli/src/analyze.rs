@@ -25,6 +25,7 @@ use formation_core::analysis::{
 };
 use formation_core::nalgebra::{DMatrix, DVector};
 use formation_core::{DeltaSpec, FormationMap, RobotModel, Workspace};
+use formation_core::io::Num;
 use serde::Serialize;
 use thiserror::Error;
 
@@ -147,10 +148,18 @@ fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Parses `--q`: one value (a multiple of I) or `2m` comma-separated diagonal entries.
+/// The largest `--pibar` accepted: beyond it the bound (37) and its squares overflow.
+pub const MAX_PIBAR: f64 = 1e100;
+/// The smallest `--q` entry accepted.
+pub const MIN_Q: f64 = 1e-100;
+/// The largest `--q` entry accepted (P of (36) scales with Q and must stay finite).
+pub const MAX_Q: f64 = 1e100;
+
+/// Parses `--q`: one value (a multiple of I) or `2m` comma-separated diagonal entries,
+/// each in [[`MIN_Q`], [`MAX_Q`]].
 ///
 /// # Errors
-/// Not numbers, wrong count, or not > 0.
+/// Not numbers, wrong count, not finite, or outside the range.
 pub fn parse_q(text: &str, m: usize) -> Result<DMatrix<f64>, formation_core::ParameterError> {
     let vals: Vec<f64> = text
         .split(',')
@@ -178,6 +187,17 @@ pub fn parse_q(text: &str, m: usize) -> Result<DMatrix<f64>, formation_core::Par
                 "must be finite and > 0",
             ));
         }
+        if !(MIN_Q..=MAX_Q).contains(&v) {
+            return Err(formation_core::ParameterError::new(
+                format!("--q[{i}]"),
+                v,
+                format!(
+                    "must lie in [{}, {}] (P of (36) scales with Q)",
+                    Num(MIN_Q),
+                    Num(MAX_Q)
+                ),
+            ));
+        }
     }
     Ok(DMatrix::from_diagonal(&DVector::from_vec(d)))
 }
@@ -198,6 +218,16 @@ pub fn analyze(
         return Err(
             formation_core::ParameterError::new("--pibar", p, "must be finite and >= 0").into(),
         );
+    }
+    if let Some(p) = pibar
+        && p > MAX_PIBAR
+    {
+        return Err(formation_core::ParameterError::new(
+            "--pibar",
+            p,
+            format!("must be at most {} (the bound (37) overflows)", Num(MAX_PIBAR)),
+        )
+        .into());
     }
     let lyap = Lyapunov::new(&scenario.k1, &scenario.k2, q)?;
     let map = scenario.formation_map();
@@ -325,9 +355,18 @@ fn slip_bound(d: &DeltaSpec) -> f64 {
     d.slip_longitudinal.bound().hypot(d.slip_lateral.bound())
 }
 
+/// Six decimals for ordinary magnitudes, exponent form beyond (never 100 digits).
 fn opt(v: Option<f64>) -> String {
-    v.map(|v| format!("{v:.6}"))
-        .unwrap_or_else(|| "unknown".into())
+    v.map(|v| fixed(v, 6)).unwrap_or_else(|| "unknown".into())
+}
+
+/// `v` with `d` decimals when 1e-3 ≤ |v| < 1e6 (or 0), else in exponent form.
+fn fixed(v: f64, d: usize) -> String {
+    if v == 0.0 || (1e-3..1e6).contains(&v.abs()) {
+        format!("{v:.d$}")
+    } else {
+        format!("{v:.d$e}")
+    }
 }
 
 /// The human-readable report.
@@ -346,8 +385,9 @@ pub fn format_analysis(a: &Analysis) -> String {
         .fold(f64::NEG_INFINITY, f64::max);
     let _ = writeln!(
         s,
-        "A_z (34): Hurwitz = {} (rightmost real part {right:.6})",
-        if a.hurwitz { "yes" } else { "no" }
+        "A_z (34): Hurwitz = {} (rightmost real part {})",
+        if a.hurwitz { "yes" } else { "no" },
+        fixed(right, 6)
     );
     let _ = writeln!(
         s,
@@ -376,9 +416,9 @@ pub fn format_analysis(a: &Analysis) -> String {
             "note: the scenario uses the kinematic baseline; its neglected dynamics are part of Π and not in π̄ below"
         );
     }
-    let ev: Vec<String> = a.p_eigenvalues.iter().map(|v| format!("{v:.6}")).collect();
+    let ev: Vec<String> = a.p_eigenvalues.iter().map(|&v| fixed(v, 6)).collect();
     let _ = writeln!(s, "eigenvalues of P: [{}]", ev.join(", "));
-    let _ = writeln!(s, "σmax(P[:, m..2m]) = {:.6}", a.sigma_p_right);
+    let _ = writeln!(s, "σmax(P[:, m..2m]) = {}", fixed(a.sigma_p_right, 6));
     let _ = writeln!(
         s,
         "π̄ (bound on ‖J̄⁻¹Π‖) = {} ({})",
@@ -412,24 +452,27 @@ pub fn format_analysis(a: &Analysis) -> String {
     );
     let _ = writeln!(
         s,
-        "(16): C_hδ = {:.4} m/s, ω_max = {} rad/s → a ≥ a_min = {:.4} m",
-        a.c_hd, a.w_max, a.a_min
+        "(16): C_hδ = {} m/s, ω_max = {} rad/s → a ≥ a_min = {} m",
+        fixed(a.c_hd, 4),
+        Num(a.w_max),
+        fixed(a.a_min, 4)
     );
     let _ = writeln!(
         s,
-        "     (without the tracking-error allowance C_pe = {:.4} m/s: a_min = {:.4} m)",
-        a.c_pe, a.a_min_nominal
+        "     (without the tracking-error allowance C_pe = {} m/s: a_min = {} m)",
+        fixed(a.c_pe, 4),
+        fixed(a.a_min_nominal, 4)
     );
     for r in &a.robots {
         let _ = writeln!(
             s,
-            "  robot {}: a = {} m ({}), max‖ḣ_d‖ = {:.4} m/s, (25): |ω| ≤ {:.4} rad/s (limit {})",
+            "  robot {}: a = {} m ({}), max‖ḣ_d‖ = {} m/s, (25): |ω| ≤ {} rad/s (limit {})",
             r.robot,
-            r.a,
+            Num(r.a),
             if r.a_ok { "ok" } else { "BELOW a_min" },
-            r.max_speed,
-            r.omega_bound,
-            r.w_max
+            fixed(r.max_speed, 4),
+            fixed(r.omega_bound, 4),
+            Num(r.w_max)
         );
     }
     s
@@ -454,15 +497,15 @@ pub fn command(
     };
     match analyze(&sc, pibar, q.as_ref()) {
         Ok(a) => {
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&a).expect("analysis serializes")
-                );
+            let text = if json {
+                serde_json::to_string_pretty(&a).expect("analysis serializes") + "\n"
             } else {
-                print!("{}", format_analysis(&a));
+                format_analysis(&a)
+            };
+            match crate::print_out(&text) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(code) => code,
             }
-            ExitCode::SUCCESS
         }
         Err(e) => crate::bad_input(format_args!("{}: {e}", file.display())),
     }

@@ -2,8 +2,9 @@
 //! (De La Cruz & Carelli). Run with no arguments for the paper's experiment.
 
 use clap::{Parser, Subcommand};
+use formation_core::io::Num;
 use formation_cli::run::format_table;
-use formation_cli::{RunError, Scenario, Summary, run_scenario};
+use formation_cli::{EXIT_INTERRUPTED, RunError, Scenario, interrupt, print_out, run_scenario};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -30,7 +31,9 @@ enum Command {
     /// Prints, per formation state, the final error and the largest |error| after the
     /// scenario's settle time, beside the scenario's bounds. Exit status 2 on a bad
     /// scenario or a run that leaves the formation's domain (the trajectory up to then
-    /// is still written).
+    /// is still written), 1 when an output (a file or a picture) cannot be written (the
+    /// previous outputs are then left as they were), 130 on SIGINT/SIGTERM (the
+    /// trajectory up to the signal is written, with "completed": false).
     Run {
         /// Scenario file in RON (see the README's "Scenario format").
         file: PathBuf,
@@ -57,22 +60,28 @@ enum Command {
         /// Print one JSON object instead of the report.
         #[arg(long)]
         json: bool,
-        /// Bound on the Euclidean norm of Π̄ = J̄⁻¹Π (overrides the disturbance's).
-        #[arg(long)]
+        /// Bound on the Euclidean norm of Π̄ = J̄⁻¹Π (overrides the disturbance's);
+        /// finite, in [0, 1e100].
+        #[arg(long, allow_negative_numbers = true)]
         pibar: Option<f64>,
-        /// Q of (36): one value (multiple of I) or 2m comma-separated diagonal entries.
-        #[arg(long)]
+        /// Q of (36): one value (multiple of I) or 2m comma-separated diagonal entries,
+        /// each in [1e-100, 1e100].
+        #[arg(long, allow_hyphen_values = true)]
         q: Option<String>,
     },
     /// Run N randomized copies of a scenario in parallel; write DIR/runs.csv and
     /// DIR/summary.json. Reproducible bit for bit for a seed, whatever --threads.
+    ///
+    /// Rows are streamed to disk in run order as runs finish. On SIGINT/SIGTERM the runs
+    /// done so far are kept (summary "interrupted": true) and the exit status is 130.
     Montecarlo {
         /// Scenario file in RON (its `montecarlo` field gives the ranges).
         file: PathBuf,
-        /// Number of runs.
+        /// Number of runs (at most 1000000).
         #[arg(long)]
         runs: usize,
-        /// Worker threads (default: all cores).
+        /// Worker threads (default: all cores; more than 4 × the cores, or 256, is
+        /// lowered to that with a notice).
         #[arg(long)]
         threads: Option<usize>,
         /// Master seed.
@@ -125,13 +134,21 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    formation_cli::exit_quietly_on_stdout_errors();
     let cli = Cli::parse();
     let plots = !cli.no_plots;
+    if matches!(
+        cli.command,
+        None | Some(Command::Run { .. } | Command::Paper { .. } | Command::Montecarlo { .. })
+    ) && let Err(e) = interrupt::install()
+    {
+        eprintln!("warning: {e}");
+    }
     match cli.command {
         None => paper(Path::new("out/paper"), plots),
         Some(Command::Paper { out }) => paper(&out, plots),
         Some(Command::Run { file, out }) => match Scenario::load(&file) {
-            Ok(sc) => execute(&sc, &out, plots),
+            Ok(sc) => execute(&sc, &out, plots, false),
             Err(e) => formation_cli::bad_input(e),
         },
         Some(Command::Bench {
@@ -139,10 +156,10 @@ fn main() -> ExitCode {
             steps,
             threads,
         }) => formation_cli::bench::main(robots, steps, threads),
-        Some(Command::Robots) => {
-            list_robots();
-            ExitCode::SUCCESS
-        }
+        Some(Command::Robots) => match print_out(&robots_text()) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(code) => code,
+        },
         Some(Command::Analyze {
             file,
             json,
@@ -165,83 +182,102 @@ fn main() -> ExitCode {
 
 fn paper(out: &Path, plots: bool) -> ExitCode {
     let sc = Scenario::paper();
-    println!("Running the paper's experiment (De La Cruz & Carelli, Section V): two Pioneer 3-DX,");
-    println!(
-        "T = {} s, |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, {} s simulated.",
-        sc.control_period, sc.duration
+    let intro = format!(
+        "Running the paper's experiment (De La Cruz & Carelli, Section V): two Pioneer 3-DX,\n\
+         T = {} s, |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, {} s simulated.\n",
+        Num(sc.control_period),
+        Num(sc.duration)
     );
-    execute(&sc, out, plots)
+    // A closed stdout does not stop the run: its files are still written (exit 1 after).
+    let stdout_failed = print_out(&intro).is_err();
+    execute(&sc, out, plots, stdout_failed)
 }
 
-fn print_summary(s: &Summary) {
-    print!("{}", format_table(s));
-    if let Some(ok) = s.within_bounds {
-        println!(
-            "{}",
-            if ok {
-                "All post-settle errors are within the bounds."
-            } else {
-                "Some post-settle errors exceed the bounds."
-            }
-        );
-    }
-}
-
-fn execute(sc: &Scenario, out: &Path, plots: bool) -> ExitCode {
+/// Runs `sc` into `out`, draws its pictures, prints the table. Exit status: 0; 2 for a
+/// bad scenario or a run that stopped (left the domain, diverged); 1 when an output
+/// could not be written (files, pictures or stdout); 130 when interrupted.
+fn execute(sc: &Scenario, out: &Path, plots: bool, stdout_failed: bool) -> ExitCode {
     let result = run_scenario(sc, Some(out));
-    if plots && !matches!(result, Err(RunError::Parameter(_) | RunError::Io { .. })) {
-        formation_cli::plot::after_run(out);
+    let interrupted = interrupt::requested();
+    let mut text = String::new();
+    let mut picture_failed = false;
+    if plots
+        && !interrupted
+        && !matches!(result, Err(RunError::Parameter(_) | RunError::Io { .. }))
+    {
+        match formation_cli::plot::after_run(out) {
+            Ok(line) => text += &line,
+            Err(e) => {
+                eprintln!("error: cannot draw the pictures: {e}");
+                picture_failed = true;
+            }
+        }
     }
-    match result {
+    let code: u8 = match result {
         Ok(report) => {
-            print_summary(&report.summary);
-            println!(
-                "Paper's claim (Section V, real robots): distance errors < 0.05 m and angle error < 0.03 rad after 17.5 s."
-            );
-            println!(
-                "Wrote {}/trajectory.csv and {}/summary.json",
+            text += &format_table(&report.summary);
+            text += "Paper's claim (Section V, real robots): distance errors < 0.05 m and angle error < 0.03 rad after 17.5 s.\n";
+            text += &format!(
+                "Wrote {}/trajectory.csv and {}/summary.json\n",
                 out.display(),
                 out.display()
             );
-            ExitCode::SUCCESS
+            if picture_failed { 1 } else { 0 }
         }
         Err(RunError::Simulation { source, summary }) => {
-            print_summary(&summary);
-            eprintln!("error: {source}");
-            eprintln!(
-                "The trajectory up to t = {:.3} s was written to {}/trajectory.csv",
-                summary.final_time,
-                out.display()
-            );
-            ExitCode::from(2)
+            text += &format_table(&summary);
+            if interrupted {
+                eprintln!(
+                    "error: {}",
+                    summary.error.as_deref().unwrap_or(interrupt::MESSAGE)
+                );
+                eprintln!(
+                    "The trajectory up to t = {} s and its summary (\"completed\": false) were written to {}",
+                    Num(summary.final_time),
+                    out.display()
+                );
+                EXIT_INTERRUPTED
+            } else {
+                eprintln!("error: {source}");
+                eprintln!(
+                    "The trajectory up to t = {} s was written to {}/trajectory.csv",
+                    Num(summary.final_time),
+                    out.display()
+                );
+                if picture_failed { 1 } else { 2 }
+            }
         }
-        Err(RunError::Parameter(e)) => formation_cli::bad_input(e),
+        Err(RunError::Parameter(e)) => return formation_cli::bad_input(e),
         Err(e @ RunError::Io { .. }) => {
             eprintln!("error: {e}");
-            ExitCode::from(1)
+            eprintln!("The previous outputs in {} were left as they were.", out.display());
+            1
         }
+    };
+    if stdout_failed {
+        return ExitCode::from(code.max(1));
+    }
+    match print_out(&text) {
+        Err(stdout) if code == 0 => stdout,
+        _ => ExitCode::from(code),
     }
 }
 
-fn list_robots() {
-    println!(
+fn robots_text() -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
         "{:<22} {:<62} θ1..θ6 [s, s, s·m/rad², -, s/m, -]",
         "preset", "robot"
     );
     for p in robots::presets() {
         let th: Vec<String> = p.theta.0.iter().map(|v| format!("{v}")).collect();
-        println!("{:<22} {:<62} [{}]", p.name, p.description, th.join(", "));
+        let _ = writeln!(s, "{:<22} {:<62} [{}]", p.name, p.description, th.join(", "));
     }
-    println!(
-        "\nSources: see `robots::presets` (De La Cruz & Carelli 2006; Martins, MATLAB File Exchange 44850)."
-    );
-    println!(
-        "Pioneer 3-DX presets carry |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, |du| <= 0.3 m/s², |dw| <= 1.745 rad/s²."
-    );
-    println!(
-        "Also in scenarios: Unicycle(file: Some(\"robot.ron\"), a: ..) (a file from `formation identify --out`),"
-    );
-    println!(
-        "Omnidirectional(tau: (u: .., v: .., w: ..), a: .., heading: .., heading_gain: ..), KinematicUnicycle(a: ..)."
-    );
+    s += "\nSources: see `robots::presets` (De La Cruz & Carelli 2006; Martins, MATLAB File Exchange 44850).\n";
+    s += "Pioneer 3-DX presets carry |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, |du| <= 0.3 m/s², |dw| <= 1.745 rad/s².\n";
+    s += "Also in scenarios: Unicycle(file: Some(\"robot.ron\"), a: ..) (a file from `formation identify --out`),\n";
+    s += "Omnidirectional(tau: (u: .., v: .., w: ..), a: .., heading: .., heading_gain: ..), KinematicUnicycle(a: ..).\n";
+    s
 }

@@ -13,6 +13,16 @@
 //! ([`crate::plot::montecarlo`]); for the latter the first [`PATH_RUNS`] runs record a
 //! decimated path of each robot's point h (at most [`PATH_POINTS`] points per robot),
 //! into buffers allocated before the run starts.
+//!
+//! Streaming ([`stream_runs`]): runs are handed out in order to the worker threads, and
+//! each row is written (to `runs.csv`'s temporary file) as soon as every run before it is
+//! done; the workers never get more than twice the thread count ahead of the rows
+//! written, so the reorder buffer is bounded by the threads, not by `--runs`. What still
+//! grows with the runs is [`Tally`]: `2 + 2m` numbers per completed run (m formation
+//! states), for the medians and the histograms, hence [`MAX_RUNS`]. On SIGINT/SIGTERM
+//! ([`crate::interrupt`]) the runs in flight are dropped, the rows of the runs done so far
+//! are kept, and the summary says `"interrupted": true`. `--threads` above
+//! [`thread_limit`] is lowered to it (the results do not depend on the thread count).
 
 use crate::analyze::analyze;
 use crate::run::{Recorder, RunError, Summary};
@@ -22,11 +32,47 @@ use formation_core::{FormationMap, Observer, Snapshot};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use rayon::prelude::*;
 use serde::Serialize;
+use formation_core::io::AtomicFile;
+use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Condvar, Mutex, PoisonError};
 use thiserror::Error;
+
+/// The most runs of one study (`--runs`): the statistics keep `2 + 2m` numbers per
+/// completed run (80 MB for a million runs of a four-state formation).
+pub const MAX_RUNS: usize = 1_000_000;
+/// The most worker threads, whatever the machine ([`thread_limit`]).
+pub const MAX_THREADS: usize = 256;
+
+/// The number of cores this process may use (1 if unknown).
+pub fn available_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+}
+
+/// The most worker threads used: 4 × the available cores, at most [`MAX_THREADS`].
+pub fn thread_limit() -> usize {
+    (4 * available_cores()).min(MAX_THREADS)
+}
+
+/// The threads used for `--threads requested` (all cores when None or 0), and the notice
+/// to print when the request was lowered to [`thread_limit`].
+pub fn threads_for(requested: Option<usize>) -> (usize, Option<String>) {
+    let limit = thread_limit();
+    match requested {
+        None | Some(0) => (available_cores().min(limit), None),
+        Some(k) if k > limit => (
+            limit,
+            Some(format!(
+                "--threads {k} is more than {limit} (4 × the {} available cores, at most {MAX_THREADS}); using {limit} (the results do not depend on it)",
+                available_cores()
+            )),
+        ),
+        Some(k) => (k, None),
+    }
+}
 
 /// Why a Monte Carlo study failed (a single run leaving the domain is a result, not this).
 #[derive(Debug, Error)]
@@ -164,14 +210,19 @@ impl Observer for PathRecorder {
     }
 }
 
-/// Feeds every snapshot to the statistics recorder, then to the path recorder.
+/// Feeds every snapshot to the statistics recorder, then to the path recorder; stops the
+/// run when `stop` says so (the recorder also stops it on an interrupt).
 struct Both<'a> {
     rec: &'a mut Recorder,
     path: Option<&'a mut PathRecorder>,
+    stop: &'a dyn Fn() -> bool,
 }
 
 impl Observer for Both<'_> {
     fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+        if (self.stop)() {
+            return Err(crate::interrupt::MESSAGE.to_string());
+        }
         self.rec.observe(s)?;
         match self.path.as_deref_mut() {
             Some(p) => p.observe(s),
@@ -180,13 +231,17 @@ impl Observer for Both<'_> {
     }
 }
 
+/// What [`run_one`] returns: the summary, whether the run left the formation's domain,
+/// and the path; None when the run was stopped (by `stop` or an interrupt).
+type OneRun = Option<(Summary, bool, Option<RunPath>)>;
+
 /// Runs one scenario without files (as [`crate::run::run_scenario`] with no output
-/// directory), recording its path when `record` is set. Returns the summary, whether
-/// the run left the formation's domain, and the path.
+/// directory), recording its path when `record` is set.
 fn run_one(
     sc: &Scenario,
     record: bool,
-) -> Result<(Summary, bool, Option<RunPath>), formation_core::ParameterError> {
+    stop: &dyn Fn() -> bool,
+) -> Result<OneRun, formation_core::ParameterError> {
     let (mut sim, x0) = sc.build()?;
     let components = sim.controller().formation().map().components();
     let (n, m) = (sim.controller().fleet().len(), components.len());
@@ -201,13 +256,17 @@ fn run_one(
         &mut Both {
             rec: &mut rec,
             path: path.as_mut(),
+            stop,
         },
     );
+    if stop() || crate::interrupt::requested() {
+        return Ok(None);
+    }
     let err = result.as_ref().err();
     let mut summary = rec.finish(&sc.name, sc.bounds, err).map_err(io)?;
     summary.setup = crate::plot::RunSetup::from_scenario(sc).ok();
     let left = matches!(err, Some(formation_core::SimError::LeftDomain { .. }));
-    Ok((summary, left, path.map(PathRecorder::finish)))
+    Ok(Some((summary, left, path.map(PathRecorder::finish))))
 }
 
 /// Median, 95th percentile (nearest rank) and maximum of a sample.
@@ -285,6 +344,11 @@ pub struct MonteCarloSummary {
     pub max_error_norm_after_settle: Option<Stats>,
     /// Per component.
     pub states: Vec<ComponentStats>,
+    /// Runs asked for (`--runs`); `runs` is fewer when the study was interrupted.
+    pub runs_requested: usize,
+    /// Whether SIGINT/SIGTERM stopped the study: `runs.csv` then holds the first `runs`
+    /// runs, and the statistics are over them.
+    pub interrupted: bool,
 }
 
 /// The seed of run `run`: `mix64(seed ^ mix64(run))`.
@@ -348,7 +412,7 @@ pub fn randomized(
 /// No paths are recorded (see [`run_all_paths`]).
 ///
 /// # Errors
-/// Invalid draws, or the thread pool failing.
+/// Invalid draws, or the threads failing to start.
 pub fn run_all(
     base: &Scenario,
     runs: usize,
@@ -360,10 +424,12 @@ pub fn run_all(
 }
 
 /// As [`run_all`]; when `paths` is set, the first [`PATH_RUNS`] runs also record their
-/// decimated path ([`RunResult::path`]). Recording does not change any result.
+/// decimated path ([`RunResult::path`]). Recording does not change any result. Holds
+/// every result in memory: the command streams instead ([`stream_runs`]). After an
+/// interrupt, returns the runs done until then.
 ///
 /// # Errors
-/// Invalid draws, or the thread pool failing.
+/// Invalid draws, or the threads failing to start.
 pub fn run_all_paths(
     base: &Scenario,
     runs: usize,
@@ -372,15 +438,46 @@ pub fn run_all_paths(
     progress: bool,
     paths: bool,
 ) -> Result<(Vec<RunResult>, Option<f64>), MonteCarloError> {
-    let bound = ultimate_bound(base);
-    let mut builder = rayon::ThreadPoolBuilder::new();
-    if let Some(k) = threads {
-        builder = builder.num_threads(k);
-    }
-    let pool = builder.build().map_err(|e| MonteCarloError::Threads {
-        threads: threads.unwrap_or(0),
-        message: e.to_string(),
+    let mut results = Vec::with_capacity(runs.min(MAX_RUNS));
+    let (k, _) = threads_for(threads);
+    let done = stream_runs(base, runs, k, seed, progress, paths, &mut |r| {
+        results.push(r);
+        Ok(())
     })?;
+    Ok((results, done.bound))
+}
+
+/// How a [`stream_runs`] ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Streamed {
+    /// Runs handed to the sink (runs `0..done`).
+    pub done: usize,
+    /// The ultimate bound (37) the runs were judged against.
+    pub bound: Option<f64>,
+    /// Whether an interrupt stopped the study before every run was done.
+    pub interrupted: bool,
+}
+
+/// Runs `runs` randomized copies of `base` on `threads` threads (at least 1, at most
+/// `runs`) and hands each result to `sink` in run order, as soon as the runs before it
+/// are done. At most `2 × threads` results wait for an earlier run. On an interrupt
+/// ([`crate::interrupt`]) the runs in flight are dropped and the stream ends after the
+/// last run whose predecessors are all done.
+///
+/// # Errors
+/// Invalid draws, a thread failing to start, or the sink's error (the runs then stop).
+pub fn stream_runs(
+    base: &Scenario,
+    runs: usize,
+    threads: usize,
+    seed: u64,
+    progress: bool,
+    paths: bool,
+    sink: &mut dyn FnMut(RunResult) -> Result<(), MonteCarloError>,
+) -> Result<Streamed, MonteCarloError> {
+    let bound = ultimate_bound(base);
+    let threads = threads.clamp(1, runs.max(1));
+    let window = 2 * threads;
     let bar = if progress {
         let b = ProgressBar::new(runs as u64);
         if let Ok(style) =
@@ -392,28 +489,117 @@ pub fn run_all_paths(
     } else {
         ProgressBar::hidden()
     };
-    let results: Result<Vec<RunResult>, formation_core::ParameterError> = pool.install(|| {
-        (0..runs)
-            .into_par_iter()
-            .map(|r| {
-                let sc = randomized(base, seed, r)?;
-                let (summary, left_domain, path) = run_one(&sc, paths && r < PATH_RUNS)?;
-                bar.inc(1);
-                let inside_bound =
-                    bound.map(|b| summary.completed && summary.max_error_norm_after_settle <= b);
-                Ok(RunResult {
-                    run: r,
-                    seed: run_seed(seed, r),
-                    summary,
-                    left_domain,
-                    inside_bound,
-                    path,
-                })
-            })
-            .collect()
+    let abort = AtomicBool::new(false);
+    let stop = || abort.load(Ordering::SeqCst) || crate::interrupt::requested();
+    // (next run to hand out, rows written)
+    let window_state = Mutex::new((0usize, 0usize));
+    let moved = Condvar::new();
+    type Msg = (usize, Result<RunResult, formation_core::ParameterError>);
+    let mut failure: Option<MonteCarloError> = None;
+    let mut written = 0usize;
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::channel::<Msg>();
+        for w in 0..threads {
+            let tx = tx.clone();
+            let (stop, window_state, moved) = (&stop, &window_state, &moved);
+            let worker = move || {
+                loop {
+                    let r = {
+                        let mut g = window_state.lock().unwrap_or_else(PoisonError::into_inner);
+                        loop {
+                            if stop() || g.0 >= runs {
+                                break None;
+                            }
+                            if g.0 < g.1 + window {
+                                g.0 += 1;
+                                break Some(g.0 - 1);
+                            }
+                            g = moved
+                                .wait_timeout(g, std::time::Duration::from_millis(50))
+                                .unwrap_or_else(PoisonError::into_inner)
+                                .0;
+                        }
+                    };
+                    let Some(r) = r else { break };
+                    let out = randomized(base, seed, r)
+                        .and_then(|sc| run_one(&sc, paths && r < PATH_RUNS, stop));
+                    let msg = match out {
+                        Ok(None) => break,
+                        Ok(Some((summary, left_domain, path))) => {
+                            let inside_bound = bound.map(|b| {
+                                summary.completed && summary.max_error_norm_after_settle <= b
+                            });
+                            Ok(RunResult {
+                                run: r,
+                                seed: run_seed(seed, r),
+                                summary,
+                                left_domain,
+                                inside_bound,
+                                path,
+                            })
+                        }
+                        Err(e) => Err(e),
+                    };
+                    if tx.send((r, msg)).is_err() {
+                        break;
+                    }
+                }
+            };
+            let spawned = std::thread::Builder::new()
+                .name(format!("montecarlo-{w}"))
+                .spawn_scoped(scope, worker);
+            if let Err(e) = spawned {
+                abort.store(true, Ordering::SeqCst);
+                failure = Some(MonteCarloError::Threads {
+                    threads,
+                    message: e.to_string(),
+                });
+                break;
+            }
+        }
+        drop(tx);
+        let mut pending: BTreeMap<usize, RunResult> = BTreeMap::new();
+        for (r, msg) in rx {
+            match msg {
+                Ok(res) if failure.is_none() => {
+                    pending.insert(r, res);
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    failure.get_or_insert(e.into());
+                    abort.store(true, Ordering::SeqCst);
+                }
+            }
+            while failure.is_none()
+                && let Some(res) = pending.remove(&written)
+            {
+                match sink(res) {
+                    Ok(()) => {
+                        written += 1;
+                        bar.inc(1);
+                    }
+                    Err(e) => {
+                        failure = Some(e);
+                        abort.store(true, Ordering::SeqCst);
+                    }
+                }
+            }
+            window_state
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .1 = written;
+            moved.notify_all();
+        }
     });
     bar.finish_and_clear();
-    Ok((results?, bound))
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    Ok(Streamed {
+        done: written,
+        bound,
+        interrupted: written < runs,
+    })
 }
 
 /// The ultimate bound (37) for the largest disturbance the draws allow.
@@ -426,76 +612,126 @@ fn ultimate_bound(base: &Scenario) -> Option<f64> {
     analyze(&sc, None, None).ok()?.ultimate_bound
 }
 
-/// Statistics of the runs.
+/// What the summary and the histograms need of the runs, kept as they stream by: counts,
+/// and `2 + 2m` numbers per completed run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Tally {
+    components: Vec<(String, String)>,
+    runs: usize,
+    completed: usize,
+    left_domain: usize,
+    saturated: usize,
+    inside: usize,
+    norm_final: Vec<f64>,
+    norm_after: Vec<f64>,
+    state_final: Vec<Vec<f64>>,
+    state_after: Vec<Vec<f64>>,
+}
+
+impl Tally {
+    /// The tally of `results`.
+    pub fn of(results: &[RunResult]) -> Self {
+        let mut t = Self::default();
+        for r in results {
+            t.add(r);
+        }
+        t
+    }
+
+    /// Counts one run (the components are named after the first run's states).
+    pub fn add(&mut self, r: &RunResult) {
+        let s = &r.summary;
+        if self.runs == 0 {
+            self.components = s
+                .states
+                .iter()
+                .map(|st| (st.name.clone(), st.unit.clone()))
+                .collect();
+            self.state_final = vec![Vec::new(); self.components.len()];
+            self.state_after = vec![Vec::new(); self.components.len()];
+        }
+        self.runs += 1;
+        self.left_domain += usize::from(r.left_domain);
+        self.saturated += usize::from(s.saturated_commands > 0);
+        self.inside += usize::from(r.inside_bound == Some(true));
+        if s.completed {
+            self.completed += 1;
+            self.norm_final.push(s.final_error_norm);
+            self.norm_after.push(s.max_error_norm_after_settle);
+            for (k, st) in s.states.iter().enumerate().take(self.components.len()) {
+                self.state_final[k].push(st.final_error.abs());
+                self.state_after[k].push(st.max_abs_error_after_settle);
+            }
+        }
+    }
+
+    /// Runs counted.
+    pub fn runs(&self) -> usize {
+        self.runs
+    }
+
+    /// `(name, unit)` of each formation-state component.
+    pub fn components(&self) -> &[(String, String)] {
+        &self.components
+    }
+
+    /// `max‖z̃‖` after the settle time of each completed run, in run order.
+    pub fn norm_after(&self) -> &[f64] {
+        &self.norm_after
+    }
+
+    /// Largest `|z̃_k|` after the settle time of each completed run (`k` 0-based).
+    pub fn state_after(&self, k: usize) -> &[f64] {
+        self.state_after.get(k).map_or(&[], Vec::as_slice)
+    }
+
+    /// The summary of the runs counted, `requested` having been asked for.
+    pub fn summary(
+        &self,
+        base: &Scenario,
+        seed: u64,
+        bound: Option<f64>,
+        requested: usize,
+        interrupted: bool,
+    ) -> MonteCarloSummary {
+        let states = self
+            .components
+            .iter()
+            .enumerate()
+            .map(|(k, (name, unit))| ComponentStats {
+                name: name.clone(),
+                unit: unit.clone(),
+                final_abs_error: Stats::of(&self.state_final[k]),
+                max_abs_error_after_settle: Stats::of(&self.state_after[k]),
+            })
+            .collect();
+        MonteCarloSummary {
+            scenario: base.name.clone(),
+            runs: self.runs,
+            seed,
+            completed: self.completed,
+            left_domain: self.left_domain,
+            failed_other: self.runs - self.completed - self.left_domain,
+            saturated_runs: self.saturated,
+            ultimate_bound: bound,
+            fraction_inside_bound: bound.map(|_| self.inside as f64 / self.runs.max(1) as f64),
+            final_error_norm: Stats::of(&self.norm_final),
+            max_error_norm_after_settle: Stats::of(&self.norm_after),
+            states,
+            runs_requested: requested,
+            interrupted,
+        }
+    }
+}
+
+/// Statistics of the runs (all of those asked for: not interrupted).
 pub fn summarize(
     base: &Scenario,
     seed: u64,
     results: &[RunResult],
     bound: Option<f64>,
 ) -> MonteCarloSummary {
-    let done: Vec<&RunResult> = results.iter().filter(|r| r.summary.completed).collect();
-    let norms_final: Vec<f64> = done.iter().map(|r| r.summary.final_error_norm).collect();
-    let norms_after: Vec<f64> = done
-        .iter()
-        .map(|r| r.summary.max_error_norm_after_settle)
-        .collect();
-    let states = base_components(results)
-        .into_iter()
-        .enumerate()
-        .map(|(k, (name, unit))| {
-            let f: Vec<f64> = done
-                .iter()
-                .map(|r| r.summary.states[k].final_error.abs())
-                .collect();
-            let a: Vec<f64> = done
-                .iter()
-                .map(|r| r.summary.states[k].max_abs_error_after_settle)
-                .collect();
-            ComponentStats {
-                name,
-                unit,
-                final_abs_error: Stats::of(&f),
-                max_abs_error_after_settle: Stats::of(&a),
-            }
-        })
-        .collect();
-    let left = results.iter().filter(|r| r.left_domain).count();
-    MonteCarloSummary {
-        scenario: base.name.clone(),
-        runs: results.len(),
-        seed,
-        completed: done.len(),
-        left_domain: left,
-        failed_other: results.len() - done.len() - left,
-        saturated_runs: results
-            .iter()
-            .filter(|r| r.summary.saturated_commands > 0)
-            .count(),
-        ultimate_bound: bound,
-        fraction_inside_bound: bound.map(|_| {
-            results
-                .iter()
-                .filter(|r| r.inside_bound == Some(true))
-                .count() as f64
-                / results.len().max(1) as f64
-        }),
-        final_error_norm: Stats::of(&norms_final),
-        max_error_norm_after_settle: Stats::of(&norms_after),
-        states,
-    }
-}
-
-fn base_components(results: &[RunResult]) -> Vec<(String, String)> {
-    results
-        .first()
-        .map(|r| {
-            r.summary
-                .states
-                .iter()
-                .map(|s| (s.name.clone(), s.unit.clone()))
-                .collect()
-        })
-        .unwrap_or_default()
+    Tally::of(results).summary(base, seed, bound, results.len(), false)
 }
 
 /// The header of `runs.csv`.
@@ -523,7 +759,120 @@ pub fn runs_header(components: &[(String, String)]) -> Vec<String> {
     h
 }
 
-/// Writes `dir/runs.csv` and `dir/summary.json`.
+/// One row of `runs.csv` ([`runs_header`]).
+pub fn runs_record(r: &RunResult) -> Vec<String> {
+    let s = &r.summary;
+    let mut rec = vec![
+        r.run.to_string(),
+        r.seed.to_string(),
+        s.completed.to_string(),
+        r.left_domain.to_string(),
+        s.saturated_commands.to_string(),
+        s.final_error_norm.to_string(),
+        s.max_error_norm_after_settle.to_string(),
+        r.inside_bound.map(|b| b.to_string()).unwrap_or_default(),
+        s.control_energy.to_string(),
+    ];
+    for st in &s.states {
+        rec.push(st.final_error.to_string());
+        rec.push(st.max_abs_error_after_settle.to_string());
+        rec.push(st.iae.to_string());
+    }
+    rec
+}
+
+/// The pictures of a study, removed when a new `runs.csv` replaces the one they show.
+pub const STUDY_FIGURES: [&str; 4] = [
+    "errors_histogram.svg",
+    "errors_histogram.png",
+    "paths.svg",
+    "paths.png",
+];
+
+fn io_error(path: &Path, e: &dyn std::fmt::Display) -> MonteCarloError {
+    MonteCarloError::Io {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// `runs.csv` being written: a CSV writer over its temporary file; the header is written
+/// with the first row (its components), or from the scenario when no run was done.
+struct RunsCsv {
+    path: PathBuf,
+    writer: csv::Writer<AtomicFile>,
+    header: bool,
+}
+
+impl RunsCsv {
+    fn create(dir: &Path) -> Result<Self, MonteCarloError> {
+        std::fs::create_dir_all(dir).map_err(|e| io_error(dir, &e))?;
+        let path = dir.join("runs.csv");
+        let file = AtomicFile::create(&path).map_err(|e| io_error(&path, &e))?;
+        Ok(Self {
+            writer: csv::Writer::from_writer(file),
+            path,
+            header: false,
+        })
+    }
+
+    fn header(&mut self, components: &[(String, String)]) -> Result<(), MonteCarloError> {
+        if !self.header {
+            self.header = true;
+            self.writer
+                .write_record(runs_header(components))
+                .map_err(|e| io_error(&self.path, &e))?;
+        }
+        Ok(())
+    }
+
+    fn row(&mut self, r: &RunResult) -> Result<(), MonteCarloError> {
+        if !self.header {
+            let c: Vec<(String, String)> = r
+                .summary
+                .states
+                .iter()
+                .map(|s| (s.name.clone(), s.unit.clone()))
+                .collect();
+            self.header(&c)?;
+        }
+        self.writer
+            .write_record(runs_record(r))
+            .map_err(|e| io_error(&self.path, &e))
+    }
+
+    /// Puts `runs.csv` and `summary.json` into place together
+    /// ([`crate::run::commit_with_summary`]); `components` name the header's columns when
+    /// no row was written.
+    fn commit(
+        mut self,
+        components: &[(String, String)],
+        dir: &Path,
+        summary: &MonteCarloSummary,
+    ) -> Result<(), MonteCarloError> {
+        self.header(components)?;
+        let path = self.path;
+        let file = self
+            .writer
+            .into_inner()
+            .map_err(|e| io_error(&path, e.error()))?;
+        let text = serde_json::to_string_pretty(summary).expect("summary serializes") + "\n";
+        crate::run::commit_with_summary(file, &dir.join("summary.json"), &text, &STUDY_FIGURES)
+            .map_err(|(path, e)| io_error(&path, &e))
+    }
+}
+
+/// The components of `base`'s formation map, as `(name, unit)`.
+fn components_of(base: &Scenario) -> Vec<(String, String)> {
+    base.formation_map()
+        .components()
+        .into_iter()
+        .map(|c| (c.name, c.kind.unit().to_string()))
+        .collect()
+}
+
+/// Writes `dir/runs.csv` and `dir/summary.json` (both renamed into place when complete;
+/// on a failure the previous files are left as they were).
 ///
 /// # Errors
 /// The directory or a file cannot be written.
@@ -532,40 +881,11 @@ pub fn write_outputs(
     results: &[RunResult],
     summary: &MonteCarloSummary,
 ) -> Result<(), MonteCarloError> {
-    let io = |path: &Path, e: &dyn std::fmt::Display| MonteCarloError::Io {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    };
-    std::fs::create_dir_all(dir).map_err(|e| io(dir, &e))?;
-    let path = dir.join("runs.csv");
-    let mut w = csv::Writer::from_path(&path).map_err(|e| io(&path, &e))?;
-    w.write_record(runs_header(&base_components(results)))
-        .map_err(|e| io(&path, &e))?;
+    let mut csv = RunsCsv::create(dir)?;
     for r in results {
-        let s = &r.summary;
-        let mut rec = vec![
-            r.run.to_string(),
-            r.seed.to_string(),
-            s.completed.to_string(),
-            r.left_domain.to_string(),
-            s.saturated_commands.to_string(),
-            s.final_error_norm.to_string(),
-            s.max_error_norm_after_settle.to_string(),
-            r.inside_bound.map(|b| b.to_string()).unwrap_or_default(),
-            s.control_energy.to_string(),
-        ];
-        for st in &s.states {
-            rec.push(st.final_error.to_string());
-            rec.push(st.max_abs_error_after_settle.to_string());
-            rec.push(st.iae.to_string());
-        }
-        w.write_record(&rec).map_err(|e| io(&path, &e))?;
+        csv.row(r)?;
     }
-    w.flush().map_err(|e| io(&path, &e))?;
-    let path = dir.join("summary.json");
-    let text = serde_json::to_string_pretty(summary).expect("summary serializes");
-    std::fs::write(&path, text + "\n").map_err(|e| io(&path, &e))?;
-    Ok(())
+    csv.commit(&[], dir, summary)
 }
 
 fn fmt_stats(s: Option<Stats>) -> String {
@@ -584,6 +904,13 @@ pub fn format_summary(s: &MonteCarloSummary) -> String {
         "Monte Carlo of {:?}: {} runs (seed {}), {} completed, {} left the formation's domain, {} failed otherwise, {} saturated",
         s.scenario, s.runs, s.seed, s.completed, s.left_domain, s.failed_other, s.saturated_runs
     );
+    if s.interrupted {
+        let _ = writeln!(
+            o,
+            "interrupted: {} of the {} runs asked for were done; the statistics are over them",
+            s.runs, s.runs_requested
+        );
+    }
     let _ = writeln!(
         o,
         "{:<34} {:>12} {:>12} {:>12}",
@@ -667,21 +994,43 @@ pub fn montecarlo_plots(
     if runs == 0 {
         return Err(formation_core::ParameterError::new("--runs", 0, "must be >= 1").into());
     }
+    if runs > MAX_RUNS {
+        return Err(formation_core::ParameterError::new(
+            "--runs",
+            runs,
+            format!("must be at most {MAX_RUNS} (MAX_RUNS: the statistics keep a few numbers per run)"),
+        )
+        .into());
+    }
     if threads == Some(0) {
         return Err(formation_core::ParameterError::new("--threads", 0, "must be >= 1").into());
     }
+    let (threads, _) = threads_for(threads);
     let progress = std::io::stderr().is_terminal();
-    let (results, bound) = run_all_paths(base, runs, threads, seed, progress, plots)?;
-    let summary = summarize(base, seed, &results, bound);
-    write_outputs(out, &results, &summary)?;
-    let figs =
-        plots.then(|| crate::plot::montecarlo::plot_montecarlo(out, base, &results, &summary));
+    let mut csv = RunsCsv::create(out)?;
+    let mut tally = Tally::default();
+    let mut paths: Vec<RunPath> = Vec::new();
+    let done = stream_runs(base, runs, threads, seed, progress, plots, &mut |mut r| {
+        csv.row(&r)?;
+        tally.add(&r);
+        if let Some(p) = r.path.take().filter(|_| r.run < PATH_RUNS) {
+            paths.push(p);
+        }
+        Ok(())
+    })?;
+    let summary = tally.summary(base, seed, done.bound, runs, done.interrupted);
+    csv.commit(&components_of(base), out, &summary)?;
+    let figs = (plots && !done.interrupted).then(|| {
+        let refs: Vec<&RunPath> = paths.iter().collect();
+        crate::plot::montecarlo::plot_study(out, base, &tally, &refs, &summary)
+    });
     Ok((summary, figs))
 }
 
 /// `formation montecarlo FILE --runs N [--threads K] [--seed S] [--out DIR]`: exit status
-/// 2 on a bad scenario or option, 1 when the outputs cannot be written. With `plots`
-/// the two pictures are drawn too (a drawing failure is a warning).
+/// 2 on a bad scenario or option, 1 when the outputs (tables or pictures) cannot be
+/// written, 130 when interrupted (the runs done so far are written). `--threads` above
+/// [`thread_limit`] is lowered to it with a notice on stderr.
 pub fn command(
     file: &Path,
     runs: usize,
@@ -695,25 +1044,52 @@ pub fn command(
         Ok(sc) => sc,
         Err(e) => return crate::bad_input(e),
     };
+    if let (_, Some(notice)) = threads_for(threads) {
+        eprintln!("notice: {notice}");
+    }
     match montecarlo_plots(&sc, runs, threads, seed, out, plots) {
         Ok((s, figs)) => {
-            print!("{}", format_summary(&s));
-            println!(
-                "Wrote {}/runs.csv and {}/summary.json",
+            let mut text = format_summary(&s);
+            text += &format!(
+                "Wrote {}/runs.csv and {}/summary.json\n",
                 out.display(),
                 out.display()
             );
-            match figs {
-                Some(Ok(_)) => println!(
-                    "Wrote errors_histogram.svg/.png, paths.svg/.png in {}",
+            let mut code = 0;
+            if s.interrupted {
+                eprintln!(
+                    "error: {}: the {} runs done (of {}) are in {}/runs.csv; summary.json says \"interrupted\": true",
+                    crate::interrupt::MESSAGE,
+                    s.runs,
+                    s.runs_requested,
                     out.display()
-                ),
-                Some(Err(e)) => eprintln!("warning: no pictures: {e}"),
+                );
+                code = crate::EXIT_INTERRUPTED;
+            }
+            match figs {
+                Some(Ok(_)) => {
+                    text += &format!(
+                        "Wrote errors_histogram.svg/.png, paths.svg/.png in {}\n",
+                        out.display()
+                    )
+                }
+                Some(Err(e)) => {
+                    eprintln!("error: cannot draw the pictures: {e}");
+                    code = 1;
+                }
                 None => {}
             }
-            ExitCode::SUCCESS
+            match crate::print_out(&text) {
+                Err(stdout) if code == 0 => stdout,
+                _ => ExitCode::from(code),
+            }
         }
         Err(e @ MonteCarloError::Io { .. }) => {
+            eprintln!("error: {e}");
+            eprintln!("The previous outputs in {} were left as they were.", out.display());
+            ExitCode::from(1)
+        }
+        Err(e @ MonteCarloError::Threads { .. }) => {
             eprintln!("error: {e}");
             ExitCode::from(1)
         }

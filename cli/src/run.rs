@@ -1,10 +1,16 @@
 //! Running a scenario and writing its results: `trajectory.csv`, `summary.json`.
+//!
+//! Both files are written under temporary names and put into place together when the run
+//! ends ([`commit_with_summary`]): a failed write (a full disk) leaves the previous
+//! outputs as they were, and `summary.json` always describes the `trajectory.csv` beside
+//! it. A run stopped by SIGINT/SIGTERM ([`crate::interrupt`]) writes the trajectory up to
+//! the signal with a summary saying `"completed": false`.
 
 use crate::scenario::{Bounds, FormationSource, Scenario};
+use formation_core::io::{AtomicFile, Num};
 use formation_core::{Component, ComponentKind, FormationMap, Observer, SimError, Snapshot};
 use serde::Serialize;
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -47,7 +53,8 @@ pub struct StateError {
     pub max_abs_error_after_settle: f64,
     /// The bound it is judged against, if the scenario gives one.
     pub bound: Option<f64>,
-    /// Whether `max_abs_error_after_settle < bound`.
+    /// Whether `max_abs_error_after_settle < bound` (a NaN error is not within); None
+    /// without a bound, or when the run stopped before the settle time (nothing judged).
     pub within_bound: Option<bool>,
     /// Integral of the absolute error, IAE = ∫ |e| dt [unit·s] (trapezoid rule on the
     /// control-period samples, over the whole run).
@@ -79,8 +86,15 @@ pub struct Summary {
     pub saturated_commands: usize,
     /// Per formation-state component.
     pub states: Vec<StateError>,
-    /// Whether every bounded component is within its bound (None without bounds).
+    /// Whether every bounded component is within its bound (None without bounds): true
+    /// only if the run reached its duration (so also the settle time) and every error
+    /// judged after the settle time was inside; false otherwise, with
+    /// [`within_bounds_reason`](Self::within_bounds_reason) when the run stopped early.
     pub within_bounds: Option<bool>,
+    /// Why `within_bounds` is false although no judged error exceeded its bound: the run
+    /// stopped before the settle time (nothing was judged) or before its duration.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub within_bounds_reason: Option<String>,
     /// Control-energy index `∫ Σᵢ (u_ref,i² + ω_ref,i²) dt` of the commands sent (after
     /// saturation), exact for the zero-order hold [m²/s + rad²/s, summed numerically].
     pub control_energy: f64,
@@ -96,7 +110,7 @@ pub struct Summary {
 
 /// An observer that streams `trajectory.csv` and accumulates error statistics.
 pub struct Recorder {
-    csv: Option<BufWriter<File>>,
+    csv: Option<AtomicFile>,
     path: PathBuf,
     components: Vec<Component>,
     settle: f64,
@@ -104,6 +118,8 @@ pub struct Recorder {
     last_t: f64,
     final_err: Vec<f64>,
     max_after: Vec<f64>,
+    /// Samples at or after the settle time.
+    judged: usize,
     periods: usize,
     saturated: usize,
     io_error: Option<std::io::Error>,
@@ -143,6 +159,14 @@ pub fn csv_header(robots: usize, states: usize) -> Vec<String> {
 
 impl Recorder {
     /// A recorder writing `dir/trajectory.csv` (or only statistics when `dir` is None).
+    /// The CSV goes to a temporary file; [`finish_parts`](Self::finish_parts) hands it
+    /// back uncommitted, [`finish`](Self::finish) renames it into place.
+    ///
+    /// Every observed period first checks [`crate::interrupt::requested`]: after a
+    /// signal the recorder stops the run with [`crate::interrupt::MESSAGE`].
+    ///
+    /// # Errors
+    /// The temporary CSV cannot be created or written.
     pub fn new(
         dir: Option<&Path>,
         robots: usize,
@@ -152,11 +176,10 @@ impl Recorder {
         let path = dir.map(|d| d.join("trajectory.csv")).unwrap_or_default();
         let csv = match dir {
             Some(_) => {
-                let f = File::create(&path).map_err(|source| RunError::Io {
+                let mut w = AtomicFile::create(&path).map_err(|source| RunError::Io {
                     path: path.clone(),
                     source,
                 })?;
-                let mut w = BufWriter::new(f);
                 let mut header = csv_header(robots, components.len());
                 header.extend(saturation_header(robots));
                 writeln!(w, "{}", header.join(",")).map_err(|source| RunError::Io {
@@ -176,6 +199,7 @@ impl Recorder {
             last_t: 0.0,
             final_err: vec![f64::NAN; m],
             max_after: vec![0.0; m],
+            judged: 0,
             periods: 0,
             saturated: 0,
             io_error: None,
@@ -189,13 +213,35 @@ impl Recorder {
         })
     }
 
-    /// Flushes the CSV and returns the summary.
+    /// Flushes the CSV, renames it into place, and returns the summary.
+    ///
+    /// # Errors
+    /// Writing the CSV failed (the previous file is then left as it was).
     pub fn finish(
-        mut self,
+        self,
         scenario: &str,
         bounds: Option<Bounds>,
         error: Option<&SimError>,
     ) -> Result<Summary, RunError> {
+        let (summary, csv) = self.finish_parts(scenario, bounds, error)?;
+        if let Some(f) = csv {
+            let path = f.target().to_path_buf();
+            f.commit().map_err(|source| RunError::Io { path, source })?;
+        }
+        Ok(summary)
+    }
+
+    /// Flushes the CSV and returns the summary with the CSV still under its temporary
+    /// name (see [`commit_with_summary`]).
+    ///
+    /// # Errors
+    /// Writing the CSV failed.
+    pub fn finish_parts(
+        mut self,
+        scenario: &str,
+        bounds: Option<Bounds>,
+        error: Option<&SimError>,
+    ) -> Result<(Summary, Option<AtomicFile>), RunError> {
         if let Some(w) = self.csv.as_mut()
             && let Err(source) = w.flush()
         {
@@ -210,6 +256,7 @@ impl Recorder {
                 source,
             });
         }
+        let reached = self.judged > 0;
         let states: Vec<StateError> = self
             .components
             .iter()
@@ -227,7 +274,7 @@ impl Recorder {
                     final_error: self.final_err[k],
                     max_abs_error_after_settle: self.max_after[k],
                     bound,
-                    within_bound: bound.map(|b| self.max_after[k] < b),
+                    within_bound: bound.filter(|_| reached).map(|b| self.max_after[k] < b),
                     iae: self.indices[k][0],
                     itae: self.indices[k][1],
                     ise: self.indices[k][2],
@@ -235,8 +282,22 @@ impl Recorder {
                 }
             })
             .collect();
-        let within_bounds = bounds.map(|_| states.iter().all(|s| s.within_bound != Some(false)));
-        Ok(Summary {
+        let completed = error.is_none();
+        let exceeded = states.iter().any(|s| s.within_bound == Some(false));
+        let within_bounds = bounds.map(|_| reached && completed && !exceeded);
+        let within_bounds_reason = match (bounds, reached, completed, exceeded) {
+            (None, ..) | (_, true, true, _) | (_, true, _, true) => None,
+            (_, false, ..) => Some(format!(
+                "the run stopped at t = {} s, before the settle time {} s, so no post-settle error was judged",
+                Num(self.last_t),
+                Num(self.settle)
+            )),
+            (_, true, false, false) => Some(format!(
+                "the run stopped at t = {} s, before its end (the errors judged until then are within the bounds)",
+                Num(self.last_t)
+            )),
+        };
+        let summary = Summary {
             scenario: scenario.to_string(),
             completed: error.is_none(),
             error: error.map(|e| e.to_string()),
@@ -246,20 +307,26 @@ impl Recorder {
             saturated_commands: self.saturated,
             states,
             within_bounds,
+            within_bounds_reason,
             control_energy: self.energy,
             final_error_norm: self.final_norm,
             max_error_norm_after_settle: self.max_norm_after,
             setup: None,
-        })
+        };
+        Ok((summary, self.csv))
     }
 }
 
 impl Observer for Recorder {
     fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+        if crate::interrupt::requested() {
+            return Err(crate::interrupt::MESSAGE.to_string());
+        }
         self.last_t = s.t;
         self.periods += 1;
         self.saturated += s.saturated.iter().filter(|&&b| b).count();
         let after = s.t >= self.settle - 1e-9;
+        self.judged += usize::from(after);
         let dt = self.prev.map(|t0| s.t - t0);
         let mut norm2 = 0.0;
         for k in 0..self.components.len() {
@@ -268,8 +335,9 @@ impl Observer for Recorder {
                 e = formation_core::wrap_to_pi(e);
             }
             self.final_err[k] = e;
-            if after {
-                self.max_after[k] = self.max_after[k].max(e.abs());
+            // A NaN error is kept (f64::max would drop it), so it is never "within".
+            if after && !(e.abs() <= self.max_after[k]) {
+                self.max_after[k] = e.abs();
             }
             let e2 = s.z2_desired[k] - s.z2[k];
             norm2 += e * e + e2 * e2;
@@ -286,8 +354,8 @@ impl Observer for Recorder {
         }
         let norm = norm2.sqrt();
         self.final_norm = norm;
-        if after {
-            self.max_norm_after = self.max_norm_after.max(norm);
+        if after && !(norm <= self.max_norm_after) {
+            self.max_norm_after = norm;
         }
         if let Some(dt) = dt {
             self.energy += self.prev_power * dt;
@@ -311,7 +379,7 @@ impl Observer for Recorder {
 }
 
 /// One CSV row (no allocation: numbers are written straight into the buffer).
-fn write_row(w: &mut BufWriter<File>, s: &Snapshot<'_>, m: usize) -> std::io::Result<()> {
+fn write_row(w: &mut impl Write, s: &Snapshot<'_>, m: usize) -> std::io::Result<()> {
     write!(w, "{}", s.t)?;
     for (tel, c) in s.telemetry.iter().zip(s.commands) {
         write!(
@@ -340,7 +408,13 @@ pub struct RunReport {
 
 /// Runs `scenario`, writing `trajectory.csv` and `summary.json` into `out_dir` (created
 /// if needed) when given. On a simulation failure the outputs up to the failure are
-/// still written and the error carries the partial summary.
+/// still written and the error carries the partial summary; so on an interrupt
+/// ([`crate::interrupt`]: the summary's error says so, `"completed": false`).
+///
+/// The files are put into place only when the run ends ([`commit_with_summary`]): on a
+/// write failure the previous outputs are left as they were; the pictures of a previous
+/// run in `out_dir` ([`RUN_FIGURES`]) are removed with them, as they no longer describe
+/// its trajectory.
 ///
 /// Any formation source works (a user's own formation too); the summary's `setup`, which
 /// the pictures need, is filled only for built-in formations.
@@ -360,12 +434,20 @@ pub fn run_scenario<F: FormationSource>(
     let mut rec = Recorder::new(out_dir, n, components, scenario.settle_time)?;
     let result = sim.run(&x0, &mut rec);
     let err = result.as_ref().err();
-    let mut summary = rec.finish(&scenario.name, scenario.bounds, err)?;
+    let (mut summary, csv) = rec.finish_parts(&scenario.name, scenario.bounds, err)?;
+    if matches!(err, Some(SimError::Observer { message, .. }) if message == crate::interrupt::MESSAGE)
+    {
+        summary.error = Some(format!(
+            "{} at t = {} s",
+            crate::interrupt::MESSAGE,
+            Num(summary.final_time)
+        ));
+    }
     summary.setup = crate::plot::RunSetup::from_scenario(scenario).ok();
-    if let Some(d) = out_dir {
-        let path = d.join("summary.json");
-        let text = serde_json::to_string_pretty(&summary).expect("summary serializes");
-        std::fs::write(&path, text + "\n").map_err(|source| RunError::Io { path, source })?;
+    if let (Some(d), Some(csv)) = (out_dir, csv) {
+        let text = serde_json::to_string_pretty(&summary).expect("summary serializes") + "\n";
+        commit_with_summary(csv, &d.join("summary.json"), &text, &RUN_FIGURES)
+            .map_err(|(path, source)| RunError::Io { path, source })?;
     }
     match result {
         Ok(_) => Ok(RunReport {
@@ -379,8 +461,73 @@ pub fn run_scenario<F: FormationSource>(
     }
 }
 
+/// The pictures of a run (`formation plot`), removed when a new trajectory replaces the
+/// one they show.
+pub const RUN_FIGURES: [&str; 6] = [
+    "trajectory.svg",
+    "trajectory.png",
+    "errors.svg",
+    "errors.png",
+    "commands.svg",
+    "commands.png",
+];
+
+/// Puts `data` (complete, under its temporary name) and a summary of it into place, so
+/// that the summary beside the data always describes it:
+///
+/// 1. the summary is written to its own temporary file;
+/// 2. the previous summary (if any) is moved aside to a hidden backup;
+/// 3. `data` is renamed into place (on failure the backup is moved back: the previous
+///    outputs are intact);
+/// 4. the files named in `stale` (pictures of the previous data) are removed;
+/// 5. the summary is renamed into place and the backup removed.
+///
+/// A crash between 3 and 5 leaves the new data with no summary beside it (and a hidden
+/// backup), never the old summary beside the new data.
+///
+/// # Errors
+/// The file that could not be written, with the error.
+pub fn commit_with_summary(
+    mut data: AtomicFile,
+    summary_path: &Path,
+    summary_text: &str,
+    stale: &[&str],
+) -> Result<(), (PathBuf, std::io::Error)> {
+    let spath = || summary_path.to_path_buf();
+    let dpath = data.target().to_path_buf();
+    let mut summary = AtomicFile::create(summary_path).map_err(|e| (spath(), e))?;
+    summary
+        .write_all(summary_text.as_bytes())
+        .and_then(|()| summary.flush())
+        .map_err(|e| (spath(), e))?;
+    data.flush().map_err(|e| (dpath.clone(), e))?;
+    let name = summary_path.file_name().unwrap_or_default().to_string_lossy();
+    let backup = summary_path.with_file_name(format!(".{name}.old-{}", std::process::id()));
+    let backed_up = match std::fs::rename(summary_path, &backup) {
+        Ok(()) => true,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => false,
+        Err(e) => return Err((spath(), e)),
+    };
+    if let Err(e) = data.commit() {
+        if backed_up {
+            let _ = std::fs::rename(&backup, summary_path);
+        }
+        return Err((dpath, e));
+    }
+    if let Some(dir) = dpath.parent() {
+        for f in stale {
+            let _ = std::fs::remove_file(dir.join(f));
+        }
+    }
+    let result = summary.commit().map_err(|e| (spath(), e));
+    if backed_up {
+        let _ = std::fs::remove_file(&backup);
+    }
+    result
+}
+
 /// The table printed after a run: per state, final error, max |error| after settle, and
-/// the bound.
+/// the bound; then one line judging the bounds (when the scenario gives any).
 pub fn format_table(s: &Summary) -> String {
     let mut out = String::new();
     use std::fmt::Write as _;
@@ -395,17 +542,18 @@ pub fn format_table(s: &Summary) -> String {
         "",
         "",
         "",
-        format!("t >= {} s", s.settle_time)
+        format!("t >= {} s", Num(s.settle_time))
     );
     for st in &s.states {
         let bound = st
             .bound
-            .map(|b| format!("< {b} {}", st.unit))
+            .map(|b| format!("< {} {}", Num(b), st.unit))
             .unwrap_or_else(|| "-".into());
-        let ok = match st.within_bound {
-            Some(true) => "yes",
-            Some(false) => "NO",
-            None => "-",
+        let ok = match (st.within_bound, st.bound) {
+            (Some(true), _) => "yes",
+            (Some(false), _) => "NO",
+            (None, Some(_)) => "not judged",
+            (None, None) => "-",
         };
         let _ = writeln!(
             out,
@@ -420,5 +568,18 @@ pub fn format_table(s: &Summary) -> String {
             ok
         );
     }
+    if let Some(v) = verdict(s) {
+        let _ = writeln!(out, "{v}");
+    }
     out
+}
+
+/// The line judging the bounds: all within, some exceeded, or why not within although
+/// nothing exceeded (the run stopped early). None without bounds.
+pub fn verdict(s: &Summary) -> Option<String> {
+    Some(match (s.within_bounds?, &s.within_bounds_reason) {
+        (true, _) => "All post-settle errors are within the bounds.".to_string(),
+        (false, None) => "Some post-settle errors exceed the bounds.".to_string(),
+        (false, Some(why)) => format!("Not within the bounds: {why}."),
+    })
 }

@@ -157,9 +157,14 @@ impl RunData {
             line,
             message,
         };
-        let mut reader = csv::ReaderBuilder::new()
-            .from_path(path)
-            .map_err(|e| csv_err(0, e.to_string()))?;
+        let text = formation_core::io::read_text(path).map_err(|e| match e {
+            formation_core::io::ReadError::Io(source) => PlotError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+            other => csv_err(0, other.to_string()),
+        })?;
+        let mut reader = csv::ReaderBuilder::new().from_reader(text.as_bytes());
         let headers = reader
             .headers()
             .map_err(|e| csv_err(1, e.to_string()))?
@@ -306,9 +311,15 @@ impl RunInfo {
     /// Unreadable or malformed (naming the file, line and column).
     pub fn read(path: &Path) -> Result<Self, PlotError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| PlotError::Io {
-            path: path.to_path_buf(),
-            source,
+        let text = formation_core::io::read_text(path).map_err(|e| match e {
+            formation_core::io::ReadError::Io(source) => PlotError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+            other => PlotError::Summary {
+                file: file.clone(),
+                message: other.to_string(),
+            },
         })?;
         serde_json::from_str(&text).map_err(|e| PlotError::Summary {
             file,

@@ -125,17 +125,35 @@ pub(super) fn render_svg_png(
         let file = file.display().to_string();
         move |message: String| PlotError::Draw { file, message }
     };
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source: std::io::Error| PlotError::Io { path, source }
+    };
+    // Both pictures are drawn in memory, then written whole under a temporary name and
+    // renamed into place: a failed write leaves the previous picture, never a part.
+    let mut text = String::new();
     let panels = {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
         let panels = fig.draw(&root).map_err(fail(&svg))?;
         root.present().map_err(de).map_err(fail(&svg))?;
         panels
     };
+    let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
         fig.draw(&root).map_err(fail(&png))?;
         root.present().map_err(de).map_err(fail(&png))?;
     }
+    let mut encoded = Vec::new();
+    {
+        use image::ImageEncoder as _;
+        image::codecs::png::PngEncoder::new(&mut encoded)
+            .write_image(&pixels, size.0, size.1, image::ColorType::Rgb8)
+            .map_err(de)
+            .map_err(fail(&png))?;
+    }
+    formation_core::io::write_atomic(&svg, text.as_bytes()).map_err(io(&svg))?;
+    formation_core::io::write_atomic(&png, &encoded).map_err(io(&png))?;
     Ok(Figure {
         svg,
         png,

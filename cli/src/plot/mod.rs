@@ -13,7 +13,9 @@
 //!
 //! Plotting is pure Rust ([`plotters`]); text is rendered from the embedded DejaVu Sans
 //! (`cli/assets/fonts`, Bitstream Vera licence beside it), so nothing is needed from the
-//! system.
+//! system. Every picture is drawn in memory and written through
+//! `formation_core::io::write_atomic`: a failed write is an error naming the file and
+//! leaves the previous picture as it was, never a truncated one.
 
 mod data;
 mod figures;
@@ -168,22 +170,21 @@ pub fn plot(data: &RunData, info: &RunInfo, dir: &Path) -> Result<Vec<Figure>, P
     .collect()
 }
 
-/// Draws the figures of a run just written to `dir` and prints where they are; a
-/// drawing failure is reported on standard error without failing the run.
-pub fn after_run(dir: &Path) {
-    match plot_dir(dir) {
-        Ok(figs) => {
-            let names: Vec<String> = figs
-                .iter()
-                .map(|f| {
-                    let stem = f.svg.file_stem().unwrap_or_default().to_string_lossy();
-                    format!("{stem}.svg/.png")
-                })
-                .collect();
-            println!("Wrote {} in {}", names.join(", "), dir.display());
-        }
-        Err(e) => eprintln!("warning: no pictures: {e}"),
-    }
+/// Draws the figures of a run just written to `dir`; returns the line saying where they
+/// are (`Wrote trajectory.svg/.png, … in DIR`).
+///
+/// # Errors
+/// As [`plot_dir`]: the caller fails the command (exit status 1).
+pub fn after_run(dir: &Path) -> Result<String, PlotError> {
+    let figs = plot_dir(dir)?;
+    let names: Vec<String> = figs
+        .iter()
+        .map(|f| {
+            let stem = f.svg.file_stem().unwrap_or_default().to_string_lossy();
+            format!("{stem}.svg/.png")
+        })
+        .collect();
+    Ok(format!("Wrote {} in {}\n", names.join(", "), dir.display()))
 }
 
 /// The `formation plot DIR` command. Exit status 2 on a missing or malformed CSV or
@@ -191,8 +192,11 @@ pub fn after_run(dir: &Path) {
 pub fn command(dir: &Path) -> std::process::ExitCode {
     match plot_dir(dir) {
         Ok(figs) => {
+            use std::fmt::Write as _;
+            let mut text = String::new();
             for f in &figs {
-                println!(
+                let _ = writeln!(
+                    text,
                     "Wrote {} and {} ({}×{} px)",
                     f.svg.display(),
                     f.png.display(),
@@ -200,7 +204,10 @@ pub fn command(dir: &Path) -> std::process::ExitCode {
                     f.size.1
                 );
             }
-            std::process::ExitCode::SUCCESS
+            match crate::print_out(&text) {
+                Ok(()) => std::process::ExitCode::SUCCESS,
+                Err(code) => code,
+            }
         }
         Err(e) => {
             eprintln!("error: {e}");

@@ -16,7 +16,7 @@ use super::figures::{
     extent, legend_corner, line_legend, pad, panel_info, render_svg_png, series_info,
 };
 use super::{FONT, Figure, PanelInfo, PlotError, RunSetup, SeriesInfo, register_fonts};
-use crate::montecarlo::{MonteCarloSummary, PATH_RUNS, RunResult};
+use crate::montecarlo::{MonteCarloSummary, PATH_RUNS, RunPath, RunResult, Tally};
 use crate::scenario::Scenario;
 use formation_core::FormationMap;
 use plotters::coord::Shift;
@@ -109,38 +109,37 @@ fn make_panel(panel: &str, cols: Vec<(String, String, Vec<f64>)>) -> Vec<Histogr
 
 /// The histograms of the completed runs: the norm, then per component grouped by unit.
 pub fn histograms(results: &[RunResult]) -> Vec<Histogram> {
-    let done: Vec<&RunResult> = results.iter().filter(|r| r.summary.completed).collect();
+    histograms_of(&Tally::of(results))
+}
+
+/// As [`histograms`], from a study's [`Tally`].
+pub fn histograms_of(tally: &Tally) -> Vec<Histogram> {
     let mut out = make_panel(
         "max ‖z̃‖ after settle",
         vec![(
             "max_error_norm_after_settle".into(),
             "max ‖z̃‖ after settle".into(),
-            done.iter()
-                .map(|r| r.summary.max_error_norm_after_settle)
-                .collect(),
+            tally.norm_after().to_vec(),
         )],
     );
-    let Some(first) = results.first() else {
+    if tally.runs() == 0 {
         return out;
-    };
+    }
     for (unit, title) in [
         ("m", "distances and positions [m]"),
         ("rad", "angles [rad]"),
         ("", "dimensionless components"),
     ] {
-        let cols: Vec<(String, String, Vec<f64>)> = first
-            .summary
-            .states
+        let cols: Vec<(String, String, Vec<f64>)> = tally
+            .components()
             .iter()
             .enumerate()
-            .filter(|(_, s)| s.unit == unit)
-            .map(|(k, s)| {
+            .filter(|(_, (_, u))| u == unit)
+            .map(|(k, (name, _))| {
                 (
                     format!("z{}_max_abs_error_after_settle", k + 1),
-                    format!("max |z̃{}| = |{}_d − {}|", k + 1, s.name, s.name),
-                    done.iter()
-                        .map(|r| r.summary.states[k].max_abs_error_after_settle)
-                        .collect(),
+                    format!("max |z̃{}| = |{}_d − {}|", k + 1, name, name),
+                    tally.state_after(k).to_vec(),
                 )
             })
             .collect();
@@ -161,25 +160,42 @@ pub fn plot_montecarlo(
     results: &[RunResult],
     summary: &MonteCarloSummary,
 ) -> Result<McFigures, PlotError> {
+    let paths: Vec<&RunPath> = results
+        .iter()
+        .take(PATH_RUNS)
+        .filter_map(|r| r.path.as_ref())
+        .collect();
+    plot_study(dir, base, &Tally::of(results), &paths, summary)
+}
+
+/// Draws both figures into `dir` from a study's [`Tally`] and its recorded paths (the
+/// first [`PATH_RUNS`] runs, in run order): what the streaming command keeps.
+///
+/// # Errors
+/// Drawing or writing failed.
+pub fn plot_study(
+    dir: &Path,
+    base: &Scenario,
+    tally: &Tally,
+    paths: &[&RunPath],
+    summary: &MonteCarloSummary,
+) -> Result<McFigures, PlotError> {
     register_fonts()?;
-    let hists = histograms(results);
+    let hists = histograms_of(tally);
     let histogram = render_svg_png(
         dir,
         "errors_histogram",
         HISTOGRAM_SIZE,
         &Fig::Histograms(&hists, summary),
     )?;
-    let desired = desired_paths(base, results);
-    let runs_drawn = results
-        .iter()
-        .take(PATH_RUNS)
-        .filter(|r| r.path.is_some())
-        .count();
+    let paths = &paths[..paths.len().min(PATH_RUNS)];
+    let desired = desired_paths(base, paths);
+    let runs_drawn = paths.len();
     let paths = render_svg_png(
         dir,
         "paths",
         PATHS_SIZE,
-        &Fig::Paths(results, desired.as_deref(), summary),
+        &Fig::Paths(paths, desired.as_deref(), summary),
     )?;
     Ok(McFigures {
         histogram,
@@ -192,7 +208,7 @@ pub fn plot_montecarlo(
 enum Fig<'a> {
     Histograms(&'a [Histogram], &'a MonteCarloSummary),
     Paths(
-        &'a [RunResult],
+        &'a [&'a RunPath],
         Option<&'a [Vec<(f64, f64)>]>,
         &'a MonteCarloSummary,
     ),
@@ -358,8 +374,8 @@ fn histogram_panel<DB: DrawingBackend>(
 
 /// The desired path of each robot, φ₁⁻¹(z¹_d(t)) (28), from the first recorded run
 /// (every run follows the same reference).
-fn desired_paths(base: &Scenario, results: &[RunResult]) -> Option<Vec<Vec<(f64, f64)>>> {
-    let path = results.iter().find_map(|r| r.path.as_ref())?;
+fn desired_paths(base: &Scenario, paths: &[&RunPath]) -> Option<Vec<Vec<(f64, f64)>>> {
+    let path = paths.first()?;
     let map = RunSetup::from_scenario(base).ok()?.formation.build();
     let (n, m) = (map.robot_count(), map.dim());
     if n != path.h.len() {
@@ -379,16 +395,11 @@ fn desired_paths(base: &Scenario, results: &[RunResult]) -> Option<Vec<Vec<(f64,
 
 fn draw_paths<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
-    results: &[RunResult],
+    recorded: &[&RunPath],
     desired: Option<&[Vec<(f64, f64)>]>,
     summary: &MonteCarloSummary,
 ) -> R<Vec<PanelInfo>> {
     root.fill(&WHITE).map_err(de)?;
-    let recorded: Vec<&RunResult> = results
-        .iter()
-        .take(PATH_RUNS)
-        .filter(|r| r.path.is_some())
-        .collect();
     let title = format!(
         "Paths of h in {} of {} Monte Carlo runs — scenario \"{}\"",
         recorded.len(),
@@ -398,7 +409,6 @@ fn draw_paths<DB: DrawingBackend>(
     let area = root.titled(&title, (FONT, 22)).map_err(de)?;
     let all = recorded
         .iter()
-        .filter_map(|r| r.path.as_ref())
         .flat_map(|p| p.h.iter().flatten().copied())
         .chain(desired.into_iter().flatten().flatten().copied());
     let (mut xs, mut ys) = (None, None);
@@ -409,18 +419,15 @@ fn draw_paths<DB: DrawingBackend>(
     let x = pad(xs.ok_or("no finite positions")?, 0.08);
     let y = pad(ys.ok_or("no finite positions")?, 0.08);
     let (mut chart, _): (Chart<'_, DB>, f64) = super::figures::equal_aspect_chart(&area, x, y)?;
-    let robots = recorded
-        .first()
-        .and_then(|r| r.path.as_ref())
-        .map_or(0, |p| p.h.len());
+    let robots = recorded.first().map_or(0, |p| p.h.len());
     let alpha = (8.0 / recorded.len().max(1) as f64).clamp(0.12, 0.6);
     let mut series = Vec::new();
     let mut pts = Vec::new();
     for i in 0..robots {
         let c = color(i);
         let mut info: Option<SeriesInfo> = None;
-        for r in &recorded {
-            let Some(p) = r.path.as_ref().and_then(|p| p.h.get(i)) else {
+        for r in recorded {
+            let Some(p) = r.h.get(i) else {
                 continue;
             };
             let s = chart
