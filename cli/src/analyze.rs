@@ -23,9 +23,9 @@ use crate::scenario::Scenario;
 use formation_core::analysis::{
     AnalysisError, Lyapunov, LyapunovMethod, UltimateBound, internal_dynamics_bound,
 };
+use formation_core::io::Num;
 use formation_core::nalgebra::{DMatrix, DVector};
 use formation_core::{DeltaSpec, FormationMap, RobotModel, Workspace};
-use formation_core::io::Num;
 use serde::Serialize;
 use thiserror::Error;
 
@@ -156,7 +156,7 @@ pub const MIN_Q: f64 = 1e-100;
 pub const MAX_Q: f64 = 1e100;
 
 /// Parses `--q`: one value (a multiple of I) or `2m` comma-separated diagonal entries,
-/// each in [[`MIN_Q`], [`MAX_Q`]].
+/// each between [`MIN_Q`] and [`MAX_Q`].
 ///
 /// # Errors
 /// Not numbers, wrong count, not finite, or outside the range.
@@ -225,7 +225,10 @@ pub fn analyze(
         return Err(formation_core::ParameterError::new(
             "--pibar",
             p,
-            format!("must be at most {} (the bound (37) overflows)", Num(MAX_PIBAR)),
+            format!(
+                "must be at most {} (the bound (37) overflows)",
+                Num(MAX_PIBAR)
+            ),
         )
         .into());
     }

@@ -2,9 +2,9 @@
 //! (De La Cruz & Carelli). Run with no arguments for the paper's experiment.
 
 use clap::{Parser, Subcommand};
-use formation_core::io::Num;
 use formation_cli::run::format_table;
 use formation_cli::{EXIT_INTERRUPTED, RunError, Scenario, interrupt, print_out, run_scenario};
+use formation_core::io::Num;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -201,9 +201,7 @@ fn execute(sc: &Scenario, out: &Path, plots: bool, stdout_failed: bool) -> ExitC
     let interrupted = interrupt::requested();
     let mut text = String::new();
     let mut picture_failed = false;
-    if plots
-        && !interrupted
-        && !matches!(result, Err(RunError::Parameter(_) | RunError::Io { .. }))
+    if plots && !interrupted && !matches!(result, Err(RunError::Parameter(_) | RunError::Io { .. }))
     {
         match formation_cli::plot::after_run(out) {
             Ok(line) => text += &line,
@@ -250,7 +248,10 @@ fn execute(sc: &Scenario, out: &Path, plots: bool, stdout_failed: bool) -> ExitC
         Err(RunError::Parameter(e)) => return formation_cli::bad_input(e),
         Err(e @ RunError::Io { .. }) => {
             eprintln!("error: {e}");
-            eprintln!("The previous outputs in {} were left as they were.", out.display());
+            eprintln!(
+                "The previous outputs in {} were left as they were.",
+                out.display()
+            );
             1
         }
     };
@@ -273,7 +274,13 @@ fn robots_text() -> String {
     );
     for p in robots::presets() {
         let th: Vec<String> = p.theta.0.iter().map(|v| format!("{v}")).collect();
-        let _ = writeln!(s, "{:<22} {:<62} [{}]", p.name, p.description, th.join(", "));
+        let _ = writeln!(
+            s,
+            "{:<22} {:<62} [{}]",
+            p.name,
+            p.description,
+            th.join(", ")
+        );
     }
     s += "\nSources: see `robots::presets` (De La Cruz & Carelli 2006; Martins, MATLAB File Exchange 44850).\n";
     s += "Pioneer 3-DX presets carry |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, |du| <= 0.3 m/s², |dw| <= 1.745 rad/s².\n";

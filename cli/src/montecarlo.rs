@@ -27,13 +27,13 @@
 use crate::analyze::analyze;
 use crate::run::{Recorder, RunError, Summary};
 use crate::scenario::{PlantSpec, Scenario};
+use formation_core::io::AtomicFile;
 use formation_core::uncertainty::mix64;
 use formation_core::{FormationMap, Observer, Snapshot};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
-use formation_core::io::AtomicFile;
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -998,7 +998,9 @@ pub fn montecarlo_plots(
         return Err(formation_core::ParameterError::new(
             "--runs",
             runs,
-            format!("must be at most {MAX_RUNS} (MAX_RUNS: the statistics keep a few numbers per run)"),
+            format!(
+                "must be at most {MAX_RUNS} (MAX_RUNS: the statistics keep a few numbers per run)"
+            ),
         )
         .into());
     }
@@ -1086,7 +1088,10 @@ pub fn command(
         }
         Err(e @ MonteCarloError::Io { .. }) => {
             eprintln!("error: {e}");
-            eprintln!("The previous outputs in {} were left as they were.", out.display());
+            eprintln!(
+                "The previous outputs in {} were left as they were.",
+                out.display()
+            );
             ExitCode::from(1)
         }
         Err(e @ MonteCarloError::Threads { .. }) => {

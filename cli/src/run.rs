@@ -336,8 +336,8 @@ impl Observer for Recorder {
             }
             self.final_err[k] = e;
             // A NaN error is kept (f64::max would drop it), so it is never "within".
-            if after && !(e.abs() <= self.max_after[k]) {
-                self.max_after[k] = e.abs();
+            if after {
+                self.max_after[k] = nan_max(self.max_after[k], e.abs());
             }
             let e2 = s.z2_desired[k] - s.z2[k];
             norm2 += e * e + e2 * e2;
@@ -354,8 +354,8 @@ impl Observer for Recorder {
         }
         let norm = norm2.sqrt();
         self.final_norm = norm;
-        if after && !(norm <= self.max_norm_after) {
-            self.max_norm_after = norm;
+        if after {
+            self.max_norm_after = nan_max(self.max_norm_after, norm);
         }
         if let Some(dt) = dt {
             self.energy += self.prev_power * dt;
@@ -375,6 +375,15 @@ impl Observer for Recorder {
             }
         }
         Ok(())
+    }
+}
+
+/// The larger of `a` and `b`, NaN if either is (`f64::max` would drop a NaN).
+fn nan_max(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
     }
 }
 
@@ -501,7 +510,10 @@ pub fn commit_with_summary(
         .and_then(|()| summary.flush())
         .map_err(|e| (spath(), e))?;
     data.flush().map_err(|e| (dpath.clone(), e))?;
-    let name = summary_path.file_name().unwrap_or_default().to_string_lossy();
+    let name = summary_path
+        .file_name()
+        .unwrap_or_default()
+        .to_string_lossy();
     let backup = summary_path.with_file_name(format!(".{name}.old-{}", std::process::id()));
     let backed_up = match std::fs::rename(summary_path, &backup) {
         Ok(()) => true,
@@ -544,6 +556,8 @@ pub fn format_table(s: &Summary) -> String {
         "",
         format!("t >= {} s", Num(s.settle_time))
     );
+    // Whether any sample lay at or after the settle time (the last one is the latest).
+    let judged = s.periods > 0 && s.final_time >= s.settle_time - 1e-9;
     for st in &s.states {
         let bound = st
             .bound
@@ -555,17 +569,15 @@ pub fn format_table(s: &Summary) -> String {
             (None, Some(_)) => "not judged",
             (None, None) => "-",
         };
+        let after = if judged {
+            format!("{:>19.3e} {:<2}", st.max_abs_error_after_settle, st.unit)
+        } else {
+            format!("{:>19} {:<2}", "-", "")
+        };
         let _ = writeln!(
             out,
-            "z{:<3} {:<10} {:>11.3e} {:<2} {:>19.3e} {:<2} {:>12} {:>6}",
-            st.index,
-            st.name,
-            st.final_error,
-            st.unit,
-            st.max_abs_error_after_settle,
-            st.unit,
-            bound,
-            ok
+            "z{:<3} {:<10} {:>11.3e} {:<2} {after} {:>12} {:>6}",
+            st.index, st.name, st.final_error, st.unit, bound, ok
         );
     }
     if let Some(v) = verdict(s) {

@@ -62,10 +62,18 @@ fn stderr(out: &Output) -> String {
 fn a_failed_write_keeps_the_previous_outputs() {
     let dir = tmp("failed-write");
     let out = dir.join("o");
-    assert_ok(&bin()
-        .args(["--no-plots", "run", s(&scenario("paper.ron")), "--out", s(&out)])
-        .output()
-        .unwrap());
+    assert_ok(
+        &bin()
+            .args([
+                "--no-plots",
+                "run",
+                s(&scenario("paper.ron")),
+                "--out",
+                s(&out),
+            ])
+            .output()
+            .unwrap(),
+    );
     let csv = std::fs::read(out.join("trajectory.csv")).unwrap();
     let summary = std::fs::read(out.join("summary.json")).unwrap();
     assert!(csv.len() > 40 * 512, "the CSV must not fit under the limit");
@@ -77,7 +85,11 @@ fn a_failed_write_keeps_the_previous_outputs() {
     assert!(!stderr(&r).contains("panicked"), "{}", stderr(&r));
     assert_eq!(std::fs::read(out.join("trajectory.csv")).unwrap(), csv);
     assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), summary);
-    assert_eq!(names(&out), ["summary.json", "trajectory.csv"], "no temporary file left");
+    assert_eq!(
+        names(&out),
+        ["summary.json", "trajectory.csv"],
+        "no temporary file left"
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -85,8 +97,20 @@ fn a_failed_write_keeps_the_previous_outputs() {
 fn a_failed_picture_write_is_exit_1_and_keeps_the_previous_pictures() {
     let dir = tmp("failed-picture");
     let out = dir.join("o");
-    let short = paper_with(&dir, "short.ron", &[("duration: 30.0", "duration: 2.0"), ("settle_time: 17.5", "settle_time: 1.0")]);
-    assert_ok(&bin().args(["run", s(&short), "--out", s(&out)]).output().unwrap());
+    let short = paper_with(
+        &dir,
+        "short.ron",
+        &[
+            ("duration: 30.0", "duration: 2.0"),
+            ("settle_time: 17.5", "settle_time: 1.0"),
+        ],
+    );
+    assert_ok(
+        &bin()
+            .args(["run", s(&short), "--out", s(&out)])
+            .output()
+            .unwrap(),
+    );
     let pictures: Vec<(String, Vec<u8>)> = names(&out)
         .into_iter()
         .filter(|n| n.ends_with(".svg") || n.ends_with(".png"))
@@ -103,11 +127,18 @@ fn a_failed_picture_write_is_exit_1_and_keeps_the_previous_pictures() {
         .max()
         .unwrap();
     let blocks = tables / 512 + 1;
-    assert!(blocks * 512 < smallest, "tables {tables} B, smallest picture {smallest} B");
+    assert!(
+        blocks * 512 < smallest,
+        "tables {tables} B, smallest picture {smallest} B"
+    );
     // `formation plot`: every picture fails; the old ones stay as they were.
     let r = limited(blocks, &["plot", s(&out)]);
     assert_eq!(r.status.code(), Some(1), "{}", stderr(&r));
-    assert!(stderr(&r).contains(".svg") || stderr(&r).contains(".png"), "{}", stderr(&r));
+    assert!(
+        stderr(&r).contains(".svg") || stderr(&r).contains(".png"),
+        "{}",
+        stderr(&r)
+    );
     for (n, b) in &pictures {
         assert_eq!(&std::fs::read(out.join(n)).unwrap(), b, "{n} changed");
     }
@@ -167,10 +198,18 @@ fn sigint_during_a_run_leaves_a_consistent_partial_result() {
     let dir = tmp("sigint-run");
     let out = dir.join("o");
     // A good previous run, then a long one interrupted.
-    assert_ok(&bin()
-        .args(["--no-plots", "run", s(&scenario("paper.ron")), "--out", s(&out)])
-        .output()
-        .unwrap());
+    assert_ok(
+        &bin()
+            .args([
+                "--no-plots",
+                "run",
+                s(&scenario("paper.ron")),
+                "--out",
+                s(&out),
+            ])
+            .output()
+            .unwrap(),
+    );
     let long = paper_with(&dir, "long.ron", &[("duration: 30.0", "duration: 9000.0")]);
     let child = spawn(&["--no-plots", "run", s(&long), "--out", s(&out)]);
     wait_for(Duration::from_secs(60), "the run to start", || {
@@ -183,16 +222,30 @@ fn sigint_during_a_run_leaves_a_consistent_partial_result() {
     assert!(stderr(&r).contains("interrupted"), "{}", stderr(&r));
     let summary = json(&out.join("summary.json"));
     assert_eq!(summary["completed"], false, "{summary}");
-    assert!(summary["error"].as_str().unwrap().contains("interrupted"), "{summary}");
+    assert!(
+        summary["error"].as_str().unwrap().contains("interrupted"),
+        "{summary}"
+    );
     assert_eq!(summary["within_bounds"], false, "{summary}");
     // The summary describes the CSV beside it: its rows and its last time.
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().skip(1).collect();
     assert_eq!(rows.len() as u64, summary["periods"].as_u64().unwrap());
     assert!(rows.len() > 1 && rows.len() < 90_001, "{} rows", rows.len());
-    let last_t: f64 = rows.last().unwrap().split(',').next().unwrap().parse().unwrap();
+    let last_t: f64 = rows
+        .last()
+        .unwrap()
+        .split(',')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!((last_t - summary["final_time"].as_f64().unwrap()).abs() < 1e-9);
-    assert_eq!(names(&out), ["summary.json", "trajectory.csv"], "no temporary file left");
+    assert_eq!(
+        names(&out),
+        ["summary.json", "trajectory.csv"],
+        "no temporary file left"
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -210,10 +263,26 @@ fn rows(path: &Path) -> Vec<String> {
 fn sigterm_during_montecarlo_keeps_the_runs_done_streamed_in_order() {
     let dir = tmp("sigterm-mc");
     let out = dir.join("o");
-    let sc = paper_with(&dir, "mc.ron", &[("duration: 30.0", "duration: 4.0"), ("settle_time: 17.5", "settle_time: 2.0")]);
+    let sc = paper_with(
+        &dir,
+        "mc.ron",
+        &[
+            ("duration: 30.0", "duration: 4.0"),
+            ("settle_time: 17.5", "settle_time: 2.0"),
+        ],
+    );
     let child = spawn(&[
-        "--no-plots", "montecarlo", s(&sc), "--runs", "1000000", "--threads", "2", "--seed", "5",
-        "--out", s(&out),
+        "--no-plots",
+        "montecarlo",
+        s(&sc),
+        "--runs",
+        "1000000",
+        "--threads",
+        "2",
+        "--seed",
+        "5",
+        "--out",
+        s(&out),
     ]);
     // Rows reach the disk while the study goes on (streamed, not held to the end).
     wait_for(Duration::from_secs(120), "rows on disk", || {
@@ -233,14 +302,31 @@ fn sigterm_during_montecarlo_keeps_the_runs_done_streamed_in_order() {
     for (i, row) in done.iter().enumerate() {
         assert!(row.starts_with(&format!("{i},")), "row {i}: {row}");
     }
-    assert_eq!(names(&out), ["runs.csv", "summary.json"], "no temporary file left");
+    assert_eq!(
+        names(&out),
+        ["runs.csv", "summary.json"],
+        "no temporary file left"
+    );
     // The rows kept are exactly those of an uninterrupted study of n runs.
     let full = dir.join("full");
-    assert_ok(&bin()
-        .args(["--no-plots", "montecarlo", s(&sc), "--runs", &n.to_string(), "--threads", "1",
-            "--seed", "5", "--out", s(&full)])
-        .output()
-        .unwrap());
+    assert_ok(
+        &bin()
+            .args([
+                "--no-plots",
+                "montecarlo",
+                s(&sc),
+                "--runs",
+                &n.to_string(),
+                "--threads",
+                "1",
+                "--seed",
+                "5",
+                "--out",
+                s(&full),
+            ])
+            .output()
+            .unwrap(),
+    );
     assert_eq!(rows(&full.join("runs.csv")), done);
     assert_eq!(json(&full.join("summary.json"))["interrupted"], false);
     std::fs::remove_dir_all(dir).ok();
@@ -251,7 +337,14 @@ fn a_run_that_stops_before_the_settle_time_is_not_within_the_bounds() {
     let dir = tmp("honest");
     let out = dir.join("o");
     // Both robots start at the same place: the formation is undefined at t = 0.
-    let sc = paper_with(&dir, "coincident.ron", &[("initial: (x: -1.0, y: 1.5, psi: 0.0)", "initial: (x: 0.0, y: -0.3, psi: 0.0)")]);
+    let sc = paper_with(
+        &dir,
+        "coincident.ron",
+        &[(
+            "initial: (x: -1.0, y: 1.5, psi: 0.0)",
+            "initial: (x: 0.0, y: -0.3, psi: 0.0)",
+        )],
+    );
     let r = bin()
         .args(["--no-plots", "run", s(&sc), "--out", s(&out)])
         .output()
@@ -259,11 +352,19 @@ fn a_run_that_stops_before_the_settle_time_is_not_within_the_bounds() {
     let stdout = String::from_utf8_lossy(&r.stdout);
     assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
     assert!(!stdout.contains("within the bounds."), "{stdout}");
-    assert!(stdout.contains("Not within the bounds: the run stopped at t = 0 s"), "{stdout}");
+    assert!(
+        stdout.contains("Not within the bounds: the run stopped at t = 0 s"),
+        "{stdout}"
+    );
     let summary = json(&out.join("summary.json"));
     assert_eq!(summary["completed"], false);
     assert_eq!(summary["within_bounds"], false, "{summary}");
-    assert!(summary["within_bounds_reason"].as_str().unwrap().contains("settle time"));
+    assert!(
+        summary["within_bounds_reason"]
+            .as_str()
+            .unwrap()
+            .contains("settle time")
+    );
     for st in summary["states"].as_array().unwrap() {
         assert_ne!(st["within_bound"], true, "{st}");
     }
@@ -295,9 +396,27 @@ fn full_stdout(args: &[&str]) -> Output {
 fn a_closed_or_full_stdout_is_exit_1_in_every_command() {
     let dir = tmp("stdout");
     let paper = scenario("paper.ron");
-    let short = paper_with(&dir, "short.ron", &[("duration: 30.0", "duration: 2.0"), ("settle_time: 17.5", "settle_time: 1.0")]);
+    let short = paper_with(
+        &dir,
+        "short.ron",
+        &[
+            ("duration: 30.0", "duration: 2.0"),
+            ("settle_time: 17.5", "settle_time: 1.0"),
+        ],
+    );
     let mc = dir.join("mc");
     let run = dir.join("run");
+    let log = dir.join("log.csv");
+    let excite = [
+        "excite",
+        "--robot",
+        "pioneer3dx-camera",
+        "--duration",
+        "40",
+        "--out",
+        s(&log),
+    ];
+    assert_ok(&bin().args(excite).output().unwrap());
     let cases: Vec<Vec<&str>> = vec![
         vec!["robots"],
         vec!["analyze", s(&paper)],
@@ -305,7 +424,19 @@ fn a_closed_or_full_stdout_is_exit_1_in_every_command() {
         vec!["--no-plots", "run", s(&short), "--out", s(&run)],
         vec!["run", s(&short), "--out", s(&run)],
         vec!["plot", s(&run)],
-        vec!["--no-plots", "montecarlo", s(&short), "--runs", "2", "--out", s(&mc)],
+        vec![
+            "--no-plots",
+            "montecarlo",
+            s(&short),
+            "--runs",
+            "2",
+            "--out",
+            s(&mc),
+        ],
+        // Commands printing with `println!`: the backstop turns its panic into exit 1.
+        vec!["identify", s(&log)],
+        excite.to_vec(),
+        vec!["bench", "--robots", "2", "--steps", "10"],
     ];
     for args in &cases {
         let r = closed_stdout(args);
@@ -372,17 +503,46 @@ fn montecarlo_limits_runs_and_lowers_threads_with_a_notice() {
     let dir = tmp("mc-limits");
     let paper = scenario("paper.ron");
     let r = bin()
-        .args(["--no-plots", "montecarlo", s(&paper), "--runs", "1000000000", "--out", s(&dir.join("x"))])
+        .args([
+            "--no-plots",
+            "montecarlo",
+            s(&paper),
+            "--runs",
+            "1000000000",
+            "--out",
+            s(&dir.join("x")),
+        ])
         .output()
         .unwrap();
     assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
-    assert!(stderr(&r).contains("--runs") && stderr(&r).contains("1000000"), "{}", stderr(&r));
-    let short = paper_with(&dir, "short.ron", &[("duration: 30.0", "duration: 2.0"), ("settle_time: 17.5", "settle_time: 1.0")]);
+    assert!(
+        stderr(&r).contains("--runs") && stderr(&r).contains("1000000"),
+        "{}",
+        stderr(&r)
+    );
+    let short = paper_with(
+        &dir,
+        "short.ron",
+        &[
+            ("duration: 30.0", "duration: 2.0"),
+            ("settle_time: 17.5", "settle_time: 1.0"),
+        ],
+    );
     let mut tables = Vec::new();
     for threads in ["100000", "1"] {
         let o = dir.join(threads);
         let r = bin()
-            .args(["--no-plots", "montecarlo", s(&short), "--runs", "3", "--threads", threads, "--out", s(&o)])
+            .args([
+                "--no-plots",
+                "montecarlo",
+                s(&short),
+                "--runs",
+                "3",
+                "--threads",
+                threads,
+                "--out",
+                s(&o),
+            ])
             .output()
             .unwrap();
         assert_ok(&r);
@@ -422,6 +582,9 @@ fn plot_reads_a_bounded_trajectory() {
     let mut err = String::new();
     std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
     assert_eq!(status.code(), Some(2), "{err}");
-    assert!(err.contains("trajectory.csv") && err.contains("limit"), "{err}");
+    assert!(
+        err.contains("trajectory.csv") && err.contains("limit"),
+        "{err}"
+    );
     std::fs::remove_dir_all(dir).ok();
 }

@@ -564,7 +564,7 @@ pub(crate) fn errors<DB: DrawingBackend>(
                         .draw_series(DashedLineSeries::new([(x.0, v), (x.1, v)], 8, 5, style))
                         .map_err(de)?;
                     if j == 0 {
-                        s.label(format!("bound ±{b} {unit}"))
+                        s.label(format!("bound ±{} {unit}", formation_core::io::Num(b)))
                             .legend(line_legend(BOUND, 2));
                     }
                 }
@@ -578,7 +578,7 @@ pub(crate) fn errors<DB: DrawingBackend>(
                         BLACK.stroke_width(1),
                     ))
                     .map_err(de)?
-                    .label(format!("settle time {s} s"))
+                    .label(format!("settle time {} s", formation_core::io::Num(s)))
                     .legend(line_legend(BLACK, 1));
             }
             let mut infos = Vec::new();
@@ -697,7 +697,7 @@ pub(crate) fn commands<DB: DrawingBackend>(
                     .draw_series(DashedLineSeries::new([(x.0, v), (x.1, v)], 8, 5, style))
                     .map_err(de)?;
                 if j == 0 {
-                    s.label(format!("limit ±{l} {unit}"))
+                    s.label(format!("limit ±{} {unit}", formation_core::io::Num(l)))
                         .legend(line_legend(BOUND, 2));
                 }
             }
