@@ -98,21 +98,45 @@ pub mod interrupt {
     /// The message of a run stopped by a signal.
     pub const MESSAGE: &str = "interrupted by a signal (SIGINT or SIGTERM)";
 
-    /// Installs the handler (once per process; later calls do nothing).
+    /// Installs the handler (once per process; later calls do nothing). A signal that
+    /// was ignored when the process started stays ignored (`nohup`, or a background job
+    /// of a non-interactive shell, keeps running through SIGHUP or SIGINT).
     ///
     /// # Errors
     /// The handler could not be installed.
     pub fn install() -> Result<(), String> {
         static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
         DONE.get_or_init(|| {
+            let ignored: Vec<libc::c_int> = [libc::SIGINT, libc::SIGTERM, libc::SIGHUP]
+                .into_iter()
+                .filter(|&s| is_ignored(s))
+                .collect();
             ctrlc::set_handler(|| {
                 if REQUESTED.swap(true, Ordering::SeqCst) {
                     std::process::exit(i32::from(crate::EXIT_INTERRUPTED));
                 }
             })
-            .map_err(|e| format!("cannot install the SIGINT/SIGTERM handler: {e}"))
+            .map_err(|e| format!("cannot install the SIGINT/SIGTERM handler: {e}"))?;
+            for s in ignored {
+                // SAFETY: setting a signal's disposition to SIG_IGN has no preconditions.
+                unsafe {
+                    libc::signal(s, libc::SIG_IGN);
+                }
+            }
+            Ok(())
         })
         .clone()
+    }
+
+    /// Whether `sig`'s disposition is SIG_IGN.
+    fn is_ignored(sig: libc::c_int) -> bool {
+        // SAFETY: sigaction with a null new action only reads the current one into `old`,
+        // a zeroed (valid) sigaction owned here.
+        unsafe {
+            let mut old: libc::sigaction = std::mem::zeroed();
+            libc::sigaction(sig, std::ptr::null(), &mut old) == 0
+                && old.sa_sigaction == libc::SIG_IGN
+        }
     }
 
     /// Whether a stop was requested (by a signal or [`request`]).

@@ -157,14 +157,33 @@ fn a_failed_picture_write_is_exit_1_and_keeps_the_previous_pictures() {
     std::fs::remove_dir_all(dir).ok();
 }
 
-/// Spawns `formation ARGS` (stdout and stderr piped).
+/// Spawns `formation ARGS` (stdout and stderr piped), with SIGINT and SIGTERM at their
+/// default disposition whatever this test inherited (a background job of a
+/// non-interactive shell starts with SIGINT ignored, which `formation` respects).
 fn spawn(args: &[&str]) -> Child {
-    bin()
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+    spawn_ignoring_hup(args, false)
+}
+
+/// As [`spawn`], with SIGHUP ignored when `ignore_hup` (as `nohup` starts a command).
+fn spawn_ignoring_hup(args: &[&str], ignore_hup: bool) -> Child {
+    use std::os::unix::process::CommandExt as _;
+    let mut cmd = bin();
+    cmd.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
+    // SAFETY: only async-signal-safe calls (signal) between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            libc::signal(libc::SIGINT, libc::SIG_DFL);
+            libc::signal(libc::SIGTERM, libc::SIG_DFL);
+            let hup = if ignore_hup {
+                libc::SIG_IGN
+            } else {
+                libc::SIG_DFL
+            };
+            libc::signal(libc::SIGHUP, hup);
+            Ok(())
+        });
+    }
+    cmd.spawn().unwrap()
 }
 
 /// Waits until `ready()` (at most `limit`), failing the test otherwise.
@@ -211,11 +230,17 @@ fn sigint_during_a_run_leaves_a_consistent_partial_result() {
             .unwrap(),
     );
     let long = paper_with(&dir, "long.ron", &[("duration: 30.0", "duration: 9000.0")]);
-    let child = spawn(&["--no-plots", "run", s(&long), "--out", s(&out)]);
+    // Started as `nohup` starts it: SIGHUP stays ignored, SIGINT stops it.
+    let mut child = spawn_ignoring_hup(&["--no-plots", "run", s(&long), "--out", s(&out)], true);
     wait_for(Duration::from_secs(60), "the run to start", || {
         temp_of(&out, "trajectory.csv").is_some()
     });
+    signal(&child, "HUP");
     std::thread::sleep(Duration::from_millis(300));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "an ignored SIGHUP stopped the run"
+    );
     signal(&child, "INT");
     let r = child.wait_with_output().unwrap();
     assert_eq!(r.status.code(), Some(130), "{}", stderr(&r));
