@@ -231,7 +231,7 @@ fn execute(sc: &Scenario, out: &Path, plots: bool, stdout_failed: bool) -> ExitC
                 );
                 eprintln!(
                     "The trajectory up to t = {} s and its summary (\"completed\": false) were written to {}",
-                    Num(summary.final_time),
+                    formation_cli::run::seconds(summary.final_time),
                     out.display()
                 );
                 EXIT_INTERRUPTED
@@ -239,7 +239,7 @@ fn execute(sc: &Scenario, out: &Path, plots: bool, stdout_failed: bool) -> ExitC
                 eprintln!("error: {source}");
                 eprintln!(
                     "The trajectory up to t = {} s was written to {}/trajectory.csv",
-                    Num(summary.final_time),
+                    formation_cli::run::seconds(summary.final_time),
                     out.display()
                 );
                 if picture_failed { 1 } else { 2 }

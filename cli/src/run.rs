@@ -289,12 +289,12 @@ impl Recorder {
             (None, ..) | (_, true, true, _) | (_, true, _, true) => None,
             (_, false, ..) => Some(format!(
                 "the run stopped at t = {} s, before the settle time {} s, so no post-settle error was judged",
-                Num(self.last_t),
-                Num(self.settle)
+                seconds(self.last_t),
+                seconds(self.settle)
             )),
             (_, true, false, false) => Some(format!(
                 "the run stopped at t = {} s, before its end (the errors judged until then are within the bounds)",
-                Num(self.last_t)
+                seconds(self.last_t)
             )),
         };
         let summary = Summary {
@@ -378,6 +378,13 @@ impl Observer for Recorder {
     }
 }
 
+/// A time in messages: rounded to the millisecond (`2346.2`, not `2346.2000000000003`),
+/// in exponent form when huge ([`Num`]).
+pub fn seconds(t: f64) -> Num {
+    let r = (t * 1e3).round() / 1e3;
+    Num(if r.is_finite() { r } else { t })
+}
+
 /// The larger of `a` and `b`, NaN if either is (`f64::max` would drop a NaN).
 fn nan_max(a: f64, b: f64) -> f64 {
     if a.is_nan() || b.is_nan() {
@@ -449,7 +456,7 @@ pub fn run_scenario<F: FormationSource>(
         summary.error = Some(format!(
             "{} at t = {} s",
             crate::interrupt::MESSAGE,
-            Num(summary.final_time)
+            seconds(summary.final_time)
         ));
     }
     summary.setup = crate::plot::RunSetup::from_scenario(scenario).ok();

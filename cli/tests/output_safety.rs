@@ -613,3 +613,48 @@ fn plot_reads_a_bounded_trajectory() {
     );
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn a_failed_montecarlo_write_keeps_the_previous_tables() {
+    let dir = tmp("failed-mc-write");
+    let out = dir.join("o");
+    let sc = paper_with(
+        &dir,
+        "mc.ron",
+        &[
+            ("duration: 30.0", "duration: 2.0"),
+            ("settle_time: 17.5", "settle_time: 1.0"),
+        ],
+    );
+    let study = |runs: &str| {
+        vec![
+            "--no-plots".to_string(),
+            "montecarlo".into(),
+            s(&sc).into(),
+            "--runs".into(),
+            runs.into(),
+            "--out".into(),
+            s(&out).into(),
+        ]
+    };
+    let args = study("40");
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    assert_ok(&bin().args(&args).output().unwrap());
+    let runs = std::fs::read(out.join("runs.csv")).unwrap();
+    let summary = std::fs::read(out.join("summary.json")).unwrap();
+    let blocks = summary.len() as u64 / 512 + 1;
+    assert!(runs.len() as u64 > blocks * 512, "runs.csv must not fit");
+    let args = study("41");
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let r = limited(blocks, &args);
+    assert_eq!(r.status.code(), Some(1), "{}", stderr(&r));
+    assert!(stderr(&r).contains("runs.csv"), "{}", stderr(&r));
+    assert_eq!(std::fs::read(out.join("runs.csv")).unwrap(), runs);
+    assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), summary);
+    assert_eq!(
+        names(&out),
+        ["runs.csv", "summary.json"],
+        "no temporary file left"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
