@@ -125,17 +125,35 @@ pub(super) fn render_svg_png(
         let file = file.display().to_string();
         move |message: String| PlotError::Draw { file, message }
     };
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source: std::io::Error| PlotError::Io { path, source }
+    };
+    // Both pictures are drawn in memory, then written whole under a temporary name and
+    // renamed into place: a failed write leaves the previous picture, never a part.
+    let mut text = String::new();
     let panels = {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
         let panels = fig.draw(&root).map_err(fail(&svg))?;
         root.present().map_err(de).map_err(fail(&svg))?;
         panels
     };
+    let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
         fig.draw(&root).map_err(fail(&png))?;
         root.present().map_err(de).map_err(fail(&png))?;
     }
+    let mut encoded = Vec::new();
+    {
+        use image::ImageEncoder as _;
+        image::codecs::png::PngEncoder::new(&mut encoded)
+            .write_image(&pixels, size.0, size.1, image::ColorType::Rgb8)
+            .map_err(de)
+            .map_err(fail(&png))?;
+    }
+    formation_core::io::write_atomic(&svg, text.as_bytes()).map_err(io(&svg))?;
+    formation_core::io::write_atomic(&png, &encoded).map_err(io(&png))?;
     Ok(Figure {
         svg,
         png,
@@ -546,7 +564,7 @@ pub(crate) fn errors<DB: DrawingBackend>(
                         .draw_series(DashedLineSeries::new([(x.0, v), (x.1, v)], 8, 5, style))
                         .map_err(de)?;
                     if j == 0 {
-                        s.label(format!("bound ±{b} {unit}"))
+                        s.label(format!("bound ±{} {unit}", formation_core::io::Num(b)))
                             .legend(line_legend(BOUND, 2));
                     }
                 }
@@ -560,7 +578,7 @@ pub(crate) fn errors<DB: DrawingBackend>(
                         BLACK.stroke_width(1),
                     ))
                     .map_err(de)?
-                    .label(format!("settle time {s} s"))
+                    .label(format!("settle time {} s", formation_core::io::Num(s)))
                     .legend(line_legend(BLACK, 1));
             }
             let mut infos = Vec::new();
@@ -679,7 +697,7 @@ pub(crate) fn commands<DB: DrawingBackend>(
                     .draw_series(DashedLineSeries::new([(x.0, v), (x.1, v)], 8, 5, style))
                     .map_err(de)?;
                 if j == 0 {
-                    s.label(format!("limit ±{l} {unit}"))
+                    s.label(format!("limit ±{} {unit}", formation_core::io::Num(l)))
                         .legend(line_legend(BOUND, 2));
                 }
             }
