@@ -58,6 +58,16 @@ pub const RESET_EVERY: usize = 6000;
 /// Integration and control step \[s\].
 pub const DT: f64 = 0.01;
 
+/// Most robots `formation bench` simulates (about 150 MB of state and scratch).
+pub const MAX_ROBOTS: usize = 1_000_000;
+/// Most steps `formation bench` times.
+pub const MAX_STEPS: usize = 100_000_000;
+/// Most robot-steps (`robots × steps`) one benchmark may take: a few minutes at worst.
+pub const MAX_ROBOT_STEPS: u64 = 10_000_000_000;
+/// Most worker threads `--threads` may ask for. More threads than robot blocks
+/// ([`BLOCK`]) are never started: the count in use is then reduced, with a notice.
+pub const MAX_THREADS: usize = 256;
+
 /// The benchmark's parameters: gains, desired values, limits (module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Workload {
@@ -1247,13 +1257,37 @@ pub struct BenchResult {
 /// Runs the benchmark: builds the fast chain, warms it up briefly, times `steps` steps.
 ///
 /// # Errors
-/// `robots < 2`, `steps = 0`, `threads = 0`, or a non-finite / out-of-domain final state.
+/// `robots < 2` or above [`MAX_ROBOTS`], `steps = 0` or above [`MAX_STEPS`], `robots ×
+/// steps` above [`MAX_ROBOT_STEPS`], `threads = 0` or above [`MAX_THREADS`], or a
+/// non-finite / out-of-domain final state. Each message names the flag, its value and
+/// the limit.
 pub fn run_bench(robots: usize, steps: usize, threads: usize) -> Result<BenchResult, String> {
     if steps == 0 {
         return Err("invalid --steps = 0: must be at least 1".into());
     }
+    if steps > MAX_STEPS {
+        return Err(format!(
+            "invalid --steps = {steps}: above the limit of {MAX_STEPS} steps (MAX_STEPS)"
+        ));
+    }
+    if robots > MAX_ROBOTS {
+        return Err(format!(
+            "invalid --robots = {robots}: above the limit of {MAX_ROBOTS} robots (MAX_ROBOTS)"
+        ));
+    }
+    let work = robots as u64 * steps as u64;
+    if work > MAX_ROBOT_STEPS {
+        return Err(format!(
+            "invalid --robots = {robots} with --steps = {steps}: {work} robot-steps, above the limit of {MAX_ROBOT_STEPS} (MAX_ROBOT_STEPS)"
+        ));
+    }
     if threads == 0 {
         return Err("invalid --threads = 0: must be at least 1".into());
+    }
+    if threads > MAX_THREADS {
+        return Err(format!(
+            "invalid --threads = {threads}: above the limit of {MAX_THREADS} threads (MAX_THREADS)"
+        ));
     }
     let work = Workload::default();
     let chain = Chain::new(robots, 0.0).map_err(|e| format!("invalid --robots: {e}"))?;
@@ -1290,7 +1324,8 @@ pub fn run_bench(robots: usize, steps: usize, threads: usize) -> Result<BenchRes
 }
 
 /// `formation bench`: prints the JSON line on stdout and the final formation error on
-/// stderr; exit status 2 on bad arguments or a failed run.
+/// stderr; exit status 2 on bad arguments or a failed run, 1 when stdout cannot be
+/// written (quietly for a closed pipe).
 pub fn main(robots: usize, steps: usize, threads: usize) -> std::process::ExitCode {
     match run_bench(robots, steps, threads) {
         Ok(r) => {
@@ -1298,10 +1333,16 @@ pub fn main(robots: usize, steps: usize, threads: usize) -> std::process::ExitCo
                 threads,
                 ..r.line.clone()
             };
-            println!(
-                "{}",
-                serde_json::to_string(&line).expect("the bench line serializes")
-            );
+            let mut out = std::io::stdout().lock();
+            let printed = serde_json::to_string(&line)
+                .map_err(std::io::Error::other)
+                .and_then(|text| {
+                    use std::io::Write;
+                    writeln!(out, "{text}").and_then(|()| out.flush())
+                });
+            if let Err(e) = printed {
+                return crate::identify::stdout_failed(&e);
+            }
             let [ex, ey, ed, et] = r.final_errors;
             eprintln!(
                 "final formation error at t = {:.2} s: |x1 err| = {ex:.3e} m, |y1 err| = {ey:.3e} m, max |d err| = {ed:.3e} m, max |theta err| = {et:.3e} rad{}",
@@ -1397,6 +1438,16 @@ mod tests {
         assert!(run_bench(1, 10, 1).unwrap_err().contains("--robots"));
         assert!(run_bench(5, 0, 1).unwrap_err().contains("--steps"));
         assert!(run_bench(5, 10, 0).unwrap_err().contains("--threads"));
+        for (r, s, t, flag) in [
+            (MAX_ROBOTS + 1, 1, 1, "--robots"),
+            (5, MAX_STEPS + 1, 1, "--steps"),
+            (5, usize::MAX, 1, "--steps"),
+            (100_000, 1_000_000, 1, "robot-steps"),
+            (5, 10, MAX_THREADS + 1, "--threads"),
+        ] {
+            let e = run_bench(r, s, t).unwrap_err();
+            assert!(e.contains(flag) && e.contains("limit"), "{e}");
+        }
     }
 
     #[test]

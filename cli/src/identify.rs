@@ -1,14 +1,32 @@
 //! `formation identify` (θ from a velocity log) and `formation excite` (a simulated log
 //! under a rich excitation). The mathematics is in `robots::identification` and
 //! `robots::excitation`.
+//!
+//! Both commands write their files atomically ([`formation_core::io::AtomicFile`]): a
+//! failed write leaves no truncated file and exits with status 1 naming the file. Their
+//! standard output is written through [`std::io::Write`] with errors propagated: a
+//! closed pipe (`formation identify log.csv --json | head -c1`) ends the command quietly
+//! with status 1 ([`stdout_failed`]).
 
 use clap::Args;
+use formation_core::io::{AtomicFile, Num, write_atomic};
+use robots::excitation::MAX_NOISE;
 use robots::{
     Excitation, IdentifyOptions, RobotFile, Unicycle, VelocityLog, identify, preset, simulate_log,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+/// Exit status 1 for a failed write to standard output: quietly for a closed pipe (the
+/// reader has gone, as with `| head`), with `error: cannot write to standard output`
+/// otherwise (e.g. a full disk behind a redirection).
+pub fn stdout_failed(e: &std::io::Error) -> ExitCode {
+    if e.kind() != std::io::ErrorKind::BrokenPipe {
+        eprintln!("error: cannot write to standard output: {e}");
+    }
+    ExitCode::from(1)
+}
 
 /// Arguments of `formation identify`.
 #[derive(Args, Debug)]
@@ -85,8 +103,8 @@ pub fn run_identify(args: &IdentifyArgs) -> ExitCode {
             source: format!(
                 "formation identify {} (λ = {} rad/s, T = {} s, {} samples fitted, {} held out)",
                 args.log.display(),
-                id.lambda,
-                id.period,
+                Num(id.lambda),
+                Num(id.period),
                 id.fit_samples,
                 id.validation_samples
             ),
@@ -95,34 +113,46 @@ pub fn run_identify(args: &IdentifyArgs) -> ExitCode {
             poorly_identified: id.poorly_identified.clone(),
             limits: None,
         };
-        if let Err(e) = std::fs::write(out, file.to_ron()) {
+        if let Err(e) = write_atomic(out, file.to_ron().as_bytes()) {
             eprintln!("error: cannot write {}: {e}", out.display());
             return ExitCode::from(1);
         }
     }
-    if args.json {
-        let text = serde_json::to_string(&id).expect("the report always serializes");
-        println!("{text}");
+    let mut stdout = std::io::stdout().lock();
+    let printed = if args.json {
+        serde_json::to_string(&id)
+            .map_err(std::io::Error::other)
+            .and_then(|text| writeln!(stdout, "{text}"))
     } else {
-        print_report(&id, &args.log, args.out.as_deref());
+        print_report(&mut stdout, &id, &args.log, args.out.as_deref())
+    };
+    match printed.and_then(|()| stdout.flush()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => stdout_failed(&e),
     }
-    ExitCode::SUCCESS
 }
 
-fn print_report(id: &robots::Identification, log: &Path, out: Option<&Path>) {
+fn print_report(
+    out: &mut impl Write,
+    id: &robots::Identification,
+    log: &Path,
+    file: Option<&Path>,
+) -> std::io::Result<()> {
     let units = ["s", "s", "s·m/rad²", "-", "s/m", "-"];
-    println!(
+    writeln!(
+        out,
         "Identified model (7) from {} (T = {} s, λ = {} rad/s, {} samples fitted, {} held out):",
         log.display(),
-        id.period,
-        id.lambda,
+        Num(id.period),
+        Num(id.lambda),
         id.fit_samples,
         id.validation_samples
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "{:<6} {:>14} {:>12} {:<9} note",
         "param", "value", "std err", "unit"
-    );
+    )?;
     for (i, (name, unit)) in robots::identification::PARAMETER_NAMES
         .iter()
         .zip(units)
@@ -133,43 +163,67 @@ fn print_report(id: &robots::Identification, log: &Path, out: Option<&Path>) {
         } else {
             ""
         };
-        println!(
+        writeln!(
+            out,
             "{name:<6} {:>14.6e} {:>12.3e} {unit:<9} {flag}",
             id.theta[i], id.std_err[i]
-        );
+        )?;
     }
-    println!(
+    writeln!(
+        out,
         "residual RMS: u channel {:.3e} m/s, ω channel {:.3e} rad/s; condition number {:.3}",
         id.residual_rms[0], id.residual_rms[1], id.condition_number
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "validation on the held-out part: RMS error u {:.3e} m/s, ω {:.3e} rad/s",
         id.validation_rms[0], id.validation_rms[1]
-    );
+    )?;
+    if !id.converged {
+        writeln!(
+            out,
+            "Note: the reconstruction stopped after {} passes before converging (pass limit, or the limit of {} integration steps); θ may keep a bias of order (T/τ)².",
+            id.refinements,
+            robots::identification::MAX_INTEGRATION_STEPS
+        )?;
+    }
     if !id.poorly_identified.is_empty() {
-        println!(
+        writeln!(
+            out,
             "Poorly identified: {} (standard error above 10% of the value: too little excitation or too much noise for them).",
             id.poorly_identified.join(", ")
-        );
+        )?;
     }
-    if let Some(o) = out {
-        println!("Wrote {}", o.display());
+    if let Some(o) = file {
+        writeln!(out, "Wrote {}", o.display())?;
     }
+    Ok(())
 }
 
 fn parse_noise(text: &str) -> Result<[f64; 2], String> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let shown: String = text.chars().take(60).collect();
     let bad = || {
-        format!("--noise {text:?}: expected two numbers ≥ 0 as σu,σw (m/s, rad/s), e.g. 0.005,0.01")
+        format!(
+            "--noise {shown:?}: expected two numbers in [0, {}] as σu,σw (m/s, rad/s), e.g. 0.005,0.01",
+            Num(MAX_NOISE)
+        )
     };
     if parts.len() != 2 {
         return Err(bad());
     }
     let mut out = [0.0; 2];
-    for (o, p) in out.iter_mut().zip(&parts) {
+    for ((o, p), name) in out.iter_mut().zip(&parts).zip(["σu", "σw"]) {
         *o = p.parse::<f64>().map_err(|_| bad())?;
         if !(o.is_finite() && *o >= 0.0) {
             return Err(bad());
+        }
+        if *o > MAX_NOISE {
+            return Err(format!(
+                "--noise {shown:?}: {name} = {} is above the limit of {} (MAX_NOISE): the noisy samples would not be finite or not readable as a log",
+                Num(*o),
+                Num(MAX_NOISE)
+            ));
         }
     }
     Ok(out)
@@ -206,29 +260,51 @@ pub fn run_excite(args: &ExciteArgs) -> ExitCode {
     let exc = Excitation::for_limits(r.limits());
     let log = match simulate_log(&r, &exc, args.period, args.duration, noise, args.seed) {
         Ok(l) => l,
-        Err(e) => return crate::bad_input(e),
+        Err(e) => {
+            // name the command-line flag the field comes from
+            let flag = match e.field.as_str() {
+                "duration" => "--duration",
+                "period" => "--period",
+                "robot" => "--robot",
+                f if f.starts_with("noise") => "--noise",
+                f => f,
+            };
+            return crate::bad_input(format!("invalid {flag} = {}: {}", e.value, e.reason));
+        }
     };
-    let written = std::fs::File::create(&args.out).and_then(|f| {
-        let mut w = std::io::BufWriter::new(f);
-        log.write_csv(&mut w)?;
-        w.flush()
+    let written = AtomicFile::create(&args.out).and_then(|mut f| {
+        log.write_csv(&mut f)?;
+        f.commit()
     });
     if let Err(e) = written {
         eprintln!("error: cannot write {}: {e}", args.out.display());
         return ExitCode::from(1);
     }
-    println!(
+    let mut out = std::io::stdout().lock();
+    let printed = writeln!(
+        out,
         "Wrote {} ({} samples at T = {} s) from {} under the multisine excitation (robots::excitation):",
         args.out.display(),
         log.len(),
-        args.period,
+        Num(args.period),
         r.name()
-    );
-    println!(
-        "  u_ref = {:.4} m/s × U_SHAPE(t), w_ref = {:.4} rad/s × W_SHAPE(t); noise σu = {} m/s, σw = {} rad/s, seed {}",
-        exc.u_scale, exc.w_scale, noise[0], noise[1], args.seed
-    );
-    ExitCode::SUCCESS
+    )
+    .and_then(|()| {
+        writeln!(
+            out,
+            "  u_ref = {:.4} m/s × U_SHAPE(t), w_ref = {:.4} rad/s × W_SHAPE(t); noise σu = {} m/s, σw = {} rad/s, seed {}",
+            exc.u_scale,
+            exc.w_scale,
+            Num(noise[0]),
+            Num(noise[1]),
+            args.seed
+        )
+    })
+    .and_then(|()| out.flush());
+    match printed {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => stdout_failed(&e),
+    }
 }
 
 #[cfg(test)]
@@ -239,7 +315,10 @@ mod tests {
     fn noise_parsing() {
         assert_eq!(parse_noise("0.005,0.01").unwrap(), [0.005, 0.01]);
         assert_eq!(parse_noise(" 0 , 0 ").unwrap(), [0.0, 0.0]);
-        for bad in ["0.1", "a,b", "-1,0", "1,2,3", "nan,0"] {
+        assert_eq!(parse_noise("1000,0").unwrap(), [MAX_NOISE, 0.0]);
+        for bad in [
+            "0.1", "a,b", "-1,0", "1,2,3", "nan,0", "1e308,0", "0,1001", "inf,0",
+        ] {
             assert!(parse_noise(bad).is_err(), "{bad}");
         }
     }

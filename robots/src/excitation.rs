@@ -17,9 +17,10 @@
 //! default to 0.5 m/s and 1.5 rad/s where the limits are unbounded). The same profile
 //! can be replayed on a real robot: sample it at the robot's control period.
 
-use crate::log::VelocityLog;
+use crate::log::{MAX_ABS_VALUE, MAX_PERIOD, MAX_SAMPLES, MIN_PERIOD, MIN_SAMPLES, VelocityLog};
 use crate::unicycle::Unicycle;
 use formation_core::error::require_positive;
+use formation_core::io::Num;
 use formation_core::{Command, CommandLimits, ParameterError, RobotModel};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -105,6 +106,15 @@ impl Multisine {
     }
 }
 
+/// Largest measurement-noise standard deviation \[m/s, rad/s\] `simulate_log` adds: far
+/// above any real sensor's, and small enough that every noisy sample stays finite and
+/// within the log limit [`MAX_ABS_VALUE`].
+pub const MAX_NOISE: f64 = 1e3;
+
+/// Most RK4 steps one simulated log may take (samples × substeps per period): bounds the
+/// time of `formation excite` (a few tens of seconds at worst).
+pub const MAX_INTEGRATION_STEPS: u64 = 2_000_000_000;
+
 /// Forward speed scale used where `u_max` is unbounded [m/s].
 pub const DEFAULT_U: f64 = 0.5;
 /// Angular speed scale used where `w_max` is unbounded [rad/s].
@@ -150,9 +160,13 @@ impl Excitation {
 /// `noise = [σ_u, σ_ω]` (m/s, rad/s) is added to the logged velocities, from a generator
 /// seeded with `seed`. The plant is integrated by RK4 with at least 20 steps per period.
 ///
+/// The log satisfies every rule of [`log`](crate::log), so it can be read back.
+///
 /// # Errors
-/// A non-positive period or duration, a negative or non-finite noise level, or fewer
-/// than [`MIN_SAMPLES`](crate::log::MIN_SAMPLES) samples.
+/// A period outside \[[`MIN_PERIOD`], [`MAX_PERIOD`]\], a non-positive or non-finite
+/// duration, a noise level outside \[0, [`MAX_NOISE`]\], fewer than [`MIN_SAMPLES`] or
+/// more than [`MAX_SAMPLES`] samples, more than [`MAX_INTEGRATION_STEPS`] integration
+/// steps, or a simulated velocity that leaves ±[`MAX_ABS_VALUE`] (an unstable robot).
 pub fn simulate_log(
     robot: &Unicycle,
     excitation: &Excitation,
@@ -162,26 +176,63 @@ pub fn simulate_log(
     seed: u64,
 ) -> Result<VelocityLog, ParameterError> {
     require_positive("period", period)?;
+    if !(MIN_PERIOD..=MAX_PERIOD).contains(&period) {
+        return Err(ParameterError::new(
+            "period",
+            period,
+            format!(
+                "must lie in [{}, {}] s (the limits of a log)",
+                Num(MIN_PERIOD),
+                Num(MAX_PERIOD)
+            ),
+        ));
+    }
     require_positive("duration", duration)?;
     for (name, v) in [("noise σu", noise[0]), ("noise σw", noise[1])] {
-        if !(v >= 0.0 && v.is_finite()) {
-            return Err(ParameterError::new(name, v, "must be a finite number ≥ 0"));
+        if !(0.0..=MAX_NOISE).contains(&v) {
+            return Err(ParameterError::new(
+                name,
+                v,
+                format!("must lie in [0, {}] (the limit MAX_NOISE)", Num(MAX_NOISE)),
+            ));
         }
     }
-    let samples = (duration / period).round() as usize + 1;
-    if samples < crate::log::MIN_SAMPLES {
+    let count = (duration / period).round() + 1.0;
+    if count > MAX_SAMPLES as f64 {
         return Err(ParameterError::new(
             "duration",
             duration,
             format!(
-                "gives {samples} samples at period {period} s; at least {} are needed",
-                crate::log::MIN_SAMPLES
+                "gives {} samples at period {} s, above the limit of {MAX_SAMPLES} samples",
+                Num(count),
+                Num(period)
+            ),
+        ));
+    }
+    let samples = count as usize;
+    if samples < MIN_SAMPLES {
+        return Err(ParameterError::new(
+            "duration",
+            duration,
+            format!(
+                "gives {samples} samples at period {} s; at least {MIN_SAMPLES} are needed",
+                Num(period)
             ),
         ));
     }
     let th = robot.theta().0;
     let rate = (th[3] / th[0]).abs().max((th[5] / th[1]).abs());
     let n = ((rate * period / 0.02).ceil() as usize).clamp(20, 100_000);
+    let steps = samples as u64 * n as u64;
+    if steps > MAX_INTEGRATION_STEPS {
+        return Err(ParameterError::new(
+            "duration",
+            duration,
+            format!(
+                "needs {steps} integration steps ({samples} samples × {n} per period for this robot), above the limit of {MAX_INTEGRATION_STEPS}"
+            ),
+        ));
+    }
     let h = period / n as f64;
     let mut rng = StdRng::seed_from_u64(seed);
     let nu = Normal::new(0.0, noise[0])
@@ -208,8 +259,22 @@ pub fn simulate_log(
         log.t.push(t);
         log.u_ref.push(cmd.u_ref);
         log.w_ref.push(cmd.w_ref);
-        log.u.push(x[3] + nu.sample(&mut rng));
-        log.w.push(x[4] + nw.sample(&mut rng));
+        let (u, w) = (x[3] + nu.sample(&mut rng), x[4] + nw.sample(&mut rng));
+        if !(u.abs() <= MAX_ABS_VALUE && w.abs() <= MAX_ABS_VALUE) {
+            return Err(ParameterError::new(
+                "robot",
+                robot.name(),
+                format!(
+                    "its simulated velocities reach u = {} m/s, ω = {} rad/s at t = {} s, beyond the log limit ±{} (the model is unstable)",
+                    Num(u),
+                    Num(w),
+                    Num(t),
+                    Num(MAX_ABS_VALUE)
+                ),
+            ));
+        }
+        log.u.push(u);
+        log.w.push(w);
         log.extra[0].1.push(x[0]);
         log.extra[1].1.push(x[1]);
         log.extra[2].1.push(x[2]);

@@ -54,6 +54,27 @@
 //! regressor whose scaled condition number exceeds [`SINGULAR_CONDITION`] (or with a zero
 //! column) is an error: the data cannot determine θ at all.
 //!
+//! # Refusal rules
+//! [`identify`] returns an error, and `formation identify` writes no robot file, when
+//! - an option is out of range (λ outside \[[`MIN_LAMBDA`], [`MAX_LAMBDA`]\], hold-out
+//!   outside (0, 0.9], more than [`MAX_REFINEMENTS`] passes);
+//! - the log breaks a rule of [`log`](crate::log) (for a log built in memory:
+//!   [`VelocityLog::validate`]), or is too short for the fit and the hold-out;
+//! - a channel's regressor is singular (a zero column, or a scaled condition number at
+//!   or above [`SINGULAR_CONDITION`]): the data cannot determine θ;
+//! - the estimate has θ₁ ≤ 0 or θ₂ ≤ 0 (model (7) has no meaning then);
+//! - any reported number (θ, standard errors, residuals, condition number, validation
+//!   errors) is not finite, e.g. an identified model that diverges on the hold-out;
+//! - the identified model predicts the held-out velocities of a channel worse than the
+//!   prediction "zero": its validation RMS error exceeds the RMS of the measured values
+//!   (pure noise, or data not from such a robot);
+//! - validating the model would take more than [`MAX_INTEGRATION_STEPS`] integration
+//!   steps (a model much stiffer than the sampling).
+//!
+//! The reconstruction passes together are bounded by [`MAX_INTEGRATION_STEPS`] too; when
+//! the bound (or `max_refinements`) stops them before convergence, the result says so
+//! ([`Identification::converged`] is false).
+//!
 //! # References
 //! De La Cruz & Carelli (2006), eqs. (7) and (10); W. K. Newey, K. D. West, "A simple,
 //! positive semi-definite, heteroskedasticity and autocorrelation consistent covariance
@@ -63,6 +84,7 @@ use crate::log::VelocityLog;
 use crate::unicycle::Theta;
 use faer::Mat;
 use faer::linalg::solvers::{Qr, SolveLstsq};
+use formation_core::io::Num;
 use formation_core::nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 use thiserror::Error;
@@ -75,6 +97,19 @@ pub const SINGULAR_CONDITION: f64 = 1e8;
 /// constant commands from rest this flags θ₃ and θ₅ (their regressors `ω²`, `uω` are then
 /// nearly proportional to `u`, `ω`), while a 100 s multisine log flags nothing.
 pub const RESOLUTION: f64 = 1e-4;
+
+/// Smallest filter pole λ \[rad/s\] accepted.
+pub const MIN_LAMBDA: f64 = 1e-3;
+
+/// Largest filter pole λ \[rad/s\] accepted.
+pub const MAX_LAMBDA: f64 = 1e3;
+
+/// Largest `max_refinements` accepted.
+pub const MAX_REFINEMENTS: usize = 1000;
+
+/// Most RK4 steps one identification integrates (reconstruction passes and the
+/// validation together): bounds its time (about a minute at worst).
+pub const MAX_INTEGRATION_STEPS: u64 = 1_000_000_000;
 
 /// Names of θ₁..θ₆ in reports (`th1`..`th6`).
 pub const PARAMETER_NAMES: [&str; 6] = ["th1", "th2", "th3", "th4", "th5", "th6"];
@@ -113,15 +148,18 @@ impl Default for IdentifyOptions {
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum IdentifyError {
     /// An option is out of range.
-    #[error("invalid option {name} = {value}: {reason}")]
+    #[error("invalid option {name} = {}: {reason}", Num(*value))]
     Option {
         /// Option name (`lambda`, `holdout`, ...).
         name: &'static str,
         /// Its value.
         value: f64,
         /// What is required.
-        reason: &'static str,
+        reason: String,
     },
+    /// The log breaks a rule of [`log`](crate::log) (the message of its [`crate::LogError`]).
+    #[error("{0}")]
+    BadLog(String),
     /// Too few samples for the fit or the hold-out.
     #[error(
         "the log has {samples} samples: too few for a fit of {fit} and a hold-out of {holdout}"
@@ -150,12 +188,69 @@ pub enum IdentifyError {
     },
     /// The estimate violates θ₁, θ₂ > 0: model (7) makes no sense with it.
     #[error(
-        "the estimate θ = {theta:?} has θ1 or θ2 ≤ 0, which model (7) forbids (time constants); the log is too short, too noisy or not from such a robot"
+        "the estimate θ = [{}] has θ1 or θ2 ≤ 0, which model (7) forbids (time constants); the log is too short, too noisy or not from such a robot",
+        join(theta)
     )]
     NotPhysical {
         /// The estimate.
         theta: [f64; 6],
     },
+    /// A reported number is NaN or infinite: the identification is refused.
+    #[error(
+        "the {metric} is not finite ({value}): the data cannot determine θ (the identified model θ = [{}] {hint})",
+        join(theta)
+    )]
+    NonFinite {
+        /// The metric (`validation RMS error of u`, `standard error of θ3`, ...).
+        metric: String,
+        /// Its value as printed.
+        value: String,
+        /// The estimate.
+        theta: [f64; 6],
+        /// What that usually means.
+        hint: &'static str,
+    },
+    /// The model predicts the held-out data worse than zero does.
+    #[error(
+        "the identified model does not predict the held-out data: validation RMS error of {channel} {} {unit} exceeds the RMS {} {unit} of the measured {channel} itself (the log looks like noise, or not like model (7)); θ = [{}]",
+        Num(*error), Num(*reference), join(theta)
+    )]
+    NoPredictivePower {
+        /// `u` or `ω`.
+        channel: &'static str,
+        /// Unit of the channel.
+        unit: &'static str,
+        /// Validation RMS error.
+        error: f64,
+        /// RMS of the held-out measurements.
+        reference: f64,
+        /// The estimate.
+        theta: [f64; 6],
+    },
+    /// Validating the model would integrate more than [`MAX_INTEGRATION_STEPS`] steps.
+    #[error(
+        "validating the identified model θ = [{}] needs {steps} integration steps ({substeps} per period over {samples} held-out samples), above the limit of {MAX_INTEGRATION_STEPS}: the model is far faster than the sampling",
+        join(theta)
+    )]
+    TooStiff {
+        /// Steps needed.
+        steps: u64,
+        /// Substeps per period.
+        substeps: usize,
+        /// Held-out samples.
+        samples: usize,
+        /// The estimate.
+        theta: [f64; 6],
+    },
+}
+
+/// θ as messages print it.
+fn join(theta: &[f64; 6]) -> String {
+    theta
+        .iter()
+        .map(|v| Num(*v).to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// Result of [`identify`]. Serializes to the `--json` report of `formation identify`.
@@ -184,6 +279,9 @@ pub struct Identification {
     pub validation_samples: usize,
     /// Reconstruction passes performed after the first-order-hold pass.
     pub refinements: usize,
+    /// False when the passes stopped (at `max_refinements` or at
+    /// [`MAX_INTEGRATION_STEPS`]) before the estimate converged.
+    pub converged: bool,
 }
 
 impl Identification {
@@ -253,8 +351,17 @@ fn interval(
 
 /// Simulates the velocities of (7) with parameters `th` through the log's commands from
 /// sample `from` (starting at the measured `u, ω` there) to the end. Returns the RMS
-/// errors of `u` and `ω` against the log over samples `from+1..`.
+/// errors of `u` and `ω` against the log over samples `from+1..`: NaN when there are
+/// none (`from + 1 ≥ len`) or the log's columns have different lengths.
 pub fn simulate_rms(log: &VelocityLog, th: &[f64; 6], from: usize) -> [f64; 2] {
+    let len = log.len();
+    if from.saturating_add(1) >= len
+        || [&log.u_ref, &log.w_ref, &log.u, &log.w]
+            .iter()
+            .any(|c| c.len() != len)
+    {
+        return [f64::NAN; 2];
+    }
     let period = log.period();
     let n = substeps(th, 0.0, period);
     let (mut u, mut w) = (log.u[from], log.w[from]);
@@ -463,27 +570,40 @@ pub fn identify(
     log: &VelocityLog,
     opts: &IdentifyOptions,
 ) -> Result<Identification, IdentifyError> {
-    if !(opts.lambda > 0.0 && opts.lambda.is_finite()) {
+    if !(MIN_LAMBDA..=MAX_LAMBDA).contains(&opts.lambda) {
         return Err(IdentifyError::Option {
             name: "lambda",
             value: opts.lambda,
-            reason: "must be a positive number of rad/s",
+            reason: format!(
+                "must lie in [{}, {}] rad/s",
+                Num(MIN_LAMBDA),
+                Num(MAX_LAMBDA)
+            ),
         });
     }
     if !(opts.holdout > 0.0 && opts.holdout <= 0.9) {
         return Err(IdentifyError::Option {
             name: "holdout",
             value: opts.holdout,
-            reason: "must lie in (0, 0.9]",
+            reason: "must lie in (0, 0.9]".into(),
         });
     }
     if opts.relative_tolerance.is_nan() || opts.relative_tolerance <= 0.0 {
         return Err(IdentifyError::Option {
             name: "relative_tolerance",
             value: opts.relative_tolerance,
-            reason: "must be > 0",
+            reason: "must be > 0".into(),
         });
     }
+    if opts.max_refinements > MAX_REFINEMENTS {
+        return Err(IdentifyError::Option {
+            name: "max_refinements",
+            value: opts.max_refinements as f64,
+            reason: format!("must be at most {MAX_REFINEMENTS}"),
+        });
+    }
+    log.validate("log")
+        .map_err(|e| IdentifyError::BadLog(e.to_string()))?;
     let total = log.len();
     let fit = ((1.0 - opts.holdout) * total as f64).round() as usize;
     let hold = total.saturating_sub(fit);
@@ -514,9 +634,19 @@ pub fn identify(
     };
     let (mut cu, mut cw) = solve(None)?;
     let mut refinements = 0;
+    let mut converged = false;
+    let mut integrated = 0u64;
     let mut previous_change = f64::INFINITY;
     for _ in 0..opts.max_refinements {
         let th = theta_of(&cu, &cw);
+        if !(th[0] > 0.0 && th[1] > 0.0) || th.iter().any(|v| !v.is_finite()) {
+            break;
+        }
+        let cost = (fit as u64).saturating_mul(substeps(&th, opts.lambda, period) as u64);
+        if integrated.saturating_add(cost) > MAX_INTEGRATION_STEPS / 2 {
+            break;
+        }
+        integrated += cost;
         let Some(corr) = corrections(log, fit, opts.lambda, &th) else {
             break;
         };
@@ -532,6 +662,7 @@ pub fn identify(
         cw = nw;
         // converged, or stalled at rounding level
         if change < 1e-10 || (change < 1e-8 && change >= 0.5 * previous_change) {
+            converged = true;
             break;
         }
         previous_change = change;
@@ -563,19 +694,97 @@ pub fn identify(
     let sv = cu.singular_values.iter().chain(&cw.singular_values);
     let smax = sv.clone().fold(0.0f64, |a, &b| a.max(b));
     let smin = sv.fold(f64::INFINITY, |a, &b| a.min(b));
+    let hold_steps = (log.len() - fit - 1) as u64;
+    let ns = substeps(&theta, 0.0, period);
+    let steps = hold_steps.saturating_mul(ns as u64);
+    if steps > MAX_INTEGRATION_STEPS / 2 {
+        return Err(IdentifyError::TooStiff {
+            steps,
+            substeps: ns,
+            samples: hold,
+            theta,
+        });
+    }
     let validation_rms = simulate_rms(log, &theta, fit);
+    let condition_number = smax / smin;
+    let nonfinite = |metric: String, value: f64, hint: &'static str| IdentifyError::NonFinite {
+        metric,
+        value: Num(value).to_string(),
+        theta,
+        hint,
+    };
+    for (i, v) in theta.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(nonfinite(
+                format!("estimate of θ{}", i + 1),
+                *v,
+                "is not finite",
+            ));
+        }
+    }
+    for (i, v) in std_err.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(nonfinite(
+                format!("standard error of θ{}", i + 1),
+                *v,
+                "has no finite uncertainty",
+            ));
+        }
+    }
+    for (c, v) in ["u", "ω"].iter().zip([cu.residual_rms, cw.residual_rms]) {
+        if !v.is_finite() {
+            return Err(nonfinite(
+                format!("residual RMS of the {c} channel"),
+                v,
+                "does not fit",
+            ));
+        }
+    }
+    if !condition_number.is_finite() {
+        return Err(nonfinite(
+            "condition number".into(),
+            condition_number,
+            "comes from a singular regressor",
+        ));
+    }
+    let held =
+        |x: &[f64]| (x[fit + 1..].iter().map(|v| v * v).sum::<f64>() / hold_steps as f64).sqrt();
+    for (k, (channel, unit, reference)) in
+        [("u", "m/s", held(&log.u)), ("ω", "rad/s", held(&log.w))]
+            .into_iter()
+            .enumerate()
+    {
+        let error = validation_rms[k];
+        if !error.is_finite() {
+            return Err(nonfinite(
+                format!("validation RMS error of {channel}"),
+                error,
+                "diverges when simulated over the held-out part",
+            ));
+        }
+        if error > reference {
+            return Err(IdentifyError::NoPredictivePower {
+                channel,
+                unit,
+                error,
+                reference,
+                theta,
+            });
+        }
+    }
     Ok(Identification {
         theta,
         std_err,
         poorly_identified,
         residual_rms: [cu.residual_rms, cw.residual_rms],
-        condition_number: smax / smin,
+        condition_number,
         validation_rms,
         lambda: opts.lambda,
         period,
         fit_samples: fit,
         validation_samples: hold,
         refinements,
+        converged,
     })
 }
 

@@ -2,10 +2,26 @@
 //!
 //! A log is a CSV file with the header `t,u_ref,w_ref,u,w` (in any order; more columns
 //! are allowed and ignored). Each row is one sample at time `t` \[s\]: the commands
-//! `u_ref` [m/s], `w_ref` [rad/s] sent at `t` and held until the next sample (as a real
-//! robot's velocity controller holds them), and the measured velocities `u` [m/s],
-//! `w` [rad/s] at `t`. Samples are taken at a constant period `T`.
+//! `u_ref` \[m/s\], `w_ref` \[rad/s\] sent at `t` and held until the next sample (as a real
+//! robot's velocity controller holds them), and the measured velocities `u` \[m/s\],
+//! `w` \[rad/s\] at `t`. Samples are taken at a constant period `T`.
+//!
+//! # Rules a log must satisfy
+//! Each is checked when a log is read, and a failure names the file, the line (the header
+//! is line 1) and, for a value, the field (1-based) and the column:
+//! - at most [`MAX_LOG_BYTES`] bytes of UTF-8 text (an invalid byte is reported by
+//!   line and column);
+//! - every row has as many fields as the header; the required columns are present;
+//! - every required value is a finite number, `|t| ≤` [`MAX_ABS_TIME`] and
+//!   `|u_ref|, |w_ref|, |u|, |w| ≤` [`MAX_ABS_VALUE`] (no robot is that fast; the bound
+//!   keeps every product the identification forms finite);
+//! - time strictly increases (no duplicated or swapped rows);
+//! - the sampling period `T` (the median interval) lies in
+//!   \[[`MIN_PERIOD`], [`MAX_PERIOD`]\] and every interval is within
+//!   [`PERIOD_TOLERANCE`] of it;
+//! - between [`MIN_SAMPLES`] and [`MAX_SAMPLES`] samples.
 
+use formation_core::io::Num;
 use std::io::{Read, Write};
 use thiserror::Error;
 
@@ -20,7 +36,28 @@ pub const PERIOD_TOLERANCE: f64 = 0.01;
 /// Fewest samples a log may have (fit and hold-out together).
 pub const MIN_SAMPLES: usize = 40;
 
-/// Why a log could not be read. Lines are 1-based lines of the file (the header is 1).
+/// Most samples a log may have (one million: 28 hours at 0.1 s). Bounds the memory and
+/// the time of an identification.
+pub const MAX_SAMPLES: usize = 1_000_000;
+
+/// Largest log file read \[bytes\] (the project's limit for text files, 256 MiB): an
+/// endless file such as `/dev/zero` is refused after that many bytes.
+pub const MAX_LOG_BYTES: u64 = formation_core::io::MAX_TEXT_BYTES;
+
+/// Largest `|u_ref|`, `|w_ref|`, `|u|`, `|w|` a log may hold \[m/s, rad/s\].
+pub const MAX_ABS_VALUE: f64 = 1e6;
+
+/// Largest `|t|` a log may hold \[s\] (about 32 years).
+pub const MAX_ABS_TIME: f64 = 1e9;
+
+/// Shortest sampling period \[s\] (1 µs).
+pub const MIN_PERIOD: f64 = 1e-6;
+
+/// Longest sampling period \[s\].
+pub const MAX_PERIOD: f64 = 60.0;
+
+/// Why a log could not be read. Lines are 1-based lines of the file (the header is 1);
+/// fields are 1-based positions in a row.
 #[derive(Debug, Error)]
 pub enum LogError {
     /// The file could not be read.
@@ -30,6 +67,26 @@ pub enum LogError {
         file: String,
         /// The I/O error.
         source: std::io::Error,
+    },
+    /// The file is larger than [`MAX_LOG_BYTES`].
+    #[error("{file}: the file is larger than the limit of {limit} bytes for a log")]
+    TooLarge {
+        /// The file.
+        file: String,
+        /// The limit \[bytes\].
+        limit: u64,
+    },
+    /// The file is not UTF-8 text.
+    #[error("{file}:{line}:{column}: not UTF-8 text (invalid byte 0x{byte:02x})")]
+    NotUtf8 {
+        /// The file.
+        file: String,
+        /// 1-based line of the invalid byte.
+        line: u64,
+        /// 1-based column (characters) of the invalid byte.
+        column: u64,
+        /// The invalid byte.
+        byte: u8,
     },
     /// The CSV itself is malformed (e.g. a row with too few fields).
     #[error("{file}:{line}: malformed CSV: {message}")]
@@ -43,30 +100,56 @@ pub enum LogError {
     },
     /// A required column is missing from the header.
     #[error(
-        "{file}:1: missing column `{column}` (the header must contain t,u_ref,w_ref,u,w; found {found})"
+        "{file}:1: missing column `{column}` (the header must contain t,u_ref,w_ref,u,w; found {found:?})"
     )]
     MissingColumn {
         /// The file.
         file: String,
         /// The missing column.
         column: &'static str,
-        /// The header as found.
+        /// The header as found (at most 200 characters).
         found: String,
     },
     /// A value is not a number, or is NaN or infinite.
-    #[error("{file}:{line}: column `{column}`: {value:?} is not a finite number")]
+    #[error("{file}:{line}: field {field} (column `{column}`): {value:?} is not a finite number")]
     BadValue {
         /// The file.
         file: String,
         /// 1-based line.
         line: u64,
+        /// 1-based field of the row.
+        field: usize,
         /// The column.
         column: &'static str,
-        /// The text found.
+        /// The text found (at most 40 characters).
         value: String,
     },
-    /// Time does not increase.
-    #[error("{file}:{line}: time t = {t} does not increase (previous sample t = {previous})")]
+    /// A finite value beyond [`MAX_ABS_VALUE`] or [`MAX_ABS_TIME`].
+    #[error(
+        "{file}:{line}: field {field} (column `{column}`): {} is beyond the limit of ±{} {unit} for a log",
+        Num(*value), Num(*limit)
+    )]
+    OutOfRange {
+        /// The file.
+        file: String,
+        /// 1-based line.
+        line: u64,
+        /// 1-based field of the row.
+        field: usize,
+        /// The column.
+        column: &'static str,
+        /// The value.
+        value: f64,
+        /// The limit.
+        limit: f64,
+        /// Unit of the value and limit.
+        unit: &'static str,
+    },
+    /// Time does not increase (a duplicated, swapped or out-of-order row).
+    #[error(
+        "{file}:{line}: time t = {} s does not increase (previous sample t = {} s)",
+        Num(*t), Num(*previous)
+    )]
     TimeNotIncreasing {
         /// The file.
         file: String,
@@ -77,10 +160,23 @@ pub enum LogError {
         /// Time of the previous sample \[s\].
         previous: f64,
     },
+    /// The sampling period is outside \[[`MIN_PERIOD`], [`MAX_PERIOD`]\].
+    #[error(
+        "{file}:{line}: the sampling period {} s (the median interval) is outside the limits [{}, {}] s",
+        Num(*period), Num(MIN_PERIOD), Num(MAX_PERIOD)
+    )]
+    PeriodOutOfRange {
+        /// The file.
+        file: String,
+        /// 1-based line of the second sample.
+        line: u64,
+        /// The log's period (median interval) \[s\].
+        period: f64,
+    },
     /// The sampling period is not constant.
     #[error(
-        "{file}:{line}: sampling interval {interval} s differs from the log's period {period} s (the median interval) by more than {}% (the filters need a constant period)",
-        PERIOD_TOLERANCE * 100.0
+        "{file}:{line}: sampling interval {} s differs from the log's period {} s (the median interval) by more than {}% (the filters need a constant period)",
+        Num(*interval), Num(*period), PERIOD_TOLERANCE * 100.0
     )]
     NonConstantPeriod {
         /// The file.
@@ -104,6 +200,37 @@ pub enum LogError {
         /// Samples needed.
         needed: usize,
     },
+    /// More than [`MAX_SAMPLES`] samples.
+    #[error("{file}:{line}: more than the limit of {limit} samples for a log")]
+    TooManySamples {
+        /// The file.
+        file: String,
+        /// The line of the first sample beyond the limit.
+        line: u64,
+        /// The limit.
+        limit: usize,
+    },
+    /// A log built in memory whose columns have different lengths.
+    #[error("{file}: column `{column}` has {len} values but `t` has {expected}")]
+    Ragged {
+        /// The name of the log.
+        file: String,
+        /// The column.
+        column: String,
+        /// Its length.
+        len: usize,
+        /// The length of `t`.
+        expected: usize,
+    },
+}
+
+/// At most `n` characters of `s` (for echoing file contents in messages).
+fn clip(s: &str, n: usize) -> String {
+    let mut out: String = s.chars().take(n).collect();
+    if s.chars().nth(n).is_some() {
+        out.push('…');
+    }
+    out
 }
 
 /// A velocity log sampled at a constant period (see the module docs).
@@ -111,13 +238,13 @@ pub enum LogError {
 pub struct VelocityLog {
     /// Sample times \[s\], increasing at a constant period.
     pub t: Vec<f64>,
-    /// Forward velocity command held from `t[k]` to `t[k+1]` [m/s].
+    /// Forward velocity command held from `t[k]` to `t[k+1]` \[m/s\].
     pub u_ref: Vec<f64>,
-    /// Angular velocity command held from `t[k]` to `t[k+1]` [rad/s].
+    /// Angular velocity command held from `t[k]` to `t[k+1]` \[rad/s\].
     pub w_ref: Vec<f64>,
-    /// Measured forward velocity at `t[k]` [m/s].
+    /// Measured forward velocity at `t[k]` \[m/s\].
     pub u: Vec<f64>,
-    /// Measured angular velocity at `t[k]` [rad/s].
+    /// Measured angular velocity at `t[k]` \[rad/s\].
     pub w: Vec<f64>,
     /// Extra columns written after the required ones (name, values); ignored when read.
     pub extra: Vec<(String, Vec<f64>)>,
@@ -144,26 +271,58 @@ impl VelocityLog {
         }
     }
 
-    /// Reads a log from CSV text; `file` names it in messages.
+    /// Reads a log from CSV text; `file` names it in messages. At most
+    /// [`MAX_LOG_BYTES`] bytes are read from `reader`.
     ///
     /// # Errors
-    /// A missing column, a value that is not a finite number, time not increasing, a
-    /// non-constant period or fewer than [`MIN_SAMPLES`] samples, each with its line.
+    /// Any rule of the module docs broken, with the line (and field) where it is.
     pub fn from_csv<R: Read>(reader: R, file: &str) -> Result<Self, LogError> {
+        let mut bytes = Vec::new();
+        reader
+            .take(MAX_LOG_BYTES.saturating_add(1))
+            .read_to_end(&mut bytes)
+            .map_err(|source| LogError::Io {
+                file: file.to_string(),
+                source,
+            })?;
+        if bytes.len() as u64 > MAX_LOG_BYTES {
+            return Err(LogError::TooLarge {
+                file: file.to_string(),
+                limit: MAX_LOG_BYTES,
+            });
+        }
+        Self::from_bytes(&bytes, file)
+    }
+
+    /// Reads a log from the bytes of a CSV file; `file` names it in messages.
+    ///
+    /// # Errors
+    /// As [`from_csv`](Self::from_csv).
+    pub fn from_bytes(bytes: &[u8], file: &str) -> Result<Self, LogError> {
+        if let Err(e) = std::str::from_utf8(bytes) {
+            let off = e.valid_up_to();
+            let before = &bytes[..off];
+            let start = before
+                .iter()
+                .rposition(|&b| b == b'\n')
+                .map_or(0, |p| p + 1);
+            let line = before.iter().filter(|&&b| b == b'\n').count() as u64 + 1;
+            let column = std::str::from_utf8(&bytes[start..off]).map_or(0, |s| s.chars().count());
+            return Err(LogError::NotUtf8 {
+                file: file.to_string(),
+                line,
+                column: column as u64 + 1,
+                byte: bytes[off],
+            });
+        }
         let mut rdr = csv::ReaderBuilder::new()
             .has_headers(true)
             .trim(csv::Trim::All)
-            .from_reader(reader);
-        let csv_err = |e: csv::Error| match e.kind() {
-            csv::ErrorKind::Io(_) => LogError::Io {
-                file: file.to_string(),
-                source: std::io::Error::other(e.to_string()),
-            },
-            _ => LogError::Csv {
-                file: file.to_string(),
-                line: e.position().map_or(1, |p| p.line()),
-                message: e.to_string(),
-            },
+            .from_reader(bytes);
+        let csv_err = |e: csv::Error| LogError::Csv {
+            file: file.to_string(),
+            line: e.position().map_or(1, |p| p.line()),
+            message: e.to_string(),
         };
         let header = rdr.headers().map_err(csv_err)?.clone();
         let mut idx = [0usize; 5];
@@ -175,7 +334,7 @@ impl VelocityLog {
                     .ok_or_else(|| LogError::MissingColumn {
                         file: file.to_string(),
                         column: name,
-                        found: header.iter().collect::<Vec<_>>().join(","),
+                        found: clip(&header.iter().collect::<Vec<_>>().join(","), 200),
                     })?;
         }
         let mut log = VelocityLog::default();
@@ -183,8 +342,15 @@ impl VelocityLog {
         let mut lines = Vec::new();
         let mut last_line = 1;
         while rdr.read_record(&mut record).map_err(csv_err)? {
-            let line = record.position().map_or(0, |p| p.line());
+            let line = record.position().map_or(last_line + 1, |p| p.line());
             last_line = line;
+            if log.len() == MAX_SAMPLES {
+                return Err(LogError::TooManySamples {
+                    file: file.to_string(),
+                    line,
+                    limit: MAX_SAMPLES,
+                });
+            }
             let mut v = [0.0; 5];
             for (k, name) in REQUIRED_COLUMNS.iter().enumerate() {
                 let text = record.get(idx[k]).unwrap_or("");
@@ -195,19 +361,10 @@ impl VelocityLog {
                     .ok_or_else(|| LogError::BadValue {
                         file: file.to_string(),
                         line,
+                        field: idx[k] + 1,
                         column: name,
-                        value: text.to_string(),
+                        value: clip(text, 40),
                     })?;
-            }
-            if let Some(&prev) = log.t.last()
-                && v[0] <= prev
-            {
-                return Err(LogError::TimeNotIncreasing {
-                    file: file.to_string(),
-                    line,
-                    t: v[0],
-                    previous: prev,
-                });
             }
             log.t.push(v[0]);
             log.u_ref.push(v[1]);
@@ -216,33 +373,143 @@ impl VelocityLog {
             log.w.push(v[4]);
             lines.push(line);
         }
-        if log.len() < MIN_SAMPLES {
+        log.check_samples(file, |k| lines[k], |k| idx[k] + 1, last_line)?;
+        Ok(log)
+    }
+
+    /// Checks a log built in memory against the rules of the module docs; `name` names it
+    /// in messages, and sample `k` is reported at line `k + 2` and column `j` at field
+    /// `j + 1`, as [`write_csv`](Self::write_csv) would write them.
+    ///
+    /// # Errors
+    /// Columns of different lengths, or any rule of the module docs broken.
+    pub fn validate(&self, name: &str) -> Result<(), LogError> {
+        let n = self.len();
+        for (column, len) in [
+            ("u_ref", self.u_ref.len()),
+            ("w_ref", self.w_ref.len()),
+            ("u", self.u.len()),
+            ("w", self.w.len()),
+        ] {
+            if len != n {
+                return Err(LogError::Ragged {
+                    file: name.to_string(),
+                    column: column.to_string(),
+                    len,
+                    expected: n,
+                });
+            }
+        }
+        if n > MAX_SAMPLES {
+            return Err(LogError::TooManySamples {
+                file: name.to_string(),
+                line: MAX_SAMPLES as u64 + 2,
+                limit: MAX_SAMPLES,
+            });
+        }
+        let line = |k: usize| k as u64 + 2;
+        for k in 0..n {
+            let row = [
+                self.t[k],
+                self.u_ref[k],
+                self.w_ref[k],
+                self.u[k],
+                self.w[k],
+            ];
+            for (j, v) in row.iter().enumerate() {
+                if !v.is_finite() {
+                    return Err(LogError::BadValue {
+                        file: name.to_string(),
+                        line: line(k),
+                        field: j + 1,
+                        column: REQUIRED_COLUMNS[j],
+                        value: Num(*v).to_string(),
+                    });
+                }
+            }
+        }
+        self.check_samples(name, line, |j| j + 1, n as u64 + 1)
+    }
+
+    /// The checks on parsed, finite samples: ranges, increasing time, sample count,
+    /// sampling period.
+    fn check_samples(
+        &self,
+        file: &str,
+        line: impl Fn(usize) -> u64,
+        field: impl Fn(usize) -> usize,
+        last_line: u64,
+    ) -> Result<(), LogError> {
+        let n = self.len();
+        for k in 0..n {
+            let row = [
+                self.t[k],
+                self.u_ref[k],
+                self.w_ref[k],
+                self.u[k],
+                self.w[k],
+            ];
+            for (j, &v) in row.iter().enumerate() {
+                let (limit, unit) = match j {
+                    0 => (MAX_ABS_TIME, "s"),
+                    1 | 3 => (MAX_ABS_VALUE, "m/s"),
+                    _ => (MAX_ABS_VALUE, "rad/s"),
+                };
+                if v.abs() > limit {
+                    return Err(LogError::OutOfRange {
+                        file: file.to_string(),
+                        line: line(k),
+                        field: field(j),
+                        column: REQUIRED_COLUMNS[j],
+                        value: v,
+                        limit,
+                        unit,
+                    });
+                }
+            }
+            if k > 0 && self.t[k] <= self.t[k - 1] {
+                return Err(LogError::TimeNotIncreasing {
+                    file: file.to_string(),
+                    line: line(k),
+                    t: self.t[k],
+                    previous: self.t[k - 1],
+                });
+            }
+        }
+        if n < MIN_SAMPLES {
             return Err(LogError::TooFewSamples {
                 file: file.to_string(),
                 line: last_line,
-                samples: log.len(),
+                samples: n,
                 needed: MIN_SAMPLES,
             });
         }
         // the median interval is the reference, so that one gap is reported where it is
-        let mut intervals: Vec<f64> = log.t.windows(2).map(|w| w[1] - w[0]).collect();
+        let mut intervals: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
         intervals.sort_by(f64::total_cmp);
         let period = intervals[intervals.len() / 2];
-        for (k, &line) in lines.iter().enumerate().skip(1) {
-            let dt = log.t[k] - log.t[k - 1];
+        if !(MIN_PERIOD..=MAX_PERIOD).contains(&period) {
+            return Err(LogError::PeriodOutOfRange {
+                file: file.to_string(),
+                line: line(1),
+                period,
+            });
+        }
+        for k in 1..n {
+            let dt = self.t[k] - self.t[k - 1];
             if (dt - period).abs() > PERIOD_TOLERANCE * period {
                 return Err(LogError::NonConstantPeriod {
                     file: file.to_string(),
-                    line,
+                    line: line(k),
                     interval: dt,
                     period,
                 });
             }
         }
-        Ok(log)
+        Ok(())
     }
 
-    /// Reads a log file.
+    /// Reads a log file (at most [`MAX_LOG_BYTES`] bytes).
     ///
     /// # Errors
     /// See [`from_csv`](Self::from_csv); an unreadable file.
@@ -252,20 +519,50 @@ impl VelocityLog {
             file: file.clone(),
             source,
         })?;
-        Self::from_csv(std::io::BufReader::new(f), &file)
+        Self::from_csv(f, &file)
     }
 
-    /// Writes the log as CSV: `t,u_ref,w_ref,u,w` and then the extra columns.
+    /// Writes the log as CSV: `t,u_ref,w_ref,u,w` and then the extra columns. Numbers
+    /// are written as [`Num`] prints them (shortest form that reads back exactly).
     ///
     /// # Errors
-    /// The writer's I/O errors.
+    /// The writer's I/O errors; `InvalidInput` for columns of different lengths or a
+    /// value that is not finite (nothing is written then).
     pub fn write_csv<W: Write>(&self, w: W) -> std::io::Result<()> {
+        let n = self.len();
+        let columns = [&self.u_ref, &self.w_ref, &self.u, &self.w]
+            .into_iter()
+            .zip(&REQUIRED_COLUMNS[1..])
+            .map(|(c, name)| (*name, c.as_slice()))
+            .chain(
+                self.extra
+                    .iter()
+                    .map(|(name, c)| (name.as_str(), c.as_slice())),
+            );
+        for (name, col) in columns.chain([("t", self.t.as_slice())]) {
+            if col.len() != n {
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::InvalidInput,
+                    format!("column `{name}` has {} values but `t` has {n}", col.len()),
+                ));
+            }
+            if let Some(k) = col.iter().position(|v| !v.is_finite()) {
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::InvalidInput,
+                    format!(
+                        "column `{name}` holds {} at sample {}: a log holds finite numbers only",
+                        Num(col[k]),
+                        k + 1
+                    ),
+                ));
+            }
+        }
         let mut out = csv::Writer::from_writer(w);
         let mut header: Vec<&str> = REQUIRED_COLUMNS.to_vec();
         header.extend(self.extra.iter().map(|(n, _)| n.as_str()));
         out.write_record(&header)?;
         let mut row = Vec::with_capacity(header.len());
-        for k in 0..self.len() {
+        for k in 0..n {
             row.clear();
             for v in [
                 self.t[k],
@@ -274,10 +571,10 @@ impl VelocityLog {
                 self.u[k],
                 self.w[k],
             ] {
-                row.push(format!("{v}"));
+                row.push(Num(v).to_string());
             }
             for (_, col) in &self.extra {
-                row.push(format!("{}", col[k]));
+                row.push(Num(col[k]).to_string());
             }
             out.write_record(&row)?;
         }
