@@ -349,3 +349,57 @@ fn bench_resources_have_limits() {
         assert_bad_input(&out, &needles);
     }
 }
+
+#[test]
+fn failed_writes_exit_one_naming_the_file_and_keep_the_previous_file() {
+    let d = tmp("writes");
+    let out = bin()
+        .current_dir(&d)
+        .args(excite_args(&["--duration", "60", "--noise", "0.005,0.01"]))
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    for args in [
+        vec!["identify", "log.csv", "--out", "missing/robot.ron"],
+        vec![
+            "excite",
+            "--robot",
+            "pioneer3dx-camera",
+            "--duration",
+            "60",
+            "--out",
+            "missing/b.csv",
+        ],
+    ] {
+        let out = bin().current_dir(&d).args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.starts_with("error: cannot write missing/"),
+            "{args:?}: {err}"
+        );
+    }
+    // a refused identification leaves the robot file that was there
+    std::fs::write(d.join("robot.ron"), "previous").unwrap();
+    let noise = (0..40).map(|seed| noise_log(seed, 400)).find(|text| {
+        std::fs::write(d.join("noise.csv"), text).unwrap();
+        let out = bin()
+            .current_dir(&d)
+            .args(["identify", "noise.csv", "--out", "robot.ron"])
+            .output()
+            .unwrap();
+        out.status.code() == Some(2)
+    });
+    assert!(noise.is_some());
+    assert_eq!(
+        std::fs::read_to_string(d.join("robot.ron")).unwrap(),
+        "previous"
+    );
+    // and no temporary file is left behind
+    let hidden: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(hidden.is_empty(), "{hidden:?}");
+}

@@ -66,8 +66,10 @@
 //! - any reported number (θ, standard errors, residuals, condition number, validation
 //!   errors) is not finite, e.g. an identified model that diverges on the hold-out;
 //! - the identified model predicts the held-out velocities of a channel worse than the
-//!   prediction "zero": its validation RMS error exceeds the RMS of the measured values
-//!   (pure noise, or data not from such a robot);
+//!   prediction "zero": its validation RMS error exceeds the RMS of the held-out
+//!   measured values (at least [`RESOLUTION`] times the RMS of the whole channel, so that
+//!   a log ending at rest still validates a good model): pure noise, or data not from
+//!   such a robot;
 //! - validating the model would take more than [`MAX_INTEGRATION_STEPS`] integration
 //!   steps (a model much stiffer than the sampling).
 //!
@@ -212,7 +214,7 @@ pub enum IdentifyError {
     },
     /// The model predicts the held-out data worse than zero does.
     #[error(
-        "the identified model does not predict the held-out data: validation RMS error of {channel} {} {unit} exceeds the RMS {} {unit} of the measured {channel} itself (the log looks like noise, or not like model (7)); θ = [{}]",
+        "the identified model does not predict the held-out data: validation RMS error of {channel} {} {unit} exceeds the RMS {} {unit} of the measured {channel} itself (the log looks like noise or not like model (7), or the held-out part has no motion: a --holdout that covers excited motion may help); θ = [{}]",
         Num(*error), Num(*reference), join(theta)
     )]
     NoPredictivePower {
@@ -747,8 +749,10 @@ pub fn identify(
             "comes from a singular regressor",
         ));
     }
-    let held =
-        |x: &[f64]| (x[fit + 1..].iter().map(|v| v * v).sum::<f64>() / hold_steps as f64).sqrt();
+    // the RMS of the held-out measurements, at least RESOLUTION times the RMS of the
+    // whole channel (a log that ends at rest still validates a good model)
+    let rms = |x: &[f64]| (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
+    let held = |x: &[f64]| rms(&x[fit + 1..]).max(RESOLUTION * rms(x));
     for (k, (channel, unit, reference)) in
         [("u", "m/s", held(&log.u)), ("ω", "rad/s", held(&log.w))]
             .into_iter()

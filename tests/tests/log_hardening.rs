@@ -269,3 +269,37 @@ fn write_csv_refuses_non_finite_values_and_ragged_columns() {
     let e = log.write_csv(&mut Vec::new()).unwrap_err();
     assert!(e.to_string().contains("column `x`"), "{e}");
 }
+
+#[test]
+fn a_log_that_ends_at_rest_without_noise_still_identifies() {
+    // the paper's robot under the excitation, then at rest for the whole hold-out
+    let r = preset("pioneer3dx-camera").unwrap().robot(0.12).unwrap();
+    let mut log = simulate_log(
+        &r,
+        &Excitation::for_limits(r.limits()),
+        0.1,
+        90.0,
+        [0.0; 2],
+        1,
+    )
+    .unwrap();
+    let th = r.theta().0;
+    let (mut u, mut w) = (*log.u.last().unwrap(), *log.w.last().unwrap());
+    let t0 = *log.t.last().unwrap();
+    for k in 1..=400 {
+        // zero commands: (7) decays to rest; integrate finely
+        for _ in 0..1000 {
+            let (du, dw) = robots::identification::velocity_rates(&th, u, w, 0.0, 0.0);
+            u += 1e-4 * du;
+            w += 1e-4 * dw;
+        }
+        log.t.push(t0 + k as f64 * 0.1);
+        log.u_ref.push(0.0);
+        log.w_ref.push(0.0);
+        log.u.push(u);
+        log.w.push(w);
+    }
+    log.extra.clear();
+    let id = identify(&log, &IdentifyOptions::default()).unwrap();
+    assert!(numbers(&id).iter().all(|v| v.is_finite()));
+}
