@@ -403,3 +403,40 @@ fn failed_writes_exit_one_naming_the_file_and_keep_the_previous_file() {
         .collect();
     assert!(hidden.is_empty(), "{hidden:?}");
 }
+
+#[test]
+fn identify_of_a_long_log_with_a_slow_filter_ends_in_bounded_time() {
+    // 200,001 samples and λT = 1e-4: the Newey–West lag alone was 30,000 (hours of work)
+    let d = tmp("long");
+    let out = run_within(
+        {
+            let mut c = bin();
+            c.current_dir(&d).args(excite_args(&[
+                "--duration",
+                "20000",
+                "--noise",
+                "0.005,0.01",
+            ]));
+            c
+        },
+        120,
+    );
+    assert_ok(&out);
+    let out = run_within(
+        {
+            let mut c = bin();
+            c.current_dir(&d)
+                .args(["identify", "log.csv", "--json", "--lambda", "0.001"]);
+            c
+        },
+        120,
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    if out.status.success() {
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert!(all_finite(&v), "{v}");
+    } else {
+        assert_eq!(out.status.code(), Some(2), "{err}");
+    }
+}

@@ -39,7 +39,7 @@
 //! never the normal equations. Reported:
 //! - standard errors from a heteroscedasticity-and-autocorrelation-consistent
 //!   (Newey–West) covariance, because filtered residuals are correlated over about
-//!   `1/(λT)` samples;
+//!   `1/(λT)` samples (lag `⌈3/(λT)⌉`, bounded as [`MAX_COVARIANCE_TERMS`] says);
 //! - the residual RMS of each channel (in the units of the filtered command);
 //! - the condition number of the column-scaled regressor (both channels stacked: the
 //!   ratio of the largest to the smallest singular value over both);
@@ -112,6 +112,25 @@ pub const MAX_REFINEMENTS: usize = 1000;
 /// Most RK4 steps one identification integrates (reconstruction passes and the
 /// validation together): bounds its time (about a minute at worst).
 pub const MAX_INTEGRATION_STEPS: u64 = 1_000_000_000;
+
+/// Most terms `fit samples × lag` of the Newey–West covariance: the lag `⌈3/(λT)⌉`
+/// (at most a quarter of the fit) is reduced to `MAX_COVARIANCE_TERMS / fit` where it
+/// would exceed this (only for λT far below the default 0.1 on long logs), which bounds
+/// the time of the covariance.
+pub const MAX_COVARIANCE_TERMS: usize = 100_000_000;
+
+/// The Newey–West lag for filter pole `lambda`, period `period` and `fit` samples.
+fn newey_west_lag(lambda: f64, period: f64, fit: usize) -> usize {
+    let lag = (3.0 / (lambda * period)).ceil();
+    let lag = if lag.is_finite() {
+        lag as usize
+    } else {
+        usize::MAX
+    };
+    lag.min(fit / 4)
+        .min(MAX_COVARIANCE_TERMS / fit.max(1))
+        .max(1)
+}
 
 /// Names of θ₁..θ₆ in reports (`th1`..`th6`).
 pub const PARAMETER_NAMES: [&str; 6] = ["th1", "th2", "th3", "th4", "th5", "th6"];
@@ -617,8 +636,11 @@ pub fn identify(
         });
     }
     let period = log.period();
-    let lag = ((3.0 / (opts.lambda * period)).ceil() as usize).clamp(1, fit / 4);
-    let solve = |corr: Option<&[[f64; 4]]>| -> Result<(ChannelFit, ChannelFit), IdentifyError> {
+    let lag = newey_west_lag(opts.lambda, period, fit);
+    // the passes need only θ (lag 0); the covariance with the full lag is formed once
+    let solve = |corr: Option<&[[f64; 4]]>,
+                 lag: usize|
+     -> Result<(ChannelFit, ChannelFit), IdentifyError> {
         let r = regression(log, fit, opts.lambda, corr);
         let cu = fit_channel(&r.xu, &r.yu, lag, "u", "θ1, θ3, θ4", ["θ1", "θ3", "θ4"])?;
         let cw = fit_channel(&r.xw, &r.yw, lag, "ω", "θ2, θ5, θ6", ["θ2", "θ5", "θ6"])?;
@@ -634,7 +656,8 @@ pub fn identify(
             cw.theta[2],
         ]
     };
-    let (mut cu, mut cw) = solve(None)?;
+    let (mut cu, mut cw) = solve(None, 0)?;
+    let mut last_corr = None;
     let mut refinements = 0;
     let mut converged = false;
     let mut integrated = 0u64;
@@ -652,7 +675,8 @@ pub fn identify(
         let Some(corr) = corrections(log, fit, opts.lambda, &th) else {
             break;
         };
-        let (nu, nw) = solve(Some(&corr))?;
+        let (nu, nw) = solve(Some(&corr), 0)?;
+        last_corr = Some(corr);
         refinements += 1;
         let new = theta_of(&nu, &nw);
         let change = th
@@ -669,6 +693,8 @@ pub fn identify(
         }
         previous_change = change;
     }
+    // the same θ as the last pass, now with the Newey–West covariance
+    let (cu, cw) = solve(last_corr.as_deref(), lag)?;
     let theta = theta_of(&cu, &cw);
     if !(theta[0] > 0.0 && theta[1] > 0.0) {
         return Err(IdentifyError::NotPhysical { theta });
