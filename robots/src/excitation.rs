@@ -112,8 +112,9 @@ impl Multisine {
 pub const MAX_NOISE: f64 = 1e3;
 
 /// Most RK4 steps one simulated log may take (samples × substeps per period): bounds the
-/// time of `formation excite` (a few tens of seconds at worst).
-pub const MAX_INTEGRATION_STEPS: u64 = 2_000_000_000;
+/// time of `formation excite` (ten to twenty seconds at worst; a million samples of the
+/// paper's robot take 2e7).
+pub const MAX_INTEGRATION_STEPS: u64 = 500_000_000;
 
 /// Forward speed scale used where `u_max` is unbounded [m/s].
 pub const DEFAULT_U: f64 = 0.5;
