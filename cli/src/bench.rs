@@ -1341,7 +1341,7 @@ pub fn main(robots: usize, steps: usize, threads: usize) -> std::process::ExitCo
                     writeln!(out, "{text}").and_then(|()| out.flush())
                 });
             if let Err(e) = printed {
-                return crate::identify::stdout_failed(&e);
+                return crate::stdout_failed(e);
             }
             let [ex, ey, ed, et] = r.final_errors;
             eprintln!(

@@ -6,7 +6,7 @@
 //! failed write leaves no truncated file and exits with status 1 naming the file. Their
 //! standard output is written through [`std::io::Write`] with errors propagated: a
 //! closed pipe (`formation identify log.csv --json | head -c1`) ends the command quietly
-//! with status 1 ([`stdout_failed`]).
+//! with status 1 ([`stdout_failed`](crate::stdout_failed)).
 
 use clap::Args;
 use formation_core::io::{AtomicFile, Num, write_atomic};
@@ -17,16 +17,6 @@ use robots::{
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-
-/// Exit status 1 for a failed write to standard output: quietly for a closed pipe (the
-/// reader has gone, as with `| head`), with `error: cannot write to standard output`
-/// otherwise (e.g. a full disk behind a redirection).
-pub fn stdout_failed(e: &std::io::Error) -> ExitCode {
-    if e.kind() != std::io::ErrorKind::BrokenPipe {
-        eprintln!("error: cannot write to standard output: {e}");
-    }
-    ExitCode::from(1)
-}
 
 /// Arguments of `formation identify`.
 #[derive(Args, Debug)]
@@ -128,7 +118,7 @@ pub fn run_identify(args: &IdentifyArgs) -> ExitCode {
     };
     match printed.and_then(|()| stdout.flush()) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => stdout_failed(&e),
+        Err(e) => crate::stdout_failed(e),
     }
 }
 
@@ -303,7 +293,7 @@ pub fn run_excite(args: &ExciteArgs) -> ExitCode {
     .and_then(|()| out.flush());
     match printed {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => stdout_failed(&e),
+        Err(e) => crate::stdout_failed(e),
     }
 }
 
