@@ -21,6 +21,11 @@ struct Cli {
     /// Do not draw trajectory/errors/commands .svg and .png beside the CSV.
     #[arg(long, global = true)]
     no_plots: bool,
+    /// Let a scenario's robot `file:` paths lead outside the scenario's folder (absolute
+    /// paths, `..`, symbolic links out). Off by default: a scenario file may only name
+    /// files in its own folder or below it, and is otherwise treated as untrusted.
+    #[arg(long, global = true)]
+    allow_outside_files: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -126,6 +131,10 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    formation_cli::scenario::LoadOptions {
+        allow_outside_files: cli.allow_outside_files,
+    }
+    .set_process_default();
     let plots = !cli.no_plots;
     match cli.command {
         None => paper(Path::new("out/paper"), plots),

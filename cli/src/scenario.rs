@@ -2,6 +2,9 @@
 //!
 //! See the README's "Scenario format" for every field with its unit and default.
 
+use formation_core::error::Seconds;
+use formation_core::io::Num;
+use formation_core::simulation::MAX_DELAY_PERIODS;
 use formation_core::{
     CentralizedController, CommandLimits, ControlMode, DeltaSpec, DesiredTrajectory, FormationMap,
     Gains, NoiseSpec, ParameterError, PathTrajectory, PerComponent, Profile, RobotModel, SimConfig,
@@ -13,6 +16,42 @@ use robots::{
 };
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// How far a scenario file is trusted while it is loaded.
+///
+/// A scenario names other files: robot files (`Unicycle(file: Some("robot.ron"), ..)`).
+/// By default (`LoadOptions::default()`) such a path must resolve inside the scenario's
+/// own folder: absolute paths, `..` that climbs out of it and symbolic links that point
+/// out of it are errors, so a scenario received from elsewhere cannot make the program
+/// read (and quote in its messages) any other file the user can read. With
+/// `allow_outside_files` any path is followed, and a syntax error in a file outside the
+/// folder gives only its line and column, never its text.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LoadOptions {
+    /// Follow robot `file:` paths outside the scenario's folder. Default false.
+    pub allow_outside_files: bool,
+}
+
+static ALLOW_OUTSIDE_FILES: AtomicBool = AtomicBool::new(false);
+
+impl LoadOptions {
+    /// The options [`Scenario::load`], [`Scenario::read`], [`Scenario::parse`] and
+    /// [`Scenario::from_ron`] use: [`LoadOptions::default`] unless the program set others
+    /// with [`set_process_default`](Self::set_process_default) (the CLI's
+    /// `--allow-outside-files`).
+    pub fn process_default() -> Self {
+        Self {
+            allow_outside_files: ALLOW_OUTSIDE_FILES.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Makes these the options of every later load in this process that does not pass
+    /// its own (see [`process_default`](Self::process_default)).
+    pub fn set_process_default(self) {
+        ALLOW_OUTSIDE_FILES.store(self.allow_outside_files, Ordering::Relaxed);
+    }
+}
 
 /// The scenario of the paper's Section V, embedded in the binary.
 pub const PAPER_SCENARIO: &str = include_str!("../../scenarios/paper.ron");
@@ -209,9 +248,13 @@ pub struct Scenario<F = FormationSpec> {
     #[serde(default)]
     pub bounds: Option<Bounds>,
     /// Folder that relative robot `file` paths are taken from (the scenario file's own
-    /// folder when loaded by [`Scenario::load`]; the working directory otherwise).
+    /// folder when loaded by [`Scenario::load`]; the working directory otherwise), and
+    /// that they must stay inside unless [`load_options`](Self::load_options) allow more.
     #[serde(skip)]
     pub base_dir: Option<PathBuf>,
+    /// The trust the scenario was loaded with (robot files outside `base_dir`).
+    #[serde(skip)]
+    pub load_options: LoadOptions,
     /// Which control law computes the commands (default the paper's `Dynamic`).
     #[serde(default)]
     pub controller: ControllerKind,
@@ -275,7 +318,8 @@ pub struct Uncertainty {
     /// Uniform measurement noise bounds on positions, heading and velocities.
     #[serde(default)]
     pub noise: NoiseSpec,
-    /// Measurement delay in whole control periods. Default 0.
+    /// Measurement delay in whole control periods, at most
+    /// [`MAX_DELAY_PERIODS`](formation_core::simulation::MAX_DELAY_PERIODS). Default 0.
     #[serde(default)]
     pub delay: usize,
 }
@@ -297,6 +341,22 @@ pub struct MonteCarloSpec {
     /// Disturbance amplitudes are scaled by a factor drawn from `[1 − s, 1 + s]`.
     #[serde(default)]
     pub disturbance_scale: f64,
+}
+
+/// Entry `i` of a per-robot list of `n` robots, or an error naming `field`.
+fn per_robot<'a>(
+    v: &'a [Vec<f64>],
+    i: usize,
+    n: usize,
+    field: &str,
+) -> Result<&'a [f64], ParameterError> {
+    v.get(i).map(Vec::as_slice).ok_or_else(|| {
+        ParameterError::new(
+            field,
+            format!("{} entries", v.len()),
+            format!("needs one entry per robot ({n})"),
+        )
+    })
 }
 
 fn yes() -> bool {
@@ -338,6 +398,15 @@ impl Scenario {
         Self::read(path)
     }
 
+    /// Reads and parses a scenario file with the trust given by `options` (robot files
+    /// outside the scenario's folder, see [`LoadOptions`]).
+    ///
+    /// # Errors
+    /// As [`load`](Self::load).
+    pub fn load_with(path: &Path, options: LoadOptions) -> Result<Self, ScenarioError> {
+        Self::read_with(path, options)
+    }
+
     /// The embedded paper scenario.
     pub fn paper() -> Self {
         Self::from_ron(PAPER_SCENARIO, "scenarios/paper.ron (embedded)")
@@ -353,6 +422,20 @@ impl<F: FormationSource> Scenario<F> {
     /// # Errors
     /// Syntax errors with line:column, then any invalid value with its field.
     pub fn parse(text: &str, file: &str, base_dir: Option<&Path>) -> Result<Self, ScenarioError> {
+        Self::parse_with(text, file, base_dir, LoadOptions::process_default())
+    }
+
+    /// As [`parse`](Self::parse), with the trust given by `options` (robot files outside
+    /// `base_dir`, see [`LoadOptions`]).
+    ///
+    /// # Errors
+    /// As [`parse`](Self::parse).
+    pub fn parse_with(
+        text: &str,
+        file: &str,
+        base_dir: Option<&Path>,
+        options: LoadOptions,
+    ) -> Result<Self, ScenarioError> {
         let mut sc: Self = ron::from_str(text).map_err(|e| ScenarioError::Syntax {
             file: file.to_string(),
             line: e.span.start.line,
@@ -360,6 +443,7 @@ impl<F: FormationSource> Scenario<F> {
             message: e.code.to_string(),
         })?;
         sc.base_dir = base_dir.map(Path::to_path_buf);
+        sc.load_options = options;
         sc.validate().map_err(|source| ScenarioError::Invalid {
             file: file.to_string(),
             source,
@@ -373,9 +457,18 @@ impl<F: FormationSource> Scenario<F> {
     /// # Errors
     /// As [`parse`](Self::parse), or the file cannot be read.
     pub fn read(path: &Path) -> Result<Self, ScenarioError> {
+        Self::read_with(path, LoadOptions::process_default())
+    }
+
+    /// As [`read`](Self::read), with the trust given by `options` (robot files outside
+    /// the scenario's folder, see [`LoadOptions`]).
+    ///
+    /// # Errors
+    /// As [`read`](Self::read).
+    pub fn read_with(path: &Path, options: LoadOptions) -> Result<Self, ScenarioError> {
         let file = path.display().to_string();
         let text = formation_core::LoadError::read(path)?;
-        Self::parse(&text, &file, path.parent())
+        Self::parse_with(&text, &file, path.parent(), options)
     }
 
     /// The formation map.
@@ -418,6 +511,7 @@ impl<F: FormationSource> Scenario<F> {
                 ("psi", r.initial.psi),
                 ("u", r.initial.u),
                 ("w", r.initial.w),
+                ("v", r.initial.v),
             ] {
                 require_finite(format!("{f}.initial.{name}"), v)?;
             }
@@ -474,7 +568,7 @@ impl<F: FormationSource> Scenario<F> {
             return Err(ParameterError::new(
                 "settle_time",
                 self.settle_time,
-                format!("must lie in [0, duration = {}]", self.duration),
+                format!("must lie in [0, duration = {}]", Num(self.duration)),
             ));
         }
         if let Some(b) = &self.bounds {
@@ -496,6 +590,15 @@ impl<F: FormationSource> Scenario<F> {
                 }
             }
             u.noise.validate("uncertainty.noise")?;
+            if u.delay > MAX_DELAY_PERIODS {
+                return Err(ParameterError::new(
+                    "uncertainty.delay",
+                    u.delay,
+                    format!(
+                        "must be at most {MAX_DELAY_PERIODS} control periods (MAX_DELAY_PERIODS)"
+                    ),
+                ));
+            }
             if self.control_mode == ControlMode::Continuous && (!u.noise.is_off() || u.delay > 0) {
                 return Err(ParameterError::new(
                     "uncertainty",
@@ -541,29 +644,62 @@ impl<F: FormationSource> Scenario<F> {
                     "must be < 1 (θ1, θ2 must stay positive)",
                 ));
             }
+            if let Some(u) = &self.uncertainty {
+                // the largest scaled disturbance must stay a valid (finite) signal
+                let k = 1.0 + mc.disturbance_scale;
+                u.disturbance
+                    .scaled(k)
+                    .validate("uncertainty.disturbance")
+                    .map_err(|e| {
+                        ParameterError::new(
+                            "montecarlo.disturbance_scale",
+                            mc.disturbance_scale,
+                            format!("scales the disturbance beyond finite values: {e}"),
+                        )
+                    })?;
+            }
         }
         self.check_desired_in_domain(&map)
     }
 
-    /// The desired formation must stay in the domain of φ₁⁻¹ (e.g. distances > 0): checked
-    /// at every control period before the run (at most 100 000 instants), so a bad
-    /// trajectory is a clear error.
+    /// The desired trajectory and its first two derivatives must be finite, and the
+    /// desired formation must stay in the domain of φ₁⁻¹ (e.g. distances > 0), at every
+    /// control period (at most [`MAX_PERIODS`](formation_core::simulation::MAX_PERIODS)
+    /// + 1 instants): checked before the run, so a bad or overflowing trajectory is a
+    /// clear error naming the time and the component.
     fn check_desired_in_domain(&self, map: &F::Map) -> Result<(), ParameterError> {
         let m = map.dim();
         let d = self.desired_trajectory();
+        let names = map.components();
+        let name = |k: usize| {
+            names
+                .get(k)
+                .map_or_else(|| format!("component {}", k + 1), |c| c.name.clone())
+        };
         let (mut z1, mut z2, mut z3, mut xi) =
             (vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-        // at every control period, or at 100 000 evenly spaced times for very long runs
         let periods = self.sim_config().periods();
-        let samples = periods.min(100_000);
-        let step = periods as f64 * self.control_period / samples as f64;
-        for p in 0..=samples {
-            let t = p as f64 * step;
+        for p in 0..=periods {
+            let t = p as f64 * self.control_period;
             d.sample(t, &mut z1, &mut z2, &mut z3);
+            for (what, v) in [("z1_d", &z1), ("dz1_d/dt", &z2), ("d²z1_d/dt²", &z3)] {
+                if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+                    return Err(ParameterError::new(
+                        "desired",
+                        format!(
+                            "{what} of {} = {} at t = {} s",
+                            name(k),
+                            Num(v[k]),
+                            Seconds(t)
+                        ),
+                        "the desired trajectory and its first two derivatives must be finite at every control period (a value overflowed)",
+                    ));
+                }
+            }
             if let Err(e) = map.inverse(&z1, &mut xi) {
                 return Err(ParameterError::new(
                     "desired",
-                    format!("z1_d(t = {t:.3} s) = {z1:?}"),
+                    format!("z1_d(t = {} s) = {z1:?}", Seconds(t)),
                     format!("the desired formation leaves the formation's domain: {e}"),
                 ));
             }
@@ -591,6 +727,8 @@ impl<F: FormationSource> Scenario<F> {
                     )
                 })
             };
+            let n = self.robots.len();
+            let per_robot = |v, what| per_robot(v, i, n, &format!("{f}.{what}"));
             let plant = match spec {
                 PlantSpec::Theta(t) => Theta(six(t, "Theta")?),
                 PlantSpec::Preset(n) => {
@@ -609,10 +747,16 @@ impl<F: FormationSource> Scenario<F> {
                     Theta(std::array::from_fn(|k| th[k] * (1.0 + r[k])))
                 }
                 PlantSpec::RelativePerRobot(v) => {
-                    let r = six(&v[i], &format!("RelativePerRobot[{i}]"))?;
+                    let r = six(
+                        per_robot(v, "RelativePerRobot")?,
+                        &format!("RelativePerRobot[{i}]"),
+                    )?;
                     Theta(std::array::from_fn(|k| th[k] * (1.0 + r[k])))
                 }
-                PlantSpec::ThetaPerRobot(v) => Theta(six(&v[i], &format!("ThetaPerRobot[{i}]"))?),
+                PlantSpec::ThetaPerRobot(v) => Theta(six(
+                    per_robot(v, "ThetaPerRobot")?,
+                    &format!("ThetaPerRobot[{i}]"),
+                )?),
             };
             let field = format!("{f} (robot {})", i + 1);
             plant.validate(&field)?;
@@ -652,7 +796,13 @@ impl<F: FormationSource> Scenario<F> {
     }
 
     fn build_robot(&self, i: usize) -> Result<RobotBuild, ParameterError> {
-        let e = &self.robots[i];
+        let e = self.robots.get(i).ok_or_else(|| {
+            ParameterError::new(
+                "robots",
+                format!("{} robots", self.robots.len()),
+                format!("there is no robot {}", i + 1),
+            )
+        })?;
         let f = format!("robots[{i}].model");
         match &e.model {
             ModelSpec::Unicycle {
@@ -670,12 +820,9 @@ impl<F: FormationSource> Scenario<F> {
                 theta,
                 a,
             } => {
-                let full = match &self.base_dir {
-                    Some(d) => d.join(path),
-                    None => PathBuf::from(path),
-                };
-                let rf = RobotFile::load(&full).map_err(|err| {
-                    ParameterError::new(format!("{f}.file"), format!("{path:?}"), err.to_string())
+                let field = format!("{f}.file");
+                let rf = self.robot_file(path).map_err(|reason| {
+                    ParameterError::new(field.clone(), format!("{path:?}"), reason)
                 })?;
                 let th = match theta {
                     Some(t) => Theta(t.as_slice().try_into().map_err(|_| {
@@ -772,6 +919,55 @@ impl<F: FormationSource> Scenario<F> {
         }
     }
 
+    /// Loads the robot file at `path` (relative to the scenario's folder), enforcing the
+    /// trust of [`LoadOptions`]: inside the folder (after resolving `..` and symbolic
+    /// links), or anywhere if allowed, but then without quoting the file's text.
+    fn robot_file(&self, path: &str) -> Result<RobotFile, String> {
+        let base = self.base_dir.clone().unwrap_or_else(|| PathBuf::from("."));
+        let base = if base.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            base
+        };
+        let full = base.join(path);
+        let allow = self.load_options.allow_outside_files;
+        let hint = "robot files must be inside the scenario's folder; --allow-outside-files (LoadOptions::allow_outside_files) allows others";
+        if Path::new(path).is_absolute() && !allow {
+            return Err(format!(
+                "an absolute path is outside the scenario's folder {}: {hint}",
+                base.display()
+            ));
+        }
+        let inside = match (base.canonicalize(), full.canonicalize()) {
+            (Ok(b), Ok(p)) => {
+                if p.starts_with(&b) && !p.is_file() {
+                    return Err(format!("{}: not a regular file", full.display()));
+                }
+                p.starts_with(&b)
+            }
+            (Err(e), _) if !allow => {
+                return Err(format!(
+                    "the scenario's folder {} cannot be resolved: {e}",
+                    base.display()
+                ));
+            }
+            (_, Err(e)) if !allow => {
+                return Err(format!("{}: cannot read: {e}", full.display()));
+            }
+            _ => false,
+        };
+        if inside {
+            RobotFile::load(&full).map_err(|e| e.to_string())
+        } else if allow {
+            RobotFile::load_opaque(&full).map_err(|e| e.to_string())
+        } else {
+            Err(format!(
+                "resolves outside the scenario's folder {}: {hint}",
+                base.display()
+            ))
+        }
+    }
+
     /// Prefixes a robot constructor's error field with `robots[i].` (limits) or
     /// `robots[i].model.` (model parameters).
     fn prefix_error(&self, i: usize, err: ParameterError) -> ParameterError {
@@ -786,6 +982,10 @@ impl<F: FormationSource> Scenario<F> {
     }
 
     /// The desired trajectory.
+    ///
+    /// # Panics
+    /// On a `Path` trajectory that [`validate`](Self::validate) rejects (every loaded
+    /// scenario has passed it).
     pub fn desired_trajectory(&self) -> Box<dyn DesiredTrajectory> {
         match &self.desired {
             DesiredSpec::PerComponent(p) => Box::new(PerComponent(p.clone())),
@@ -874,7 +1074,10 @@ impl<F: FormationSource> Scenario<F> {
                     sim = sim.with_noise(Box::new(UniformNoise::new(u.noise, u.seed)?));
                 }
                 if u.delay > 0 {
-                    sim = sim.with_delay(u.delay);
+                    sim = sim.with_delay(u.delay).map_err(|e| ParameterError {
+                        field: "uncertainty.delay".into(),
+                        ..e
+                    })?;
                 }
                 sim
             }

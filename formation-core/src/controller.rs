@@ -43,13 +43,14 @@ impl Gains {
         }
     }
 
-    /// The dense matrix.
+    /// The dense matrix (a missing entry of a short row of an unvalidated `Full` gain is
+    /// read as 0, never out of bounds).
     pub fn matrix(&self) -> DMatrix<f64> {
         match self {
             Gains::Diagonal(d) => DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(d)),
             Gains::Full(rows) => {
                 let m = rows.len();
-                DMatrix::from_fn(m, m, |i, j| rows[i][j])
+                DMatrix::from_fn(m, m, |i, j| rows[i].get(j).copied().unwrap_or(0.0))
             }
         }
     }
@@ -71,23 +72,30 @@ impl Gains {
                 }
             }
             Gains::Full(rows) => {
+                // every row's length first: the symmetry check below reads rows[j][i]
                 for (i, r) in rows.iter().enumerate() {
                     if r.len() != m {
                         return Err(ParameterError::new(
                             format!("{field}[{i}]"),
                             format!("{} entries", r.len()),
-                            format!("each row needs {m}"),
+                            format!("each row of the {m} × {m} matrix needs {m}"),
                         ));
                     }
+                }
+                for (i, r) in rows.iter().enumerate() {
                     for (j, &v) in r.iter().enumerate() {
                         crate::error::require_finite(format!("{field}[{i}][{j}]"), v)?;
+                    }
+                }
+                for (i, r) in rows.iter().enumerate() {
+                    for (j, &v) in r.iter().enumerate() {
                         if (v - rows[j][i]).abs() > 1e-12 * (1.0 + v.abs()) {
                             return Err(ParameterError::new(
                                 format!("{field}[{i}][{j}]"),
                                 v,
                                 format!(
                                     "the gain must be symmetric ({field}[{j}][{i}] = {})",
-                                    rows[j][i]
+                                    crate::io::Num(rows[j][i])
                                 ),
                             ));
                         }

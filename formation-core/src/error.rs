@@ -1,6 +1,28 @@
 //! Errors of `formation-core`, one enum per concern, composed upward with `#[from]`.
 
+use crate::io::Num;
 use thiserror::Error;
+
+/// A time \[s\] as messages print it: three decimals (`12.000`) up to 1e9 s, beyond that
+/// as [`Num`] writes it (`1e300`, not 301 digits).
+///
+/// ```
+/// use formation_core::error::Seconds;
+/// assert_eq!(Seconds(12.0).to_string(), "12.000");
+/// assert_eq!(Seconds(1e300).to_string(), "1e300");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Seconds(pub f64);
+
+impl std::fmt::Display for Seconds {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0.abs() < 1e9 {
+            write!(f, "{:.3}", self.0)
+        } else {
+            write!(f, "{}", Num(self.0))
+        }
+    }
+}
 
 /// A formation map evaluated outside its domain (its singular set or an invalid state).
 ///
@@ -22,7 +44,7 @@ pub enum FormationError {
         min: f64,
     },
     /// A formation-state component is outside the domain of φ₁⁻¹ (e.g. a negative distance).
-    #[error("formation state z{component} = {value} is outside the domain: {reason}")]
+    #[error("formation state z{component} = {} is outside the domain: {reason}", Num(*value))]
     OutOfDomain {
         /// Component index (1-based).
         component: usize,
@@ -42,7 +64,7 @@ pub enum FormationError {
         reason: &'static str,
     },
     /// A value that is not finite (NaN or infinite) reached the map.
-    #[error("non-finite value {value} in {what} component {index}")]
+    #[error("non-finite value {} in {what} component {index}", Num(*value))]
     NonFinite {
         /// "ξ" or "z¹" or "z²".
         what: &'static str,
@@ -132,11 +154,14 @@ pub struct ParameterError {
 
 impl ParameterError {
     /// Builds an error for `field = value`. A value that prints as a number is written as
-    /// [`Num`](crate::io::Num) writes it (`1e308`, not 309 digits).
+    /// [`Num`](crate::io::Num) writes it (`1e308`, not 309 digits), except an integer of
+    /// up to 20 digits, kept exactly (`18446744073709551615`).
     pub fn new(field: impl Into<String>, value: impl ToString, reason: impl Into<String>) -> Self {
         let value = value.to_string();
+        // an integer of at most 20 digits (a count, a u64) is kept exactly as written
+        let integer = value.len() <= 20 && value.parse::<i128>().is_ok();
         let value = match value.parse::<f64>() {
-            Ok(x) if x.is_finite() => crate::io::Num(x).to_string(),
+            Ok(x) if x.is_finite() && !integer => crate::io::Num(x).to_string(),
             _ => value,
         };
         Self {
@@ -170,7 +195,7 @@ pub fn require_finite(field: impl Into<String>, value: f64) -> Result<(), Parame
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SimError {
     /// The robots left the formation map's domain at time `t`.
-    #[error("at t = {t:.3} s the formation left its domain: {source}")]
+    #[error("at t = {} s the formation left its domain: {source}", Seconds(*t))]
     LeftDomain {
         /// Simulated time \[s\].
         t: f64,
@@ -178,7 +203,10 @@ pub enum SimError {
         source: FormationError,
     },
     /// The state became non-finite (the integration diverged).
-    #[error("at t = {t:.3} s robot {robot}'s state became non-finite (component {component})")]
+    #[error(
+        "at t = {} s robot {robot}'s state became non-finite (component {component})",
+        Seconds(*t)
+    )]
     Diverged {
         /// Simulated time \[s\].
         t: f64,
@@ -187,11 +215,28 @@ pub enum SimError {
         /// State component (0-based).
         component: usize,
     },
+    /// The desired trajectory or one of its first two derivatives is not finite at `t`
+    /// (it overflowed): the controller cannot follow it.
+    #[error(
+        "at t = {} s the desired trajectory is not finite: {what} component {component} = {}",
+        Seconds(*t),
+        Num(*value)
+    )]
+    DesiredNotFinite {
+        /// Simulated time \[s\].
+        t: f64,
+        /// "z¹_d", "ż¹_d" or "z̈¹_d".
+        what: &'static str,
+        /// Component (1-based).
+        component: usize,
+        /// Its value (NaN or infinite).
+        value: f64,
+    },
     /// Bad configuration.
     #[error(transparent)]
     Parameter(#[from] ParameterError),
     /// An observer asked to stop with an error (e.g. an I/O failure while logging).
-    #[error("observer failed at t = {t:.3} s: {message}")]
+    #[error("observer failed at t = {} s: {message}", Seconds(*t))]
     Observer {
         /// Simulated time \[s\].
         t: f64,

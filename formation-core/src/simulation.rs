@@ -34,17 +34,30 @@ pub enum ControlMode {
     Continuous,
 }
 
-/// The most integration steps one run may take (about a day of computing at 1 µs a step).
-pub const MAX_STEPS: f64 = 1e11;
+/// The most control periods one run may take: 1 000 000 (a row of `trajectory.csv` and
+/// an observer call each, so this bounds a run's output too).
+pub const MAX_PERIODS: u64 = 1_000_000;
+
+/// The most RK4 integration steps one run may take: 10⁹ (about ten minutes of computing
+/// for a pair of robots; `duration / dt` with `T` a multiple of `dt`).
+pub const MAX_STEPS: u64 = 1_000_000_000;
+
+/// The longest measurement delay [control periods] of [`Simulator::with_delay`]: 10 000
+/// (the delay buffer holds `delay + 1` stacked states).
+pub const MAX_DELAY_PERIODS: usize = 10_000;
+
+/// Relative tolerance of "a whole multiple" in the timing checks: `T / dt` and
+/// `duration / T` must be within `1e-9 ·` ratio of a whole number.
+pub const TIMING_TOLERANCE: f64 = 1e-9;
 
 /// Timing and actuation of a run. Times in seconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimConfig {
-    /// Control period T \[s\] (> 0, a multiple of `dt`).
+    /// Control period T \[s\] (> 0, a multiple of `dt`, at most `duration`).
     pub control_period: f64,
     /// Integration step dt \[s\] (> 0, ≤ T).
     pub dt: f64,
-    /// Simulated duration \[s\] (> 0).
+    /// Simulated duration \[s\] (> 0, a whole multiple of `T`).
     pub duration: f64,
     /// Sampled (ZOH) or continuous control.
     pub mode: ControlMode,
@@ -52,44 +65,107 @@ pub struct SimConfig {
     pub saturate: bool,
 }
 
+/// `a / b` rounded, if it is a whole number ≥ 1 within [`TIMING_TOLERANCE`] (relative).
+fn whole_ratio(a: f64, b: f64) -> Option<f64> {
+    let ratio = a / b;
+    let k = ratio.round();
+    (k >= 1.0 && (ratio - k).abs() <= TIMING_TOLERANCE * ratio.max(1.0)).then_some(k)
+}
+
 impl SimConfig {
-    /// Number of integration steps per control period, after validating the timing.
+    /// Number of integration steps per control period, after validating the timing: the
+    /// run is exactly `duration`, never rounded or lengthened silently.
     ///
     /// # Errors
-    /// A non-positive or non-finite time, `dt > T`, or `T` not a multiple of `dt`.
+    /// A non-positive or non-finite time; `T` not a whole multiple of `dt` (`dt > T`
+    /// included); `T` longer than the duration; the duration not a whole multiple of `T`;
+    /// more than [`MAX_PERIODS`] control periods or [`MAX_STEPS`] integration steps.
+    /// Each error names the field, its value and the other value or the limit.
     pub fn substeps(&self) -> Result<usize, ParameterError> {
+        use crate::io::Num;
         require_positive("control_period", self.control_period)?;
         require_positive("dt", self.dt)?;
         require_positive("duration", self.duration)?;
-        let ratio = self.control_period / self.dt;
-        let k = ratio.round();
-        if k < 1.0 || (ratio - k).abs() > 1e-9 * ratio.max(1.0) {
+        let (t, dt, duration) = (self.control_period, self.dt, self.duration);
+        let Some(k) = whole_ratio(t, dt) else {
             return Err(ParameterError::new(
                 "control_period",
-                self.control_period,
+                t,
                 format!(
-                    "must be a whole multiple of dt = {} (ratio {ratio})",
-                    self.dt
+                    "must be a whole multiple of dt = {} (ratio {})",
+                    Num(dt),
+                    Num(t / dt)
+                ),
+            ));
+        };
+        if t > duration * (1.0 + TIMING_TOLERANCE) {
+            return Err(ParameterError::new(
+                "control_period",
+                t,
+                format!(
+                    "is longer than the duration = {} s: the run would have no whole control period",
+                    Num(duration)
                 ),
             ));
         }
-        let total = (self.duration / self.control_period).round() * k;
-        if total > MAX_STEPS {
+        if k > MAX_STEPS as f64 {
+            return Err(ParameterError::new(
+                "control_period",
+                t,
+                format!(
+                    "with dt = {} this is {} integration steps per control period, more than the limit of {MAX_STEPS} steps a run may take (MAX_STEPS)",
+                    Num(dt),
+                    Num(k)
+                ),
+            ));
+        }
+        let Some(n) = whole_ratio(duration, t) else {
             return Err(ParameterError::new(
                 "duration",
-                self.duration,
+                duration,
                 format!(
-                    "with dt = {} this is {total:.3e} integration steps, more than the {MAX_STEPS:e} a run may take",
-                    self.dt
+                    "must be a whole multiple of control_period = {} s (ratio {}): a run is never shortened or lengthened silently",
+                    Num(t),
+                    Num(duration / t)
+                ),
+            ));
+        };
+        if n > MAX_PERIODS as f64 {
+            return Err(ParameterError::new(
+                "duration",
+                duration,
+                format!(
+                    "with control_period = {} s this is {} control periods, more than the limit of {MAX_PERIODS} a run may take (MAX_PERIODS)",
+                    Num(t),
+                    Num(n)
+                ),
+            ));
+        }
+        let total = n * k;
+        if total > MAX_STEPS as f64 {
+            return Err(ParameterError::new(
+                "duration",
+                duration,
+                format!(
+                    "with dt = {} s this is {} integration steps, more than the limit of {MAX_STEPS} a run may take (MAX_STEPS)",
+                    Num(dt),
+                    Num(total)
                 ),
             ));
         }
         Ok(k as usize)
     }
 
-    /// Number of control periods in the run.
+    /// Number of control periods in the run (`duration / T`; meaningful once
+    /// [`substeps`](Self::substeps) accepted the timing, at least 1 and at most
+    /// [`MAX_PERIODS`] then).
     pub fn periods(&self) -> usize {
-        (self.duration / self.control_period).round().max(1.0) as usize
+        let n = (self.duration / self.control_period).round();
+        if n.is_finite() {
+            n.clamp(1.0, MAX_PERIODS as f64) as usize
+        } else {
+            1
+        }
     }
 }
 
@@ -251,10 +327,20 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
     }
 
     /// Delays every measurement by `periods` whole control periods (sampled mode only).
-    pub fn with_delay(mut self, periods: usize) -> Self {
+    ///
+    /// # Errors
+    /// More than [`MAX_DELAY_PERIODS`] periods (the buffer holds `periods + 1` states).
+    pub fn with_delay(mut self, periods: usize) -> Result<Self, ParameterError> {
+        if periods > MAX_DELAY_PERIODS {
+            return Err(ParameterError::new(
+                "delay",
+                periods,
+                format!("must be at most {MAX_DELAY_PERIODS} control periods (MAX_DELAY_PERIODS)"),
+            ));
+        }
         self.delay = periods;
         self.history = vec![0.0; (periods + 1) * self.state.len()];
-        self
+        Ok(self)
     }
 
     /// The plant's robots (the controller's own unless [`with_plant`](Self::with_plant)).
@@ -313,9 +399,10 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             (false, Some(k)) => &self.history[k * len..(k + 1) * len],
             (false, None) => &self.state[..],
         };
-        self.controller
-            .step(t, states)
-            .map_err(|source| SimError::LeftDomain { t, source })?;
+        let stepped = self.controller.step(t, states).map(|_| ());
+        // a desired value that overflowed is named as such, before what it caused
+        self.check_desired(t)?;
+        stepped.map_err(|source| SimError::LeftDomain { t, source })?;
         let mut count = 0;
         for (i, c) in self.controller.commands().iter().enumerate() {
             let (out, active) = if self.config.saturate {
@@ -392,6 +479,23 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         for j in 0..self.state.len() {
             self.state[j] +=
                 w * (self.k[0][j] + 2.0 * (self.k[1][j] + self.k[2][j]) + self.k[3][j]);
+        }
+        Ok(())
+    }
+
+    /// The desired sample the controller just used must be finite (a trajectory that
+    /// overflows is an error, not a run on saturated commands).
+    fn check_desired(&self, t: f64) -> Result<(), SimError> {
+        let f = self.controller.formation();
+        for (what, v) in [("z¹_d", &f.z1d), ("ż¹_d", &f.z2d), ("z̈¹_d", &f.z2d_dot)] {
+            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+                return Err(SimError::DesiredNotFinite {
+                    t,
+                    what,
+                    component: k + 1,
+                    value: v[k],
+                });
+            }
         }
         Ok(())
     }

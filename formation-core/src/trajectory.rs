@@ -327,7 +327,10 @@ impl Path {
                         return Err(ParameterError::new(
                             format!("{field}.times[{i}]"),
                             t,
-                            format!("times must increase strictly (previous {})", times[i - 1]),
+                            format!(
+                                "times must increase strictly (previous {})",
+                                crate::io::Num(times[i - 1])
+                            ),
                         ));
                     }
                 }

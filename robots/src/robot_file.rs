@@ -100,6 +100,28 @@ impl RobotFile {
         Self::from_ron(&text, &file)
     }
 
+    /// Reads a robot file without quoting its text in messages: a syntax error gives only
+    /// the file and line:column (ron's own messages quote the tokens they found). For
+    /// files the user has not vouched for, e.g. outside a scenario's folder, so an error
+    /// never echoes the contents of a file that is not a robot file.
+    ///
+    /// # Errors
+    /// As [`load`](Self::load), with the syntax message replaced.
+    pub fn load_opaque(path: &std::path::Path) -> Result<Self, RobotFileError> {
+        Self::load(path).map_err(|e| match e {
+            RobotFileError::Syntax {
+                file, line, col, ..
+            } => RobotFileError::Syntax {
+                file,
+                line,
+                col,
+                message: "not a valid robot file (its text is not shown: the file is outside the scenario's folder)"
+                    .into(),
+            },
+            other => other,
+        })
+    }
+
     /// The RON text, with a comment giving θ's units.
     pub fn to_ron(&self) -> String {
         let cfg = ron::ser::PrettyConfig::new().struct_names(true);
