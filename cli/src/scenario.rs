@@ -193,6 +193,12 @@ pub trait FormationSource:
     fn builtin(&self) -> Option<FormationSpec> {
         None
     }
+    /// The number of robots the description is for, if known without building the map:
+    /// checked against the scenario's `robots` before the map is built, so a huge count
+    /// (`robots: 18446744073709551615`) is an error, never a huge allocation.
+    fn robot_count(&self) -> Option<usize> {
+        None
+    }
 }
 
 impl FormationSource for FormationSpec {
@@ -205,6 +211,14 @@ impl FormationSource for FormationSpec {
     }
     fn builtin(&self) -> Option<FormationSpec> {
         Some(self.clone())
+    }
+    fn robot_count(&self) -> Option<usize> {
+        Some(match *self {
+            FormationSpec::PaperPair { .. } => 2,
+            FormationSpec::LeaderDistanceAngle { robots, .. }
+            | FormationSpec::Chain { robots, .. }
+            | FormationSpec::CentroidAndSpread { robots, .. } => robots,
+        })
     }
 }
 
@@ -227,11 +241,13 @@ pub struct Scenario<F = FormationSpec> {
     pub k1: Gains,
     /// K2 [1/s].
     pub k2: Gains,
-    /// Control period T \[s\].
+    /// Control period T \[s\]: a whole multiple of `dt`, at most `duration`.
     pub control_period: f64,
-    /// Integration step dt \[s\]; T must be a multiple of it.
+    /// Integration step dt \[s\].
     pub dt: f64,
-    /// Simulated duration \[s\].
+    /// Simulated duration \[s\]: a whole multiple of T (never rounded), at most
+    /// [`MAX_PERIODS`](formation_core::simulation::MAX_PERIODS) control periods and
+    /// [`MAX_STEPS`](formation_core::simulation::MAX_STEPS) integration steps.
     pub duration: f64,
     /// Errors are judged after this time \[s\].
     pub settle_time: f64,
@@ -491,6 +507,15 @@ impl<F: FormationSource> Scenario<F> {
     pub fn validate(&self) -> Result<(), ParameterError> {
         use formation_core::error::{require_finite, require_positive};
         self.formation.validate()?;
+        if let Some(n) = self.formation.robot_count()
+            && n != self.robots.len()
+        {
+            return Err(ParameterError::new(
+                "robots",
+                format!("{} robots", self.robots.len()),
+                format!("the formation {:?} is for {n} robots", self.formation),
+            ));
+        }
         let map = self.formation_map();
         if self.robots.len() != map.robot_count() {
             return Err(ParameterError::new(

@@ -222,3 +222,31 @@ fn extreme_monte_carlo_ranges_are_errors() {
     }
     load(&mc("initial_position: 0.1, theta_relative: 0.2")).unwrap();
 }
+
+#[test]
+fn huge_formation_robot_count_is_an_error_not_an_allocation() {
+    // the map of 2^64 - 1 robots was built before the robot list was compared
+    let text = include_str!("../../scenarios/chain5_circle.ron")
+        .replace("Chain(robots: 5,", "Chain(robots: 18446744073709551615,");
+    let e = invalid(&text);
+    assert!(
+        e.contains("robots") && e.contains("5 robots") && e.contains("18446744073709551615"),
+        "{e}"
+    );
+}
+
+#[test]
+fn empty_robot_list_is_an_error() {
+    let start = PAPER_SCENARIO.find("    robots: [").unwrap();
+    let end = PAPER_SCENARIO.find("    formation:").unwrap();
+    let text = format!(
+        "{}    robots: [],\n{}",
+        &PAPER_SCENARIO[..start],
+        &PAPER_SCENARIO[end..]
+    );
+    let e = invalid(&text);
+    assert!(
+        e.contains("robots") && e.contains("0 robots") && e.contains("2 robots"),
+        "{e}"
+    );
+}
