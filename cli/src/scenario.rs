@@ -689,9 +689,10 @@ impl<F: FormationSource> Scenario<F> {
 
     /// The desired trajectory and its first two derivatives must be finite, and the
     /// desired formation must stay in the domain of φ₁⁻¹ (e.g. distances > 0), at every
-    /// control period (at most [`MAX_PERIODS`](formation_core::simulation::MAX_PERIODS)
-    /// + 1 instants): checked before the run, so a bad or overflowing trajectory is a
-    /// clear error naming the time and the component.
+    /// control period (at most one more instant than
+    /// [`MAX_PERIODS`](formation_core::simulation::MAX_PERIODS)): checked before the run,
+    /// so a bad or overflowing trajectory is a clear error naming the time and the
+    /// component.
     fn check_desired_in_domain(&self, map: &F::Map) -> Result<(), ParameterError> {
         let m = map.dim();
         let d = self.desired_trajectory();

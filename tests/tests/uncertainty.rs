@@ -498,3 +498,50 @@ fn unicycle_only_options_reject_other_models_clearly() {
     sc.validate().unwrap();
     formation_cli::run_scenario(&sc, None).unwrap();
 }
+
+/// A program that builds the simulator itself (no scenario validation) still gets an
+/// error for a desired trajectory that overflows, not a run on saturated commands.
+#[test]
+fn simulator_stops_on_a_desired_trajectory_that_is_not_finite() {
+    use formation_cli::scenario::DesiredSpec;
+    use formation_core::{Profile, SimError};
+    let mut sc = Scenario::paper();
+    let DesiredSpec::PerComponent(p) = &mut sc.desired else {
+        panic!("the paper's desired trajectory is per component")
+    };
+    // x1 = 0.5 + 1e307 t overflows to inf after t = 17.97 s
+    p[1] = Profile::ConstantRate {
+        value: 0.5,
+        rate: 1e307,
+    };
+    let (mut sim, x0) = sc.build().unwrap();
+    let e = sim.run(&x0, &mut formation_core::NoObserver).unwrap_err();
+    match &e {
+        SimError::DesiredNotFinite {
+            t, component: 2, ..
+        } => assert!((*t - 18.0).abs() < 1e-9, "{e}"),
+        other => panic!("{other:?}"),
+    }
+    let msg = e.to_string();
+    assert!(msg.contains("t = 18.000 s") && msg.contains("inf"), "{msg}");
+}
+
+/// The delay buffer is bounded in the library too.
+#[test]
+fn simulator_delay_is_bounded() {
+    use formation_core::simulation::MAX_DELAY_PERIODS;
+    let sc = Scenario::paper();
+    let (sim, _) = sc.build().unwrap();
+    let e = sim.with_delay(usize::MAX).err().unwrap();
+    assert!(
+        e.field == "delay" && e.reason.contains(&MAX_DELAY_PERIODS.to_string()),
+        "{e}"
+    );
+    let (sim, x0) = sc.build().unwrap();
+    // the longest delay allowed: the controller sees only the first measurement; the run
+    // ends (completed or with a clean error), without a panic
+    let mut sim = sim.with_delay(MAX_DELAY_PERIODS).unwrap();
+    if let Err(e) = sim.run(&x0, &mut formation_core::NoObserver) {
+        assert!(!e.to_string().is_empty());
+    }
+}
