@@ -335,7 +335,7 @@ pub struct Uncertainty {
     #[serde(default)]
     pub noise: NoiseSpec,
     /// Measurement delay in whole control periods, at most
-    /// [`MAX_DELAY_PERIODS`](formation_core::simulation::MAX_DELAY_PERIODS). Default 0.
+    /// [`MAX_DELAY_PERIODS`]. Default 0.
     #[serde(default)]
     pub delay: usize,
 }

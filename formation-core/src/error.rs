@@ -154,7 +154,7 @@ pub struct ParameterError {
 
 impl ParameterError {
     /// Builds an error for `field = value`. A value that prints as a number is written as
-    /// [`Num`](crate::io::Num) writes it (`1e308`, not 309 digits), except an integer of
+    /// [`Num`] writes it (`1e308`, not 309 digits), except an integer of
     /// up to 20 digits, kept exactly (`18446744073709551615`).
     pub fn new(field: impl Into<String>, value: impl ToString, reason: impl Into<String>) -> Self {
         let value = value.to_string();
