@@ -359,6 +359,25 @@ pub struct MonteCarloSpec {
     pub disturbance_scale: f64,
 }
 
+/// True when the relative `path` stays below its starting folder, read as written (no
+/// root or prefix, and no `..` that climbs above the start).
+fn lexically_inside(path: &Path) -> bool {
+    use std::path::Component;
+    let mut depth = 0usize;
+    for c in path.components() {
+        match c {
+            Component::Normal(_) => depth += 1,
+            Component::CurDir => {}
+            Component::ParentDir => match depth.checked_sub(1) {
+                Some(d) => depth = d,
+                None => return false,
+            },
+            Component::RootDir | Component::Prefix(_) => return false,
+        }
+    }
+    true
+}
+
 /// Entry `i` of a per-robot list of `n` robots, or an error naming `field`.
 fn per_robot<'a>(
     v: &'a [Vec<f64>],
@@ -957,24 +976,31 @@ impl<F: FormationSource> Scenario<F> {
         };
         let full = base.join(path);
         let allow = self.load_options.allow_outside_files;
-        let hint = "robot files must be inside the scenario's folder; --allow-outside-files (LoadOptions::allow_outside_files) allows others";
-        if Path::new(path).is_absolute() && !allow {
-            return Err(format!(
-                "an absolute path is outside the scenario's folder {}: {hint}",
-                base.display()
-            ));
+        let canon_base = base.canonicalize();
+        let folder = match &canon_base {
+            Ok(b) => b.display().to_string(),
+            Err(_) => base.display().to_string(),
+        };
+        let outside = || {
+            format!(
+                "is outside the scenario's folder {folder}: robot files must be inside it (--allow-outside-files, LoadOptions::allow_outside_files, allow others)"
+            )
+        };
+        // refused before the file system is asked, so the error says nothing about what
+        // exists outside the folder
+        if !allow && !lexically_inside(Path::new(path)) {
+            return Err(outside());
         }
-        let inside = match (base.canonicalize(), full.canonicalize()) {
+        let inside = match (&canon_base, full.canonicalize()) {
             (Ok(b), Ok(p)) => {
-                if p.starts_with(&b) && !p.is_file() {
+                if p.starts_with(b) && !p.is_file() {
                     return Err(format!("{}: not a regular file", full.display()));
                 }
-                p.starts_with(&b)
+                p.starts_with(b)
             }
             (Err(e), _) if !allow => {
                 return Err(format!(
-                    "the scenario's folder {} cannot be resolved: {e}",
-                    base.display()
+                    "the scenario's folder {folder} cannot be resolved: {e}"
                 ));
             }
             (_, Err(e)) if !allow => {
@@ -987,10 +1013,8 @@ impl<F: FormationSource> Scenario<F> {
         } else if allow {
             RobotFile::load_opaque(&full).map_err(|e| e.to_string())
         } else {
-            Err(format!(
-                "resolves outside the scenario's folder {}: {hint}",
-                base.display()
-            ))
+            // a symbolic link out of the folder
+            Err(format!("resolves to a file that {}", outside()))
         }
     }
 

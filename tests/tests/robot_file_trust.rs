@@ -111,3 +111,24 @@ fn allowing_outside_files_follows_them_without_echoing_their_text() {
     assert_eq!(LoadOptions::default(), LoadOptions::process_default());
     assert!(!LoadOptions::default().allow_outside_files);
 }
+
+#[test]
+fn refusal_does_not_reveal_whether_an_outside_file_exists() {
+    let d = tmp("oracle");
+    std::fs::write(d.join("exists.ron"), ROBOT).unwrap();
+    let a = Scenario::load(&scenario_with_file(&d, "../exists.ron"))
+        .unwrap_err()
+        .to_string();
+    let b = Scenario::load(&scenario_with_file(&d, "../missing.ron"))
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        a.replace("exists", "X"),
+        b.replace("missing", "X"),
+        "the same refusal for both"
+    );
+    assert!(
+        !a.contains("No such file") && !b.contains("No such file"),
+        "{b}"
+    );
+}
