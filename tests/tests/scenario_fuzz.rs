@@ -10,8 +10,9 @@
 //! limits (`MAX_PERIODS`, `MAX_STEPS`), builds, and runs its first control periods
 //! (to an outcome or a clean error).
 //!
-//! The case budget is [`CASES`] (about 20 s in release on one core); set
-//! `PROPTEST_CASES` for a longer run.
+//! The case budget is [`CASES`] (20 000 cases, about 4 s in release on one core; the
+//! tally printed with `--nocapture` also counts the few seed checks of the other test);
+//! set `PROPTEST_CASES` for a longer run (200 000 cases take about 40 s).
 
 use formation_cli::Scenario;
 use formation_cli::scenario::ScenarioError;
