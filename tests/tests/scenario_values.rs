@@ -250,3 +250,19 @@ fn empty_robot_list_is_an_error() {
         "{e}"
     );
 }
+
+#[test]
+fn monte_carlo_scale_that_overflows_the_disturbance_is_an_error() {
+    // (1 + 1) · 1e308 is inf: the randomized copies would run on an infinite force
+    let text = paper_with(
+        "    bounds: Some(",
+        "    uncertainty: Some((disturbance: (du: Constant(1e308)))),\n    montecarlo: Some((disturbance_scale: 1.0)),\n    bounds: Some(",
+    );
+    let e = invalid(&text);
+    assert!(
+        e.contains("montecarlo.disturbance_scale") && e.contains("uncertainty.disturbance.du"),
+        "{e}"
+    );
+    // a scale that keeps it finite loads
+    load(&text.replace("disturbance_scale: 1.0", "disturbance_scale: 0.5")).unwrap();
+}
