@@ -11,12 +11,28 @@
 //!
 //! # Call order
 //! A period is `begin(t)`, then `measure(i, …)` once for every robot `i`, then
-//! `compute()`; [`ControlLoop::update`] does all three. Times must increase strictly.
-//! Calling out of order, measuring a robot twice, a missing robot, a non-finite value
-//! or a time that does not increase is a [`ControlLoopError`], never silently accepted.
-//! After an error in `compute` (e.g. the robots left the formation map's domain) the
+//! `compute()`; [`ControlLoop::update`] does all three. Times must be finite and increase
+//! strictly from one accepted period to the next. Calling out of order, measuring a robot
+//! twice, a missing robot, a non-finite value or a time that does not increase is a
+//! [`ControlLoopError`], never silently accepted. After an error in `compute` (the
+//! robots left the formation map's domain, or the computed command is not finite) the
 //! period is dropped and the loop waits for the next `begin`; [`ControlLoop::abort`]
 //! drops a period by hand.
+//!
+//! # A rejected period changes nothing
+//! Only a period that produces commands changes the loop: its commands become the
+//! previous commands of the rate limits, its time the time the next period must exceed
+//! and the start of the next elapsed interval, and its saturation flags, z¹, z¹_d and
+//! unsaturated commands what the accessors report. A period that fails anywhere (in
+//! `begin`, `measure` or `compute`), or is aborted, leaves all of that exactly as it was,
+//! so the next valid period gives, bit for bit, what it would have given had the failed
+//! one never been tried. In particular a period whose computed command is not finite
+//! (e.g. a measured ω of 1e160) is a [`ControlLoopError::NonFiniteCommand`], and a NaN
+//! never reaches a robot or the rate limits.
+//!
+//! [`ControlLoop::reset`] forgets the previous commands and times (the loop is as
+//! freshly built), e.g. after a time that was accepted but was wrong (t = 1e308 makes
+//! every later time "not increasing").
 //!
 //! No method allocates after construction.
 //!
@@ -83,7 +99,7 @@
 //! // The same period step by step; the order is enforced.
 //! control.begin(0.1)?;
 //! control.measure(0, &measured[0])?;
-//! assert!(control.compute().is_err()); // robot 1 (index 1) not measured yet
+//! assert!(control.compute().is_err()); // robot 2 (index 1) not measured yet
 //! control.measure(1, &measured[1])?;
 //! let commands = control.compute()?;
 //! assert_eq!(commands.len(), 2);
@@ -94,6 +110,7 @@
 use crate::controller::CentralizedController;
 use crate::error::{FormationError, ParameterError, require_positive};
 use crate::formation_map::{Component, FormationMap};
+use crate::io::Num;
 use crate::robot_model::{Command, RobotModel, Telemetry};
 use std::fmt;
 use thiserror::Error;
@@ -126,8 +143,11 @@ impl fmt::Display for Phase {
     }
 }
 
-/// A misuse of the [`ControlLoop`] or a failure of one period. Robot indices are 0-based
-/// (the order of the formation's robots).
+/// A misuse of the [`ControlLoop`] or a failure of one period.
+///
+/// The `index` fields are 0-based positions in the formation's order of robots (as in
+/// [`ControlLoop::measure`]); the messages number robots from 1, as the paper does:
+/// index 0 is "robot 1".
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ControlLoopError {
     /// A method called in the wrong phase.
@@ -141,37 +161,43 @@ pub enum ControlLoopError {
         hint: &'static str,
     },
     /// `begin` with a time that is not finite.
-    #[error("time t = {t} is not finite")]
+    #[error("time t = {} is not finite", Num(*.t))]
     NonFiniteTime {
         /// The time given \[s\].
         t: f64,
     },
-    /// `begin` with a time not later than the previous period's.
-    #[error("time t = {t} s does not increase (previous period at t = {previous} s)")]
+    /// `begin` with a time not later than the last accepted period's.
+    #[error(
+        "time t = {} s does not increase (previous accepted period at t = {} s; reset the loop to start again)",
+        Num(*.t),
+        Num(*.previous)
+    )]
     TimeNotIncreasing {
         /// The time given \[s\].
         t: f64,
-        /// The previous period's time \[s\].
+        /// The last accepted period's time \[s\].
         previous: f64,
     },
     /// A robot index outside `0..robots`.
-    #[error("robot index {index} is out of range: the formation has {robots} robots (0..{robots})")]
+    #[error(
+        "robot index {index} is out of range: the formation has {robots} robots, indexed from 0 (0..{robots})"
+    )]
     RobotIndex {
-        /// The index given.
+        /// The index given (0-based).
         index: usize,
         /// The number of robots.
         robots: usize,
     },
     /// A robot measured twice in one period.
-    #[error("robot {index} was already measured in this period")]
+    #[error("robot {} was already measured in this period", .index + 1)]
     AlreadyMeasured {
-        /// The robot.
+        /// The robot (0-based index).
         index: usize,
     },
     /// A measured value that is NaN or infinite.
-    #[error("robot {index}: measured {field} = {value} is not finite")]
+    #[error("robot {}: measured {field} = {} is not finite", .index + 1, Num(*.value))]
     NonFinite {
-        /// The robot.
+        /// The robot (0-based index).
         index: usize,
         /// `x`, `y`, `psi`, `u` or `w`.
         field: &'static str,
@@ -179,9 +205,12 @@ pub enum ControlLoopError {
         value: f64,
     },
     /// `compute` before every robot was measured.
-    #[error("robot {index} has no measurement in this period ({missing} of {robots} missing)")]
+    #[error(
+        "robot {} has no measurement in this period ({missing} of {robots} missing)",
+        .index + 1
+    )]
     Missing {
-        /// The first robot not measured.
+        /// The first robot not measured (0-based index).
         index: usize,
         /// How many are missing.
         missing: usize,
@@ -197,13 +226,48 @@ pub enum ControlLoopError {
         got: usize,
     },
     /// The measured configuration is outside the formation map's domain.
-    #[error("at t = {t} s the formation is outside its domain: {source}")]
+    #[error("at t = {} s the formation is outside its domain: {source}", Num(*.t))]
     Formation {
         /// The period's time \[s\].
         t: f64,
-        /// What the map reported.
+        /// What the map reported (or the z¹ or z¹_d component that is not finite).
         source: FormationError,
     },
+    /// The command computed for a robot (eq. 14 with μ of eq. 31, before the limits, or
+    /// after them) is NaN or infinite: the measured states are beyond what the
+    /// controller can handle in floating point (e.g. ω = 1e160). The period is dropped:
+    /// no command is sent and the loop is unchanged.
+    #[error(
+        "at t = {} s the command of robot {} is not finite ({field} = {}): no command for this period",
+        Num(*.t),
+        .index + 1,
+        Num(*.value)
+    )]
+    NonFiniteCommand {
+        /// The robot (0-based index).
+        index: usize,
+        /// The period's time \[s\].
+        t: f64,
+        /// `u_ref`, `w_ref` or `v_ref`.
+        field: &'static str,
+        /// The value.
+        value: f64,
+    },
+}
+
+/// `Err(NonFiniteCommand)` for the first non-finite component of robot `index`'s command.
+fn check_command(index: usize, t: f64, c: &Command) -> Result<(), ControlLoopError> {
+    for (field, value) in [("u_ref", c.u_ref), ("w_ref", c.w_ref), ("v_ref", c.v_ref)] {
+        if !value.is_finite() {
+            return Err(ControlLoopError::NonFiniteCommand {
+                index,
+                t,
+                field,
+                value,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The centralized controller as a loop for real robots: per control period, measured
@@ -213,17 +277,22 @@ pub struct ControlLoop<R, F> {
     controller: CentralizedController<R, F>,
     config: LoopConfig,
     phase: Phase,
-    /// Time of the period being measured (or of the last one) \[s\].
-    t: f64,
-    /// Time of the last period that began \[s\].
-    last_begin: Option<f64>,
-    /// Time of the last command sent \[s\].
+    /// Time of the period being measured \[s\].
+    period_t: f64,
+    /// Time of the last accepted period (the last command sent) \[s\].
     last_command: Option<f64>,
     states: Vec<f64>,
     measured: Vec<bool>,
     n_measured: usize,
+    // What the last accepted period produced; a failed period leaves these untouched.
     sent: Vec<Command>,
     saturated: Vec<bool>,
+    unsaturated: Vec<Command>,
+    z1: Vec<f64>,
+    z1_desired: Vec<f64>,
+    // The period being computed, swapped into `sent` and `saturated` when accepted.
+    pending: Vec<Command>,
+    pending_saturated: Vec<bool>,
 }
 
 impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
@@ -238,19 +307,43 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         require_positive("control_period", config.control_period)?;
         let n = controller.fleet().len();
         let len = controller.fleet().state_len();
+        let m = controller.formation().z1().len();
         Ok(Self {
             controller,
             config,
             phase: Phase::Idle,
-            t: 0.0,
-            last_begin: None,
+            period_t: 0.0,
             last_command: None,
             states: vec![0.0; len],
             measured: vec![false; n],
             n_measured: 0,
             sent: vec![Command::default(); n],
             saturated: vec![false; n],
+            unsaturated: vec![Command::default(); n],
+            z1: vec![0.0; m],
+            z1_desired: vec![0.0; m],
+            pending: vec![Command::default(); n],
+            pending_saturated: vec![false; n],
         })
+    }
+
+    /// Forgets the previous commands and times: the loop is as freshly built (no
+    /// previous command for the rate limits, any finite time accepted next, commands,
+    /// flags, z¹ and z¹_d all zero). A period being measured is dropped. Use it when a
+    /// robot stack restarts, or to recover from a time that was accepted but wrong.
+    pub fn reset(&mut self) {
+        self.phase = Phase::Idle;
+        self.period_t = 0.0;
+        self.last_command = None;
+        self.measured.iter_mut().for_each(|m| *m = false);
+        self.n_measured = 0;
+        self.sent.iter_mut().for_each(|c| *c = Command::default());
+        self.saturated.iter_mut().for_each(|s| *s = false);
+        self.unsaturated
+            .iter_mut()
+            .for_each(|c| *c = Command::default());
+        self.z1.iter_mut().for_each(|z| *z = 0.0);
+        self.z1_desired.iter_mut().for_each(|z| *z = 0.0);
     }
 
     /// Number of robots.
@@ -278,7 +371,8 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     ///
     /// # Errors
     /// Called while measuring (the previous period was neither computed nor aborted),
-    /// `t` not finite, or `t` not later than the previous period's time.
+    /// `t` not finite, or `t` not later than the last accepted period's time (periods
+    /// that failed or were aborted do not count). Nothing changes on an error.
     pub fn begin(&mut self, t: f64) -> Result<(), ControlLoopError> {
         if self.phase != Phase::Idle {
             return Err(ControlLoopError::OutOfOrder {
@@ -290,13 +384,12 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         if !t.is_finite() {
             return Err(ControlLoopError::NonFiniteTime { t });
         }
-        if let Some(previous) = self.last_begin
+        if let Some(previous) = self.last_command
             && t <= previous
         {
             return Err(ControlLoopError::TimeNotIncreasing { t, previous });
         }
-        self.t = t;
-        self.last_begin = Some(t);
+        self.period_t = t;
         self.measured.iter_mut().for_each(|m| *m = false);
         self.n_measured = 0;
         self.phase = Phase::Measuring;
@@ -352,9 +445,12 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// Returns one command per robot, in the formation's order.
     ///
     /// # Errors
-    /// Not after `begin`, a robot not measured (the period stays open: measure it), or
-    /// the configuration outside the formation map's domain (the period is dropped and
-    /// the previous commands stay as they were).
+    /// Not after `begin`; a robot not measured (the period stays open: measure it); the
+    /// configuration outside the formation map's domain, or z¹ or z¹_d not finite
+    /// ([`Formation`](ControlLoopError::Formation)); a command, before or after the
+    /// limits, not finite ([`NonFiniteCommand`](ControlLoopError::NonFiniteCommand)).
+    /// In the last two cases the period is dropped and the loop is exactly as before it
+    /// (see the [module documentation](self)).
     pub fn compute(&mut self) -> Result<&[Command], ControlLoopError> {
         if self.phase != Phase::Measuring {
             return Err(ControlLoopError::OutOfOrder {
@@ -372,17 +468,23 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
                 robots,
             });
         }
+        // the period ends here, accepted or not
         self.phase = Phase::Idle;
-        let t = self.t;
-        self.controller
-            .step(t, &self.states)
-            .map_err(|source| ControlLoopError::Formation { t, source })?;
+        let t = self.period_t;
+        let formation = |source| ControlLoopError::Formation { t, source };
+        self.controller.step(t, &self.states).map_err(formation)?;
+        let f = self.controller.formation();
+        FormationError::check_finite("z¹", f.z1()).map_err(formation)?;
+        FormationError::check_finite("z¹_d", f.z1_desired()).map_err(formation)?;
         let elapsed = self
             .last_command
             .map_or(self.config.control_period, |prev| t - prev);
         let first = self.last_command.is_none();
-        for i in 0..robots {
-            let c = self.controller.commands()[i];
+        let commands = self.controller.commands();
+        for (i, c) in commands.iter().enumerate() {
+            check_command(i, t, c)?;
+        }
+        for (i, &c) in commands.iter().enumerate() {
             let (out, active) = if self.config.saturate {
                 let limits = self.controller.fleet().robots()[i].limits();
                 let prev = if first { None } else { Some(self.sent[i]) };
@@ -390,9 +492,17 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
             } else {
                 (c, false)
             };
-            self.sent[i] = out;
-            self.saturated[i] = active;
+            // finite inputs give a finite result unless the limits are invalid
+            check_command(i, t, &out)?;
+            self.pending[i] = out;
+            self.pending_saturated[i] = active;
         }
+        // accepted: commit
+        std::mem::swap(&mut self.sent, &mut self.pending);
+        std::mem::swap(&mut self.saturated, &mut self.pending_saturated);
+        self.unsaturated.copy_from_slice(commands);
+        self.z1.copy_from_slice(f.z1());
+        self.z1_desired.copy_from_slice(f.z1_desired());
         self.last_command = Some(t);
         Ok(&self.sent)
     }
@@ -404,8 +514,9 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     }
 
     /// One whole period: `begin(t)`, `measure` every robot from `states` (one per robot,
-    /// in order), `compute()`. On any error the period is dropped, so the next call can
-    /// go on with a later time.
+    /// in order), `compute()`. On any error the period is dropped and the loop is as it
+    /// was before the call, so the next call can go on (with any time later than the last
+    /// accepted period's).
     ///
     /// # Errors
     /// As [`begin`](Self::begin), [`measure`](Self::measure), [`compute`](Self::compute),
@@ -427,35 +538,39 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         self.compute()
     }
 
-    /// The commands of the last computed period (after the limits), one per robot.
-    /// All zero before the first.
+    /// The commands of the last accepted period (after the limits), one per robot.
+    /// All zero before the first and after a [`reset`](Self::reset).
     pub fn commands(&self) -> &[Command] {
         &self.sent
     }
-    /// Whether a limit clipped robot i's command in the last computed period.
+    /// Whether a limit clipped robot i's command in the last accepted period.
     pub fn saturated(&self) -> &[bool] {
         &self.saturated
     }
-    /// The unsaturated commands (14)+(31) of the last computed period.
+    /// The unsaturated commands (14)+(31) of the last accepted period.
     pub fn unsaturated(&self) -> &[Command] {
-        self.controller.commands()
+        &self.unsaturated
     }
-    /// Time of the last computed (or begun) period \[s\].
+    /// Time of the last accepted period \[s\] (0 before the first and after a reset).
     pub fn time(&self) -> f64 {
-        self.t
+        self.last_command.unwrap_or(0.0)
     }
-    /// z¹ measured in the last computed period.
+    /// z¹ measured in the last accepted period.
     pub fn z1(&self) -> &[f64] {
-        self.controller.formation().z1()
+        &self.z1
     }
-    /// z¹_d of the last computed period.
+    /// z¹_d of the last accepted period.
     pub fn z1_desired(&self) -> &[f64] {
-        self.controller.formation().z1_desired()
+        &self.z1_desired
     }
-    /// The error `z¹_d − z¹` of component `k` in the last computed period, wrapped into
+    /// The error `z¹_d − z¹` of component `k` in the last accepted period, wrapped into
     /// `(−π, π]` for angles (as the controller (31) uses it).
+    ///
+    /// # Panics
+    /// `k` not below the number of components.
     pub fn error(&self, k: usize) -> f64 {
-        let f = self.controller.formation();
-        f.error_component(k, f.z1_desired()[k], f.z1()[k])
+        self.controller
+            .formation()
+            .error_component(k, self.z1_desired[k], self.z1[k])
     }
 }

@@ -147,27 +147,55 @@ impl CommandLimits {
     }
 
     /// Clamps a command to the speed limits and, given the previously sent command and the
-    /// control period `period` \[s\], to the rate limits. Returns the command actually sent
-    /// and whether any limit was active.
+    /// time `period` \[s\] elapsed since it, to the rate limits. Returns the command actually
+    /// sent and whether any limit was active (the result differs from `cmd`).
+    ///
+    /// Total: it never panics, whatever the inputs. A command is only meaningful when
+    /// `cmd` and `previous` are finite, `period ≥ 0` and the limits pass
+    /// [`validate`](Self::validate); a caller must reject a non-finite command before it
+    /// gets here (as [`ControlLoop`](crate::ControlLoop) does). Outside that domain:
+    /// - a NaN component of `cmd` stays NaN (a NaN is never turned into a plausible
+    ///   finite command), and so does a rate-limited component whose `previous` value or
+    ///   `period` is NaN, or whose `period` is negative;
+    /// - a limit that `validate` rejects (NaN or negative) makes its component NaN;
+    /// - ±∞ in `cmd` is clamped like any other value, to the finite limit if there is one.
+    ///
+    /// So the result is finite whenever the inputs are in the domain, and never finite
+    /// from a NaN; a NaN result counts as active.
     pub fn apply(&self, cmd: Command, previous: Option<Command>, period: f64) -> (Command, bool) {
         let mut out = Command {
-            u_ref: cmd.u_ref.clamp(-self.u_max, self.u_max),
-            w_ref: cmd.w_ref.clamp(-self.w_max, self.w_max),
-            v_ref: cmd.v_ref.clamp(-self.v_max, self.v_max),
+            u_ref: clamp_total(cmd.u_ref, -self.u_max, self.u_max),
+            w_ref: clamp_total(cmd.w_ref, -self.w_max, self.w_max),
+            v_ref: clamp_total(cmd.v_ref, -self.v_max, self.v_max),
         };
         if let Some(prev) = previous {
             if let Some(du) = self.du_max {
-                let s = du * period;
-                out.u_ref = out.u_ref.clamp(prev.u_ref - s, prev.u_ref + s);
+                out.u_ref = rate_limit(out.u_ref, prev.u_ref, du, period);
             }
             if let Some(dw) = self.dw_max {
-                let s = dw * period;
-                out.w_ref = out.w_ref.clamp(prev.w_ref - s, prev.w_ref + s);
+                out.w_ref = rate_limit(out.w_ref, prev.w_ref, dw, period);
             }
         }
+        // NaN != NaN, so a NaN result counts as active
         let active = out != cmd;
         (out, active)
     }
+}
+
+/// `x` clamped to `[lo, hi]`; NaN if `x` is NaN or the interval is empty or NaN
+/// (where `f64::clamp` panics).
+fn clamp_total(x: f64, lo: f64, hi: f64) -> f64 {
+    if lo <= hi { x.clamp(lo, hi) } else { f64::NAN }
+}
+
+/// `x` within `rate · period` of `previous`. An infinite rate is no limit (even over a
+/// zero period, where `∞ · 0` would be NaN); NaN when the window is undefined.
+fn rate_limit(x: f64, previous: f64, rate: f64, period: f64) -> f64 {
+    if rate == f64::INFINITY && period >= 0.0 && !previous.is_nan() {
+        return x;
+    }
+    let step = rate * period;
+    clamp_total(x, previous - step, previous + step)
 }
 
 /// A robot model: the plant dynamics, its output point `h`, and the input that

@@ -215,7 +215,8 @@ fn the_call_order_is_enforced() {
         robots: 2,
     }
     .to_string();
-    assert!(e.contains("robot 1") && e.contains("no measurement"), "{e}");
+    // robots are numbered from 1 in messages: index 1 is "robot 2"
+    assert!(e.contains("robot 2") && e.contains("no measurement"), "{e}");
 }
 
 #[test]
@@ -297,4 +298,271 @@ fn rate_limits_use_the_elapsed_time() {
         clipped += c.saturated()[i] as usize;
     }
     assert!(clipped > 0, "the example must exercise a rate limit");
+}
+
+/// The paper's scenario with the Pioneer's rate limits (`du_max`, `dw_max`), so that the
+/// previous command matters for the next one.
+fn rate_limited_paper() -> Scenario {
+    let text = formation_cli::scenario::PAPER_SCENARIO.replace(
+        "limits: Some((u_max: 0.75, w_max: 1.745))",
+        "limits: Some((u_max: 0.75, w_max: 1.745, du_max: Some(0.3), dw_max: Some(1.745)))",
+    );
+    assert_ne!(text, formation_cli::scenario::PAPER_SCENARIO);
+    Scenario::from_ron(&text, "rate-limited").unwrap()
+}
+
+fn bits(commands: &[Command]) -> Vec<[u64; 3]> {
+    commands
+        .iter()
+        .map(|c| [c.u_ref.to_bits(), c.w_ref.to_bits(), c.v_ref.to_bits()])
+        .collect()
+}
+
+/// What a caller sees of a loop between periods: commands (bit for bit), flags, time.
+type Observed = (Vec<[u64; 3]>, Vec<bool>, u64);
+
+fn observable(c: &formation_cli::control::ScenarioLoop) -> Observed {
+    (
+        bits(c.commands()),
+        c.saturated().to_vec(),
+        c.time().to_bits(),
+    )
+}
+
+/// z¹, z¹_d and the unsaturated commands of the last accepted period, bit for bit.
+fn formation_state(
+    c: &formation_cli::control::ScenarioLoop,
+) -> (Vec<u64>, Vec<u64>, Vec<[u64; 3]>) {
+    let b = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    (b(c.z1()), b(c.z1_desired()), bits(c.unsaturated()))
+}
+
+/// Period k of a made-up session: the robots move, and their velocities jump from one
+/// period to the next, so the rate limits clip.
+fn moving(k: usize) -> [Telemetry; 2] {
+    let s = k as f64;
+    let sign = if k.is_multiple_of(2) { 1.0 } else { -1.0 };
+    [
+        Telemetry {
+            x: 0.02 * s,
+            y: -0.3 + 0.01 * s,
+            psi: 0.05 * s,
+            u: 0.1 + 0.3 * sign,
+            w: 0.8 * sign,
+            v: 0.0,
+        },
+        Telemetry {
+            x: -1.0 + 0.03 * s,
+            y: 1.5 - 0.02 * s,
+            psi: -0.04 * s,
+            u: 0.3 - 0.2 * sign,
+            w: -0.6 * sign,
+            v: 0.0,
+        },
+    ]
+}
+
+/// A period whose command is not finite (an extreme but finite measured ω) is rejected
+/// with an error naming the robot, and the loop is left exactly as it was: the next valid
+/// periods give, bit for bit, what a loop that never saw the bad one gives, rate limits
+/// included (before, the NaN command was kept as the previous one and the next period
+/// panicked in `CommandLimits::apply`).
+#[test]
+fn a_non_finite_command_is_rejected_and_changes_no_state() {
+    let sc = rate_limited_paper();
+    let mut c = control_loop(&sc).unwrap();
+    let mut reference = control_loop(&sc).unwrap();
+    let mut t = 0.0;
+    let mut rejected = 0;
+    let mut clipped = 0;
+    for k in 0..12 {
+        let good = moving(k);
+        if k % 3 == 1 {
+            let mut bad = good;
+            bad[k % 2].w = 1e160;
+            let before = observable(&c);
+            let state = formation_state(&c);
+            match c.update(t, &bad) {
+                Err(e @ ControlLoopError::NonFiniteCommand { index, t: at, .. }) => {
+                    assert_eq!(index, k % 2, "{e}");
+                    assert_eq!(at, t);
+                    let msg = e.to_string();
+                    assert!(msg.contains(&format!("robot {}", k % 2 + 1)), "{msg}");
+                    assert!(!msg.contains("robot 0"), "{msg}");
+                }
+                other => panic!("k = {k}: expected NonFiniteCommand, got {other:?}"),
+            }
+            assert_eq!(observable(&c), before, "k = {k}");
+            assert_eq!(formation_state(&c), state, "k = {k}");
+            assert_eq!(c.phase(), Phase::Idle);
+            rejected += 1;
+        }
+        let got = bits(c.update(t, &good).unwrap());
+        let want = bits(reference.update(t, &good).unwrap());
+        assert_eq!(got, want, "k = {k}");
+        assert_eq!(c.saturated(), reference.saturated(), "k = {k}");
+        assert_eq!(formation_state(&c), formation_state(&reference), "k = {k}");
+        clipped += c.saturated().iter().filter(|s| **s).count();
+        t += 0.1;
+    }
+    assert_eq!(rejected, 4);
+    assert!(clipped > 0, "the limits were exercised");
+}
+
+/// A rejected period does not advance time: after a period at t = 0.5 fails (the robots
+/// coincide), t = 0.3 is still later than the last accepted period (t = 0) and is
+/// accepted, with the rate limits measured from t = 0, exactly as a loop that never saw
+/// the failed period.
+#[test]
+fn a_failed_period_does_not_advance_time() {
+    let sc = rate_limited_paper();
+    let (r1, r2) = (at_rest(0.0, -0.3), at_rest(-1.0, 1.5));
+    let mut c = control_loop(&sc).unwrap();
+    c.update(0.0, &[r1, r2]).unwrap();
+    let before = observable(&c);
+    assert!(matches!(
+        c.update(0.5, &[r1, r1]),
+        Err(ControlLoopError::Formation { .. })
+    ));
+    assert_eq!(observable(&c), before);
+    // a period begun and aborted does not advance time either
+    c.begin(0.4).unwrap();
+    c.measure(0, &r1).unwrap();
+    c.abort();
+    assert_eq!(observable(&c), before);
+    let moved = moving(3);
+    let got = bits(c.update(0.3, &moved).unwrap());
+    let mut reference = control_loop(&sc).unwrap();
+    reference.update(0.0, &[r1, r2]).unwrap();
+    let want = bits(reference.update(0.3, &moved).unwrap());
+    assert_eq!(got, want);
+    assert_eq!(c.saturated(), reference.saturated());
+    assert_eq!(c.time(), 0.3);
+}
+
+/// `reset` forgets the previous commands and times: after one period at t = 1e308
+/// every later time is "not increasing"; after a reset the loop is as freshly built.
+#[test]
+fn reset_recovers_from_a_huge_time() {
+    let sc = rate_limited_paper();
+    let mut c = control_loop(&sc).unwrap();
+    let fresh = observable(&c);
+    c.update(0.0, &moving(0)).unwrap();
+    // accepted: the desired trajectory is still finite there
+    c.update(1e308, &moving(1)).unwrap();
+    assert_eq!(c.time(), 1e308);
+    assert!(matches!(
+        c.update(2.0, &moving(2)),
+        Err(ControlLoopError::TimeNotIncreasing { .. })
+    ));
+    c.reset();
+    // a reset also drops a period being measured
+    c.begin(0.5).unwrap();
+    c.measure(0, &moving(0)[0]).unwrap();
+    c.reset();
+    assert_eq!(c.phase(), Phase::Idle);
+    assert_eq!(observable(&c), fresh);
+    let mut reference = control_loop(&sc).unwrap();
+    assert_eq!(formation_state(&c), formation_state(&reference));
+    for k in 0..5 {
+        let t = 0.1 * k as f64;
+        let got = bits(c.update(t, &moving(k)).unwrap());
+        assert_eq!(
+            got,
+            bits(reference.update(t, &moving(k)).unwrap()),
+            "k = {k}"
+        );
+        assert_eq!(c.saturated(), reference.saturated());
+    }
+}
+
+/// Messages number robots from 1 ("robot 1"), as the paper does; the fields stay
+/// 0-based positions.
+#[test]
+fn loop_errors_number_robots_from_one() {
+    let cases = [
+        (ControlLoopError::AlreadyMeasured { index: 0 }, "robot 1"),
+        (
+            ControlLoopError::NonFinite {
+                index: 0,
+                field: "w",
+                value: f64::NAN,
+            },
+            "robot 1",
+        ),
+        (
+            ControlLoopError::Missing {
+                index: 1,
+                missing: 1,
+                robots: 2,
+            },
+            "robot 2",
+        ),
+        (
+            ControlLoopError::NonFiniteCommand {
+                index: 0,
+                t: 0.1,
+                field: "u_ref",
+                value: f64::INFINITY,
+            },
+            "robot 1",
+        ),
+    ];
+    for (e, want) in cases {
+        let msg = e.to_string();
+        assert!(msg.contains(want), "{msg:?} lacks {want:?}");
+        assert!(!msg.contains("robot 0"), "{msg:?}");
+    }
+    let msg = ControlLoopError::RobotIndex {
+        index: 2,
+        robots: 2,
+    }
+    .to_string();
+    assert!(
+        !msg.contains("robot 2 ") && msg.contains("index 2"),
+        "{msg:?}"
+    );
+}
+
+/// `CommandLimits::apply` is total: NaN commands, a NaN previous command, a NaN or
+/// negative period and invalid limits never panic (they used to reach `f64::clamp` with
+/// min > max or NaN); a NaN never becomes a finite command.
+#[test]
+fn command_limits_apply_never_panics() {
+    use formation_core::CommandLimits;
+    let limits = CommandLimits {
+        u_max: 0.75,
+        w_max: 1.745,
+        v_max: f64::INFINITY,
+        du_max: Some(0.3),
+        dw_max: Some(1.745),
+    };
+    let ok = Command::new(0.1, 0.2);
+    let nan = Command::new(f64::NAN, f64::NAN);
+    let (out, active) = limits.apply(nan, Some(ok), 0.1);
+    assert!(out.u_ref.is_nan() && out.w_ref.is_nan() && active);
+    let (out, active) = limits.apply(ok, Some(nan), 0.1);
+    assert!(out.u_ref.is_nan() && out.w_ref.is_nan() && active);
+    for period in [f64::NAN, -1.0] {
+        let (out, _) = limits.apply(ok, Some(ok), period);
+        assert!(out.u_ref.is_nan() && out.w_ref.is_nan(), "{period}");
+    }
+    // infinite commands clamp to the finite limits, as any other value
+    let (out, active) = limits.apply(Command::new(f64::INFINITY, f64::NEG_INFINITY), None, 0.1);
+    assert_eq!((out.u_ref, out.w_ref, active), (0.75, -1.745, true));
+    // limits that `validate` rejects: NaN or negative bounds give NaN, never a panic
+    for bad in [f64::NAN, -1.0] {
+        let l = CommandLimits {
+            u_max: bad,
+            du_max: Some(bad),
+            ..limits
+        };
+        assert!(l.validate("").is_err());
+        let (out, _) = l.apply(ok, Some(ok), 0.1);
+        assert!(out.u_ref.is_nan(), "{bad}");
+        assert_eq!(out.w_ref, 0.2);
+    }
+    // finite inputs with valid limits: the clamps as before
+    let (out, active) = limits.apply(Command::new(2.0, 0.2), Some(ok), 0.1);
+    assert_eq!((out.u_ref, out.w_ref, active), (0.1 + 0.3 * 0.1, 0.2, true));
 }
