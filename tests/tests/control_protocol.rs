@@ -270,3 +270,264 @@ fn lateral_velocity_in_and_out() {
         assert!((v_ref - want[1].v_ref).abs() < 1e-12, "{reply}");
     }
 }
+
+/// Runs `formation control` on raw bytes (which need not be UTF-8).
+fn session_bytes(input: &[u8], scenario: &std::path::Path) -> (Option<i32>, Vec<Value>, String) {
+    let mut child = Command::new(formation_exe())
+        .arg("control")
+        .arg(scenario)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let input = input.to_vec();
+    // write from another thread: the replies must be read while the input is written
+    let writer = std::thread::spawn(move || {
+        let _ = stdin.write_all(&input);
+    });
+    let out = child.wait_with_output().unwrap();
+    writer.join().unwrap();
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let lines = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("reply {l:?}: {e}")))
+        .collect();
+    (
+        out.status.code(),
+        lines,
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+fn commands_of(reply: &Value) -> Vec<(f64, f64)> {
+    reply["commands"]
+        .as_array()
+        .unwrap_or_else(|| panic!("not a command reply: {reply}"))
+        .iter()
+        .map(|c| (c["u_ref"].as_f64().unwrap(), c["w_ref"].as_f64().unwrap()))
+        .collect()
+}
+
+fn error_of(reply: &Value) -> &str {
+    reply["error"]
+        .as_str()
+        .unwrap_or_else(|| panic!("not an error reply: {reply}"))
+}
+
+/// A line with a byte that is not UTF-8 gets an error reply naming the line, and the
+/// loop goes on (before, it ended `formation control` with exit status 1).
+#[test]
+fn a_non_utf8_line_gets_an_error_and_the_loop_goes_on() {
+    let (r1, r2) = (
+        robot(0.0, -0.3, 0.0, 0.0, 0.0),
+        robot(-1.0, 1.5, 0.0, 0.0, 0.0),
+    );
+    let mut input = Vec::new();
+    input.extend_from_slice(request(0.0, &[r1.clone(), r2.clone()]).as_bytes());
+    input.extend_from_slice(b"\n{\"t\":0.1,\"robots\":[\xff\xfe]}\n");
+    input.extend_from_slice(request(0.2, &[r1, r2]).as_bytes());
+    input.push(b'\n');
+    let (code, replies, stderr) = session_bytes(&input, &root().join("scenarios/paper.ron"));
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(replies.len(), 4, "{replies:?}");
+    assert_eq!(replies[2]["line"], 2);
+    let msg = error_of(&replies[2]);
+    assert!(msg.contains("UTF-8") && msg.contains("column 21"), "{msg}");
+    assert_eq!(commands_of(&replies[3]).len(), 2);
+}
+
+/// A line longer than `MAX_LINE_BYTES` is answered with an error naming the limit and
+/// skipped, even when it is otherwise a valid request (padded with blanks); the next
+/// line is served.
+#[test]
+fn an_overlong_line_gets_an_error_and_is_skipped() {
+    use formation_cli::control::MAX_LINE_BYTES;
+    let (r1, r2) = (
+        robot(0.0, -0.3, 0.0, 0.0, 0.0),
+        robot(-1.0, 1.5, 0.0, 0.0, 0.0),
+    );
+    let good = request(0.0, &[r1.clone(), r2.clone()]);
+    let padded = format!("{}{}{}", &good[..1], " ".repeat(MAX_LINE_BYTES), &good[1..]);
+    // at the limit exactly, the line is served
+    let at_limit = format!(
+        "{}{}{}",
+        &good[..1],
+        " ".repeat(MAX_LINE_BYTES - good.len()),
+        &good[1..]
+    );
+    assert_eq!(at_limit.len(), MAX_LINE_BYTES);
+    let input = format!("{padded}\n{}\n{at_limit}\r\n", request(0.1, &[r1, r2]));
+    let (code, replies, stderr) =
+        session_bytes(input.as_bytes(), &root().join("scenarios/paper.ron"));
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(replies.len(), 4, "{replies:?}");
+    assert_eq!(replies[1]["line"], 1);
+    let msg = error_of(&replies[1]);
+    assert!(
+        msg.contains("longer than") && msg.contains(&MAX_LINE_BYTES.to_string()),
+        "{msg}"
+    );
+    assert_eq!(replies[2]["t"], 0.1);
+    assert_eq!(commands_of(&replies[2]).len(), 2);
+    // t = 0 after t = 0.1: refused for its time, so it was read whole
+    assert_eq!(replies[3]["line"], 3);
+    assert!(
+        error_of(&replies[3]).contains("does not increase"),
+        "{}",
+        replies[3]
+    );
+}
+
+/// `{"reset": true}` forgets the previous commands and times: one request at
+/// t = 1e308 no longer blocks the loop for good.
+#[test]
+fn a_reset_request_recovers_from_a_huge_time() {
+    let (r1, r2) = (
+        robot(0.0, -0.3, 0.0, 0.0, 0.0),
+        robot(-1.0, 1.5, 0.0, 0.0, 0.0),
+    );
+    let m = [
+        robot(0.02, -0.29, 0.05, 0.1, 0.2),
+        robot(-0.97, 1.49, 0.03, 0.3, 0.4),
+    ];
+    let input = [
+        request(0.0, &[r1.clone(), r2.clone()]),
+        request(1e308, &[r1.clone(), r2.clone()]),
+        request(0.1, &m),
+        r#"{"reset":true}"#.into(),
+        request(0.1, &m),
+        r#"{"reset":false}"#.into(),
+        r#"{"reset":true,"t":0.2}"#.into(),
+    ]
+    .join("\n")
+        + "\n";
+    let sc_path = root().join("scenarios/mixed.ron");
+    let (code, replies, stderr) = session(&input, &sc_path);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(replies.len(), 8, "{replies:?}");
+    assert!(replies[2]["commands"].is_array(), "{}", replies[2]);
+    assert!(error_of(&replies[3]).contains("does not increase"));
+    assert!(error_of(&replies[3]).contains("reset"), "{}", replies[3]);
+    assert_eq!(replies[4], serde_json::json!({"line": 4, "reset": true}));
+    // after the reset, t = 0.1 is the first period of a fresh loop
+    let sc = Scenario::load(&sc_path).unwrap();
+    let mut fresh = control_loop(&sc).unwrap();
+    let tel = |x: f64, y: f64, psi: f64, u: f64, w: f64| Telemetry {
+        x,
+        y,
+        psi,
+        u,
+        w,
+        v: 0.0,
+    };
+    let want = fresh
+        .update(
+            0.1,
+            &[
+                tel(0.02, -0.29, 0.05, 0.1, 0.2),
+                tel(-0.97, 1.49, 0.03, 0.3, 0.4),
+            ],
+        )
+        .unwrap()
+        .to_vec();
+    let got = commands_of(&replies[5]);
+    for (g, w) in got.iter().zip(&want) {
+        assert_eq!(*g, (w.u_ref, w.w_ref));
+    }
+    assert!(
+        error_of(&replies[6]).contains("`reset` must be true"),
+        "{}",
+        replies[6]
+    );
+    assert!(error_of(&replies[7]).contains("only"), "{}", replies[7]);
+}
+
+/// In a scenario with rate limits, a request whose command is not finite (ω = 1e160)
+/// gets an error reply naming the robot as `robots[i]`, and the next valid request gets
+/// exactly the commands it would have got without it (before, the next request panicked
+/// and ended the loop with exit status 101).
+#[test]
+fn a_non_finite_command_is_refused_and_the_next_request_is_unaffected() {
+    let sc_path = root().join("scenarios/mixed.ron");
+    let p0 = robot(0.0, -0.3, 0.1, 0.2, 0.1);
+    let o0 = r#"{"x":-1.0,"y":1.5,"psi":0.2,"u":0.3,"w":0.1,"v":0.1}"#.to_string();
+    let p1 = robot(0.05, -0.28, 0.2, 0.5, -0.6);
+    let o1 = r#"{"x":-0.95,"y":1.45,"psi":0.1,"u":-0.2,"w":0.4,"v":-0.3}"#.to_string();
+    let bad = robot(0.05, -0.28, 0.2, 0.5, 1e160);
+    let input = [
+        request(0.0, &[p0.clone(), o0.clone()]),
+        request(0.1, &[bad, o1.clone()]),
+        request(0.2, &[p1.clone(), o1.clone()]),
+    ]
+    .join("\n")
+        + "\n";
+    let (code, replies, stderr) = session(&input, &sc_path);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(replies.len(), 4);
+    let msg = error_of(&replies[2]);
+    assert!(
+        msg.contains("robots[0]") && msg.contains("not finite"),
+        "{msg}"
+    );
+    assert!(!msg.contains("robot 0"), "{msg}");
+    assert_eq!(replies[2]["t"], 0.1);
+    // the reference: the library fed only the accepted requests
+    let sc = Scenario::load(&sc_path).unwrap();
+    let mut lib = control_loop(&sc).unwrap();
+    let tel = |x, y, psi, u, w, v| Telemetry { x, y, psi, u, w, v };
+    lib.update(
+        0.0,
+        &[
+            tel(0.0, -0.3, 0.1, 0.2, 0.1, 0.0),
+            tel(-1.0, 1.5, 0.2, 0.3, 0.1, 0.1),
+        ],
+    )
+    .unwrap();
+    let want = lib
+        .update(
+            0.2,
+            &[
+                tel(0.05, -0.28, 0.2, 0.5, -0.6, 0.0),
+                tel(-0.95, 1.45, 0.1, -0.2, 0.4, -0.3),
+            ],
+        )
+        .unwrap()
+        .to_vec();
+    assert!(lib.saturated()[0], "robot 1's rate limit is exercised");
+    let got = commands_of(&replies[3]);
+    for (g, w) in got.iter().zip(&want) {
+        assert_eq!(*g, (w.u_ref, w.w_ref));
+    }
+}
+
+/// A closed standard output (the robot stack went away) ends the command quietly with
+/// exit status 1, never a panic (101) and never 0.
+#[test]
+fn a_closed_stdout_ends_quietly_with_status_1() {
+    let mut child = Command::new(formation_exe())
+        .arg("control")
+        .arg(root().join("scenarios/paper.ron"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let r = [
+        robot(0.0, -0.3, 0.0, 0.0, 0.0),
+        robot(-1.0, 1.5, 0.0, 0.0, 0.0),
+    ];
+    let mut stdin = child.stdin.take().unwrap();
+    for k in 0..50 {
+        // the command may already have ended: the write then fails, which is fine
+        if writeln!(stdin, "{}", request(k as f64 * 0.1, &r)).is_err() {
+            break;
+        }
+    }
+    drop(stdin);
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(String::from_utf8_lossy(&out.stderr), "", "quietly");
+}
