@@ -3,14 +3,16 @@
 //! controller without linking Rust.
 //!
 //! # Protocol
-//! On start the command writes one line describing the loop:
+//! On start the command writes one line describing the loop (`max_line_bytes` is
+//! [`MAX_LINE_BYTES`]):
 //!
 //! ```text
-//! {"ready":true,"scenario":"paper","robots":2,"control_period":0.1,"states":["d12","x1","y1","theta_c"],"units":["m","m","m","rad"]}
+//! {"ready":true,"scenario":"paper","robots":2,"control_period":0.1,"states":["d12","x1","y1","theta_c"],"units":["m","m","m","rad"],"max_line_bytes":1048576}
 //! ```
 //!
 //! Then, for every line it reads, one line back. A request carries the time `t` \[s\]
-//! (strictly increasing) and every robot's measured state, in the formation's order:
+//! (finite, and later than the last request that got commands) and every robot's
+//! measured state, in the formation's order:
 //! `x, y` of the output point `h` \[m\], heading `psi` \[rad\], forward velocity `u` [m/s],
 //! angular velocity `w` [rad/s], and for omnidirectional robots the lateral velocity `v`
 //! [m/s] (optional, default 0; unicycles ignore it):
@@ -22,25 +24,60 @@
 //! The reply gives each robot's commands `(u_ref [m/s], w_ref [rad/s])` (and `v_ref`
 //! [m/s] for an omnidirectional robot) after the
 //! scenario's limits, whether a limit clipped them, and the formation state `z` with its
-//! desired value `z_des` (units as in the ready line):
+//! desired value `z_des` (units as in the ready line). Every number in it is finite:
 //!
 //! ```text
 //! {"t":0.0,"commands":[{"u_ref":0.1,"w_ref":-0.2},{"u_ref":0.75,"w_ref":1.745}],"saturated":[false,true],"z":[...],"z_des":[...]}
 //! ```
 //!
-//! A line that cannot be used gets `{"line":N,"t":T,"error":"..."}` instead (`t` is null
-//! when the line had no readable time) and the loop goes on; no command is produced for
-//! it, so the robots keep their previous commands. Blank lines are ignored. End of input
-//! ends the command with exit status 0.
+//! ## Errors
+//! A line that cannot be used gets `{"line":N,"t":T,"error":"..."}` instead and the loop
+//! goes on. `N` is the line's number (from 1, counting every line read, blank ones
+//! included); `t` is the request's time, or null when no time was read before the
+//! problem. A refused line changes nothing: no command is produced for it (the robots
+//! keep their previous commands), and the loop's state (previous commands for the rate
+//! limits, the time the next request must exceed) is exactly as before it, so the next
+//! request gets the commands it would have got had the refused one never been sent.
+//! Refused are:
+//! - a line with a byte sequence that is not UTF-8 (the message gives the column of the
+//!   first bad byte);
+//! - a line longer than [`MAX_LINE_BYTES`] (1 MiB, the line end not counted): it is
+//!   skipped up to its newline without being held in memory;
+//! - malformed JSON (with the column), anything but an object, an unknown or repeated
+//!   field, a missing or mistyped `t` or `robots`, a robot state with a missing,
+//!   unknown or mistyped field (named as a path: `robots[0]`, positions from 0);
+//! - a `robots` array with another number of entries than the formation has robots
+//!   (entries beyond the formation's are not stored);
+//! - a time that does not increase; a configuration outside the formation map's
+//!   domain (robots are numbered from 1 in that message: "robots 1 and 2 coincide");
+//!   a command that is not finite (the measured state is beyond what the controller can
+//!   compute, e.g. `w` = 1e160; the message names the robot as `robots[i]`).
+//!
+//! Blank lines (only white space) are ignored and get no reply.
+//!
+//! ## Reset
+//! `{"reset":true}` (and no other field) resets the loop to its state on start: no
+//! previous commands (the next command has no rate limit) and no previous time (any
+//! finite `t` is accepted next). The reply is `{"line":N,"reset":true}`. Use it when the
+//! robot stack restarts its clock, or to recover from a wrong time: after a request at
+//! t = 1e308 every later time is refused as "does not increase" until a reset.
+//!
+//! ## End and exit status
+//! End of input ends the command with exit status 0. A failure to read standard input,
+//! or to write a reply, ends it with exit status 1: with a message on standard error,
+//! except for a closed standard output (broken pipe: the reader went away), which ends
+//! it quietly. A scenario that cannot be loaded is exit status 2 before the ready line.
 
 use crate::scenario::Scenario;
+use formation_core::io::Num;
 use formation_core::{
     ControlLoop, ControlLoopError, LoopConfig, ParameterError, RobotModel, Telemetry,
 };
 use formations::AnyFormation;
+use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
-use std::io::{BufRead, Write};
+use std::fmt;
+use std::io::{self, BufRead, Read, Write};
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -72,6 +109,15 @@ pub fn control_loop(scenario: &Scenario) -> Result<ScenarioLoop, ParameterError>
     )
 }
 
+/// The longest request line `formation control` reads \[bytes\], its line end (`\n` or
+/// `\r\n`) not counted: 1 MiB. A longer line is answered with an error and skipped up to
+/// its newline without being held in memory.
+pub const MAX_LINE_BYTES: usize = 1 << 20;
+
+/// The longest piece of a request echoed in an error message (an unknown field's name,
+/// a mistyped value) \[bytes\].
+const MAX_ECHO_BYTES: usize = 200;
+
 /// One robot's measured state in a request.
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -85,6 +131,19 @@ struct RobotState {
     v: f64,
 }
 
+impl From<RobotState> for Telemetry {
+    fn from(s: RobotState) -> Self {
+        Telemetry {
+            x: s.x,
+            y: s.y,
+            psi: s.psi,
+            u: s.u,
+            w: s.w,
+            v: s.v,
+        }
+    }
+}
+
 /// The first line written.
 #[derive(Serialize)]
 struct Ready<'a> {
@@ -94,6 +153,7 @@ struct Ready<'a> {
     control_period: f64,
     states: Vec<&'a str>,
     units: Vec<&'a str>,
+    max_line_bytes: usize,
 }
 
 #[derive(Serialize)]
@@ -121,6 +181,12 @@ struct ErrorReply<'a> {
     error: &'a str,
 }
 
+#[derive(Serialize)]
+struct ResetReply {
+    line: usize,
+    reset: bool,
+}
+
 /// Counts of one session.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Session {
@@ -128,9 +194,11 @@ pub struct Session {
     pub commands: usize,
     /// Lines that got an error.
     pub errors: usize,
+    /// Reset requests.
+    pub resets: usize,
 }
 
-/// Why a line was not used: the message and the time, if it was readable.
+/// Why a line was not used: the message and the time, if it was read before the problem.
 struct LineError {
     t: Option<f64>,
     message: String,
@@ -143,80 +211,423 @@ fn line_error(t: Option<f64>, message: impl Into<String>) -> LineError {
     }
 }
 
-/// Parses one request into `states`; returns its time.
-fn parse_request(text: &str, states: &mut Vec<Telemetry>) -> Result<f64, LineError> {
-    let value: Value = serde_json::from_str(text).map_err(|e| {
-        // serde_json appends " at line L column C"; within one line the column suffices
-        let message = e.to_string();
-        let message = message
-            .rfind(" at line ")
-            .map_or(message.as_str(), |i| &message[..i]);
-        line_error(
-            None,
-            format!("malformed JSON at column {}: {message}", e.column()),
-        )
-    })?;
-    let Value::Object(obj) = value else {
-        return Err(line_error(
-            None,
-            "expected a JSON object {\"t\": ..., \"robots\": [...]}",
-        ));
-    };
-    if let Some(k) = obj.keys().find(|k| *k != "t" && *k != "robots") {
-        return Err(line_error(
-            obj.get("t").and_then(Value::as_f64),
-            format!("unknown field `{k}` (a request has `t` and `robots`)"),
-        ));
+/// `s`, cut to [`MAX_ECHO_BYTES`] (at a character boundary) with `…` when longer.
+fn shorten(s: &str) -> String {
+    if s.len() <= MAX_ECHO_BYTES {
+        return s.to_owned();
     }
-    let t = match obj.get("t") {
-        None => return Err(line_error(None, "missing field `t` (time in seconds)")),
-        Some(v) => v
-            .as_f64()
-            .ok_or_else(|| line_error(None, format!("`t` must be a number, got {v}")))?,
-    };
-    let robots = match obj.get("robots") {
-        None => return Err(line_error(Some(t), "missing field `robots`")),
-        Some(Value::Array(a)) => a,
-        Some(v) => {
-            return Err(line_error(
-                Some(t),
-                format!("`robots` must be an array of robot states, got {v}"),
-            ));
-        }
-    };
-    states.clear();
-    for (i, r) in robots.iter().enumerate() {
-        let s = RobotState::deserialize(r)
-            .map_err(|e| line_error(Some(t), format!("robots[{i}]: {e}")))?;
-        states.push(Telemetry {
-            x: s.x,
-            y: s.y,
-            psi: s.psi,
-            u: s.u,
-            w: s.w,
-            v: s.v,
-        });
+    let mut end = MAX_ECHO_BYTES;
+    while !s.is_char_boundary(end) {
+        end -= 1;
     }
-    Ok(t)
+    format!("{}…", &s[..end])
 }
 
-fn write_json(out: &mut impl Write, value: &impl Serialize) -> std::io::Result<()> {
-    serde_json::to_writer(&mut *out, value)?;
-    out.write_all(b"\n")?;
-    out.flush()
+/// A serde_json message without its " at line L column C" (a request is one line).
+fn without_position(message: &str) -> &str {
+    message
+        .rfind(" at line ")
+        .map_or(message, |i| &message[..i])
+}
+
+/// A parsed request line.
+enum Request {
+    /// `{"t": …, "robots": […]}`: its time; the states are in the caller's buffer.
+    Period(f64),
+    /// `{"reset": true}`.
+    Reset,
+}
+
+/// A field name of a request.
+enum Key {
+    T,
+    Robots,
+    Reset,
+    Other(String),
+}
+
+impl<'de> Deserialize<'de> for Key {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct KeyVisitor;
+        impl Visitor<'_> for KeyVisitor {
+            type Value = Key;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a field name")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<Key, E> {
+                Ok(match v {
+                    "t" => Key::T,
+                    "robots" => Key::Robots,
+                    "reset" => Key::Reset,
+                    other => Key::Other(shorten(other)),
+                })
+            }
+        }
+        d.deserialize_identifier(KeyVisitor)
+    }
+}
+
+/// Any JSON value, kept only if it is a number or a boolean (for `t` and `reset`);
+/// arrays and objects are skipped without being stored.
+enum Scalar {
+    Number(f64),
+    Bool(bool),
+    Other(&'static str),
+}
+
+impl Scalar {
+    fn describe(&self) -> String {
+        match self {
+            Scalar::Number(x) => format!("the number {}", Num(*x)),
+            Scalar::Bool(b) => format!("{b}"),
+            Scalar::Other(kind) => (*kind).to_owned(),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Scalar {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct ScalarVisitor;
+        impl<'de> Visitor<'de> for ScalarVisitor {
+            type Value = Scalar;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("any JSON value")
+            }
+            fn visit_bool<E: de::Error>(self, v: bool) -> Result<Scalar, E> {
+                Ok(Scalar::Bool(v))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Scalar, E> {
+                Ok(Scalar::Number(v as f64))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Scalar, E> {
+                Ok(Scalar::Number(v as f64))
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Scalar, E> {
+                Ok(Scalar::Number(v))
+            }
+            fn visit_str<E: de::Error>(self, _: &str) -> Result<Scalar, E> {
+                Ok(Scalar::Other("a string"))
+            }
+            fn visit_unit<E: de::Error>(self) -> Result<Scalar, E> {
+                Ok(Scalar::Other("null"))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Scalar, A::Error> {
+                while seq.next_element::<IgnoredAny>()?.is_some() {}
+                Ok(Scalar::Other("an array"))
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Scalar, A::Error> {
+                while map.next_entry::<IgnoredAny, IgnoredAny>()?.is_some() {}
+                Ok(Scalar::Other("an object"))
+            }
+        }
+        d.deserialize_any(ScalarVisitor)
+    }
+}
+
+/// The `robots` array, streamed: the first `robots` entries into `states`, the others
+/// only counted (never stored). Its value is the number of entries.
+struct Robots<'a> {
+    robots: usize,
+    t: Option<f64>,
+    states: &'a mut Vec<Telemetry>,
+    problem: &'a mut Option<LineError>,
+}
+
+impl Robots<'_> {
+    fn not_an_array<E: de::Error>(self, kind: &str) -> Result<usize, E> {
+        *self.problem = Some(line_error(
+            self.t,
+            format!("`robots` must be an array of robot states, got {kind}"),
+        ));
+        Err(E::custom("refused"))
+    }
+}
+
+impl<'de> DeserializeSeed<'de> for Robots<'_> {
+    type Value = usize;
+    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<usize, D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+impl<'de> Visitor<'de> for Robots<'_> {
+    type Value = usize;
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("an array of robot states")
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<usize, A::Error> {
+        self.states.clear();
+        let mut count = 0usize;
+        loop {
+            if count < self.robots {
+                match seq.next_element::<RobotState>() {
+                    Ok(Some(s)) => self.states.push(s.into()),
+                    Ok(None) => break,
+                    Err(e) => {
+                        // used if `e` is a data error (not malformed JSON)
+                        let message = e.to_string();
+                        *self.problem = Some(line_error(
+                            self.t,
+                            format!("robots[{count}]: {}", shorten(without_position(&message))),
+                        ));
+                        return Err(e);
+                    }
+                }
+            } else if seq.next_element::<IgnoredAny>()?.is_none() {
+                break;
+            }
+            count += 1;
+        }
+        Ok(count)
+    }
+    fn visit_bool<E: de::Error>(self, _: bool) -> Result<usize, E> {
+        self.not_an_array("a boolean")
+    }
+    fn visit_i64<E: de::Error>(self, _: i64) -> Result<usize, E> {
+        self.not_an_array("a number")
+    }
+    fn visit_u64<E: de::Error>(self, _: u64) -> Result<usize, E> {
+        self.not_an_array("a number")
+    }
+    fn visit_f64<E: de::Error>(self, _: f64) -> Result<usize, E> {
+        self.not_an_array("a number")
+    }
+    fn visit_str<E: de::Error>(self, _: &str) -> Result<usize, E> {
+        self.not_an_array("a string")
+    }
+    fn visit_unit<E: de::Error>(self) -> Result<usize, E> {
+        self.not_an_array("null")
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<usize, A::Error> {
+        while map.next_entry::<IgnoredAny, IgnoredAny>()?.is_some() {}
+        self.not_an_array("an object")
+    }
+}
+
+/// A whole request, streamed. Problems that are not malformed JSON are put in
+/// `problem` (the serde error returned with them only stops the parser).
+struct RequestVisitor<'a> {
+    robots: usize,
+    states: &'a mut Vec<Telemetry>,
+    problem: &'a mut Option<LineError>,
+}
+
+const EXPECTED_OBJECT: &str =
+    "expected a JSON object {\"t\": ..., \"robots\": [...]} or {\"reset\": true}";
+
+impl<'de> Visitor<'de> for RequestVisitor<'_> {
+    type Value = Request;
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(EXPECTED_OBJECT)
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Request, A::Error> {
+        let problem = self.problem;
+        let mut refuse = |t: Option<f64>, message: String| {
+            *problem = Some(line_error(t, message));
+            Err(de::Error::custom("refused"))
+        };
+        let mut t = None;
+        let mut count = None;
+        let mut reset = false;
+        let mut unknown = None;
+        while let Some(key) = map.next_key::<Key>()? {
+            match key {
+                Key::T => {
+                    if t.is_some() {
+                        return refuse(t, "duplicate field `t`".into());
+                    }
+                    match map.next_value::<Scalar>()? {
+                        Scalar::Number(x) => t = Some(x),
+                        other => {
+                            return refuse(
+                                None,
+                                format!(
+                                    "`t` must be a number (time in seconds), got {}",
+                                    other.describe()
+                                ),
+                            );
+                        }
+                    }
+                }
+                Key::Robots => {
+                    if count.is_some() {
+                        return refuse(t, "duplicate field `robots`".into());
+                    }
+                    let mut inner = None;
+                    let seed = Robots {
+                        robots: self.robots,
+                        t,
+                        states: &mut *self.states,
+                        problem: &mut inner,
+                    };
+                    match map.next_value_seed(seed) {
+                        Ok(n) => count = Some(n),
+                        Err(e) => {
+                            if let Some(p) = inner {
+                                return refuse(p.t, p.message).or(Err(e));
+                            }
+                            return Err(e);
+                        }
+                    }
+                }
+                Key::Reset => {
+                    if reset {
+                        return refuse(t, "duplicate field `reset`".into());
+                    }
+                    match map.next_value::<Scalar>()? {
+                        Scalar::Bool(true) => reset = true,
+                        other => {
+                            return refuse(
+                                t,
+                                format!("`reset` must be true, got {}", other.describe()),
+                            );
+                        }
+                    }
+                }
+                Key::Other(name) => {
+                    map.next_value::<IgnoredAny>()?;
+                    unknown.get_or_insert(name);
+                }
+            }
+        }
+        if let Some(name) = unknown {
+            return refuse(
+                t,
+                format!("unknown field `{name}` (a request has `t` and `robots`, or only `reset`)"),
+            );
+        }
+        if reset {
+            if t.is_some() || count.is_some() {
+                return refuse(
+                    t,
+                    "a reset request has only the field `reset`: {\"reset\":true}".into(),
+                );
+            }
+            return Ok(Request::Reset);
+        }
+        let Some(t) = t else {
+            return refuse(None, "missing field `t` (time in seconds)".into());
+        };
+        let Some(count) = count else {
+            return refuse(Some(t), "missing field `robots`".into());
+        };
+        if count != self.robots {
+            return refuse(
+                Some(t),
+                format!(
+                    "`robots` has {count} entries, the formation has {} robots",
+                    self.robots
+                ),
+            );
+        }
+        Ok(Request::Period(t))
+    }
+}
+
+/// Parses one request line for a formation of `robots` robots; a period's states go
+/// into `states` (never more than `robots` of them).
+fn parse_request(
+    text: &str,
+    robots: usize,
+    states: &mut Vec<Telemetry>,
+) -> Result<Request, LineError> {
+    let mut problem = None;
+    let mut de = serde_json::Deserializer::from_str(text);
+    let visitor = RequestVisitor {
+        robots,
+        states,
+        problem: &mut problem,
+    };
+    let result = de
+        .deserialize_map(visitor)
+        .and_then(|r| de.end().map(|()| r));
+    result.map_err(|e| match (e.classify(), problem) {
+        (serde_json::error::Category::Data, Some(p)) => p,
+        (serde_json::error::Category::Data, None) => line_error(None, EXPECTED_OBJECT),
+        _ => {
+            let message = e.to_string();
+            line_error(
+                None,
+                format!(
+                    "malformed JSON at column {}: {}",
+                    e.column(),
+                    shorten(without_position(&message))
+                ),
+            )
+        }
+    })
+}
+
+/// An I/O error with what was being done.
+fn context(e: io::Error, what: &str) -> io::Error {
+    io::Error::new(e.kind(), format!("{what}: {e}"))
+}
+
+fn write_json(out: &mut impl Write, value: &impl Serialize) -> io::Result<()> {
+    serde_json::to_writer(&mut *out, value)
+        .map_err(io::Error::from)
+        .and_then(|()| out.write_all(b"\n"))
+        .and_then(|()| out.flush())
+        .map_err(|e| context(e, "writing a reply"))
+}
+
+/// Reads one line into `buf`, its line end removed. `None` at end of input; otherwise
+/// whether the line is longer than [`MAX_LINE_BYTES`]: such a line is consumed up to
+/// its newline, but at most `MAX_LINE_BYTES + 2` bytes of it are kept in `buf`.
+fn read_line(input: &mut impl BufRead, buf: &mut Vec<u8>) -> io::Result<Option<bool>> {
+    buf.clear();
+    // the content and a `\r\n`
+    let cap = MAX_LINE_BYTES as u64 + 2;
+    let n = input.by_ref().take(cap).read_until(b'\n', buf)?;
+    if n == 0 {
+        return Ok(None);
+    }
+    if buf.last() == Some(&b'\n') {
+        buf.pop();
+        if buf.last() == Some(&b'\r') {
+            buf.pop();
+        }
+    } else if n as u64 == cap {
+        skip_line(input)?;
+        return Ok(Some(true));
+    }
+    Ok(Some(buf.len() > MAX_LINE_BYTES))
+}
+
+/// Consumes the input up to and including the next newline (or to its end), chunk by
+/// chunk, keeping nothing.
+fn skip_line(input: &mut impl BufRead) -> io::Result<()> {
+    loop {
+        let chunk = match input.fill_buf() {
+            Ok(c) => c,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        if chunk.is_empty() {
+            return Ok(());
+        }
+        if let Some(i) = chunk.iter().position(|&b| b == b'\n') {
+            input.consume(i + 1);
+            return Ok(());
+        }
+        let len = chunk.len();
+        input.consume(len);
+    }
 }
 
 /// Runs the protocol (see the [module documentation](self)) on `input` and `output`
 /// until end of input.
 ///
 /// # Errors
-/// Only I/O errors on `input` or `output` (bad lines are answered, not returned).
+/// Only I/O errors on `input` or `output` (bad lines are answered, not returned); the
+/// error keeps the [`io::ErrorKind`] (e.g. `BrokenPipe` when the reader of `output`
+/// went away).
 pub fn serve(
     control: &mut ScenarioLoop,
     scenario: &str,
-    input: impl BufRead,
+    mut input: impl BufRead,
     mut output: impl Write,
-) -> std::io::Result<Session> {
+) -> io::Result<Session> {
     let components = control.components();
     let ready = Ready {
         ready: true,
@@ -225,26 +636,62 @@ pub fn serve(
         control_period: control.config().control_period,
         states: components.iter().map(|c| c.name.as_str()).collect(),
         units: components.iter().map(|c| c.kind.unit()).collect(),
+        max_line_bytes: MAX_LINE_BYTES,
     };
     write_json(&mut output, &ready)?;
     let n = control.robots();
     let mut session = Session::default();
     let mut states = Vec::with_capacity(n);
     let mut commands: Vec<CommandOut> = Vec::with_capacity(n);
-    for (index, line) in input.lines().enumerate() {
-        let line = line?;
-        let number = index + 1;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let result = parse_request(&line, &mut states).and_then(|t| {
-            control
+    let mut buf = Vec::new();
+    let mut number = 0;
+    while let Some(overlong) =
+        read_line(&mut input, &mut buf).map_err(|e| context(e, "reading the input"))?
+    {
+        number += 1;
+        let result = if overlong {
+            Err(line_error(
+                None,
+                format!(
+                    "the line is longer than the limit of {MAX_LINE_BYTES} bytes (MAX_LINE_BYTES); skipped"
+                ),
+            ))
+        } else {
+            match std::str::from_utf8(&buf) {
+                Err(e) => Err(line_error(
+                    None,
+                    format!(
+                        "the line is not valid UTF-8 (invalid byte at column {})",
+                        e.valid_up_to() + 1
+                    ),
+                )),
+                Ok(text) if text.trim().is_empty() => continue,
+                Ok(text) => parse_request(text, n, &mut states),
+            }
+        };
+        let result = result.and_then(|request| match request {
+            Request::Reset => {
+                control.reset();
+                Ok(None)
+            }
+            Request::Period(t) => control
                 .update(t, &states)
-                .map_err(|e| line_error(Some(t), describe(&e)))?;
-            Ok(t)
+                .map(|_| Some(t))
+                .map_err(|e| line_error(Some(t), describe(&e))),
         });
         match result {
-            Ok(t) => {
+            Ok(None) => {
+                session.resets += 1;
+                write_json(
+                    &mut output,
+                    &ResetReply {
+                        line: number,
+                        reset: true,
+                    },
+                )?;
+            }
+            Ok(Some(t)) => {
+                // the loop sends only finite commands, z and z_des (it refuses others)
                 commands.clear();
                 let robots = control.controller().fleet().robots();
                 commands.extend(
@@ -258,23 +705,6 @@ pub fn serve(
                             v_ref: r.lateral().then_some(c.v_ref),
                         }),
                 );
-                if let Some((i, _)) = commands.iter().enumerate().find(|(_, c)| {
-                    !(c.u_ref.is_finite()
-                        && c.w_ref.is_finite()
-                        && c.v_ref.is_none_or(f64::is_finite))
-                }) {
-                    session.errors += 1;
-                    let message = format!("robot {i}'s command is not finite");
-                    write_json(
-                        &mut output,
-                        &ErrorReply {
-                            line: number,
-                            t: Some(t),
-                            error: &message,
-                        },
-                    )?;
-                    continue;
-                }
                 session.commands += 1;
                 write_json(
                     &mut output,
@@ -303,7 +733,8 @@ pub fn serve(
     Ok(session)
 }
 
-/// The message of a loop error, in the protocol's terms (robots are array positions).
+/// The message of a loop error, in the protocol's terms: robots of the request are
+/// array positions (`robots[0]`), as in the request.
 fn describe(e: &ControlLoopError) -> String {
     match e {
         ControlLoopError::RobotCount { expected, got } => {
@@ -313,13 +744,29 @@ fn describe(e: &ControlLoopError) -> String {
             index,
             field,
             value,
-        } => format!("robots[{index}].{field} = {value} is not finite"),
+        } => format!("robots[{index}].{field} = {} is not finite", Num(*value)),
+        ControlLoopError::NonFiniteCommand {
+            index,
+            field,
+            value,
+            ..
+        } => format!(
+            "the command for robots[{index}] is not finite ({field} = {}): the measured states are beyond what the controller can compute; no command for this request",
+            Num(*value)
+        ),
+        ControlLoopError::TimeNotIncreasing { t, previous } => format!(
+            "time t = {} s does not increase (the last request that got commands was at t = {} s); send {{\"reset\":true}} to start again",
+            Num(*t),
+            Num(*previous)
+        ),
         other => other.to_string(),
     }
 }
 
 /// The `formation control FILE` command: loads the scenario, then serves standard input
-/// and output. Exit status 2 on a bad scenario, 1 on an I/O failure, 0 at end of input.
+/// and output. Exit status 2 on a bad scenario, 0 at end of input, 1 when standard input
+/// cannot be read or a reply cannot be written (quietly when standard output was
+/// closed: a broken pipe).
 pub fn command(file: &Path) -> ExitCode {
     let scenario = match Scenario::load(file) {
         Ok(s) => s,
@@ -329,13 +776,14 @@ pub fn command(file: &Path) -> ExitCode {
         Ok(c) => c,
         Err(e) => return crate::bad_input(format_args!("{}: {e}", file.display())),
     };
-    let stdin = std::io::stdin().lock();
-    let stdout = std::io::BufWriter::new(std::io::stdout().lock());
+    let stdin = io::stdin().lock();
+    let stdout = io::BufWriter::new(io::stdout().lock());
     match serve(&mut control, &scenario.name, stdin, stdout) {
         Ok(_) => ExitCode::SUCCESS,
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+        Err(e) if e.kind() == io::ErrorKind::BrokenPipe => ExitCode::from(1),
         Err(e) => {
-            eprintln!("error: {e}");
+            // never panic, even if standard error is gone too
+            let _ = writeln!(io::stderr(), "error: {e}");
             ExitCode::from(1)
         }
     }

@@ -334,7 +334,7 @@ fn a_non_utf8_line_gets_an_error_and_the_loop_goes_on() {
     assert_eq!(replies.len(), 4, "{replies:?}");
     assert_eq!(replies[2]["line"], 2);
     let msg = error_of(&replies[2]);
-    assert!(msg.contains("UTF-8") && msg.contains("column 21"), "{msg}");
+    assert!(msg.contains("UTF-8") && msg.contains("column 20"), "{msg}");
     assert_eq!(commands_of(&replies[3]).len(), 2);
 }
 
