@@ -120,7 +120,10 @@ const MAX_ECHO_BYTES: usize = 200;
 
 /// One robot's measured state in a request.
 #[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(
+    deny_unknown_fields,
+    expecting = "a robot state {\"x\", \"y\", \"psi\", \"u\", \"w\"[, \"v\"]}"
+)]
 struct RobotState {
     x: f64,
     y: f64,
