@@ -520,8 +520,10 @@ fn a_closed_stdout_ends_quietly_with_status_1() {
         robot(-1.0, 1.5, 0.0, 0.0, 0.0),
     ];
     let mut stdin = child.stdin.take().unwrap();
-    for k in 0..50 {
-        // the command may already have ended: the write then fails, which is fine
+    // Requests until the command ends (our write then fails). Not a fixed few: a child
+    // that another test thread spawns at the same moment may hold a copy of the read end
+    // for a while, and writes into the pipe succeed until it lets go.
+    for k in 0..1_000_000 {
         if writeln!(stdin, "{}", request(k as f64 * 0.1, &r)).is_err() {
             break;
         }
