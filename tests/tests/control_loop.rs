@@ -566,3 +566,70 @@ fn command_limits_apply_never_panics() {
     let (out, active) = limits.apply(Command::new(2.0, 0.2), Some(ok), 0.1);
     assert_eq!((out.u_ref, out.w_ref, active), (0.1 + 0.3 * 0.1, 0.2, true));
 }
+
+/// Any f64 at all (NaN, ±∞, subnormal, huge) from a few hand-picked classes.
+fn any_f64() -> impl proptest::strategy::Strategy<Value = f64> {
+    use proptest::prelude::*;
+    prop_oneof![
+        -2.0..2.0f64,
+        proptest::num::f64::ANY,
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+        Just(f64::NEG_INFINITY),
+        Just(-0.0),
+        Just(5e-324),
+        Just(1e308),
+        Just(-1e160),
+    ]
+}
+
+/// Mostly valid positive limits and periods, sometimes anything.
+fn mostly_positive() -> impl proptest::strategy::Strategy<Value = f64> {
+    use proptest::prelude::*;
+    prop_oneof![3 => 0.01..3.0f64, 1 => any_f64()]
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::test_runner::Config::with_cases(4000))]
+
+    /// `CommandLimits::apply` is total and honest: it never panics, whatever the inputs;
+    /// a NaN command component never comes out finite; and with finite inputs, a
+    /// non-negative period and valid finite limits, the result is finite, within rate ×
+    /// period of the previous command, and within the speed limits when the previous
+    /// command was (as every command the loop sent is).
+    #[test]
+    fn command_limits_apply_is_total(
+        u in any_f64(), w in any_f64(), v in any_f64(),
+        pu in any_f64(), pw in any_f64(),
+        u_max in mostly_positive(), w_max in mostly_positive(),
+        du in mostly_positive(), dw in mostly_positive(),
+        period in mostly_positive(), first in proptest::bool::ANY,
+    ) {
+        use formation_core::CommandLimits;
+        let limits = CommandLimits { u_max, w_max, v_max: f64::INFINITY, du_max: Some(du), dw_max: Some(dw) };
+        let cmd = Command { u_ref: u, w_ref: w, v_ref: v };
+        let previous = (!first).then_some(Command::new(pu, pw));
+        let (out, active) = limits.apply(cmd, previous, period);
+        proptest::prop_assert!(!(u.is_nan() && out.u_ref.is_finite()));
+        proptest::prop_assert!(!(w.is_nan() && out.w_ref.is_finite()));
+        proptest::prop_assert!(!(v.is_nan() && out.v_ref.is_finite()));
+        if out.u_ref.is_nan() || out.w_ref.is_nan() {
+            proptest::prop_assert!(active);
+        }
+        let finite = [u, w, v, pu, pw, period, u_max, w_max, du, dw].iter().all(|x| x.is_finite());
+        if finite && period >= 0.0 && limits.validate("").is_ok() {
+            proptest::prop_assert!(out.u_ref.is_finite() && out.w_ref.is_finite(), "{out:?}");
+            let inside = previous.is_none_or(|p| p.u_ref.abs() <= u_max && p.w_ref.abs() <= w_max);
+            if inside {
+                proptest::prop_assert!(out.u_ref.abs() <= u_max && out.w_ref.abs() <= w_max, "{out:?}");
+            }
+            if let Some(p) = previous {
+                for (x, p, rate) in [(out.u_ref, p.u_ref, du), (out.w_ref, p.w_ref, dw)] {
+                    let s = rate * period;
+                    let slack = 4.0 * f64::EPSILON * (p.abs() + s);
+                    proptest::prop_assert!((x - p).abs() <= s + slack, "{x} {p} {s}");
+                }
+            }
+        }
+    }
+}
