@@ -533,3 +533,24 @@ fn a_closed_stdout_ends_quietly_with_status_1() {
     assert_eq!(out.status.code(), Some(1));
     assert_eq!(String::from_utf8_lossy(&out.stderr), "", "quietly");
 }
+
+/// A standard output that cannot be written for another reason (a full disk) ends the
+/// command with exit status 1 and says so on stderr.
+#[test]
+fn a_full_stdout_is_exit_1_with_a_message() {
+    let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else {
+        return; // no /dev/full on this system
+    };
+    let out = Command::new(formation_exe())
+        .arg("control")
+        .arg(root().join("scenarios/paper.ron"))
+        .stdin(Stdio::null())
+        .stdout(full)
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.starts_with("error: writing a reply"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
