@@ -85,23 +85,15 @@ use std::process::ExitCode;
 pub type ScenarioLoop = ControlLoop<Box<dyn RobotModel>, AnyFormation>;
 
 /// Builds the [`ControlLoop`] of `scenario` (its initial states are not used: a real
-/// loop measures them). The control period and the limits are the scenario's.
+/// loop measures them). The controller is the simulator's
+/// ([`Scenario::centralized_controller`]: with `controller: Kinematic`, the kinematic
+/// baseline); the control period and the limits are the scenario's.
 ///
 /// # Errors
 /// An invalid robot, gain or period (naming the scenario field).
 pub fn control_loop(scenario: &Scenario) -> Result<ScenarioLoop, ParameterError> {
-    let robots = (0..scenario.robots.len())
-        .map(|i| scenario.robot(i))
-        .collect::<Result<Vec<_>, _>>()?;
-    let controller = formation_core::CentralizedController::new(
-        robots,
-        scenario.formation_map(),
-        scenario.k1.clone(),
-        scenario.k2.clone(),
-        scenario.desired_trajectory(),
-    )?;
     ControlLoop::new(
-        controller,
+        scenario.centralized_controller()?,
         LoopConfig {
             control_period: scenario.control_period,
             saturate: scenario.saturate,

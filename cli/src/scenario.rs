@@ -1082,30 +1082,11 @@ impl<F: FormationSource> Scenario<F> {
         let x0 = self.initial_state(&robots);
         let plant: Option<Vec<Box<dyn RobotModel>>> = match self.plant_robots()? {
             Some(p) => Some(p.into_iter().map(|r| Box::new(r) as _).collect()),
-            None if self.controller == ControllerKind::Kinematic => Some(
-                (0..self.robots.len())
-                    .map(|i| self.robot(i))
-                    .collect::<Result<Vec<_>, _>>()?,
-            ),
+            // the kinematic baseline controls the scenario's robots as its plant
+            None if self.controller == ControllerKind::Kinematic => Some(robots),
             None => None,
         };
-        let robots: Vec<Box<dyn RobotModel>> = match self.controller {
-            ControllerKind::Dynamic => robots,
-            ControllerKind::Kinematic => {
-                let t = self.control_period;
-                let th = Theta([t, t, 0.0, 1.0, 0.0, 1.0]);
-                (0..self.robots.len())
-                    .map(|i| {
-                        let u = self.unicycle(i)?;
-                        Ok(
-                            Box::new(Unicycle::new(th, u.a(), *u.limits())?.named("kinematic"))
-                                as Box<dyn RobotModel>,
-                        )
-                    })
-                    .collect::<Result<Vec<_>, ParameterError>>()?
-            }
-        };
-        let sim = self.build_controller(robots)?;
+        let sim = Simulator::new(self.centralized_controller()?, self.sim_config())?;
         let sim = match plant {
             Some(p) => sim.with_plant(p)?,
             None => sim,
@@ -1135,18 +1116,47 @@ impl<F: FormationSource> Scenario<F> {
         Ok((sim, x0))
     }
 
-    fn build_controller(
+    /// The robot models the controller (31) uses: the scenario's robots for
+    /// `controller: Dynamic`; for `controller: Kinematic` the kinematic baseline's
+    /// unicycles (θ = [T, T, 0, 1, 0, 1], see [`ControllerKind::Kinematic`]) with each
+    /// robot's `a` and limits. The simulator and the control loop both take their
+    /// controller from here, so a real robot driven by `formation control` gets the
+    /// commands of the simulated run.
+    ///
+    /// # Errors
+    /// An invalid robot, or `Kinematic` with a robot that is not a `Unicycle`.
+    pub fn controller_robots(&self) -> Result<Vec<Box<dyn RobotModel>>, ParameterError> {
+        (0..self.robots.len())
+            .map(|i| match self.controller {
+                ControllerKind::Dynamic => self.robot(i),
+                ControllerKind::Kinematic => {
+                    let t = self.control_period;
+                    let u = self.unicycle(i)?;
+                    let baseline =
+                        Unicycle::new(Theta([t, t, 0.0, 1.0, 0.0, 1.0]), u.a(), *u.limits())?;
+                    Ok(Box::new(baseline.named("kinematic")) as Box<dyn RobotModel>)
+                }
+            })
+            .collect()
+    }
+
+    /// The scenario's centralized controller (31): [`controller_robots`](Self::controller_robots),
+    /// the formation map, the gains K1, K2 and the desired trajectory z¹_d(t). The one
+    /// builder of the simulator ([`build`](Self::build)) and of the control loop
+    /// ([`control_loop`](crate::control::control_loop)).
+    ///
+    /// # Errors
+    /// As [`controller_robots`](Self::controller_robots), and invalid gains.
+    pub fn centralized_controller(
         &self,
-        robots: Vec<Box<dyn RobotModel>>,
-    ) -> Result<BuiltSimulator<F::Map>, ParameterError> {
-        let ctrl = CentralizedController::new(
-            robots,
+    ) -> Result<CentralizedController<Box<dyn RobotModel>, F::Map>, ParameterError> {
+        CentralizedController::new(
+            self.controller_robots()?,
             self.formation_map(),
             self.k1.clone(),
             self.k2.clone(),
             self.desired_trajectory(),
-        )?;
-        Simulator::new(ctrl, self.sim_config())
+        )
     }
 }
 

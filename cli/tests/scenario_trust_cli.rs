@@ -151,3 +151,40 @@ fn huge_control_period_is_an_error_not_a_hang() {
         "{err}"
     );
 }
+
+/// A continuous-mode run with rate limits whose state the controller cannot handle (a
+/// measured ω of 1e160) used to panic in `CommandLimits::apply` (`min > max, or either
+/// was NaN`); now it stops as a run that left its domain: exit 2, the trajectory so far
+/// and a summary saying it did not complete.
+#[test]
+fn diverging_continuous_run_with_rate_limits_stops_cleanly() {
+    let d = tmp("continuous");
+    let sc = write_scenario(
+        &d,
+        "initial: (x: 0.0, y: -0.3, psi: 0.0),",
+        "initial: (x: 0.0, y: -0.3, psi: 0.0, w: 1e160),",
+    );
+    let text = std::fs::read_to_string(&sc).unwrap();
+    let text = text
+        .replace("control_mode: Sampled,", "control_mode: Continuous,")
+        .replace(
+            "limits: Some((u_max: 0.75, w_max: 1.745)),",
+            "limits: Some((u_max: 0.75, w_max: 1.745, du_max: Some(0.3), dw_max: Some(1.745))),",
+        );
+    assert!(text.contains("Continuous") && text.contains("du_max"));
+    std::fs::write(&sc, text).unwrap();
+    let out = bin()
+        .args(["run", "--no-plots", "--out"])
+        .arg(d.join("out"))
+        .arg(&sc)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["completed"], false);
+    assert_eq!(summary["within_bounds"], false);
+}

@@ -1,4 +1,4 @@
-//! The control-loop API for real robots (issue 6): it computes what the simulator's
+//! The control-loop API for real robots: it computes what the simulator's
 //! control periods compute, enforces its call order, and survives bad periods.
 
 use approx::assert_relative_eq;
@@ -108,6 +108,54 @@ fn replays_a_mixed_fleet_with_lateral_velocity() {
         .map(|(a, b)| (a.u_ref - b.u_ref).abs() + (a.v_ref - b.v_ref).abs())
         .fold(0.0f64, f64::max);
     assert!(diff > 1e-6, "{diff}");
+}
+
+/// Replays a scenario's simulated run through its control loop: every period's
+/// commands agree to 1e-12. Returns the number of periods compared.
+fn replay(name: &str) -> usize {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name);
+    let sc = Scenario::load(&path).unwrap();
+    let (mut sim, x0) = sc.build().unwrap();
+    let mut tape = Tape::default();
+    sim.run(&x0, &mut tape).unwrap();
+    let mut control = control_loop(&sc).unwrap();
+    for (t, tel, cmds, sat) in &tape.rows {
+        let out = control.update(*t, tel).unwrap();
+        for (i, (a, b)) in out.iter().zip(cmds).enumerate() {
+            assert!(
+                (a.u_ref - b.u_ref).abs() <= 1e-12 && (a.w_ref - b.w_ref).abs() <= 1e-12,
+                "{name}, t = {t}, robot {}: loop {a:?}, simulator {b:?}",
+                i + 1
+            );
+        }
+        assert_eq!(control.saturated(), &sat[..], "{name}, t = {t}");
+    }
+    tape.rows.len()
+}
+
+/// `controller: Kinematic` drives real robots with the kinematic baseline, as it does in
+/// simulation (the control loop used to build the dynamic controller whatever the
+/// scenario said); the dynamic twin of the same scenario replays too, and the two
+/// controllers' commands differ, so the comparison can tell them apart.
+#[test]
+fn replays_the_kinematic_and_the_dynamic_controller() {
+    assert_eq!(replay("fast-kinematic.ron"), replay("fast-dynamic.ron"));
+    let load = |name: &str| {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios")
+            .join(name);
+        control_loop(&Scenario::load(&path).unwrap()).unwrap()
+    };
+    let (mut kin, mut dynamic) = (load("fast-kinematic.ron"), load("fast-dynamic.ron"));
+    let measured = [at_rest(0.0, -0.3), at_rest(-1.0, 1.5)];
+    let a = kin.update(0.0, &measured).unwrap()[0];
+    let b = dynamic.update(0.0, &measured).unwrap()[0];
+    assert!(
+        (a.u_ref - b.u_ref).abs() + (a.w_ref - b.w_ref).abs() > 1e-6,
+        "kinematic {a:?} vs dynamic {b:?}"
+    );
 }
 
 #[test]
