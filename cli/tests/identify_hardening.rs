@@ -272,15 +272,20 @@ fn with_closed_stdout(mut cmd: Command) -> Output {
     }
 }
 
-#[test]
-fn broken_pipe_on_stdout_ends_quietly_with_status_one() {
-    let d = tmp("pipe");
+/// Writes `d/log.csv`: 60 s of excitation with measurement noise.
+fn noisy_log(d: &std::path::Path) {
     let out = bin()
-        .current_dir(&d)
+        .current_dir(d)
         .args(excite_args(&["--duration", "60", "--noise", "0.005,0.01"]))
         .output()
         .unwrap();
     assert_ok(&out);
+}
+
+#[test]
+fn broken_pipe_on_stdout_ends_quietly_with_status_one() {
+    let d = tmp("pipe");
+    noisy_log(&d);
     let cases: [&[&str]; 4] = [
         &["identify", "log.csv", "--json"],
         &["identify", "log.csv"],
@@ -353,12 +358,7 @@ fn bench_resources_have_limits() {
 #[test]
 fn failed_writes_exit_one_naming_the_file_and_keep_the_previous_file() {
     let d = tmp("writes");
-    let out = bin()
-        .current_dir(&d)
-        .args(excite_args(&["--duration", "60", "--noise", "0.005,0.01"]))
-        .output()
-        .unwrap();
-    assert_ok(&out);
+    noisy_log(&d);
     for args in [
         vec!["identify", "log.csv", "--out", "missing/robot.ron"],
         vec![

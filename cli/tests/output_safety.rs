@@ -54,6 +54,22 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
+/// A good run of the paper's scenario into `out`, without pictures.
+fn paper_run(out: &std::path::Path) {
+    assert_ok(
+        &bin()
+            .args([
+                "--no-plots",
+                "run",
+                s(&scenario("paper.ron")),
+                "--out",
+                s(out),
+            ])
+            .output()
+            .unwrap(),
+    );
+}
+
 fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
@@ -62,18 +78,7 @@ fn stderr(out: &Output) -> String {
 fn a_failed_write_keeps_the_previous_outputs() {
     let dir = tmp("failed-write");
     let out = dir.join("o");
-    assert_ok(
-        &bin()
-            .args([
-                "--no-plots",
-                "run",
-                s(&scenario("paper.ron")),
-                "--out",
-                s(&out),
-            ])
-            .output()
-            .unwrap(),
-    );
+    paper_run(&out);
     let csv = std::fs::read(out.join("trajectory.csv")).unwrap();
     let summary = std::fs::read(out.join("summary.json")).unwrap();
     assert!(csv.len() > 40 * 512, "the CSV must not fit under the limit");
@@ -217,18 +222,7 @@ fn sigint_during_a_run_leaves_a_consistent_partial_result() {
     let dir = tmp("sigint-run");
     let out = dir.join("o");
     // A good previous run, then a long one interrupted.
-    assert_ok(
-        &bin()
-            .args([
-                "--no-plots",
-                "run",
-                s(&scenario("paper.ron")),
-                "--out",
-                s(&out),
-            ])
-            .output()
-            .unwrap(),
-    );
+    paper_run(&out);
     let long = paper_with(&dir, "long.ron", &[("duration: 30.0", "duration: 9000.0")]);
     // Started as `nohup` starts it: SIGHUP stays ignored, SIGINT stops it.
     let mut child = spawn_ignoring_hup(&["--no-plots", "run", s(&long), "--out", s(&out)], true);

@@ -25,6 +25,18 @@ fn write_scenario(dir: &Path, from: &str, to: &str) -> std::path::PathBuf {
     p
 }
 
+/// `formation run --no-plots --out d/out sc`: its output and its stderr.
+fn run(d: &Path, sc: &Path) -> (Output, String) {
+    let out = bin()
+        .args(["run", "--no-plots", "--out"])
+        .arg(d.join("out"))
+        .arg(sc)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out, err)
+}
+
 /// Runs `cmd`, killing it after `limit` (a hang fails the test instead of stalling it).
 fn output_within(mut cmd: Command, limit: Duration) -> Output {
     let mut child = cmd
@@ -54,13 +66,7 @@ fn robot_file_outside_the_folder_needs_the_flag() {
         MODEL,
         "model: Unicycle(file: Some(\"../r.ron\"), a: 0.12)",
     );
-    let out = bin()
-        .args(["run", "--no-plots", "--out"])
-        .arg(d.join("out"))
-        .arg(&sc)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
+    let (out, err) = run(&d, &sc);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
         err.contains("robots[0].model.file")
@@ -123,13 +129,7 @@ fn overflowing_desired_trajectory_exits_two_before_running() {
         "ConstantRate(value: 0.0, rate: 0.0),",
         "Sinusoid(offset: 0.0, amplitude: 1e300, omega: 1e10),",
     );
-    let out = bin()
-        .args(["run", "--no-plots", "--out"])
-        .arg(d.join("out"))
-        .arg(&sc)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
+    let (out, err) = run(&d, &sc);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("desired") && err.contains("inf"), "{err}");
     assert!(!d.join("out/summary.json").exists(), "no run, no summary");
@@ -173,13 +173,7 @@ fn diverging_continuous_run_with_rate_limits_stops_cleanly() {
         );
     assert!(text.contains("Continuous") && text.contains("du_max"));
     std::fs::write(&sc, text).unwrap();
-    let out = bin()
-        .args(["run", "--no-plots", "--out"])
-        .arg(d.join("out"))
-        .arg(&sc)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
+    let (out, err) = run(&d, &sc);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(!err.contains("panicked"), "{err}");
     let summary: serde_json::Value =

@@ -409,13 +409,7 @@ impl VelocityLog {
         }
         let line = |k: usize| k as u64 + 2;
         for k in 0..n {
-            let row = [
-                self.t[k],
-                self.u_ref[k],
-                self.w_ref[k],
-                self.u[k],
-                self.w[k],
-            ];
+            let row = self.row(k);
             for (j, v) in row.iter().enumerate() {
                 if !v.is_finite() {
                     return Err(LogError::BadValue {
@@ -431,6 +425,17 @@ impl VelocityLog {
         self.check_samples(name, line, |j| j + 1, n as u64 + 1)
     }
 
+    /// Sample `k` in the order of [`REQUIRED_COLUMNS`]: `t, u_ref, w_ref, u, w`.
+    fn row(&self, k: usize) -> [f64; 5] {
+        [
+            self.t[k],
+            self.u_ref[k],
+            self.w_ref[k],
+            self.u[k],
+            self.w[k],
+        ]
+    }
+
     /// The checks on parsed, finite samples: ranges, increasing time, sample count,
     /// sampling period.
     fn check_samples(
@@ -442,13 +447,7 @@ impl VelocityLog {
     ) -> Result<(), LogError> {
         let n = self.len();
         for k in 0..n {
-            let row = [
-                self.t[k],
-                self.u_ref[k],
-                self.w_ref[k],
-                self.u[k],
-                self.w[k],
-            ];
+            let row = self.row(k);
             for (j, &v) in row.iter().enumerate() {
                 let (limit, unit) = match j {
                     0 => (MAX_ABS_TIME, "s"),

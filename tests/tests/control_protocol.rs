@@ -25,31 +25,7 @@ fn request(t: f64, robots: &[String]) -> String {
 }
 
 fn session(input: &str, scenario: &std::path::Path) -> (Option<i32>, Vec<Value>, String) {
-    let mut child = Command::new(formation_exe())
-        .arg("control")
-        .arg(scenario)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(input.as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    let stdout = String::from_utf8(out.stdout).unwrap();
-    let lines = stdout
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("reply {l:?}: {e}")))
-        .collect();
-    (
-        out.status.code(),
-        lines,
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
+    session_bytes(input.as_bytes(), scenario)
 }
 
 #[test]
