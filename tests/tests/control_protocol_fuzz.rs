@@ -19,7 +19,8 @@
 //!   byte, the same replies to every other line (line numbers aside), so a refused line
 //!   cannot change what is accepted or refused after it.
 //!
-//! The case budget is fixed ([`CASES`]) so that the run stays within seconds in release.
+//! The case budget is [`CASES`], so that the run stays within seconds in release; set
+//! `CONTROL_FUZZ_CASES` for a longer run.
 
 use formation_cli::Scenario;
 use formation_cli::control::{MAX_LINE_BYTES, ScenarioLoop, control_loop, serve};
@@ -30,6 +31,14 @@ use std::sync::OnceLock;
 
 /// Sessions tried (each of 1 to 40 lines, in one of the two scenarios).
 const CASES: u32 = 3000;
+
+/// Sessions per run unless `CONTROL_FUZZ_CASES` says otherwise.
+fn cases() -> u32 {
+    std::env::var("CONTROL_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(CASES)
+}
 
 fn scenarios() -> &'static [Scenario; 2] {
     static SCENARIOS: OnceLock<[Scenario; 2]> = OnceLock::new();
@@ -650,7 +659,7 @@ fn check(
 
 proptest! {
     #![proptest_config(ProptestConfig {
-        cases: CASES,
+        cases: cases(),
         max_shrink_iters: 2000,
         ..ProptestConfig::default()
     })]

@@ -12,7 +12,7 @@
 //!
 //! The case budget is [`CASES`] (20 000 cases, about 4 s in release on one core; the
 //! tally printed with `--nocapture` also counts the few seed checks of the other test);
-//! set `PROPTEST_CASES` for a longer run (200 000 cases take about 40 s).
+//! set `SCENARIO_FUZZ_CASES` for a longer run (not `PROPTEST_CASES`, which CI sets low for the ordinary property tests) (200 000 cases take about 40 s).
 
 use formation_cli::Scenario;
 use formation_cli::scenario::ScenarioError;
@@ -23,11 +23,11 @@ use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
-/// Cases per run unless `PROPTEST_CASES` says otherwise.
+/// Cases per run unless `SCENARIO_FUZZ_CASES` says otherwise.
 const CASES: u32 = 20_000;
 
 fn cases() -> u32 {
-    std::env::var("PROPTEST_CASES")
+    std::env::var("SCENARIO_FUZZ_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(CASES)
