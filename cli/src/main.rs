@@ -202,6 +202,34 @@ fn paper(out: &Path, plots: bool) -> ExitCode {
     execute(&sc, out, plots, stdout_failed)
 }
 
+/// Whether `sc` is the paper's Section V scenario: the embedded one, or a file with the
+/// same content (where it was read from and with what trust aside).
+fn is_paper(sc: &Scenario) -> bool {
+    let paper = Scenario::paper();
+    let mut same = sc.clone();
+    same.base_dir.clone_from(&paper.base_dir);
+    same.load_options = paper.load_options;
+    same == paper
+}
+
+/// The line after the table: the paper's claim for the paper's scenario, else the
+/// scenario's own bounds, else nothing.
+fn claim(sc: &Scenario) -> String {
+    if is_paper(sc) {
+        "Paper's claim (Section V, real robots): distance errors < 0.05 m and angle error < 0.03 rad after 17.5 s.\n".into()
+    } else if let Some(b) = &sc.bounds {
+        format!(
+            "Bounds of scenario {:?}: distance errors < {} m and angle errors < {} rad after {} s.\n",
+            sc.name,
+            Num(b.length),
+            Num(b.angle),
+            Num(sc.settle_time)
+        )
+    } else {
+        String::new()
+    }
+}
+
 /// Runs `sc` into `out`, draws its pictures, prints the table. Exit status: 0; 2 for a
 /// bad scenario or a run that stopped (left the domain, diverged); 1 when an output
 /// could not be written (files, pictures or stdout); 130 when interrupted.
@@ -223,7 +251,7 @@ fn execute(sc: &Scenario, out: &Path, plots: bool, stdout_failed: bool) -> ExitC
     let code: u8 = match result {
         Ok(report) => {
             text += &format_table(&report.summary);
-            text += "Paper's claim (Section V, real robots): distance errors < 0.05 m and angle error < 0.03 rad after 17.5 s.\n";
+            text += &claim(sc);
             text += &format!(
                 "Wrote {}/trajectory.csv and {}/summary.json\n",
                 out.display(),

@@ -20,7 +20,7 @@ fn default_run_writes_the_paper_results() {
     );
     let csv = std::fs::read_to_string(dir.join("out/paper/trajectory.csv")).unwrap();
     let header = csv.lines().next().unwrap();
-    // the contract columns, then the per-robot saturation flags (issue 5)
+    // the contract columns, then the per-robot saturation flags
     assert_eq!(
         header,
         "t,x1,y1,psi1,u1,w1,u_ref1,w_ref1,x2,y2,psi2,u2,w2,u_ref2,w_ref2,z1,z1_des,z2,z2_des,z3,z3_des,z4,z4_des,sat1,sat2"
@@ -131,4 +131,81 @@ fn robots_lists_the_presets() {
         s.contains("pioneer3dx-camera") && s.contains("0.26038") && s.contains("khepera3"),
         "{s}"
     );
+}
+
+/// `formation run FILE`'s stdout after a successful run of `text`, saved as `name`.
+fn run_printout(dir: &std::path::Path, name: &str, text: &str) -> String {
+    let file = dir.join(name);
+    std::fs::write(&file, text).unwrap();
+    let out = bin()
+        .arg("--no-plots")
+        .arg("run")
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join(format!("{name}.out")))
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// The printout speaks of its own scenario: the paper's claim for the paper's scenario
+/// (embedded, or its file read from anywhere), the scenario's own bounds for any other
+/// (a changed copy of the paper's included), nothing for a scenario without bounds.
+#[test]
+fn run_prints_the_bounds_of_its_own_scenario() {
+    let dir = tmp("claim");
+    const CLAIM: &str = "Paper's claim (Section V, real robots)";
+    let paper = std::fs::read_to_string(scenario("paper.ron")).unwrap();
+    let out = run_printout(&dir, "paper.ron", &paper);
+    assert!(out.contains(CLAIM), "{out}");
+    assert!(!out.contains("Bounds of scenario"), "{out}");
+    let embedded = bin()
+        .args(["--no-plots", "paper", "--out"])
+        .arg(dir.join("embedded"))
+        .output()
+        .unwrap();
+    assert_ok(&embedded);
+    assert!(String::from_utf8_lossy(&embedded.stdout).contains(CLAIM));
+
+    let later = paper.replace("settle_time: 17.5,", "settle_time: 20.0,");
+    assert_ne!(later, paper);
+    let out = run_printout(&dir, "later.ron", &later);
+    assert!(
+        !out.contains("Paper") && !out.contains("Section V"),
+        "{out}"
+    );
+    assert!(
+        out.contains(
+            "Bounds of scenario \"paper\": distance errors < 0.05 m and angle errors < 0.03 rad after 20 s."
+        ),
+        "{out}"
+    );
+
+    let fast = std::fs::read_to_string(scenario("fast-kinematic.ron")).unwrap();
+    let out = run_printout(
+        &dir,
+        "fast.ron",
+        &fast.replace("0.05, angle: 0.03", "0.2, angle: 0.1"),
+    );
+    assert!(
+        !out.contains("Paper") && !out.contains("Section V"),
+        "{out}"
+    );
+    assert!(
+        out.contains(
+            "Bounds of scenario \"fast-kinematic\": distance errors < 0.2 m and angle errors < 0.1 rad after 10 s."
+        ),
+        "{out}"
+    );
+
+    let unbounded = fast.replace("bounds: Some((length: 0.05, angle: 0.03)),", "");
+    assert_ne!(unbounded, fast);
+    let out = run_printout(&dir, "unbounded.ron", &unbounded);
+    assert!(
+        !out.contains("Paper") && !out.contains("Section V") && !out.contains("Bounds"),
+        "{out}"
+    );
+    assert!(out.contains("trajectory.csv"), "{out}");
+    std::fs::remove_dir_all(dir).ok();
 }
