@@ -1,8 +1,10 @@
 //! The public conformance suite (`formation_core::testing`) run on every built-in
 //! formation, one line each, plus checks that the suite itself can fail.
 
+mod common;
+use common::mutants::{Defect, Mutant};
 use formation_core::testing::{Conformance, strategies::via_inverse};
-use formation_core::{FormationError, FormationMap, Real, Workspace, conformance_test};
+use formation_core::{FormationMap, conformance_test};
 use formations::{CentroidAndSpread, Chain, LeaderDistanceAngle, MIN_DISTANCE, PaperPair};
 use proptest::collection::vec;
 use proptest::prelude::*;
@@ -247,69 +249,21 @@ fn suite_without_cases_fails() {
     assert!(e.contains("no random cases"), "{e}");
 }
 
-/// A chain whose hand-written J̄̇z² is off by 1 %: the suite must catch it.
-#[derive(Clone, Copy)]
-struct WrongChain(Chain);
-
-impl FormationMap for WrongChain {
-    fn robot_count(&self) -> usize {
-        self.0.robot_count()
-    }
-    fn components(&self) -> Vec<formation_core::Component> {
-        self.0.components()
-    }
-    fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
-        self.0.forward(xi, z)
-    }
-    fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
-        self.0.inverse(z, xi)
-    }
-    fn jbar_dot_z2(
-        &self,
-        z1: &[f64],
-        z2: &[f64],
-        out: &mut [f64],
-        ws: &mut Workspace,
-    ) -> Result<(), FormationError> {
-        self.0.jbar_dot_z2(z1, z2, out, ws)?;
-        out.iter_mut().for_each(|v| *v *= 1.01);
-        Ok(())
-    }
-}
-
-/// A chain whose inverse forgets to reject negative distances.
-#[derive(Clone, Copy)]
-struct Lenient(Chain);
-
-impl FormationMap for Lenient {
-    fn robot_count(&self) -> usize {
-        self.0.robot_count()
-    }
-    fn components(&self) -> Vec<formation_core::Component> {
-        self.0.components()
-    }
-    fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
-        self.0.forward(xi, z)
-    }
-    fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
-        xi[0] = z[0];
-        xi[1] = z[1];
-        for j in 1..self.robot_count() {
-            let (s, c) = z[2 * j + 1].sin_cos();
-            xi[2 * j] = xi[2 * j - 2] - z[2 * j] * c;
-            xi[2 * j + 1] = xi[2 * j - 1] - z[2 * j] * s;
-        }
-        Ok(())
-    }
-}
-
 #[test]
 fn suite_catches_wrong_maps() {
     let c = Chain::new(4, 0.0).unwrap();
-    let wrong = WrongChain(c);
+    // J̄̇z² off by 1 %
+    let wrong = Mutant::new(
+        c,
+        Defect::ScaledJbarDotZ2 {
+            component: None,
+            factor: 1.01,
+        },
+    );
     let e = link_suite(wrong, true).run().unwrap_err();
     assert!(e.contains("jbar_dot_z2") || e.contains("J̄̇z²"), "{e}");
-    let lenient = Lenient(c);
+    // an inverse that does not reject negative distances
+    let lenient = Mutant::new(c, Defect::InverseAcceptsAll);
     let e = link_suite(lenient, true).run().unwrap_err();
     assert!(e.contains("rejection"), "{e}");
 }

@@ -1,33 +1,12 @@
-//! The control loop does not allocate per call (issue 6): a counting global allocator
+//! The control loop does not allocate per call: a counting global allocator
 //! watches a thousand periods of the paper's controller, with bad periods among them.
 
 use formation_cli::Scenario;
 use formation_cli::control::control_loop;
 use formation_core::Telemetry;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-struct Counting;
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+mod common;
+use common::alloc::{Counting, allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -56,7 +35,7 @@ fn no_allocation_per_period() {
     ];
     let mut sum = 0.0;
     let mut errors = 0;
-    COUNTING.store(true, Ordering::SeqCst);
+    let before = allocations();
     for k in 0..1000 {
         let t = k as f64 * 0.1;
         states[0].x = 0.05 * t;
@@ -72,15 +51,13 @@ fn no_allocation_per_period() {
         let cmds = c.update(t, &states).unwrap();
         sum += cmds[0].u_ref + cmds[1].w_ref;
     }
-    COUNTING.store(false, Ordering::SeqCst);
-    let n = ALLOCATIONS.load(Ordering::SeqCst);
+    let n = allocations() - before;
     assert!(sum.is_finite());
     assert_eq!(errors, 10);
     assert_eq!(n, 0, "{n} allocations in 1000 control periods");
     // the counter does count (so the zero above is not vacuous)
-    COUNTING.store(true, Ordering::SeqCst);
+    let before = allocations();
     let v: Vec<u8> = std::hint::black_box(Vec::with_capacity(64));
-    COUNTING.store(false, Ordering::SeqCst);
+    assert!(allocations() > before);
     drop(v);
-    assert!(ALLOCATIONS.load(Ordering::SeqCst) >= 1);
 }

@@ -1,59 +1,26 @@
 //! `formation control` reads its input in bounded pieces: an overlong line is not held in
 //! memory, and a request with more robots than the formation has costs nothing per extra
-//! entry. A global allocator tracks the peak of live heap bytes while `serve` runs.
+//! entry. A counting global allocator tracks the peak of live heap bytes while `serve`
+//! runs.
 
 use formation_cli::Scenario;
 use formation_cli::control::{MAX_LINE_BYTES, control_loop, serve};
 use serde_json::Value;
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::io::{BufReader, Read};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicIsize, Ordering};
 
-struct Tracking;
-static TRACKING: AtomicBool = AtomicBool::new(false);
-static LIVE: AtomicIsize = AtomicIsize::new(0);
-static PEAK: AtomicIsize = AtomicIsize::new(0);
-/// The tests of this file share the counters: one at a time.
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn grow(by: isize) {
-    if TRACKING.load(Ordering::Relaxed) {
-        let now = LIVE.fetch_add(by, Ordering::Relaxed) + by;
-        PEAK.fetch_max(now, Ordering::Relaxed);
-    }
-}
-
-unsafe impl GlobalAlloc for Tracking {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        grow(layout.size() as isize);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        grow(-(layout.size() as isize));
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        grow(new_size as isize - layout.size() as isize);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+mod common;
+use common::alloc::{Counting, peak_bytes_during};
 
 #[global_allocator]
-static GLOBAL: Tracking = Tracking;
+static GLOBAL: Counting = Counting;
 
 /// Runs `serve` on the paper's loop; returns the replies and the peak of heap bytes
 /// allocated (and still live) during the run.
 fn serve_tracked(input: impl std::io::BufRead) -> (Vec<Value>, usize) {
     let mut control = control_loop(&Scenario::paper()).unwrap();
     let mut out = Vec::with_capacity(1 << 16);
-    LIVE.store(0, Ordering::SeqCst);
-    PEAK.store(0, Ordering::SeqCst);
-    TRACKING.store(true, Ordering::SeqCst);
-    let session = serve(&mut control, "paper", input, &mut out);
-    TRACKING.store(false, Ordering::SeqCst);
+    let (session, peak) = peak_bytes_during(|| serve(&mut control, "paper", input, &mut out));
     session.unwrap();
-    let peak = PEAK.load(Ordering::SeqCst).max(0) as usize;
     let replies = String::from_utf8(out)
         .unwrap()
         .lines()
@@ -85,7 +52,6 @@ const REQUEST: &str = r#"{"t":0.0,"robots":[{"x":0.0,"y":-0.3,"psi":0.0,"u":0.0,
 /// A 64 MiB line is skipped without being buffered: the peak stays a few MiB.
 #[test]
 fn an_overlong_line_is_not_held_in_memory() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let input = BufReader::with_capacity(
         1 << 16,
         Blanks {
@@ -113,7 +79,6 @@ fn an_overlong_line_is_not_held_in_memory() {
 /// (the line itself is ~0.7 MB).
 #[test]
 fn extra_robot_entries_are_not_allocated() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let entry = r#"{"x":0.0,"y":-0.3,"psi":0.0,"u":0.0,"w":0.0}"#;
     let entries = vec![entry; 20_000].join(",");
     let line = format!("{{\"t\":0.0,\"robots\":[{entries}]}}\n");

@@ -1,6 +1,6 @@
-//! The issue-3 scenarios converge: each runs to its end and every post-settle error is
-//! within the scenario's bounds (the shape coordinates, which have no unit bound, below
-//! 1e-3).
+//! The multi-robot formation scenarios (chain, wedge, centroid) converge: each runs to
+//! its end and every post-settle error is within the scenario's bounds (the shape
+//! coordinates, which have no unit bound, below 1e-3).
 
 use formation_cli::{Scenario, ScenarioError, run_scenario};
 use std::path::PathBuf;

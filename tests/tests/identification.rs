@@ -1,4 +1,4 @@
-//! Identification of θ from velocity logs (issue 4): recovery of the published θ from
+//! Identification of θ from velocity logs: recovery of the published θ from
 //! `excite` data, honesty of the uncertainty report, the CLI's contract and bad logs.
 
 use formation_cli::Scenario;
@@ -72,7 +72,7 @@ fn every_preset_recovered_without_noise() {
         let (r, log) = excite(p.name, 120.0, [0.0, 0.0], 1);
         let id = identify(&log, &IdentifyOptions::default()).unwrap();
         for i in 0..6 {
-            // far inside the issue's 0.5 %: the discretization is exact at its fixed point
+            // far inside the required 0.5 %: the discretization is exact at its fixed point
             assert!(
                 rel(id.theta[i], r.theta().0[i]) < 1e-6,
                 "{}: θ{} = {} vs {}",

@@ -21,7 +21,7 @@ fn outputs(threads: usize, seed: u64, tag: &str) -> (Vec<u8>, Vec<u8>) {
     );
     let summary = summarize(&sc, seed, &res, bound);
     let dir = std::env::temp_dir().join(format!(
-        "formation-issue5-mc-{tag}-{threads}-{}",
+        "formation-montecarlo-{tag}-{threads}-{}",
         std::process::id()
     ));
     write_outputs(&dir, &res, &summary).unwrap();
@@ -101,7 +101,7 @@ fn stats_follow_their_definitions() {
 #[test]
 fn bad_options_are_errors() {
     let sc = base();
-    let dir = std::env::temp_dir().join("formation-issue5-mc-bad");
+    let dir = std::env::temp_dir().join("formation-montecarlo-bad");
     assert!(formation_cli::montecarlo::montecarlo(&sc, 0, None, 0, &dir).is_err());
     assert!(formation_cli::montecarlo::montecarlo(&sc, 3, Some(0), 0, &dir).is_err());
 }

@@ -2,6 +2,8 @@
 //! differences, J̄·J = I (38), J̄̇z² against finite differences of J̄, hand-written
 //! against derived, and rejection of points off the domain.
 
+mod common;
+use common::mutants::{Defect, Mutant};
 use formation_core::testing::{Tolerances, check_point};
 use formation_core::{FormationError, FormationMap, Workspace};
 use formations::PaperPair;
@@ -91,44 +93,16 @@ fn jbar_determinant_is_the_distance() {
 /// The conformance check does catch a wrong Jacobian.
 #[test]
 fn a_wrong_jacobian_is_caught() {
-    #[derive(Clone, Copy)]
-    struct Wrong(PaperPair);
-    impl FormationMap for Wrong {
-        fn robot_count(&self) -> usize {
-            2
-        }
-        fn components(&self) -> Vec<formation_core::Component> {
-            self.0.components()
-        }
-        fn forward<T: formation_core::Real>(
-            &self,
-            xi: &[T],
-            z: &mut [T],
-        ) -> Result<(), FormationError> {
-            self.0.forward(xi, z)
-        }
-        fn inverse<T: formation_core::Real>(
-            &self,
-            z: &[T],
-            xi: &mut [T],
-        ) -> Result<(), FormationError> {
-            self.0.inverse(z, xi)
-        }
-        fn jbar_dot_z2(
-            &self,
-            z1: &[f64],
-            z2: &[f64],
-            out: &mut [f64],
-            ws: &mut Workspace,
-        ) -> Result<(), FormationError> {
-            self.0.jbar_dot_z2(z1, z2, out, ws)?;
-            out[2] *= 1.0 + 1e-6; // a tiny error in J̄̇z²
-            Ok(())
-        }
-    }
     let xi = [0.0, 0.0, 1.0, 0.5];
     let e = check_point(
-        &Wrong(PaperPair::default()),
+        &Mutant::new(
+            PaperPair::default(),
+            // a tiny error in J̄̇z²
+            Defect::ScaledJbarDotZ2 {
+                component: Some(2),
+                factor: 1.0 + 1e-6,
+            },
+        ),
         &xi,
         &[0.3, -0.2, 0.1, 0.4],
         Tolerances::default(),

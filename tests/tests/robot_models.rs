@@ -1,4 +1,4 @@
-//! Robot models (issue 4): the conformance suite for every preset and every model, and
+//! Robot models: the conformance suite for every preset and every model, and
 //! the models driving the unchanged formation controller, alone and mixed.
 
 use formation_cli::{Scenario, run_scenario};

@@ -374,7 +374,8 @@ fn read_csv(path: &std::path::Path) -> (Vec<String>, Vec<Vec<f64>>) {
 
 #[test]
 fn indices_and_saturation_columns_match_the_trajectory() {
-    let dir = std::env::temp_dir().join(format!("formation-issue5-idx-{}", std::process::id()));
+    let dir =
+        std::env::temp_dir().join(format!("formation-uncertainty-idx-{}", std::process::id()));
     let sc = Scenario::paper();
     let rep = formation_cli::run_scenario(&sc, Some(&dir)).unwrap();
     let (header, rows) = read_csv(&dir.join("trajectory.csv"));

@@ -1,13 +1,25 @@
 //! Helpers shared by the `formation` binary's tests: the binary, scratch folders, the
-//! workspace's scenario files, and a success check that shows stderr.
+//! workspace's files, a success check that shows stderr, and readers of the outputs.
 #![allow(dead_code)]
+
+pub mod outputs;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
+/// The path of the `formation` binary of this build (built by cargo for these tests).
+pub fn exe() -> &'static str {
+    env!("CARGO_BIN_EXE_formation")
+}
+
 /// The `formation` binary of this build.
 pub fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_formation"))
+    Command::new(exe())
+}
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
 /// A fresh scratch folder, unique to this test binary, `name` and process.

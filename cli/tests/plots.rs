@@ -1,23 +1,23 @@
-//! Pictures of a run (issue 6): every image is written as valid SVG and PNG of the
+//! Pictures of a run: every image is written as valid SVG and PNG of the
 //! stated size, and what is plotted matches the CSV, checked three ways: the ranges the
 //! plotter reports, the pixels of the lines in the SVG mapped back to data units, and
 //! an independent reading of the CSV.
 
-mod common6;
+mod common;
 
-use common6::{Csv, assert_ok, check_image, formation_exe, polylines, range, scratch, wrap};
+use common::outputs::{Csv, check_image, polylines, range, wrap};
+use common::{assert_ok, bin, root, tmp};
 use formation_cli::plot::{
     COMMANDS_SIZE, ERRORS_SIZE, Figure, PanelInfo, RunData, TRAJECTORY_SIZE, plot_dir,
 };
 use std::path::Path;
-use std::process::Command;
 
 const NAMES: [&str; 3] = ["trajectory", "errors", "commands"];
 
 fn run_paper(dir: &Path, extra: &[&str]) -> std::process::Output {
-    let out = Command::new(formation_exe())
+    let out = bin()
         .arg("run")
-        .arg(common6::root().join("scenarios/paper.ron"))
+        .arg(root().join("scenarios/paper.ron"))
         .arg("--out")
         .arg(dir)
         .args(extra)
@@ -95,7 +95,7 @@ fn check_pixels(fig: &Figure, panel: &PanelInfo, expected: &[Expected<'_>]) {
 
 #[test]
 fn paper_run_draws_what_the_csv_holds() {
-    let dir = scratch("paper");
+    let dir = tmp("paper");
     let out = run_paper(&dir, &[]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("trajectory.svg/.png"), "{stdout}");
@@ -219,7 +219,7 @@ fn paper_run_draws_what_the_csv_holds() {
 
 #[test]
 fn no_plots_skips_the_images() {
-    let dir = scratch("noplots");
+    let dir = tmp("noplots");
     run_paper(&dir, &["--no-plots"]);
     assert!(dir.join("trajectory.csv").exists());
     for name in NAMES {
@@ -235,10 +235,10 @@ fn no_plots_skips_the_images() {
 
 #[test]
 fn plot_redraws_from_a_csv_with_extra_columns() {
-    let src = scratch("extra-src");
+    let src = tmp("extra-src");
     run_paper(&src, &["--no-plots"]);
     let before = plot_dir(&src).unwrap();
-    let dir = scratch("extra");
+    let dir = tmp("extra");
     // another engineer's trailing columns: saturation flags and something unknown
     let text = std::fs::read_to_string(src.join("trajectory.csv")).unwrap();
     let mut out = String::new();
@@ -252,11 +252,7 @@ fn plot_redraws_from_a_csv_with_extra_columns() {
     }
     std::fs::write(dir.join("trajectory.csv"), out).unwrap();
     std::fs::copy(src.join("summary.json"), dir.join("summary.json")).unwrap();
-    let st = Command::new(formation_exe())
-        .arg("plot")
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let st = bin().arg("plot").arg(&dir).output().unwrap();
     assert!(
         st.status.success(),
         "{}",
@@ -283,17 +279,13 @@ fn plot_redraws_from_a_csv_with_extra_columns() {
 
 #[test]
 fn plot_reports_bad_input_with_file_and_line() {
-    let dir = scratch("bad");
+    let dir = tmp("bad");
     std::fs::write(
         dir.join("trajectory.csv"),
         "t,x1,y1,psi1,u1,w1,u_ref1,w_ref1\n0,0,0,0,0,0,0,0\n0.1,abc,0,0,0,0,0,0\n",
     )
     .unwrap();
-    let out = Command::new(formation_exe())
-        .arg("plot")
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let out = bin().arg("plot").arg(&dir).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -302,20 +294,12 @@ fn plot_reports_bad_input_with_file_and_line() {
     );
 
     std::fs::write(dir.join("trajectory.csv"), "t,x1,y1\n0,0,0\n").unwrap();
-    let out = Command::new(formation_exe())
-        .arg("plot")
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let out = bin().arg("plot").arg(&dir).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("missing column `psi1`"), "{err}");
 
-    let out = Command::new(formation_exe())
-        .arg("plot")
-        .arg(dir.join("nowhere"))
-        .output()
-        .unwrap();
+    let out = bin().arg("plot").arg(dir.join("nowhere")).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,16 +1,16 @@
-//! `formation control FILE` driven as a subprocess with a scripted session (issue 6):
+//! `formation control FILE` driven as a subprocess with a scripted session:
 //! every line gets one reply, malformed lines get an error line naming the problem and
 //! the loop goes on, commands equal the library's, and end of input ends it cleanly.
 
-mod common6;
+mod common;
 
-use common6::{formation_exe, root};
+use common::{bin, root, tmp};
 use formation_cli::Scenario;
 use formation_cli::control::control_loop;
 use formation_core::Telemetry;
 use serde_json::Value;
 use std::io::Write;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 
 /// A line of the script and its expected reply: None = commands, Some(words) = an
 /// error line containing them.
@@ -181,7 +181,7 @@ fn end_of_input_ends_cleanly_and_bad_scenarios_exit_2() {
     assert_eq!(replies.len(), 2);
     assert!(replies[1]["commands"].is_array());
 
-    let dir = common6::scratch("bad-scenario");
+    let dir = tmp("bad-scenario");
     let bad = dir.join("bad.ron");
     std::fs::write(&bad, "Scenario(name: \"x\",\n  robots: [],\n  oops)").unwrap();
     let (code, replies, stderr) = session("", &bad);
@@ -249,7 +249,7 @@ fn lateral_velocity_in_and_out() {
 
 /// Runs `formation control` on raw bytes (which need not be UTF-8).
 fn session_bytes(input: &[u8], scenario: &std::path::Path) -> (Option<i32>, Vec<Value>, String) {
-    let mut child = Command::new(formation_exe())
+    let mut child = bin()
         .arg("control")
         .arg(scenario)
         .stdin(Stdio::piped())
@@ -482,7 +482,7 @@ fn a_non_finite_command_is_refused_and_the_next_request_is_unaffected() {
 /// exit status 1, never a panic (101) and never 0.
 #[test]
 fn a_closed_stdout_ends_quietly_with_status_1() {
-    let mut child = Command::new(formation_exe())
+    let mut child = bin()
         .arg("control")
         .arg(root().join("scenarios/paper.ron"))
         .stdin(Stdio::piped())
@@ -517,7 +517,7 @@ fn a_full_stdout_is_exit_1_with_a_message() {
     let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else {
         return; // no /dev/full on this system
     };
-    let out = Command::new(formation_exe())
+    let out = bin()
         .arg("control")
         .arg(root().join("scenarios/paper.ron"))
         .stdin(Stdio::null())

@@ -1,19 +1,19 @@
-//! Pictures of a Monte Carlo study (issue 6): `errors_histogram` and `paths` are valid
+//! Pictures of a Monte Carlo study: `errors_histogram` and `paths` are valid
 //! SVG and PNG of the stated size, the histogram counts match an independent reading of
 //! `runs.csv`, the recorded paths are the runs' own trajectories decimated, recording
 //! them changes no result, and `--no-plots` skips the pictures.
 
-mod common6;
+mod common;
 
-use common6::{Csv, assert_ok, check_image, formation_exe, scratch};
+use common::outputs::{Csv, check_image, range};
+use common::{assert_ok, bin, root, tmp};
 use formation_cli::Scenario;
 use formation_cli::montecarlo::{PATH_POINTS, randomized, run_all, run_all_paths, summarize};
 use formation_cli::plot::montecarlo::{HISTOGRAM_SIZE, PATHS_SIZE, plot_montecarlo};
 use formation_cli::run::run_scenario;
-use std::process::Command;
 
 fn base() -> Scenario {
-    let mut sc = Scenario::load(&common6::root().join("scenarios/paper-uncertain.ron")).unwrap();
+    let mut sc = Scenario::load(&root().join("scenarios/paper-uncertain.ron")).unwrap();
     sc.duration = 8.0;
     sc.settle_time = 4.0;
     sc
@@ -33,10 +33,10 @@ fn runs_csv(path: &std::path::Path) -> (Vec<String>, Vec<Vec<String>>) {
 
 #[test]
 fn cli_writes_both_pictures_and_no_plots_skips_them() {
-    let dir = scratch("mc-plots");
-    let out = Command::new(formation_exe())
+    let dir = tmp("mc-plots");
+    let out = bin()
         .arg("montecarlo")
-        .arg(common6::root().join("scenarios/paper-uncertain.ron"))
+        .arg(root().join("scenarios/paper-uncertain.ron"))
         .args(["--runs", "12", "--seed", "5", "--threads", "2", "--out"])
         .arg(&dir)
         .output()
@@ -48,11 +48,11 @@ fn cli_writes_both_pictures_and_no_plots_skips_them() {
     let svg = std::fs::read_to_string(dir.join("errors_histogram.svg")).unwrap();
     assert!(svg.contains("ultimate bound (37)"), "bound not marked");
 
-    let quiet = scratch("mc-noplots");
-    let out = Command::new(formation_exe())
+    let quiet = tmp("mc-noplots");
+    let out = bin()
         .arg("--no-plots")
         .arg("montecarlo")
-        .arg(common6::root().join("scenarios/paper-uncertain.ron"))
+        .arg(root().join("scenarios/paper-uncertain.ron"))
         .args(["--runs", "3", "--out"])
         .arg(&quiet)
         .output()
@@ -74,7 +74,7 @@ fn histogram_counts_match_runs_csv() {
     let sc = base();
     let (res, bound) = run_all_paths(&sc, 25, Some(2), 11, false, true).unwrap();
     let summary = summarize(&sc, 11, &res, bound);
-    let dir = scratch("mc-hist");
+    let dir = tmp("mc-hist");
     formation_cli::montecarlo::write_outputs(&dir, &res, &summary).unwrap();
     let figs = plot_montecarlo(&dir, &sc, &res, &summary).unwrap();
     let (header, rows) = runs_csv(&dir.join("runs.csv"));
@@ -93,7 +93,7 @@ fn histogram_counts_match_runs_csv() {
             .iter()
             .map(|r| r[col(&h.column)].parse().unwrap())
             .collect();
-        let (lo, hi) = common6::range(&v);
+        let (lo, hi) = range(&v);
         let (e0, e1) = (h.edges[0], h.edges[h.edges.len() - 1]);
         assert_eq!(h.counts.iter().sum::<usize>(), done.len(), "{}", h.column);
         assert!(
@@ -169,7 +169,7 @@ fn recorded_paths_are_the_runs_trajectories_decimated_and_change_nothing() {
         );
     }
     for r in [0usize, 4] {
-        let dir = scratch(&format!("mc-path-{r}"));
+        let dir = tmp(&format!("mc-path-{r}"));
         let _ = run_scenario(&randomized(&sc, 3, r).unwrap(), Some(&dir));
         let csv = Csv::read(&dir.join("trajectory.csv"));
         let t = csv.col("t");

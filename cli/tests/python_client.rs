@@ -1,11 +1,12 @@
 //! The Python example client (standard library only) simulates two robots with model
-//! (7) and closes the loop through `formation control`; the formation converges
-//! (issue 6). Convergence is judged here from the robots' final positions, not from the
+//! (7) and closes the loop through `formation control`; the formation converges.
+//! Convergence is judged here from the robots' final positions, not from the
 //! client's own report.
 
-mod common6;
+mod common;
 
-use common6::{formation_exe, root, wrap};
+use common::outputs::wrap;
+use common::{exe, root};
 use std::process::Command;
 
 #[test]
@@ -13,7 +14,7 @@ fn python_client_converges() {
     let out = Command::new("python3")
         .arg(root().join("examples/python/formation_client.py"))
         .arg("--formation")
-        .arg(formation_exe())
+        .arg(exe())
         .arg("--scenario")
         .arg(root().join("scenarios/paper.ron"))
         .arg("--json")

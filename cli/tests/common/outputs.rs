@@ -1,64 +1,7 @@
-//! Helpers of the picture and control-loop tests (issue 6): the `formation` binary,
-//! scratch directories, image headers, SVG polylines, and an independent CSV reader.
-#![allow(dead_code)]
+//! Readers of what the binary writes, written independently of the library: image
+//! headers, SVG documents and polylines, and `trajectory.csv`.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::OnceLock;
-
-/// The workspace root.
-pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-/// The `formation` binary of this build profile, built once per test process (the
-/// tests crate cannot name another package's binary, so it asks cargo for it).
-pub fn formation_exe() -> PathBuf {
-    static EXE: OnceLock<PathBuf> = OnceLock::new();
-    EXE.get_or_init(|| {
-        if let Some(p) = std::env::var_os("FORMATION_BIN") {
-            return PathBuf::from(p);
-        }
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let release = !cfg!(debug_assertions);
-        let mut cmd = Command::new(cargo);
-        cmd.args(["build", "-q", "-p", "formation-cli", "--bin", "formation"])
-            .current_dir(root());
-        if release {
-            cmd.arg("--release");
-        }
-        let status = cmd.status().expect("cargo runs");
-        assert!(status.success(), "building the formation binary failed");
-        // target/<profile>/deps/<test> -> target/<profile>/formation
-        let exe = std::env::current_exe().unwrap();
-        let dir = exe.parent().unwrap().parent().unwrap();
-        let bin = dir.join(format!("formation{}", std::env::consts::EXE_SUFFIX));
-        assert!(bin.exists(), "{} missing", bin.display());
-        bin
-    })
-    .clone()
-}
-
-/// Fails the test with the command's stderr unless it succeeded.
-#[track_caller]
-pub fn assert_ok(out: &Output) {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-/// A fresh scratch directory.
-pub fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("formation-i6-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use std::path::Path;
 
 /// Width and height from a PNG's IHDR chunk, after checking the signature.
 pub fn png_size(path: &Path) -> (u32, u32) {
