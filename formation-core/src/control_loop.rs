@@ -107,6 +107,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+use crate::actuator::{Actuator, Elapsed};
 use crate::controller::CentralizedController;
 use crate::error::{FormationError, ParameterError, require_positive};
 use crate::formation_map::{Component, FormationMap};
@@ -279,20 +280,16 @@ pub struct ControlLoop<R, F> {
     phase: Phase,
     /// Time of the period being measured \[s\].
     period_t: f64,
-    /// Time of the last accepted period (the last command sent) \[s\].
-    last_command: Option<f64>,
     states: Vec<f64>,
     measured: Vec<bool>,
     n_measured: usize,
     // What the last accepted period produced; a failed period leaves these untouched.
-    sent: Vec<Command>,
-    saturated: Vec<bool>,
+    /// The limits, the sent commands, their flags and the last accepted period's time
+    /// (committed only when a period is accepted).
+    actuator: Actuator,
     unsaturated: Vec<Command>,
     z1: Vec<f64>,
     z1_desired: Vec<f64>,
-    // The period being computed, swapped into `sent` and `saturated` when accepted.
-    pending: Vec<Command>,
-    pending_saturated: Vec<bool>,
 }
 
 impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
@@ -305,6 +302,18 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         config: LoopConfig,
     ) -> Result<Self, ParameterError> {
         require_positive("control_period", config.control_period)?;
+        let limits = controller
+            .fleet()
+            .robots()
+            .iter()
+            .map(|r| *r.limits())
+            .collect();
+        let actuator = Actuator::new(
+            limits,
+            config.control_period,
+            config.saturate,
+            Elapsed::Measured,
+        )?;
         let n = controller.fleet().len();
         let len = controller.fleet().state_len();
         let m = controller.formation().z1().len();
@@ -313,17 +322,13 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
             config,
             phase: Phase::Idle,
             period_t: 0.0,
-            last_command: None,
             states: vec![0.0; len],
             measured: vec![false; n],
             n_measured: 0,
-            sent: vec![Command::default(); n],
-            saturated: vec![false; n],
+            actuator,
             unsaturated: vec![Command::default(); n],
             z1: vec![0.0; m],
             z1_desired: vec![0.0; m],
-            pending: vec![Command::default(); n],
-            pending_saturated: vec![false; n],
         })
     }
 
@@ -334,11 +339,9 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     pub fn reset(&mut self) {
         self.phase = Phase::Idle;
         self.period_t = 0.0;
-        self.last_command = None;
         self.measured.iter_mut().for_each(|m| *m = false);
         self.n_measured = 0;
-        self.sent.iter_mut().for_each(|c| *c = Command::default());
-        self.saturated.iter_mut().for_each(|s| *s = false);
+        self.actuator.reset();
         self.unsaturated
             .iter_mut()
             .for_each(|c| *c = Command::default());
@@ -384,7 +387,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         if !t.is_finite() {
             return Err(ControlLoopError::NonFiniteTime { t });
         }
-        if let Some(previous) = self.last_command
+        if let Some(previous) = self.actuator.time()
             && t <= previous
         {
             return Err(ControlLoopError::TimeNotIncreasing { t, previous });
@@ -476,35 +479,28 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         let f = self.controller.formation();
         FormationError::check_finite("z¹", f.z1()).map_err(formation)?;
         FormationError::check_finite("z¹_d", f.z1_desired()).map_err(formation)?;
-        let elapsed = self
-            .last_command
-            .map_or(self.config.control_period, |prev| t - prev);
-        let first = self.last_command.is_none();
         let commands = self.controller.commands();
         for (i, c) in commands.iter().enumerate() {
             check_command(i, t, c)?;
         }
-        for (i, &c) in commands.iter().enumerate() {
-            let (out, active) = if self.config.saturate {
-                let limits = self.controller.fleet().robots()[i].limits();
-                let prev = if first { None } else { Some(self.sent[i]) };
-                limits.apply(c, prev, elapsed)
-            } else {
-                (c, false)
-            };
+        // the limits over the time since the last accepted period, not yet committed
+        let proposal =
+            self.actuator
+                .propose(t, commands)
+                .map_err(|_| ControlLoopError::RobotCount {
+                    expected: robots,
+                    got: commands.len(),
+                })?;
+        for (i, out) in proposal.commands().iter().enumerate() {
             // finite inputs give a finite result unless the limits are invalid
-            check_command(i, t, &out)?;
-            self.pending[i] = out;
-            self.pending_saturated[i] = active;
+            check_command(i, t, out)?;
         }
         // accepted: commit
-        std::mem::swap(&mut self.sent, &mut self.pending);
-        std::mem::swap(&mut self.saturated, &mut self.pending_saturated);
+        proposal.commit();
         self.unsaturated.copy_from_slice(commands);
         self.z1.copy_from_slice(f.z1());
         self.z1_desired.copy_from_slice(f.z1_desired());
-        self.last_command = Some(t);
-        Ok(&self.sent)
+        Ok(self.actuator.commands())
     }
 
     /// Drops the period being measured (no commands); the loop waits for `begin`.
@@ -541,11 +537,11 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// The commands of the last accepted period (after the limits), one per robot.
     /// All zero before the first and after a [`reset`](Self::reset).
     pub fn commands(&self) -> &[Command] {
-        &self.sent
+        self.actuator.commands()
     }
     /// Whether a limit clipped robot i's command in the last accepted period.
     pub fn saturated(&self) -> &[bool] {
-        &self.saturated
+        self.actuator.saturated()
     }
     /// The unsaturated commands (14)+(31) of the last accepted period.
     pub fn unsaturated(&self) -> &[Command] {
@@ -553,7 +549,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     }
     /// Time of the last accepted period \[s\] (0 before the first and after a reset).
     pub fn time(&self) -> f64 {
-        self.last_command.unwrap_or(0.0)
+        self.actuator.time().unwrap_or(0.0)
     }
     /// z¹ measured in the last accepted period.
     pub fn z1(&self) -> &[f64] {

@@ -12,17 +12,22 @@
 //! - [`Simulator`]: sampled-data loop with zero-order hold, RK4, saturation; plant
 //!   mismatch, measurement noise and delay, disturbances ([`uncertainty`]).
 //! - [`ControlLoop`]: the same controller for real robots, one call per control period.
+//! - [`Actuator`]: the command limits and rate limits both of them apply;
+//!   [`integrate`]: the one RK4 step of the simulator, the conformance suite and the
+//!   robot tools.
 //! - [`analysis`]: A_z (34), Lyapunov P (36) and the ultimate bound (37).
 //!
 //! Units are SI: metres, seconds, radians.
 #![warn(missing_docs)]
 
+pub mod actuator;
 pub mod analysis;
 pub mod angle;
 pub mod control_loop;
 pub mod controller;
 pub mod error;
 pub mod formation_map;
+pub mod integrate;
 pub mod io;
 pub mod robot_model;
 pub mod scalar;
@@ -32,11 +37,13 @@ pub mod testing;
 pub mod trajectory;
 pub mod uncertainty;
 
+pub use actuator::{Actuator, Elapsed, Proposal};
 pub use angle::{angle_on_branch, wrap_to_pi};
 pub use control_loop::{ControlLoop, ControlLoopError, LoopConfig};
 pub use controller::{CentralizedController, Fleet, FormationController, Gains};
 pub use error::{FormationError, LoadError, ParameterError, SimError};
 pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, derived};
+pub use integrate::{RK4_SCRATCH, rk4_step, try_rk4_step};
 pub use robot_model::{Command, CommandLimits, Output, RobotModel, Telemetry};
 pub use scalar::Real;
 pub use simulation::{

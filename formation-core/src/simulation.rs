@@ -16,9 +16,11 @@
 //!
 //! Noise and delay model a sampled system and need [`ControlMode::Sampled`].
 
+use crate::actuator::{Actuator, Elapsed};
 use crate::controller::{CentralizedController, Fleet};
 use crate::error::{ParameterError, SimError, require_positive};
 use crate::formation_map::FormationMap;
+use crate::integrate::{RK4_SCRATCH, try_rk4_step};
 use crate::robot_model::{Command, RobotModel, Telemetry};
 use serde::{Deserialize, Serialize};
 
@@ -243,12 +245,62 @@ pub struct Simulator<R, F> {
     /// Ring buffer of `delay + 1` stacked measurements.
     history: Vec<f64>,
     state: Vec<f64>,
-    stage: Vec<f64>,
-    k: [Vec<f64>; 4],
+    /// RK4 scratch ([`RK4_SCRATCH`] stacked states).
+    scratch: Vec<f64>,
     delta: Vec<f64>,
-    sent: Vec<Command>,
-    saturated: Vec<bool>,
+    /// Limits of the plant's robots, rate limits over one nominal period.
+    actuator: Actuator,
     telemetry: Vec<Telemetry>,
+}
+
+/// The actuator of `fleet` for `config` (nominal elapsed time: one control period).
+fn actuator_for<R: RobotModel>(
+    fleet: &Fleet<R>,
+    config: &SimConfig,
+) -> Result<Actuator, ParameterError> {
+    let limits = fleet.robots().iter().map(|r| *r.limits()).collect();
+    Actuator::new(
+        limits,
+        config.control_period,
+        config.saturate,
+        Elapsed::Nominal,
+    )
+}
+
+/// Computes the commands for `states` at `t` and sends them through the actuator:
+/// returns how many were clipped.
+fn control<R: RobotModel, F: FormationMap>(
+    controller: &mut CentralizedController<R, F>,
+    actuator: &mut Actuator,
+    t: f64,
+    states: &[f64],
+) -> Result<usize, SimError> {
+    let stepped = controller.step(t, states).map(|_| ());
+    // a desired value that overflowed is named as such, before what it caused
+    check_desired(controller, t)?;
+    stepped.map_err(|source| SimError::LeftDomain { t, source })?;
+    let flags = actuator.apply(t, controller.commands())?;
+    Ok(flags.iter().filter(|&&s| s).count())
+}
+
+/// The desired sample the controller just used must be finite (a trajectory that
+/// overflows is an error, not a run on saturated commands).
+fn check_desired<R: RobotModel, F: FormationMap>(
+    controller: &CentralizedController<R, F>,
+    t: f64,
+) -> Result<(), SimError> {
+    let f = controller.formation();
+    for (what, v) in [("z¹_d", &f.z1d), ("ż¹_d", &f.z2d), ("z̈¹_d", &f.z2d_dot)] {
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return Err(SimError::DesiredNotFinite {
+                t,
+                what,
+                component: k + 1,
+                value: v[k],
+            });
+        }
+    }
+    Ok(())
 }
 
 impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
@@ -263,6 +315,7 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         let substeps = config.substeps()?;
         let len = controller.fleet().state_len();
         let n = controller.fleet().len();
+        let actuator = actuator_for(controller.fleet(), &config)?;
         Ok(Self {
             controller,
             config,
@@ -273,16 +326,9 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             delay: 0,
             history: vec![0.0; len],
             state: vec![0.0; len],
-            stage: vec![0.0; len],
-            k: [
-                vec![0.0; len],
-                vec![0.0; len],
-                vec![0.0; len],
-                vec![0.0; len],
-            ],
+            scratch: vec![0.0; RK4_SCRATCH * len],
             delta: vec![0.0; len],
-            sent: vec![Command::default(); n],
-            saturated: vec![false; n],
+            actuator,
             telemetry: Vec::with_capacity(n),
         })
     }
@@ -316,7 +362,9 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
                 ));
             }
         }
-        self.plant = Some(Fleet::new(robots));
+        let plant = Fleet::new(robots);
+        self.actuator = actuator_for(&plant, &self.config)?;
+        self.plant = Some(plant);
         Ok(self)
     }
 
@@ -384,40 +432,15 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         Some(if p >= d { (p - d) % (d + 1) } else { 0 })
     }
 
-    /// Computes and limits the commands for `states` at `t` into `self.sent`: the stage
-    /// state, the measurement in history slot `slot`, or the true state.
-    fn control(
-        &mut self,
-        t: f64,
-        use_stage: bool,
-        first: bool,
-        slot: Option<usize>,
-    ) -> Result<usize, SimError> {
+    /// Computes and limits the commands of a control period at `t` for the measurement
+    /// in history slot `slot`, or the true state.
+    fn control(&mut self, t: f64, slot: Option<usize>) -> Result<usize, SimError> {
         let len = self.state.len();
-        let states = match (use_stage, slot) {
-            (true, _) => &self.stage[..],
-            (false, Some(k)) => &self.history[k * len..(k + 1) * len],
-            (false, None) => &self.state[..],
+        let states = match slot {
+            Some(k) => &self.history[k * len..(k + 1) * len],
+            None => &self.state[..],
         };
-        let stepped = self.controller.step(t, states).map(|_| ());
-        // a desired value that overflowed is named as such, before what it caused
-        self.check_desired(t)?;
-        stepped.map_err(|source| SimError::LeftDomain { t, source })?;
-        let mut count = 0;
-        for (i, c) in self.controller.commands().iter().enumerate() {
-            let (out, active) = if self.config.saturate {
-                let plant = self.plant.as_ref().unwrap_or(self.controller.fleet());
-                let lim = plant.robots()[i].limits();
-                let prev = if first { None } else { Some(self.sent[i]) };
-                lim.apply(*c, prev, self.config.control_period)
-            } else {
-                (*c, false)
-            };
-            self.sent[i] = out;
-            self.saturated[i] = active;
-            count += active as usize;
-        }
-        Ok(count)
+        control(&mut self.controller, &mut self.actuator, t, states)
     }
 
     fn observe(&mut self, t: f64, obs: &mut dyn Observer) -> Result<(), SimError> {
@@ -432,8 +455,8 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             t,
             states: &self.state,
             telemetry: &self.telemetry,
-            commands: &self.sent,
-            saturated: &self.saturated,
+            commands: self.actuator.commands(),
+            saturated: self.actuator.saturated(),
             z1: f.z1(),
             z2: f.z2(),
             z1_desired: f.z1_desired(),
@@ -443,61 +466,33 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             .map_err(|message| SimError::Observer { t, message })
     }
 
-    /// Stage derivative of the whole fleet at `t` for `self.stage` into `self.k[idx]`.
-    fn derivative(&mut self, t: f64, idx: usize) {
-        let fleet = self.plant.as_ref().unwrap_or(self.controller.fleet());
-        for (i, r) in fleet.robots().iter().enumerate() {
-            let rg = fleet.range(i);
-            let s = &self.stage[rg.clone()];
-            let d = &mut self.delta[rg.clone()];
-            if let Some(dist) = self.disturbance.as_mut() {
-                dist.delta(t, i, s, d);
-            }
-            r.derivative(s, self.sent[i], d, &mut self.k[idx][rg]);
-        }
-    }
-
-    /// One classical RK4 step of length `dt` from `t`.
+    /// One classical RK4 step of length `dt` from `t` ([`try_rk4_step`]); in continuous
+    /// mode the commands are recomputed (and limited) at every stage.
     fn rk4(&mut self, t: f64, dt: f64) -> Result<(), SimError> {
         let continuous = self.config.mode == ControlMode::Continuous;
-        let c = [0.0, 0.5 * dt, 0.5 * dt, dt];
-        for (s, &h) in c.iter().enumerate() {
-            if s == 0 {
-                self.stage.copy_from_slice(&self.state);
-            } else {
-                let prev = &self.k[s - 1];
-                for ((st, x), k) in self.stage.iter_mut().zip(&self.state).zip(prev) {
-                    *st = x + h * k;
-                }
-            }
+        let controller = &mut self.controller;
+        let actuator = &mut self.actuator;
+        let plant = self.plant.as_ref();
+        let disturbance = &mut self.disturbance;
+        let delta = &mut self.delta;
+        let derivative = |t: f64, stage: &[f64], out: &mut [f64]| -> Result<(), SimError> {
             if continuous {
-                self.control(t + h, true, false, None)?;
+                control(controller, actuator, t, stage)?;
             }
-            self.derivative(t + h, s);
-        }
-        let w = dt / 6.0;
-        for j in 0..self.state.len() {
-            self.state[j] +=
-                w * (self.k[0][j] + 2.0 * (self.k[1][j] + self.k[2][j]) + self.k[3][j]);
-        }
-        Ok(())
-    }
-
-    /// The desired sample the controller just used must be finite (a trajectory that
-    /// overflows is an error, not a run on saturated commands).
-    fn check_desired(&self, t: f64) -> Result<(), SimError> {
-        let f = self.controller.formation();
-        for (what, v) in [("z¹_d", &f.z1d), ("ż¹_d", &f.z2d), ("z̈¹_d", &f.z2d_dot)] {
-            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-                return Err(SimError::DesiredNotFinite {
-                    t,
-                    what,
-                    component: k + 1,
-                    value: v[k],
-                });
+            let fleet = plant.unwrap_or(controller.fleet());
+            let sent = actuator.commands();
+            for (i, r) in fleet.robots().iter().enumerate() {
+                let rg = fleet.range(i);
+                let s = &stage[rg.clone()];
+                let d = &mut delta[rg.clone()];
+                if let Some(dist) = disturbance.as_mut() {
+                    dist.delta(t, i, s, d);
+                }
+                r.derivative(s, sent[i], d, &mut out[rg]);
             }
-        }
-        Ok(())
+            Ok(())
+        };
+        try_rk4_step(derivative, t, dt, &mut self.state, &mut self.scratch)
     }
 
     fn check_finite(&self, t: f64) -> Result<(), SimError> {
@@ -543,6 +538,7 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             .into());
         }
         self.state.copy_from_slice(initial);
+        self.actuator.reset();
         self.check_finite(0.0)?;
         let periods = self.config.periods();
         let dt = self.config.control_period / self.substeps as f64;
@@ -550,7 +546,7 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         for p in 0..periods {
             let t = p as f64 * self.config.control_period;
             let slot = self.measure(p);
-            saturated += self.control(t, false, p == 0, slot)?;
+            saturated += self.control(t, slot)?;
             self.observe(t, observer)?;
             for s in 0..self.substeps {
                 self.rk4(t + s as f64 * dt, dt)?;
@@ -559,7 +555,7 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         }
         let t_end = periods as f64 * self.config.control_period;
         let slot = self.measure(periods);
-        self.control(t_end, false, false, slot)?;
+        self.control(t_end, slot)?;
         self.observe(t_end, observer)?;
         Ok(Outcome {
             t: t_end,

@@ -8,9 +8,6 @@
 //! - the map's own (possibly hand-written) `state`, `jbar_mul`, `jbar_dot_z2` and
 //!   `acceleration` against the derived ones of [`derived`](crate::derived).
 //!
-//! [`check_random`] runs it on proptest-generated configurations and fails if it was
-//! given no cases, so it cannot pass vacuously.
-//!
 //! # The conformance suite
 //! [`Conformance`] bundles everything a formation must pass: proptest-generated
 //! configurations on the domain (shrunk and persisted on failure), curated edge cases
@@ -29,7 +26,7 @@
 
 use crate::angle::wrap_to_pi;
 use crate::formation_map::{FormationMap, Workspace, derived};
-use proptest::strategy::{BoxedStrategy, Strategy, ValueTree};
+use proptest::strategy::{BoxedStrategy, Strategy};
 use proptest::test_runner::{Config, FileFailurePersistence, TestCaseError, TestRunner};
 
 /// Tolerances of the checks.
@@ -234,36 +231,6 @@ pub fn check_point<F: FormationMap>(
         }
     }
     Ok(())
-}
-
-/// Runs [`check_point`] on `cases` configurations drawn from `strategy` (pairs `(ξ, ξ̇)`).
-/// Returns the number of cases checked.
-///
-/// # Errors
-/// The first failing case with its message, or `cases == 0` (a suite that checks nothing
-/// is an error).
-pub fn check_random<F, S>(map: &F, strategy: S, cases: u32, tol: Tolerances) -> Result<u32, String>
-where
-    F: FormationMap,
-    S: Strategy<Value = (Vec<f64>, Vec<f64>)>,
-{
-    if cases == 0 {
-        return err("the conformance suite was given no cases".into());
-    }
-    let mut runner = TestRunner::new(Config {
-        cases,
-        ..Config::default()
-    });
-    let mut checked = 0;
-    for _ in 0..cases {
-        let tree = strategy
-            .new_tree(&mut runner)
-            .map_err(|e| format!("strategy failed: {e}"))?;
-        let (xi, xid) = tree.current();
-        check_point(map, &xi, &xid, tol).map_err(|e| format!("case {checked}: {e}"))?;
-        checked += 1;
-    }
-    Ok(checked)
 }
 
 /// A curated configuration `(ξ, ξ̇)` in the domain, with a name for messages.
@@ -594,49 +561,35 @@ pub fn check_closed_loop<F: FormationMap + Clone>(
     let mut ws = Workspace::new(m);
     map.state(xi0, xi_dot0, &mut z1, &mut z2, &mut ws)
         .map_err(|e| format!("initial state: {e}"))?;
-    let mut e: Vec<f64> = (0..m).map(|k| wrap(k, z1d[k] - z1[k])).collect();
-    let mut ed: Vec<f64> = z2.iter().map(|v| -v).collect();
-    let (mut x, mut v) = (xi0.to_vec(), xi_dot0.to_vec());
+    let e: Vec<f64> = (0..m).map(|k| wrap(k, z1d[k] - z1[k])).collect();
+    let ed: Vec<f64> = z2.iter().map(|v| -v).collect();
+    // one state for RK4: (ξ, ξ̇, z̃, z̃') with (ξ, ξ̇)' = (ξ̇, μ) and the oracle
+    // (z̃, z̃')' = (z̃', −K2 z̃' − K1 z̃)
+    let mut y = [xi0, xi_dot0, &e[..], &ed[..]].concat();
+    let mut scratch = vec![0.0; crate::integrate::RK4_SCRATCH * y.len()];
     let steps = (duration / dt).round() as usize;
     let mut worst = 0.0f64;
-    let mut acc = |x: &[f64], v: &[f64], out: &mut [f64]| -> Result<(), String> {
-        let mu = ctrl.compute(x, v).map_err(|e| e.to_string())?;
-        out.copy_from_slice(mu);
+    let mut f = |_t: f64, s: &[f64], out: &mut [f64]| -> Result<(), String> {
+        let (x, rest) = s.split_at(m);
+        let (v, rest) = rest.split_at(m);
+        let (es, eds) = rest.split_at(m);
+        let (dx, rest) = out.split_at_mut(m);
+        let (dv, rest) = rest.split_at_mut(m);
+        let (de, dde) = rest.split_at_mut(m);
+        dx.copy_from_slice(v);
+        dv.copy_from_slice(ctrl.compute(x, v).map_err(|e| e.to_string())?);
+        de.copy_from_slice(eds);
+        for j in 0..m {
+            dde[j] = -k2[j] * eds[j] - k1[j] * es[j];
+        }
         Ok(())
     };
-    let (mut kx, mut kv) = (vec![vec![0.0; m]; 4], vec![vec![0.0; m]; 4]);
-    let (mut xs, mut vs) = (vec![0.0; m], vec![0.0; m]);
     for step in 0..steps {
-        // RK4 of (ξ, ξ̇)' = (ξ̇, μ) and of the oracle (z̃, z̃')' = (z̃', −K2 z̃' − K1 z̃)
-        let c = [0.0, 0.5 * dt, 0.5 * dt, dt];
-        let (mut ke, mut ked) = (
-            [vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]],
-            [vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]],
-        );
-        for s in 0..4 {
-            for j in 0..m {
-                let (dx, dv, de, dde) = if s == 0 {
-                    (0.0, 0.0, 0.0, 0.0)
-                } else {
-                    (kx[s - 1][j], kv[s - 1][j], ke[s - 1][j], ked[s - 1][j])
-                };
-                xs[j] = x[j] + c[s] * dx;
-                vs[j] = v[j] + c[s] * dv;
-                let (es, eds) = (e[j] + c[s] * de, ed[j] + c[s] * dde);
-                ke[s][j] = eds;
-                ked[s][j] = -k2[j] * eds - k1[j] * es;
-            }
-            kx[s].copy_from_slice(&vs);
-            acc(&xs, &vs, &mut kv[s]).map_err(|err| format!("step {step}: {err}"))?;
-        }
-        for j in 0..m {
-            let w = dt / 6.0;
-            x[j] += w * (kx[0][j] + 2.0 * (kx[1][j] + kx[2][j]) + kx[3][j]);
-            v[j] += w * (kv[0][j] + 2.0 * (kv[1][j] + kv[2][j]) + kv[3][j]);
-            e[j] += w * (ke[0][j] + 2.0 * (ke[1][j] + ke[2][j]) + ke[3][j]);
-            ed[j] += w * (ked[0][j] + 2.0 * (ked[1][j] + ked[2][j]) + ked[3][j]);
-        }
-        map.forward(&x, &mut z1)
+        let t = step as f64 * dt;
+        crate::integrate::try_rk4_step(&mut f, t, dt, &mut y, &mut scratch)
+            .map_err(|err| format!("step {step}: {err}"))?;
+        let (x, e) = (&y[..m], &y[2 * m..3 * m]);
+        map.forward(x, &mut z1)
             .map_err(|err| format!("t = {}: {err}", (step + 1) as f64 * dt))?;
         for k in 0..m {
             let got = wrap(k, z1d[k] - z1[k]);

@@ -20,6 +20,7 @@
 use crate::log::{MAX_ABS_VALUE, MAX_PERIOD, MAX_SAMPLES, MIN_PERIOD, MIN_SAMPLES, VelocityLog};
 use crate::unicycle::Unicycle;
 use formation_core::error::require_positive;
+use formation_core::integrate::{RK4_SCRATCH, rk4_step};
 use formation_core::io::Num;
 use formation_core::{Command, CommandLimits, ParameterError, RobotModel};
 use rand::SeedableRng;
@@ -250,8 +251,7 @@ pub fn simulate_log(
     };
     let zero = [0.0; 5];
     let mut x = [0.0; 5];
-    let (mut k1, mut k2, mut k3, mut k4, mut st) =
-        ([0.0; 5], [0.0; 5], [0.0; 5], [0.0; 5], [0.0; 5]);
+    let mut scratch = [0.0; 5 * RK4_SCRATCH];
     let mut prev: Option<Command> = None;
     for k in 0..samples {
         let t = k as f64 * period;
@@ -279,23 +279,14 @@ pub fn simulate_log(
         log.extra[0].1.push(x[0]);
         log.extra[1].1.push(x[1]);
         log.extra[2].1.push(x[2]);
-        for _ in 0..n {
-            robot.derivative(&x, cmd, &zero, &mut k1);
-            for i in 0..5 {
-                st[i] = x[i] + 0.5 * h * k1[i];
-            }
-            robot.derivative(&st, cmd, &zero, &mut k2);
-            for i in 0..5 {
-                st[i] = x[i] + 0.5 * h * k2[i];
-            }
-            robot.derivative(&st, cmd, &zero, &mut k3);
-            for i in 0..5 {
-                st[i] = x[i] + h * k3[i];
-            }
-            robot.derivative(&st, cmd, &zero, &mut k4);
-            for i in 0..5 {
-                x[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-            }
+        for s in 0..n {
+            rk4_step(
+                |_, st, out| robot.derivative(st, cmd, &zero, out),
+                t + s as f64 * h,
+                h,
+                &mut x,
+                &mut scratch,
+            );
         }
     }
     Ok(log)

@@ -86,6 +86,7 @@ use crate::log::VelocityLog;
 use crate::unicycle::Theta;
 use faer::Mat;
 use faer::linalg::solvers::{Qr, SolveLstsq};
+use formation_core::integrate::{RK4_SCRATCH, rk4_step};
 use formation_core::io::Num;
 use formation_core::nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
@@ -345,27 +346,22 @@ fn interval(
     cmd: (f64, f64),
 ) -> (f64, f64, [f64; 4]) {
     let h = period / n as f64;
-    let f = |x: &[f64; 6]| -> [f64; 6] {
+    let f = |_t: f64, x: &[f64], out: &mut [f64]| {
         let (u, w) = (x[0], x[1]);
         let (du, dw) = velocity_rates(th, u, w, cmd.0, cmd.1);
-        [
+        out.copy_from_slice(&[
             du,
             dw,
             lambda * (u - x[2]),
             lambda * (w - x[3]),
             lambda * (w * w - x[4]),
             lambda * (u * w - x[5]),
-        ]
+        ]);
     };
     let mut x = [start.0, start.1, 0.0, 0.0, 0.0, 0.0];
+    let mut scratch = [0.0; 6 * RK4_SCRATCH];
     for _ in 0..n {
-        let k1 = f(&x);
-        let k2 = f(&std::array::from_fn(|i| x[i] + 0.5 * h * k1[i]));
-        let k3 = f(&std::array::from_fn(|i| x[i] + 0.5 * h * k2[i]));
-        let k4 = f(&std::array::from_fn(|i| x[i] + h * k3[i]));
-        for i in 0..6 {
-            x[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-        }
+        rk4_step(f, 0.0, h, &mut x, &mut scratch);
     }
     (x[0], x[1], [x[2], x[3], x[4], x[5]])
 }

@@ -1,0 +1,241 @@
+//! The actuator stage shared by the [`Simulator`](crate::Simulator) and the
+//! [`ControlLoop`](crate::ControlLoop): each robot's [`CommandLimits`] (speed limits, and
+//! rate limits against the previously sent command over the time elapsed since it).
+//!
+//! # Math
+//! For robot i with limits `L_i`, the command `c` computed at time `t` is sent as
+//! `L_i.apply(c, previous_i, Δt)` ([`CommandLimits::apply`]): clamped to the speed limits,
+//! then to `|c − previous_i| ≤ rate · Δt`. The first command after construction or
+//! [`reset`](Actuator::reset) has no previous command (speed limits only). `Δt` is
+//! - [`Elapsed::Measured`]: `t − t_prev`, the time since the last committed command
+//!   (the nominal period for the first) — a real robot's loop, whose periods jitter;
+//! - [`Elapsed::Nominal`]: always the nominal period — the simulator's, whose commands
+//!   are one period apart by construction (`t − t_prev` in floating point would add
+//!   rounding noise), and whose continuous mode re-evaluates the command at every
+//!   integrator stage.
+//!
+//! # Two phases
+//! [`propose`](Actuator::propose) limits the commands of a period into a [`Proposal`]
+//! without changing the actuator; only [`Proposal::commit`] makes them the previous
+//! commands and `t` the previous time. A caller that rejects a period (e.g. a command
+//! that is not finite) drops the proposal and the actuator is exactly as before.
+//! [`apply`](Actuator::apply) proposes and commits at once. No method allocates after
+//! construction.
+
+use crate::error::{ParameterError, require_positive};
+use crate::robot_model::{Command, CommandLimits};
+
+/// What `Δt` of the rate limits is (see the [module documentation](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Elapsed {
+    /// The time since the last committed command (the nominal period for the first).
+    Measured,
+    /// Always the nominal period.
+    Nominal,
+}
+
+/// Limits per robot, the previously sent commands and their time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Actuator {
+    limits: Vec<CommandLimits>,
+    period: f64,
+    saturate: bool,
+    elapsed: Elapsed,
+    /// Time of the last committed command \[s\].
+    last: Option<f64>,
+    sent: Vec<Command>,
+    sent_saturated: Vec<bool>,
+    proposed: Vec<Command>,
+    proposed_saturated: Vec<bool>,
+}
+
+impl Actuator {
+    /// An actuator for robots with `limits` (one per robot, in the formation's order),
+    /// the nominal control `period` \[s\], and whether to apply the limits at all
+    /// (`saturate = false` sends every command as computed).
+    ///
+    /// # Errors
+    /// A non-positive or non-finite `period`.
+    pub fn new(
+        limits: Vec<CommandLimits>,
+        period: f64,
+        saturate: bool,
+        elapsed: Elapsed,
+    ) -> Result<Self, ParameterError> {
+        require_positive("control_period", period)?;
+        let n = limits.len();
+        Ok(Self {
+            limits,
+            period,
+            saturate,
+            elapsed,
+            last: None,
+            sent: vec![Command::default(); n],
+            sent_saturated: vec![false; n],
+            proposed: vec![Command::default(); n],
+            proposed_saturated: vec![false; n],
+        })
+    }
+
+    /// Number of robots.
+    pub fn robots(&self) -> usize {
+        self.limits.len()
+    }
+
+    /// Forgets the previous commands and time: as freshly built (commands zero, flags
+    /// false, the next command limited by the speed limits only).
+    pub fn reset(&mut self) {
+        self.last = None;
+        self.sent.iter_mut().for_each(|c| *c = Command::default());
+        self.sent_saturated.iter_mut().for_each(|s| *s = false);
+    }
+
+    /// Limits `commands` (one per robot) computed at time `t` \[s\]; the actuator does not
+    /// change until the returned proposal is [committed](Proposal::commit).
+    ///
+    /// # Errors
+    /// `commands` has not one entry per robot.
+    pub fn propose(
+        &mut self,
+        t: f64,
+        commands: &[Command],
+    ) -> Result<Proposal<'_>, ParameterError> {
+        if commands.len() != self.limits.len() {
+            return Err(ParameterError::new(
+                "commands",
+                format!("{} commands", commands.len()),
+                format!("the actuator drives {} robots", self.limits.len()),
+            ));
+        }
+        let elapsed = match (self.elapsed, self.last) {
+            (Elapsed::Measured, Some(prev)) => t - prev,
+            _ => self.period,
+        };
+        for (i, &c) in commands.iter().enumerate() {
+            let (out, active) = if self.saturate {
+                let prev = self.last.map(|_| self.sent[i]);
+                self.limits[i].apply(c, prev, elapsed)
+            } else {
+                (c, false)
+            };
+            self.proposed[i] = out;
+            self.proposed_saturated[i] = active;
+        }
+        Ok(Proposal { actuator: self, t })
+    }
+
+    /// [`propose`](Self::propose) and [`commit`](Proposal::commit) at once: returns
+    /// whether a limit clipped each robot's command.
+    ///
+    /// # Errors
+    /// As [`propose`](Self::propose); the actuator is then unchanged.
+    pub fn apply(&mut self, t: f64, commands: &[Command]) -> Result<&[bool], ParameterError> {
+        Ok(self.propose(t, commands)?.commit())
+    }
+
+    /// The last committed commands (all zero before the first and after a reset).
+    pub fn commands(&self) -> &[Command] {
+        &self.sent
+    }
+    /// Whether a limit clipped each robot's last committed command.
+    pub fn saturated(&self) -> &[bool] {
+        &self.sent_saturated
+    }
+    /// Time of the last committed command \[s\] (`None` before the first and after a reset).
+    pub fn time(&self) -> Option<f64> {
+        self.last
+    }
+    /// Each robot's limits.
+    pub fn limits(&self) -> &[CommandLimits] {
+        &self.limits
+    }
+}
+
+/// The limited commands of one period, not yet sent: [`commit`](Self::commit) sends them,
+/// dropping the proposal leaves the [`Actuator`] as it was.
+#[derive(Debug)]
+pub struct Proposal<'a> {
+    actuator: &'a mut Actuator,
+    t: f64,
+}
+
+impl<'a> Proposal<'a> {
+    /// The commands after the limits, one per robot.
+    pub fn commands(&self) -> &[Command] {
+        &self.actuator.proposed
+    }
+    /// Whether a limit clipped each robot's command.
+    pub fn saturated(&self) -> &[bool] {
+        &self.actuator.proposed_saturated
+    }
+    /// Sends the commands: they become the previous commands of the rate limits and the
+    /// proposal's time the previous time. Returns the saturation flags.
+    pub fn commit(self) -> &'a [bool] {
+        let a = self.actuator;
+        std::mem::swap(&mut a.sent, &mut a.proposed);
+        std::mem::swap(&mut a.sent_saturated, &mut a.proposed_saturated);
+        a.last = Some(self.t);
+        &a.sent_saturated
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn limits() -> CommandLimits {
+        CommandLimits {
+            du_max: Some(1.0),
+            dw_max: Some(2.0),
+            ..CommandLimits::speeds(0.5, 1.0)
+        }
+    }
+
+    #[test]
+    fn the_first_command_has_speed_limits_only_then_rates_apply_over_the_elapsed_time() {
+        let mut a = Actuator::new(vec![limits()], 0.1, true, Elapsed::Measured).unwrap();
+        assert_eq!(a.apply(0.0, &[Command::new(0.4, 0.0)]).unwrap(), &[false]);
+        assert_eq!(a.commands()[0], Command::new(0.4, 0.0));
+        // 0.3 s later: u may move 0.3 m/s towards −0.5 (clipped by the rate, then speed)
+        assert_eq!(a.apply(0.3, &[Command::new(-0.5, 0.0)]).unwrap(), &[true]);
+        assert!((a.commands()[0].u_ref - 0.1).abs() < 1e-15);
+        assert_eq!(a.time(), Some(0.3));
+        let mut n = Actuator::new(vec![limits()], 0.1, true, Elapsed::Nominal).unwrap();
+        n.apply(0.0, &[Command::new(0.4, 0.0)]).unwrap();
+        n.apply(0.3, &[Command::new(-0.5, 0.0)]).unwrap();
+        assert!(
+            (n.commands()[0].u_ref - 0.3).abs() < 1e-15,
+            "one nominal period"
+        );
+    }
+
+    #[test]
+    fn a_dropped_proposal_changes_nothing_and_reset_forgets() {
+        let mut a = Actuator::new(vec![limits(); 2], 0.1, true, Elapsed::Measured).unwrap();
+        a.apply(0.0, &[Command::new(0.2, 0.1); 2]).unwrap();
+        let before = a.clone();
+        {
+            let p = a.propose(0.1, &[Command::new(3.0, 0.0); 2]).unwrap();
+            assert_eq!(p.saturated(), &[true, true]);
+            assert!((p.commands()[0].u_ref - 0.3).abs() < 1e-15);
+        }
+        assert_eq!(a.commands(), before.commands());
+        assert_eq!(a.saturated(), before.saturated());
+        assert_eq!(a.time(), before.time());
+        assert!(a.propose(0.2, &[Command::default()]).is_err());
+        a.reset();
+        assert_eq!(a.time(), None);
+        assert_eq!(a.commands(), &[Command::default(); 2]);
+        // no previous command: speed limits only
+        a.apply(5.0, &[Command::new(-3.0, 0.0); 2]).unwrap();
+        assert_eq!(a.commands()[1].u_ref, -0.5);
+    }
+
+    #[test]
+    fn without_saturation_commands_pass_unchanged() {
+        let mut a = Actuator::new(vec![limits()], 0.1, false, Elapsed::Measured).unwrap();
+        assert_eq!(a.apply(0.0, &[Command::new(9.0, -9.0)]).unwrap(), &[false]);
+        assert_eq!(a.commands()[0], Command::new(9.0, -9.0));
+        assert!(Actuator::new(vec![], 0.0, true, Elapsed::Nominal).is_err());
+    }
+}
