@@ -6,13 +6,14 @@ use formation_core::error::Seconds;
 use formation_core::io::Num;
 use formation_core::simulation::MAX_DELAY_PERIODS;
 use formation_core::{
-    CentralizedController, CommandLimits, ControlMode, DeltaSpec, DesiredTrajectory, FormationMap,
-    Gains, NoiseSpec, ParameterError, PathTrajectory, PerComponent, Profile, RobotModel, SimConfig,
-    Simulator, Telemetry, UnicycleDelta, UniformNoise,
+    CentralizedController, CommandLimits, ControlMode, DesiredTrajectory, FormationMap, Gains,
+    NoiseSpec, ParameterError, PathTrajectory, PerComponent, Profile, RobotModel, SimConfig,
+    Simulator, Telemetry, UniformNoise,
 };
 use formations::{AnyFormation, FormationSpec};
 use robots::{
-    KinematicUnicycle, Omnidirectional, RobotFile, Theta, TimeConstants, Unicycle, preset,
+    DeltaSpec, KinematicUnicycle, Omnidirectional, RobotFile, Theta, TimeConstants, Unicycle,
+    UnicycleDelta, preset,
 };
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -1096,10 +1097,9 @@ impl<F: FormationSource> Scenario<F> {
             Some(u) => {
                 let mut sim = sim;
                 if !u.disturbance.is_off() {
-                    sim = sim.with_disturbance(Box::new(UnicycleDelta::new(
-                        u.disturbance.clone(),
-                        u.seed,
-                    )?));
+                    let d =
+                        UnicycleDelta::new(u.disturbance.clone(), u.seed, sim.plant().robots())?;
+                    sim = sim.with_disturbance(Box::new(d));
                 }
                 if !u.noise.is_off() {
                     sim = sim.with_noise(Box::new(UniformNoise::new(u.noise, u.seed)?));

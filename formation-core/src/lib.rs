@@ -10,7 +10,8 @@
 //! - [`FormationController`] / [`CentralizedController`]: eq. (31) on the stacked
 //!   system (26).
 //! - [`Simulator`]: sampled-data loop with zero-order hold, RK4, saturation; plant
-//!   mismatch, measurement noise and delay, disturbances ([`uncertainty`]).
+//!   mismatch, measurement noise and delay, disturbances ([`Disturbance`]; signals and
+//!   noise in [`uncertainty`], the unicycle's δ of (7) in the `robots` crate).
 //! - [`ControlLoop`]: the same controller for real robots, one call per control period.
 //! - [`analysis`]: A_z (34), Lyapunov P (36) and the ultimate bound (37).
 //!
@@ -44,7 +45,7 @@ pub use simulation::{
     Snapshot,
 };
 pub use trajectory::{DesiredTrajectory, Path, PathEval, PathTrajectory, PerComponent, Profile};
-pub use uncertainty::{DeltaSpec, NoiseSpec, Signal, UnicycleDelta, UniformNoise};
+pub use uncertainty::{NoiseSpec, Signal, UniformNoise};
 
 pub use nalgebra;
 pub use num_dual;

@@ -654,3 +654,8 @@ pub fn check_closed_loop<F: FormationMap + Clone>(
     }
     Ok(worst)
 }
+
+/// The robot conformance suite: checks every [`RobotModel`](crate::RobotModel) must pass
+/// (linearization exact, limits respected, telemetry round trip).
+pub mod robot;
+pub use robot::check_robot;

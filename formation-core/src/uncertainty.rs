@@ -1,27 +1,14 @@
-//! Uncertainty models for simulation: the δ terms of (7) as [`Disturbance`] impls and
-//! bounded measurement noise as a [`SensorNoise`] impl. All random signals are seeded
+//! Robot-neutral pieces of uncertainty models: seeded scalar signals of time
+//! ([`Signal`]) from which a robot crate builds its [`Disturbance`](crate::Disturbance) (the δ of its own
+//! model, e.g. `robots::disturbance::UnicycleDelta` for (7)), and bounded measurement
+//! noise on the [`Telemetry`] as a [`SensorNoise`] impl. All random signals are seeded
 //! and *counter-based* (a value is a hash of the seed, the robot, the channel and the
 //! time slot), so a run is reproducible bit for bit and the models are free of state:
 //! RK4 may evaluate them at any stage time in any order.
-//!
-//! # Math
-//! For the unicycle (7) with state `[x, y, ψ, u, ω]`, a longitudinal slip speed `σ_l`
-//! [m/s] and a lateral slip speed `ū^s` [m/s] move the point h beside what `u, ω`
-//! explain, and the tool and castor forces act on `u̇` and `ω̇`:
-//!
-//! ```text
-//! δx = σ_l cos ψ − ū^s sin ψ,   δy = σ_l sin ψ + ū^s cos ψ,   δψ = 0,
-//! δu = f_u(t) [m/s²],   δω = f_ω(t) [rad/s²]
-//! ```
-//!
-//! (the paper's δx = −ū^s sin ψ, δy = ū^s cos ψ below (9), plus a longitudinal term; the
-//! forces enter (7) through δ̄u, δ̄ω, given here directly as the accelerations they cause).
-//! The linearized output then obeys `ḧ = υ + η` (15) with
-//! `η = M(ψ) [δu; δω] + [δ̇x; δ̇y]`, bounded by [`DeltaSpec::eta_bound`].
 
 use crate::error::{ParameterError, require_finite, require_positive};
 use crate::robot_model::Telemetry;
-use crate::simulation::{Disturbance, SensorNoise};
+use crate::simulation::SensorNoise;
 use serde::{Deserialize, Serialize};
 
 /// SplitMix64's finalizer: a bijective 64-bit mixer (Steele, Lea & Flood, OOPSLA 2014).
@@ -175,128 +162,6 @@ impl Signal {
     }
 }
 
-/// The δ terms of (7) for a unicycle, one signal per physical cause (all default off).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DeltaSpec {
-    /// Lateral slip speed ū^s of the wheels [m/s].
-    #[serde(default)]
-    pub slip_lateral: Signal,
-    /// Longitudinal slip speed of h along the heading [m/s].
-    #[serde(default)]
-    pub slip_longitudinal: Signal,
-    /// Acceleration of u caused by tool and castor forces, δu [m/s²].
-    #[serde(default)]
-    pub du: Signal,
-    /// Angular acceleration caused by tool forces and moment, δω [rad/s²].
-    #[serde(default)]
-    pub dw: Signal,
-}
-
-impl DeltaSpec {
-    /// True when every channel is off.
-    pub fn is_off(&self) -> bool {
-        self.slip_lateral.is_off()
-            && self.slip_longitudinal.is_off()
-            && self.du.is_off()
-            && self.dw.is_off()
-    }
-
-    /// Checks every signal; `field` prefixes names in messages.
-    pub fn validate(&self, field: &str) -> Result<(), ParameterError> {
-        self.slip_lateral
-            .validate(&format!("{field}.slip_lateral"))?;
-        self.slip_longitudinal
-            .validate(&format!("{field}.slip_longitudinal"))?;
-        self.du.validate(&format!("{field}.du"))?;
-        self.dw.validate(&format!("{field}.dw"))
-    }
-
-    /// A bound on `‖η‖` of (15) for one robot with offset `a` \[m\] whose angular speed
-    /// stays below `w_max` [rad/s]:
-    ///
-    /// ```text
-    /// ‖η‖ ≤ √(δu_max² + a² δω_max²) + √(σ̇_l² + ū̇^s²) + w_max √(σ_l² + ū^s²)
-    /// ```
-    ///
-    /// (`M(ψ)` maps `[δu; δω]` to `δu e_ψ + a δω e_ψ⊥`; the slip vector rotates with ψ).
-    /// `None` when a slip rate is unbounded (random slip), or slip is present and
-    /// `w_max` infinite.
-    pub fn eta_bound(&self, a: f64, w_max: f64) -> Option<f64> {
-        let acc = self.du.bound().hypot(a * self.dw.bound());
-        let slip = self
-            .slip_longitudinal
-            .bound()
-            .hypot(self.slip_lateral.bound());
-        let rate = self
-            .slip_longitudinal
-            .rate_bound()?
-            .hypot(self.slip_lateral.rate_bound()?);
-        let rot = if slip == 0.0 {
-            0.0
-        } else if w_max.is_finite() {
-            w_max * slip
-        } else {
-            return None;
-        };
-        Some(acc + rate + rot)
-    }
-
-    /// The same channels with every amplitude multiplied by `k`.
-    pub fn scaled(&self, k: f64) -> DeltaSpec {
-        DeltaSpec {
-            slip_lateral: self.slip_lateral.scaled(k),
-            slip_longitudinal: self.slip_longitudinal.scaled(k),
-            du: self.du.scaled(k),
-            dw: self.dw.scaled(k),
-        }
-    }
-}
-
-/// The δ of (7) for every robot of a fleet of unicycles (state `[x, y, ψ, u, ω, …]`;
-/// entries past the fifth are set to 0). Random channels are independent across robots.
-#[derive(Debug, Clone, PartialEq)]
-pub struct UnicycleDelta {
-    spec: DeltaSpec,
-    seed: u64,
-}
-
-impl UnicycleDelta {
-    /// The disturbance `spec` applied to every robot, random streams from `seed`.
-    ///
-    /// # Errors
-    /// An invalid signal.
-    pub fn new(spec: DeltaSpec, seed: u64) -> Result<Self, ParameterError> {
-        spec.validate("disturbance")?;
-        Ok(Self { spec, seed })
-    }
-}
-
-impl Disturbance for UnicycleDelta {
-    /// Writes zeros for a state shorter than `[x, y, ψ, u, ω]` (not a unicycle).
-    #[inline]
-    fn delta(&mut self, t: f64, robot: usize, state: &[f64], out: &mut [f64]) {
-        if out.len() < 5 || state.len() < 5 {
-            out.fill(0.0);
-            return;
-        }
-        let s = &self.spec;
-        let (lat, lon) = (
-            s.slip_lateral.value(t, self.seed, robot, 0),
-            s.slip_longitudinal.value(t, self.seed, robot, 1),
-        );
-        let (sn, cs) = state[2].sin_cos();
-        out[0] = lon * cs - lat * sn;
-        out[1] = lon * sn + lat * cs;
-        out[2] = 0.0;
-        out[3] = s.du.value(t, self.seed, robot, 2);
-        out[4] = s.dw.value(t, self.seed, robot, 3);
-        for o in out.iter_mut().skip(5) {
-            *o = 0.0;
-        }
-    }
-}
-
 /// Bounds of uniform measurement noise, per measured quantity (all default 0 = exact).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -410,23 +275,5 @@ mod tests {
         }
         assert!(max > 0.25);
         assert_eq!(s.rate_bound(), None);
-    }
-
-    #[test]
-    fn slip_rotates_with_heading() {
-        let spec = DeltaSpec {
-            slip_lateral: Signal::Constant(0.1),
-            ..Default::default()
-        };
-        let mut d = UnicycleDelta::new(spec, 0).unwrap();
-        let mut out = [9.0; 5];
-        d.delta(
-            0.0,
-            0,
-            &[0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0],
-            &mut out,
-        );
-        assert!((out[0] + 0.1).abs() < 1e-15 && out[1].abs() < 1e-15);
-        assert_eq!(&out[2..], &[0.0, 0.0, 0.0]);
     }
 }

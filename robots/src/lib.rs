@@ -11,10 +11,14 @@
 //! - [`Omnidirectional`]: a holonomic robot whose velocity loop is a first-order lag;
 //! - [`KinematicUnicycle`]: the unicycle whose velocities follow commands instantly,
 //!   with a dynamic extension so that it too is linearized to `ḧ = υ`;
-//! - [`conformance`]: checks every robot model must pass (linearization exact, limits).
+//! - [`disturbance`]: the δ terms of (7) ([`DeltaSpec`], [`UnicycleDelta`]) and their η
+//!   bound, for robots with the unicycle's state `[x, y, ψ, u, ω]`.
+//!
+//! The checks every robot model must pass (linearization exact, limits) are
+//! `formation_core::testing::robot` (feature `testing` of `formation-core`).
 #![warn(missing_docs)]
 
-pub mod conformance;
+pub mod disturbance;
 pub mod excitation;
 pub mod identification;
 pub mod kinematic;
@@ -24,6 +28,7 @@ pub mod presets;
 pub mod robot_file;
 pub mod unicycle;
 
+pub use disturbance::{DeltaSpec, UnicycleDelta};
 pub use excitation::{Excitation, simulate_log};
 pub use identification::{Identification, IdentifyError, IdentifyOptions, identify};
 pub use kinematic::KinematicUnicycle;

@@ -3,10 +3,10 @@
 
 use formation_cli::{Scenario, run_scenario};
 use formation_core::nalgebra::Vector2;
+use formation_core::testing::robot::{check_linearization, check_robot};
 use formation_core::{
     Command, CommandLimits, Observer, Output, RobotModel, Snapshot, Telemetry, wrap_to_pi,
 };
-use robots::conformance::{check_linearization, check_robot};
 use robots::presets::PIONEER_LIMITS;
 use robots::{KinematicUnicycle, Omnidirectional, TimeConstants, Unicycle, presets};
 

@@ -6,9 +6,10 @@ use formation_cli::scenario::{ControllerKind, PlantSpec, Uncertainty};
 use formation_core::analysis::Lyapunov;
 use formation_core::nalgebra::DMatrix;
 use formation_core::{
-    ControlMode, DeltaSpec, FormationMap, NoiseSpec, Observer, Signal, Snapshot, Telemetry,
-    Workspace, wrap_to_pi,
+    ControlMode, FormationMap, NoiseSpec, Observer, Signal, Snapshot, Telemetry, Workspace,
+    wrap_to_pi,
 };
+use robots::DeltaSpec;
 
 /// Records t, ‖z̃‖, V(z̃), σmin(J̄(z¹)) and the commands each period.
 struct Watch {

@@ -1,4 +1,5 @@
-//! Checks that every [`RobotModel`] must pass, ours and users' alike.
+//! Checks that every [`RobotModel`] must pass, ours and users' alike (feature `testing`):
+//! a crate that writes a robot model needs `formation-core` alone to run them.
 //!
 //! - *Linearization exact*: feeding the model's [`linearizing_input`] for `υ` into its own
 //!   [`derivative`] (δ = 0) gives `ḧ = υ`. `ḧ` is computed independently of the model's
@@ -12,8 +13,16 @@
 //! - *Telemetry round trip*: [`state_from_telemetry`] then [`telemetry`] returns the pose
 //!   and velocities.
 //!
-//! [`check_robot`] runs all of them on seeded random states and fails when given no
-//! cases, so it cannot pass vacuously.
+//! [`check_robot`] runs all of them on seeded random states (counter-based from the seed,
+//! so a case is reproducible from `(seed, case)` alone) and fails when given no cases, so
+//! it cannot pass vacuously.
+//!
+//! ```
+//! use formation_core::testing::robot::check_robot;
+//! # fn demo<R: formation_core::RobotModel>(my_robot: &R) {
+//! assert_eq!(check_robot(my_robot, 200, 7).unwrap(), 200);
+//! # }
+//! ```
 //!
 //! [`linearizing_input`]: RobotModel::linearizing_input
 //! [`derivative`]: RobotModel::derivative
@@ -21,10 +30,9 @@
 //! [`state_from_telemetry`]: RobotModel::state_from_telemetry
 //! [`telemetry`]: RobotModel::telemetry
 
-use formation_core::nalgebra::Vector2;
-use formation_core::{Command, CommandLimits, RobotModel, Telemetry};
-use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use crate::robot_model::{Command, CommandLimits, RobotModel, Telemetry};
+use crate::uncertainty::uniform_pm1;
+use nalgebra::Vector2;
 
 /// `ḧ` of `robot` at `state` under the held command `cmd` (δ = 0), by a central
 /// difference of `ḣ` along `Ẋ` (see the module docs). Step `s = 1e-5` in state space.
@@ -140,26 +148,28 @@ pub fn check_robot<R: RobotModel + ?Sized>(
             robot.name()
         ));
     }
-    let mut rng = StdRng::seed_from_u64(seed);
     let mut x = vec![0.0; n];
     let mut back = vec![0.0; n];
     for case in 0..cases {
-        x[0] = rng.random_range(-3.0..3.0);
-        x[1] = rng.random_range(-3.0..3.0);
-        x[2] = rng.random_range(-7.0..7.0);
-        for v in x.iter_mut().skip(3) {
-            *v = rng.random_range(-0.5..0.5);
+        // channel k of case `case`: uniform in [−m, m), independent across channels
+        let draw = |k: usize, m: f64| m * uniform_pm1(seed, case as u64, k as u64, 0);
+        x[0] = draw(0, 3.0);
+        x[1] = draw(1, 3.0);
+        x[2] = draw(2, 7.0);
+        for (j, v) in x.iter_mut().enumerate().skip(3) {
+            *v = draw(j, 0.5);
         }
-        let ups = Vector2::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
+        let ch = n + 3; // the channels after the state's
+        let ups = Vector2::new(draw(ch, 2.0), draw(ch + 1, 2.0));
         check_linearization(robot, &x, ups, 1e-7).map_err(|e| format!("case {case}: {e}"))?;
         // limits: a large command after a random admissible one
         let lim = robot.limits();
         let big = robot.linearizing_input(&x, ups * 50.0);
         let pick = |m: f64| if m.is_finite() { m } else { 1.0 };
         let prev = Command {
-            u_ref: rng.random_range(-1.0..1.0) * pick(lim.u_max),
-            w_ref: rng.random_range(-1.0..1.0) * pick(lim.w_max),
-            v_ref: rng.random_range(-1.0..1.0) * pick(lim.v_max),
+            u_ref: draw(ch + 2, 1.0) * pick(lim.u_max),
+            w_ref: draw(ch + 3, 1.0) * pick(lim.w_max),
+            v_ref: draw(ch + 4, 1.0) * pick(lim.v_max),
         };
         check_limits(lim, big, prev, 0.1)
             .map_err(|e| format!("case {case}: {}: {e}", robot.name()))?;
