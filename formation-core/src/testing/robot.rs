@@ -1,4 +1,4 @@
-//! Checks that every [`RobotModel`] must pass, ours and users' alike (feature `testing`):
+//! Checks that every [`RobotModel`](crate::RobotModel) must pass, ours and users' alike (feature `testing`):
 //! a crate that writes a robot model needs `formation-core` alone to run them.
 //!
 //! - *Linearization exact*: feeding the model's [`linearizing_input`] for `υ` into its own
@@ -7,7 +7,7 @@
 //!   derivative, by a central difference `(ḣ(X + sd) − ḣ(X − sd))/(2s)·|Ẋ|`, `d = Ẋ/|Ẋ|`.
 //!   (For the unicycle this is the check that (14) inverts (7); a published MATLAB copy
 //!   of the model once used θ₂ where 1/θ₂ belongs, which this catches.)
-//! - *Limits respected*: a command passed through the model's [`CommandLimits`] lies
+//! - *Limits respected*: a command passed through the model's [`CommandLimits`](crate::CommandLimits) lies
 //!   within the speed bounds and, relative to the previous command, within the rate
 //!   bounds.
 //! - *Telemetry round trip*: [`state_from_telemetry`] then [`telemetry`] returns the pose
@@ -24,11 +24,11 @@
 //! # }
 //! ```
 //!
-//! [`linearizing_input`]: RobotModel::linearizing_input
-//! [`derivative`]: RobotModel::derivative
-//! [`output`]: RobotModel::output
-//! [`state_from_telemetry`]: RobotModel::state_from_telemetry
-//! [`telemetry`]: RobotModel::telemetry
+//! [`linearizing_input`]: crate::RobotModel::linearizing_input
+//! [`derivative`]: crate::RobotModel::derivative
+//! [`output`]: crate::RobotModel::output
+//! [`state_from_telemetry`]: crate::RobotModel::state_from_telemetry
+//! [`telemetry`]: crate::RobotModel::telemetry
 
 use crate::robot_model::{Command, CommandLimits, RobotModel, Telemetry};
 use crate::uncertainty::uniform_pm1;
