@@ -6,7 +6,7 @@
 //! - `J̄(z¹) J(ξ) = I` (Remark 2, eq. 38);
 //! - `J̄̇(z)z²` against a central finite difference of `J̄` along `z²`;
 //! - the map's own (possibly hand-written) `state`, `jbar_mul`, `jbar_dot_z2` and
-//!   `acceleration` against the derived ones of [`derived`](crate::derived).
+//!   `acceleration` against the derived ones of [`derived`].
 //!
 //! # The conformance suite
 //! [`Conformance`] bundles everything a formation must pass: proptest-generated
