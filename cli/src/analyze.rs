@@ -32,6 +32,7 @@ use thiserror::Error;
 
 /// Why an analysis failed.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum AnalyzeError {
     /// The analysis itself (e.g. A_z not Hurwitz).
     #[error("{0}")]

@@ -283,12 +283,14 @@ fn execute(sc: &Scenario, out: &Path, plots: bool, stdout_failed: bool) -> ExitC
             }
         }
         Err(RunError::Parameter(e)) => return formation_cli::bad_input(e),
-        Err(e @ RunError::Io { .. }) => {
+        Err(e) => {
             eprintln!("error: {e}");
-            eprintln!(
-                "The previous outputs in {} were left as they were.",
-                out.display()
-            );
+            if matches!(e, RunError::Io { .. }) {
+                eprintln!(
+                    "The previous outputs in {} were left as they were.",
+                    out.display()
+                );
+            }
             1
         }
     };

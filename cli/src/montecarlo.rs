@@ -76,6 +76,7 @@ pub fn threads_for(requested: Option<usize>) -> (usize, Option<String>) {
 
 /// Why a Monte Carlo study failed (a single run leaving the domain is a result, not this).
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum MonteCarloError {
     /// Bad options or scenario values.
     #[error("{0}")]

@@ -16,6 +16,7 @@ use thiserror::Error;
 
 /// Why a run failed.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum RunError {
     /// Invalid configuration.
     #[error(transparent)]

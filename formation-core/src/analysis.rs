@@ -44,6 +44,7 @@ use thiserror::Error;
 
 /// Why an analysis could not be done.
 #[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
 pub enum AnalysisError {
     /// A_z (34) has an eigenvalue with non-negative real part: no P solves (36) with P
     /// positive definite, and the closed loop is not asymptotically stable.

@@ -150,6 +150,7 @@ impl fmt::Display for Phase {
 /// [`ControlLoop::measure`]); the messages number robots from 1, as the paper does:
 /// index 0 is "robot 1".
 #[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
 pub enum ControlLoopError {
     /// A method called in the wrong phase.
     #[error("`{call}` called while {phase}: {hint}")]

@@ -28,6 +28,7 @@ impl std::fmt::Display for Seconds {
 ///
 /// Robot indices are 1-based, as in the paper.
 #[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
 pub enum FormationError {
     /// Two robots' points `h` (nearly) coincide: distances and bearings are undefined.
     #[error(
@@ -193,6 +194,7 @@ pub fn require_finite(field: impl Into<String>, value: f64) -> Result<(), Parame
 /// Errors of a simulation run. The trajectory up to the failure has been handed to the
 /// observer before this is returned.
 #[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
 pub enum SimError {
     /// The robots left the formation map's domain at time `t`.
     #[error("at t = {} s the formation left its domain: {source}", Seconds(*t))]
@@ -248,6 +250,7 @@ pub enum SimError {
 /// Why a text file (a scenario, a robot file) could not be loaded: the messages name the
 /// file, and the line and column of a syntax error.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum LoadError {
     /// The file could not be read.
     #[error("{file}: cannot read: {source}")]

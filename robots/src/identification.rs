@@ -168,6 +168,7 @@ impl Default for IdentifyOptions {
 
 /// Why identification failed.
 #[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
 pub enum IdentifyError {
     /// An option is out of range.
     #[error("invalid option {name} = {}: {reason}", Num(*value))]

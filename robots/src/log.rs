@@ -59,6 +59,7 @@ pub const MAX_PERIOD: f64 = 60.0;
 /// Why a log could not be read. Lines are 1-based lines of the file (the header is 1);
 /// fields are 1-based positions in a row.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum LogError {
     /// The file could not be read.
     #[error("{file}: cannot read: {source}")]

@@ -365,6 +365,7 @@ fn check(text: &str) -> Result<(), TestCaseError> {
                     prop_assert!(msg.starts_with("fuzz.ron: invalid "), "{msg}");
                 }
                 ScenarioError::Io { .. } => prop_assert!(false, "no file is read: {msg}"),
+                other => prop_assert!(false, "an error kind the fuzzer does not know: {other}"),
             }
             // 20 digits: the largest integer kept as written (u64::MAX)
             prop_assert!(longest_digit_run(&msg) <= 20, "{msg}");

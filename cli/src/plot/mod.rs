@@ -56,6 +56,7 @@ pub fn register_fonts() -> Result<(), PlotError> {
 
 /// Why the plots could not be drawn.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum PlotError {
     /// A file could not be read or written.
     #[error("{path}: {source}")]
