@@ -2,10 +2,10 @@
 //! controller step (eq. 31 + eq. 14 for both robots).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use formation_cli::Scenario;
 use formation_core::{
     CentralizedController, CommandLimits, Gains, NoObserver, PerComponent, Profile,
 };
+use formation_scenario::Scenario;
 use formations::PaperPair;
 use robots::{Unicycle, preset};
 use std::hint::black_box;

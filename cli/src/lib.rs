@@ -1,25 +1,18 @@
 //! # formation-cli
 //!
-//! The library behind the `formation` command: scenario files ([`scenario`]) and runs
-//! with their outputs ([`run`]), their pictures ([`plot`]), the control loop for
-//! real robots over JSON lines ([`control`]), and identification from logs ([`identify`]).
+//! The `formation` command: argument parsing, printing, the progress bar, signal
+//! handling and exit statuses. The work is done by the library crates:
+//! `formation-scenario` (scenarios, runs, Monte Carlo, analysis, the control protocol),
+//! `formation-plot` (pictures), `formation-bench` (the benchmark kernel) and `robots`
+//! (identification). [`commands`] holds one function per command.
 //!
-//! Every output file is written under a temporary name and renamed into place when
-//! complete (`formation_core::io::AtomicFile`); standard output is written through
-//! [`print_out`], so a closed pipe or a full disk behind stdout ends a command with exit
-//! status 1 instead of a panic; [`interrupt`] lets SIGINT/SIGTERM stop a run cleanly.
+//! Standard output is written through [`print_out`], so a closed pipe or a full disk
+//! behind stdout ends a command with exit status 1 instead of a panic; [`interrupt`] lets
+//! SIGINT/SIGTERM stop a run cleanly.
 #![warn(missing_docs)]
 
-pub mod analyze;
-pub mod bench;
-pub mod control;
+pub mod commands;
 pub mod identify;
-pub mod montecarlo;
-pub mod plot;
-pub mod run;
-pub mod scenario;
-
-pub use run::{RunError, RunReport, Summary, run_scenario};
 
 use std::io::Write as _;
 use std::process::ExitCode;
@@ -30,8 +23,6 @@ pub fn bad_input(msg: impl std::fmt::Display) -> std::process::ExitCode {
     eprintln!("error: {msg}");
     std::process::ExitCode::from(2)
 }
-pub use scenario::{Scenario, ScenarioError};
-
 /// Exit status of a command stopped by SIGINT or SIGTERM (128 + SIGINT, as shells do).
 pub const EXIT_INTERRUPTED: u8 = 130;
 
@@ -91,12 +82,7 @@ pub fn exit_quietly_on_stdout_errors() {
 /// with [`EXIT_INTERRUPTED`]. A second signal ends the process at once with that status
 /// (the previous outputs are then intact: only a hidden temporary file may remain).
 pub mod interrupt {
-    use std::sync::atomic::{AtomicBool, Ordering};
-
-    static REQUESTED: AtomicBool = AtomicBool::new(false);
-
-    /// The message of a run stopped by a signal.
-    pub const MESSAGE: &str = "interrupted by a signal (SIGINT or SIGTERM)";
+    pub use formation_scenario::interrupt::{MESSAGE, request, requested, reset};
 
     /// Installs the handler (once per process; later calls do nothing). A signal that
     /// was ignored when the process started stays ignored (`nohup`, or a background job
@@ -112,7 +98,7 @@ pub mod interrupt {
                 .filter(|&s| is_ignored(s))
                 .collect();
             ctrlc::set_handler(|| {
-                if REQUESTED.swap(true, Ordering::SeqCst) {
+                if request() {
                     std::process::exit(i32::from(crate::EXIT_INTERRUPTED));
                 }
             })
@@ -137,20 +123,5 @@ pub mod interrupt {
             libc::sigaction(sig, std::ptr::null(), &mut old) == 0
                 && old.sa_sigaction == libc::SIG_IGN
         }
-    }
-
-    /// Whether a stop was requested (by a signal or [`request`]).
-    pub fn requested() -> bool {
-        REQUESTED.load(Ordering::SeqCst)
-    }
-
-    /// Requests a stop, as a signal would (for callers embedding the library).
-    pub fn request() {
-        REQUESTED.store(true, Ordering::SeqCst);
-    }
-
-    /// Clears a request.
-    pub fn reset() {
-        REQUESTED.store(false, Ordering::SeqCst);
     }
 }

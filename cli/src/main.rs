@@ -2,9 +2,10 @@
 //! (De La Cruz & Carelli). Run with no arguments for the paper's experiment.
 
 use clap::{Parser, Subcommand};
-use formation_cli::run::format_table;
-use formation_cli::{EXIT_INTERRUPTED, RunError, Scenario, interrupt, print_out, run_scenario};
+use formation_cli::{EXIT_INTERRUPTED, interrupt, print_out};
 use formation_core::io::Num;
+use formation_scenario::run::format_table;
+use formation_scenario::{RunError, Scenario, run_scenario};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -141,7 +142,7 @@ enum Command {
 fn main() -> ExitCode {
     formation_cli::exit_quietly_on_stdout_errors();
     let cli = Cli::parse();
-    formation_cli::scenario::LoadOptions {
+    formation_scenario::scenario::LoadOptions {
         allow_outside_files: cli.allow_outside_files,
     }
     .set_process_default();
@@ -164,7 +165,7 @@ fn main() -> ExitCode {
             robots,
             steps,
             threads,
-        }) => formation_cli::bench::main(robots, steps, threads),
+        }) => formation_cli::commands::bench(robots, steps, threads),
         Some(Command::Robots) => match print_out(&robots_text()) {
             Ok(()) => ExitCode::SUCCESS,
             Err(code) => code,
@@ -174,16 +175,16 @@ fn main() -> ExitCode {
             json,
             pibar,
             q,
-        }) => formation_cli::analyze::command(&file, json, pibar, q.as_deref()),
+        }) => formation_cli::commands::analyze(&file, json, pibar, q.as_deref()),
         Some(Command::Montecarlo {
             file,
             runs,
             threads,
             seed,
             out,
-        }) => formation_cli::montecarlo::command(&file, runs, threads, seed, &out, plots),
-        Some(Command::Plot { dir }) => formation_cli::plot::command(&dir),
-        Some(Command::Control { file }) => formation_cli::control::command(&file),
+        }) => formation_cli::commands::montecarlo(&file, runs, threads, seed, &out, plots),
+        Some(Command::Plot { dir }) => formation_cli::commands::plot(&dir),
+        Some(Command::Control { file }) => formation_cli::commands::control(&file),
         Some(Command::Identify(args)) => formation_cli::identify::run_identify(&args),
         Some(Command::Excite(args)) => formation_cli::identify::run_excite(&args),
     }
@@ -240,7 +241,7 @@ fn execute(sc: &Scenario, out: &Path, plots: bool, stdout_failed: bool) -> ExitC
     let mut picture_failed = false;
     if plots && !interrupted && !matches!(result, Err(RunError::Parameter(_) | RunError::Io { .. }))
     {
-        match formation_cli::plot::after_run(out) {
+        match formation_plot::after_run(out) {
             Ok(line) => text += &line,
             Err(e) => {
                 eprintln!("error: cannot draw the pictures: {e}");
@@ -268,7 +269,7 @@ fn execute(sc: &Scenario, out: &Path, plots: bool, stdout_failed: bool) -> ExitC
                 );
                 eprintln!(
                     "The trajectory up to t = {} s and its summary (\"completed\": false) were written to {}",
-                    formation_cli::run::seconds(summary.final_time),
+                    formation_scenario::run::seconds(summary.final_time),
                     out.display()
                 );
                 EXIT_INTERRUPTED
@@ -276,7 +277,7 @@ fn execute(sc: &Scenario, out: &Path, plots: bool, stdout_failed: bool) -> ExitC
                 eprintln!("error: {source}");
                 eprintln!(
                     "The trajectory up to t = {} s was written to {}/trajectory.csv",
-                    formation_cli::run::seconds(summary.final_time),
+                    formation_scenario::run::seconds(summary.final_time),
                     out.display()
                 );
                 if picture_failed { 1 } else { 2 }

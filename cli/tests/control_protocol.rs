@@ -5,9 +5,9 @@
 mod common;
 
 use common::{bin, root, tmp};
-use formation_cli::Scenario;
-use formation_cli::control::control_loop;
 use formation_core::Telemetry;
+use formation_scenario::Scenario;
+use formation_scenario::control::control_loop;
 use serde_json::Value;
 use std::io::Write;
 use std::process::Stdio;
@@ -319,7 +319,7 @@ fn a_non_utf8_line_gets_an_error_and_the_loop_goes_on() {
 /// line is served.
 #[test]
 fn an_overlong_line_gets_an_error_and_is_skipped() {
-    use formation_cli::control::MAX_LINE_BYTES;
+    use formation_scenario::control::MAX_LINE_BYTES;
     let (r1, r2) = (
         robot(0.0, -0.3, 0.0, 0.0, 0.0),
         robot(-1.0, 1.5, 0.0, 0.0, 0.0),

@@ -7,10 +7,12 @@ mod common;
 
 use common::outputs::{Csv, check_image, range};
 use common::{assert_ok, bin, root, tmp};
-use formation_cli::Scenario;
-use formation_cli::montecarlo::{PATH_POINTS, randomized, run_all, run_all_paths, summarize};
-use formation_cli::plot::montecarlo::{HISTOGRAM_SIZE, PATHS_SIZE, plot_montecarlo};
-use formation_cli::run::run_scenario;
+use formation_plot::montecarlo::{HISTOGRAM_SIZE, PATHS_SIZE, plot_montecarlo};
+use formation_scenario::Scenario;
+use formation_scenario::montecarlo::{
+    NoProgress, PATH_POINTS, randomized, run_all, run_all_paths, summarize,
+};
+use formation_scenario::run::run_scenario;
 
 fn base() -> Scenario {
     let mut sc = Scenario::load(&root().join("scenarios/paper-uncertain.ron")).unwrap();
@@ -72,10 +74,10 @@ fn cli_writes_both_pictures_and_no_plots_skips_them() {
 #[test]
 fn histogram_counts_match_runs_csv() {
     let sc = base();
-    let (res, bound) = run_all_paths(&sc, 25, Some(2), 11, false, true).unwrap();
+    let (res, bound) = run_all_paths(&sc, 25, Some(2), 11, &NoProgress, true).unwrap();
     let summary = summarize(&sc, 11, &res, bound);
     let dir = tmp("mc-hist");
-    formation_cli::montecarlo::write_outputs(&dir, &res, &summary).unwrap();
+    formation_scenario::montecarlo::write_outputs(&dir, &res, &summary).unwrap();
     let figs = plot_montecarlo(&dir, &sc, &res, &summary).unwrap();
     let (header, rows) = runs_csv(&dir.join("runs.csv"));
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();
@@ -157,8 +159,8 @@ fn histogram_counts_match_runs_csv() {
 fn recorded_paths_are_the_runs_trajectories_decimated_and_change_nothing() {
     let mut sc = base();
     sc.control_period = 0.01; // 801 periods: more than PATH_POINTS, so decimated
-    let (plain, b0) = run_all(&sc, 6, Some(1), 3, false).unwrap();
-    let (with, b1) = run_all_paths(&sc, 6, Some(2), 3, false, true).unwrap();
+    let (plain, b0) = run_all(&sc, 6, Some(1), 3, &NoProgress).unwrap();
+    let (with, b1) = run_all_paths(&sc, 6, Some(2), 3, &NoProgress, true).unwrap();
     assert_eq!(b0, b1);
     for (a, b) in plain.iter().zip(&with) {
         assert!(a.path.is_none());

@@ -7,7 +7,7 @@ mod common;
 
 use common::outputs::{Csv, check_image, polylines, range, wrap};
 use common::{assert_ok, bin, root, tmp};
-use formation_cli::plot::{
+use formation_plot::{
     COMMANDS_SIZE, ERRORS_SIZE, Figure, PanelInfo, RunData, TRAJECTORY_SIZE, plot_dir,
 };
 use std::path::Path;

@@ -7,8 +7,8 @@ pub mod triangle;
 
 pub use triangle::Triangle;
 
-use formation_cli::scenario::{FormationSource, Scenario};
 use formation_core::{ParameterError, error::require_finite};
+use formation_scenario::scenario::{FormationSource, Scenario};
 use serde::{Deserialize, Serialize};
 
 /// `formation: Triangle(zeta: …)` in a scenario file: what a scenario needs to know of
@@ -37,5 +37,5 @@ impl FormationSource for TriangleSpec {
 
 /// A scenario file of the CLI's format (every field, check and output of `formation run`)
 /// whose formation is the triangle: read it with [`Scenario::read`], run it with
-/// [`formation_cli::run::run_scenario`].
+/// [`formation_scenario::run::run_scenario`].
 pub type TriangleScenario = Scenario<TriangleSpec>;

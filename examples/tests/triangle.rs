@@ -1,8 +1,8 @@
 //! The user's triangle through the shared conformance suite, and its scenario.
 
-use formation_cli::run::run_scenario;
 use formation_core::testing::{Conformance, strategies::via_inverse};
 use formation_examples::{Triangle, TriangleScenario};
+use formation_scenario::run::run_scenario;
 use proptest::prelude::*;
 use std::path::PathBuf;
 
@@ -69,7 +69,7 @@ fn triangle_scenario_converges() {
         "{}",
         s.final_time
     );
-    eprintln!("{}", formation_cli::run::format_table(&s));
+    eprintln!("{}", formation_scenario::run::format_table(&s));
     assert_eq!(s.within_bounds, Some(true), "{s:#?}");
     // the same outputs as `formation run`: a header and one CSV row per control period
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();

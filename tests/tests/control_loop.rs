@@ -2,10 +2,10 @@
 //! control periods compute, enforces its call order, and survives bad periods.
 
 use approx::assert_relative_eq;
-use formation_cli::Scenario;
-use formation_cli::control::control_loop;
 use formation_core::control_loop::Phase;
 use formation_core::{Command, ControlLoopError, FormationError, Observer, Snapshot, Telemetry};
+use formation_scenario::Scenario;
+use formation_scenario::control::control_loop;
 
 /// One period: time, measured states, commands sent, saturation flags.
 type Period = (f64, Vec<Telemetry>, Vec<Command>, Vec<bool>);
@@ -296,7 +296,7 @@ fn leaving_the_domain_is_an_error_and_the_loop_goes_on() {
 
 #[test]
 fn rate_limits_use_the_elapsed_time() {
-    let text = formation_cli::scenario::PAPER_SCENARIO.replace(
+    let text = formation_scenario::scenario::PAPER_SCENARIO.replace(
         "limits: Some((u_max: 0.75, w_max: 1.745))",
         "limits: Some((u_max: 0.75, w_max: 1.745, du_max: Some(0.3), dw_max: Some(1.745)))",
     );
@@ -351,11 +351,11 @@ fn rate_limits_use_the_elapsed_time() {
 /// The paper's scenario with the Pioneer's rate limits (`du_max`, `dw_max`), so that the
 /// previous command matters for the next one.
 fn rate_limited_paper() -> Scenario {
-    let text = formation_cli::scenario::PAPER_SCENARIO.replace(
+    let text = formation_scenario::scenario::PAPER_SCENARIO.replace(
         "limits: Some((u_max: 0.75, w_max: 1.745))",
         "limits: Some((u_max: 0.75, w_max: 1.745, du_max: Some(0.3), dw_max: Some(1.745)))",
     );
-    assert_ne!(text, formation_cli::scenario::PAPER_SCENARIO);
+    assert_ne!(text, formation_scenario::scenario::PAPER_SCENARIO);
     Scenario::from_ron(&text, "rate-limited").unwrap()
 }
 
@@ -369,7 +369,7 @@ fn bits(commands: &[Command]) -> Vec<[u64; 3]> {
 /// What a caller sees of a loop between periods: commands (bit for bit), flags, time.
 type Observed = (Vec<[u64; 3]>, Vec<bool>, u64);
 
-fn observable(c: &formation_cli::control::ScenarioLoop) -> Observed {
+fn observable(c: &formation_scenario::control::ScenarioLoop) -> Observed {
     (
         bits(c.commands()),
         c.saturated().to_vec(),
@@ -379,7 +379,7 @@ fn observable(c: &formation_cli::control::ScenarioLoop) -> Observed {
 
 /// z¹, z¹_d and the unsaturated commands of the last accepted period, bit for bit.
 fn formation_state(
-    c: &formation_cli::control::ScenarioLoop,
+    c: &formation_scenario::control::ScenarioLoop,
 ) -> (Vec<u64>, Vec<u64>, Vec<[u64; 3]>) {
     let b = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     (b(c.z1()), b(c.z1_desired()), bits(c.unsaturated()))

@@ -1,9 +1,9 @@
 //! The control loop does not allocate per call: a counting global allocator
 //! watches a thousand periods of the paper's controller, with bad periods among them.
 
-use formation_cli::Scenario;
-use formation_cli::control::control_loop;
 use formation_core::Telemetry;
+use formation_scenario::Scenario;
+use formation_scenario::control::control_loop;
 
 mod common;
 use common::alloc::{Counting, allocations};

@@ -22,9 +22,9 @@
 //! The case budget is [`CASES`], so that the run stays within seconds in release; set
 //! `CONTROL_FUZZ_CASES` for a longer run.
 
-use formation_cli::Scenario;
-use formation_cli::control::{MAX_LINE_BYTES, ScenarioLoop, control_loop, serve};
 use formation_core::CommandLimits;
+use formation_scenario::Scenario;
+use formation_scenario::control::{MAX_LINE_BYTES, ScenarioLoop, control_loop, serve};
 use proptest::prelude::*;
 use serde_json::Value;
 use std::sync::OnceLock;

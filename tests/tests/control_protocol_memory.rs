@@ -3,8 +3,8 @@
 //! entry. A counting global allocator tracks the peak of live heap bytes while `serve`
 //! runs.
 
-use formation_cli::Scenario;
-use formation_cli::control::{MAX_LINE_BYTES, control_loop, serve};
+use formation_scenario::Scenario;
+use formation_scenario::control::{MAX_LINE_BYTES, control_loop, serve};
 use serde_json::Value;
 use std::io::{BufReader, Read};
 

@@ -2,7 +2,7 @@
 //! its end and every post-settle error is within the scenario's bounds (the shape
 //! coordinates, which have no unit bound, below 1e-3).
 
-use formation_cli::{Scenario, ScenarioError, run_scenario};
+use formation_scenario::{Scenario, ScenarioError, run_scenario};
 use std::path::PathBuf;
 
 fn scenario(name: &str) -> Scenario {

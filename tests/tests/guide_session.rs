@@ -2,8 +2,8 @@
 //! replayed through the protocol: every `>` line is sent, every `<` line must be the
 //! reply, byte for byte. The guide therefore shows what `formation control` prints.
 
-use formation_cli::Scenario;
-use formation_cli::control::{control_loop, serve};
+use formation_scenario::Scenario;
+use formation_scenario::control::{control_loop, serve};
 
 #[test]
 fn the_guides_control_session_is_what_the_bridge_prints() {

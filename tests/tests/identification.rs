@@ -1,9 +1,9 @@
 //! Identification of θ from velocity logs: recovery of the published θ from
 //! `excite` data, honesty of the uncertainty report, the CLI's contract and bad logs.
 
-use formation_cli::Scenario;
 use formation_cli::identify::{ExciteArgs, IdentifyArgs, run_excite, run_identify};
 use formation_core::{Command, RobotModel};
+use formation_scenario::Scenario;
 use robots::identification::PARAMETER_NAMES;
 use robots::{
     Excitation, IdentifyError, IdentifyOptions, RobotFile, VelocityLog, identify, preset, presets,

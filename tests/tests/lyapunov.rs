@@ -164,8 +164,8 @@ fn non_hurwitz_requests_are_clear_errors() {
 
 #[test]
 fn analyze_reports_the_contract_keys() {
-    let sc = formation_cli::Scenario::paper();
-    let a = formation_cli::analyze::analyze(&sc, Some(0.01), None).unwrap();
+    let sc = formation_scenario::Scenario::paper();
+    let a = formation_scenario::analyze::analyze(&sc, Some(0.01), None).unwrap();
     let v = serde_json::to_value(&a).unwrap();
     for key in [
         "hurwitz",
@@ -186,13 +186,13 @@ fn analyze_reports_the_contract_keys() {
         a.a_min
     );
     // without uncertainty the error converges: zero bound
-    let a0 = formation_cli::analyze::analyze(&sc, None, None).unwrap();
+    let a0 = formation_scenario::analyze::analyze(&sc, None, None).unwrap();
     assert_eq!(a0.ultimate_bound, Some(0.0));
     assert!((a0.a_min - 0.05 / 1.745).abs() < 1e-9);
-    assert!(formation_cli::analyze::analyze(&sc, Some(-1.0), None).is_err());
-    assert!(formation_cli::analyze::parse_q("1,2,3", 4).is_err());
-    let q = formation_cli::analyze::parse_q("2", 4).unwrap();
-    let aq = formation_cli::analyze::analyze(&sc, Some(0.01), Some(&q)).unwrap();
+    assert!(formation_scenario::analyze::analyze(&sc, Some(-1.0), None).is_err());
+    assert!(formation_scenario::analyze::parse_q("1,2,3", 4).is_err());
+    let q = formation_scenario::analyze::parse_q("2", 4).unwrap();
+    let aq = formation_scenario::analyze::analyze(&sc, Some(0.01), Some(&q)).unwrap();
     // P scales with Q, and so does the radius / λmin(Q) cancel: same ball radius
     assert!((aq.p_eigenvalues[0] - 2.0 * a.p_eigenvalues[0]).abs() < 1e-9);
     assert!((aq.ball_radius.unwrap() - a.ball_radius.unwrap()).abs() < 1e-9);

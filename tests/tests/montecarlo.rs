@@ -1,8 +1,10 @@
 //! Monte Carlo: reproducible bit for bit for a seed, whatever the thread count; runs are
 //! really randomized; the summary statistics follow their definitions.
 
-use formation_cli::Scenario;
-use formation_cli::montecarlo::{Stats, randomized, run_all, summarize, write_outputs};
+use formation_scenario::Scenario;
+use formation_scenario::montecarlo::{
+    NoProgress, Stats, randomized, run_all, summarize, write_outputs,
+};
 
 fn base() -> Scenario {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
@@ -14,7 +16,7 @@ fn base() -> Scenario {
 
 fn outputs(threads: usize, seed: u64, tag: &str) -> (Vec<u8>, Vec<u8>) {
     let sc = base();
-    let (res, bound) = run_all(&sc, 12, Some(threads), seed, false).unwrap();
+    let (res, bound) = run_all(&sc, 12, Some(threads), seed, &NoProgress).unwrap();
     assert_eq!(
         res.iter().map(|r| r.run).collect::<Vec<_>>(),
         (0..12).collect::<Vec<_>>()
@@ -83,7 +85,7 @@ fn draws_stay_in_the_stated_ranges() {
         }
         assert_eq!(
             c.uncertainty.as_ref().unwrap().seed,
-            formation_cli::montecarlo::run_seed(9, r)
+            formation_scenario::montecarlo::run_seed(9, r)
         );
     }
 }
@@ -102,6 +104,6 @@ fn stats_follow_their_definitions() {
 fn bad_options_are_errors() {
     let sc = base();
     let dir = std::env::temp_dir().join("formation-montecarlo-bad");
-    assert!(formation_cli::montecarlo::montecarlo(&sc, 0, None, 0, &dir).is_err());
-    assert!(formation_cli::montecarlo::montecarlo(&sc, 3, Some(0), 0, &dir).is_err());
+    assert!(formation_scenario::montecarlo::montecarlo(&sc, 0, None, 0, &dir).is_err());
+    assert!(formation_scenario::montecarlo::montecarlo(&sc, 3, Some(0), 0, &dir).is_err());
 }

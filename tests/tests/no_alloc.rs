@@ -2,7 +2,7 @@
 //! and neither does the simulation loop nor the benchmark's fast path: a counting global
 //! allocator (per thread, so parallel tests do not disturb each other) proves it.
 
-use formation_cli::bench::{FastChain, Soa, Workload, bench_robot, initial_layout};
+use formation_bench::{FastChain, Soa, Workload, bench_robot, initial_layout};
 use formation_core::{
     CentralizedController, DesiredTrajectory, FormationMap, Gains, NoObserver, Path,
     PathTrajectory, PerComponent, Profile, SimConfig, Simulator,

@@ -1,7 +1,7 @@
 //! The paper's Section V scenario, with sampling (T = 0.1 s) and saturation on, meets the
 //! paper's bounds after 17.5 s: distance errors < 0.05 m, angle error < 0.03 rad.
 
-use formation_cli::{Scenario, run_scenario};
+use formation_scenario::{Scenario, run_scenario};
 
 #[test]
 fn paper_scenario_meets_the_papers_bounds() {

@@ -2,7 +2,7 @@
 //! scenario's folder (no absolute paths, no `..` out of it, no symlinks out) unless the
 //! caller allows more, and a file outside it never has its contents echoed in a message.
 
-use formation_cli::Scenario;
+use formation_scenario::Scenario;
 use std::path::{Path, PathBuf};
 
 fn tmp(name: &str) -> PathBuf {
@@ -18,7 +18,7 @@ const ROBOT: &str =
 /// The paper scenario whose first robot is `Unicycle(file: Some(path))`, written to
 /// `dir/scn/scenario.ron`.
 fn scenario_with_file(dir: &Path, path: &str) -> PathBuf {
-    let text = formation_cli::scenario::PAPER_SCENARIO.replacen(
+    let text = formation_scenario::scenario::PAPER_SCENARIO.replacen(
         "model: Unicycle(preset: Some(\"pioneer3dx-camera\"), a: 0.12)",
         &format!("model: Unicycle(file: Some({path:?}), a: 0.12)"),
         1,
@@ -79,7 +79,7 @@ fn robot_file_outside_the_folder_is_refused() {
 
 #[test]
 fn allowing_outside_files_follows_them_without_echoing_their_text() {
-    use formation_cli::scenario::LoadOptions;
+    use formation_scenario::scenario::LoadOptions;
     let d = tmp("allow");
     std::fs::write(d.join("r.ron"), ROBOT).unwrap();
     std::fs::write(d.join("secret.ron"), "hunter2 and more secret text").unwrap();

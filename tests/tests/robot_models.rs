@@ -1,12 +1,12 @@
 //! Robot models: the conformance suite for every preset and every model, and
 //! the models driving the unchanged formation controller, alone and mixed.
 
-use formation_cli::{Scenario, run_scenario};
 use formation_core::nalgebra::Vector2;
 use formation_core::testing::robot::{check_linearization, check_robot};
 use formation_core::{
     Command, CommandLimits, Observer, Output, RobotModel, Snapshot, Telemetry, wrap_to_pi,
 };
+use formation_scenario::{Scenario, run_scenario};
 use robots::presets::PIONEER_LIMITS;
 use robots::{KinematicUnicycle, Omnidirectional, TimeConstants, Unicycle, presets};
 

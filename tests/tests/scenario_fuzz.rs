@@ -14,10 +14,10 @@
 //! tally printed with `--nocapture` also counts the few seed checks of the other test);
 //! set `SCENARIO_FUZZ_CASES` for a longer run (not `PROPTEST_CASES`, which CI sets low for the ordinary property tests) (200 000 cases take about 40 s).
 
-use formation_cli::Scenario;
-use formation_cli::scenario::ScenarioError;
 use formation_core::NoObserver;
 use formation_core::simulation::{MAX_PERIODS, MAX_STEPS};
+use formation_scenario::Scenario;
+use formation_scenario::scenario::ScenarioError;
 use proptest::prelude::*;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -1,8 +1,8 @@
 //! Scenario loading: malformed text gives file and line:column, bad values name the field
 //! and the value, and no input makes the loader panic.
 
-use formation_cli::scenario::{PAPER_SCENARIO, ScenarioError};
-use formation_cli::{Scenario, run_scenario};
+use formation_scenario::scenario::{PAPER_SCENARIO, ScenarioError};
+use formation_scenario::{Scenario, run_scenario};
 use proptest::prelude::*;
 
 fn load(text: &str) -> Result<Scenario, ScenarioError> {

@@ -1,8 +1,8 @@
 //! Scenario values that used to panic, hang, size a huge resource or change the run
 //! silently: each is now an error at load time naming the file, the field and the value.
 
-use formation_cli::Scenario;
-use formation_cli::scenario::{PAPER_SCENARIO, ScenarioError};
+use formation_scenario::Scenario;
+use formation_scenario::scenario::{PAPER_SCENARIO, ScenarioError};
 
 fn load(text: &str) -> Result<Scenario, ScenarioError> {
     Scenario::from_ron(text, "test.ron")

@@ -1,14 +1,14 @@
 //! Uncertainty in simulation: the ultimate bound (37) holds for bounded disturbances;
 //! delay, noise and plant mismatch do what they say; indices and saturation columns.
 
-use formation_cli::Scenario;
-use formation_cli::scenario::{ControllerKind, PlantSpec, Uncertainty};
 use formation_core::analysis::Lyapunov;
 use formation_core::nalgebra::DMatrix;
 use formation_core::{
     ControlMode, FormationMap, NoiseSpec, Observer, Signal, Snapshot, Telemetry, Workspace,
     wrap_to_pi,
 };
+use formation_scenario::Scenario;
+use formation_scenario::scenario::{ControllerKind, PlantSpec, Uncertainty};
 use robots::DeltaSpec;
 
 /// Records t, ‖z̃‖, V(z̃), σmin(J̄(z¹)) and the commands each period.
@@ -344,7 +344,7 @@ fn old_scenarios_load_and_options_default_off() {
     let sc = Scenario::paper();
     assert_eq!(sc.controller, ControllerKind::Dynamic);
     assert!(sc.uncertainty.is_none() && sc.montecarlo.is_none());
-    let text = formation_cli::scenario::PAPER_SCENARIO;
+    let text = formation_scenario::scenario::PAPER_SCENARIO;
     let end = text.rfind(')').unwrap();
     let bad = format!(
         "{}    uncertainty: Some((noise: (position: -1.0))),\n)",
@@ -378,9 +378,9 @@ fn indices_and_saturation_columns_match_the_trajectory() {
     let dir =
         std::env::temp_dir().join(format!("formation-uncertainty-idx-{}", std::process::id()));
     let sc = Scenario::paper();
-    let rep = formation_cli::run_scenario(&sc, Some(&dir)).unwrap();
+    let rep = formation_scenario::run_scenario(&sc, Some(&dir)).unwrap();
     let (header, rows) = read_csv(&dir.join("trajectory.csv"));
-    let contract = formation_cli::run::csv_header(2, 4);
+    let contract = formation_scenario::run::csv_header(2, 4);
     assert_eq!(&header[..contract.len()], &contract[..], "contract prefix");
     assert_eq!(&header[contract.len()..], &["sat1", "sat2"]);
     let sat: f64 = rows
@@ -450,8 +450,8 @@ fn kinematic_baseline_is_worse_at_speed_under_pioneer_dynamics() {
     same.name = dy.name.clone();
     same.description = dy.description.clone();
     assert_eq!(same, dy);
-    let d = formation_cli::run_scenario(&dy, None).unwrap().summary;
-    let k = formation_cli::run_scenario(&ki, None).unwrap().summary;
+    let d = formation_scenario::run_scenario(&dy, None).unwrap().summary;
+    let k = formation_scenario::run_scenario(&ki, None).unwrap().summary;
     assert!(
         k.max_error_norm_after_settle > 5.0 * d.max_error_norm_after_settle,
         "kinematic {} vs dynamic {}",
@@ -498,15 +498,15 @@ fn unicycle_only_options_reject_other_models_clearly() {
         ..Default::default()
     });
     sc.validate().unwrap();
-    formation_cli::run_scenario(&sc, None).unwrap();
+    formation_scenario::run_scenario(&sc, None).unwrap();
 }
 
 /// A program that builds the simulator itself (no scenario validation) still gets an
 /// error for a desired trajectory that overflows, not a run on saturated commands.
 #[test]
 fn simulator_stops_on_a_desired_trajectory_that_is_not_finite() {
-    use formation_cli::scenario::DesiredSpec;
     use formation_core::{Profile, SimError};
+    use formation_scenario::scenario::DesiredSpec;
     let mut sc = Scenario::paper();
     let DesiredSpec::PerComponent(p) = &mut sc.desired else {
         panic!("the paper's desired trajectory is per component")

@@ -78,8 +78,6 @@ use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqA
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::io::{self, BufRead, Read, Write};
-use std::path::Path;
-use std::process::ExitCode;
 
 /// The control loop of a scenario: its robots, formation, gains and desired trajectory.
 pub type ScenarioLoop = ControlLoop<Box<dyn RobotModel>, AnyFormation>;
@@ -755,31 +753,5 @@ fn describe(e: &ControlLoopError) -> String {
             Num(*previous)
         ),
         other => other.to_string(),
-    }
-}
-
-/// The `formation control FILE` command: loads the scenario, then serves standard input
-/// and output. Exit status 2 on a bad scenario, 0 at end of input, 1 when standard input
-/// cannot be read or a reply cannot be written (quietly when standard output was
-/// closed: a broken pipe).
-pub fn command(file: &Path) -> ExitCode {
-    let scenario = match Scenario::load(file) {
-        Ok(s) => s,
-        Err(e) => return crate::bad_input(e),
-    };
-    let mut control = match control_loop(&scenario) {
-        Ok(c) => c,
-        Err(e) => return crate::bad_input(format_args!("{}: {e}", file.display())),
-    };
-    let stdin = io::stdin().lock();
-    let stdout = io::BufWriter::new(io::stdout().lock());
-    match serve(&mut control, &scenario.name, stdin, stdout) {
-        Ok(_) => ExitCode::SUCCESS,
-        Err(e) if e.kind() == io::ErrorKind::BrokenPipe => ExitCode::from(1),
-        Err(e) => {
-            // never panic, even if standard error is gone too
-            let _ = writeln!(io::stderr(), "error: {e}");
-            ExitCode::from(1)
-        }
     }
 }

@@ -1323,47 +1323,6 @@ pub fn run_bench(robots: usize, steps: usize, threads: usize) -> Result<BenchRes
     })
 }
 
-/// `formation bench`: prints the JSON line on stdout and the final formation error on
-/// stderr; exit status 2 on bad arguments or a failed run, 1 when stdout cannot be
-/// written (quietly for a closed pipe).
-pub fn main(robots: usize, steps: usize, threads: usize) -> std::process::ExitCode {
-    match run_bench(robots, steps, threads) {
-        Ok(r) => {
-            let line = BenchLine {
-                threads,
-                ..r.line.clone()
-            };
-            let mut out = std::io::stdout().lock();
-            let printed = serde_json::to_string(&line)
-                .map_err(std::io::Error::other)
-                .and_then(|text| {
-                    use std::io::Write;
-                    writeln!(out, "{text}").and_then(|()| out.flush())
-                });
-            if let Err(e) = printed {
-                return crate::stdout_failed(e);
-            }
-            let [ex, ey, ed, et] = r.final_errors;
-            eprintln!(
-                "final formation error at t = {:.2} s: |x1 err| = {ex:.3e} m, |y1 err| = {ey:.3e} m, max |d err| = {ed:.3e} m, max |theta err| = {et:.3e} rad{}",
-                r.final_time,
-                if r.line.threads != threads {
-                    format!(
-                        " ({} thread(s) used: {} robots make {} block(s) of {BLOCK})",
-                        r.line.threads,
-                        robots,
-                        robots.div_ceil(BLOCK)
-                    )
-                } else {
-                    String::new()
-                }
-            );
-            std::process::ExitCode::SUCCESS
-        }
-        Err(e) => crate::bad_input(e),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -106,7 +106,7 @@ pub struct Summary {
     pub max_error_norm_after_settle: f64,
     /// Formation, limits and links of the run, for `formation plot DIR`.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub setup: Option<crate::plot::RunSetup>,
+    pub setup: Option<crate::setup::RunSetup>,
 }
 
 /// An observer that streams `trajectory.csv` and accumulates error statistics.
@@ -460,7 +460,7 @@ pub fn run_scenario<F: FormationSource>(
             seconds(summary.final_time)
         ));
     }
-    summary.setup = crate::plot::RunSetup::from_scenario(scenario).ok();
+    summary.setup = crate::setup::RunSetup::from_scenario(scenario).ok();
     if let (Some(d), Some(csv)) = (out_dir, csv) {
         let text = serde_json::to_string_pretty(&summary).expect("summary serializes") + "\n";
         commit_with_summary(csv, &d.join("summary.json"), &text, &RUN_FIGURES)

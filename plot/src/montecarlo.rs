@@ -16,9 +16,9 @@ use super::figures::{
     extent, legend_corner, line_legend, pad, panel_info, render_svg_png, series_info,
 };
 use super::{FONT, Figure, PanelInfo, PlotError, RunSetup, SeriesInfo, register_fonts};
-use crate::montecarlo::{MonteCarloSummary, PATH_RUNS, RunPath, RunResult, Tally};
-use crate::scenario::Scenario;
 use formation_core::FormationMap;
+use formation_scenario::Scenario;
+use formation_scenario::montecarlo::{MonteCarloSummary, PATH_RUNS, RunPath, RunResult, Tally};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;

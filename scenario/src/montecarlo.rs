@@ -10,7 +10,7 @@
 //! Outputs: `DIR/runs.csv` (one row per run, in run order) and `DIR/summary.json`
 //! ([`MonteCarloSummary`]); error statistics are over the runs that completed. Unless
 //! plots are off, also `DIR/errors_histogram.svg/.png` and `DIR/paths.svg/.png`
-//! ([`crate::plot::montecarlo`]); for the latter the first [`PATH_RUNS`] runs record a
+//! (`formation_plot::montecarlo`); for the latter the first [`PATH_RUNS`] runs record a
 //! decimated path of each robot's point h (at most [`PATH_POINTS`] points per robot),
 //! into buffers allocated before the run starts.
 //!
@@ -30,12 +30,10 @@ use crate::scenario::{PlantSpec, Scenario};
 use formation_core::io::AtomicFile;
 use formation_core::uncertainty::mix64;
 use formation_core::{FormationMap, Observer, Snapshot};
-use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Condvar, Mutex, PoisonError};
@@ -265,7 +263,7 @@ fn run_one(
     }
     let err = result.as_ref().err();
     let mut summary = rec.finish(&sc.name, sc.bounds, err).map_err(io)?;
-    summary.setup = crate::plot::RunSetup::from_scenario(sc).ok();
+    summary.setup = crate::setup::RunSetup::from_scenario(sc).ok();
     let left = matches!(err, Some(formation_core::SimError::LeftDomain { .. }));
     Ok(Some((summary, left, path.map(PathRecorder::finish))))
 }
@@ -419,7 +417,7 @@ pub fn run_all(
     runs: usize,
     threads: Option<usize>,
     seed: u64,
-    progress: bool,
+    progress: &dyn Progress,
 ) -> Result<(Vec<RunResult>, Option<f64>), MonteCarloError> {
     run_all_paths(base, runs, threads, seed, progress, false)
 }
@@ -436,7 +434,7 @@ pub fn run_all_paths(
     runs: usize,
     threads: Option<usize>,
     seed: u64,
-    progress: bool,
+    progress: &dyn Progress,
     paths: bool,
 ) -> Result<(Vec<RunResult>, Option<f64>), MonteCarloError> {
     let mut results = Vec::with_capacity(runs.min(MAX_RUNS));
@@ -472,24 +470,14 @@ pub fn stream_runs(
     runs: usize,
     threads: usize,
     seed: u64,
-    progress: bool,
+    progress: &dyn Progress,
     paths: bool,
     sink: &mut dyn FnMut(RunResult) -> Result<(), MonteCarloError>,
 ) -> Result<Streamed, MonteCarloError> {
     let bound = ultimate_bound(base);
     let threads = threads.clamp(1, runs.max(1));
     let window = 2 * threads;
-    let bar = if progress {
-        let b = ProgressBar::new(runs as u64);
-        if let Ok(style) =
-            ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}")
-        {
-            b.set_style(style);
-        }
-        b
-    } else {
-        ProgressBar::hidden()
-    };
+    progress.start(runs);
     let abort = AtomicBool::new(false);
     let stop = || abort.load(Ordering::SeqCst) || crate::interrupt::requested();
     // (next run to hand out, rows written)
@@ -577,7 +565,7 @@ pub fn stream_runs(
                 match sink(res) {
                     Ok(()) => {
                         written += 1;
-                        bar.inc(1);
+                        progress.advance(written);
                     }
                     Err(e) => {
                         failure = Some(e);
@@ -592,7 +580,7 @@ pub fn stream_runs(
             moved.notify_all();
         }
     });
-    bar.finish_and_clear();
+    progress.finish();
     if let Some(e) = failure {
         return Err(e);
     }
@@ -956,11 +944,41 @@ pub fn format_summary(s: &MonteCarloSummary) -> String {
     o
 }
 
-/// `formation montecarlo`: runs, writes, prints. Progress bar only when stderr is a
-/// terminal. No pictures (see [`montecarlo_plots`]).
+/// A Monte Carlo study told to its caller as it goes (the command line draws a progress
+/// bar from it; [`NoProgress`] ignores it). Called from the thread that calls
+/// [`stream_runs`].
+pub trait Progress {
+    /// The study of `runs` runs starts.
+    fn start(&self, _runs: usize) {}
+    /// `done` runs (runs `0..done`) are finished and handed on.
+    fn advance(&self, _done: usize) {}
+    /// The study ended (every run done, interrupted or failed).
+    fn finish(&self) {}
+}
+
+/// Progress that nobody watches.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoProgress;
+
+impl Progress for NoProgress {}
+
+/// A finished (or interrupted) study written to its folder: the summary, and what its
+/// pictures need (`formation_plot::montecarlo::plot_study`).
+#[derive(Debug, Clone)]
+pub struct Study {
+    /// What was written to `summary.json`.
+    pub summary: MonteCarloSummary,
+    /// The streamed statistics (histograms of the final and post-settle errors).
+    pub tally: Tally,
+    /// The decimated paths of the first [`PATH_RUNS`] runs, when paths were asked for.
+    pub paths: Vec<RunPath>,
+}
+
+/// `formation montecarlo` without pictures and without progress: runs the study and
+/// writes `runs.csv` and `summary.json` into `out` (see [`study`]).
 ///
 /// # Errors
-/// See [`run_all`] and [`write_outputs`].
+/// See [`study`].
 pub fn montecarlo(
     base: &Scenario,
     runs: usize,
@@ -968,30 +986,26 @@ pub fn montecarlo(
     seed: u64,
     out: &Path,
 ) -> Result<MonteCarloSummary, MonteCarloError> {
-    montecarlo_plots(base, runs, threads, seed, out, false).map(|(s, _)| s)
+    study(base, runs, threads, seed, out, false, &NoProgress).map(|s| s.summary)
 }
 
-/// As [`montecarlo`]; with `plots`, also draws `errors_histogram` and `paths` (SVG and
-/// PNG) into `out` and returns what was drawn, or why drawing failed (the tables are
-/// written either way).
+/// Runs `runs` randomized copies of `base`, streaming each row into `out/runs.csv`, then
+/// writes `out/summary.json`; with `paths`, keeps the decimated paths of the first
+/// [`PATH_RUNS`] runs for the pictures. After an interrupt the runs done so far are
+/// written and the summary says `"interrupted": true`.
 ///
 /// # Errors
-/// See [`run_all`] and [`write_outputs`].
-#[allow(clippy::type_complexity)]
-pub fn montecarlo_plots(
+/// `runs` of 0 or above [`MAX_RUNS`], `threads` of 0, invalid draws, the threads failing
+/// to start, or the outputs not being written (the previous outputs then stay).
+pub fn study(
     base: &Scenario,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
     out: &Path,
-    plots: bool,
-) -> Result<
-    (
-        MonteCarloSummary,
-        Option<Result<crate::plot::montecarlo::McFigures, crate::plot::PlotError>>,
-    ),
-    MonteCarloError,
-> {
+    paths: bool,
+    progress: &dyn Progress,
+) -> Result<Study, MonteCarloError> {
     if runs == 0 {
         return Err(formation_core::ParameterError::new("--runs", 0, "must be >= 1").into());
     }
@@ -1009,96 +1023,22 @@ pub fn montecarlo_plots(
         return Err(formation_core::ParameterError::new("--threads", 0, "must be >= 1").into());
     }
     let (threads, _) = threads_for(threads);
-    let progress = std::io::stderr().is_terminal();
     let mut csv = RunsCsv::create(out)?;
     let mut tally = Tally::default();
-    let mut paths: Vec<RunPath> = Vec::new();
-    let done = stream_runs(base, runs, threads, seed, progress, plots, &mut |mut r| {
+    let mut kept: Vec<RunPath> = Vec::new();
+    let done = stream_runs(base, runs, threads, seed, progress, paths, &mut |mut r| {
         csv.row(&r)?;
         tally.add(&r);
         if let Some(p) = r.path.take().filter(|_| r.run < PATH_RUNS) {
-            paths.push(p);
+            kept.push(p);
         }
         Ok(())
     })?;
     let summary = tally.summary(base, seed, done.bound, runs, done.interrupted);
     csv.commit(&components_of(base), out, &summary)?;
-    let figs = (plots && !done.interrupted).then(|| {
-        let refs: Vec<&RunPath> = paths.iter().collect();
-        crate::plot::montecarlo::plot_study(out, base, &tally, &refs, &summary)
-    });
-    Ok((summary, figs))
-}
-
-/// `formation montecarlo FILE --runs N [--threads K] [--seed S] [--out DIR]`: exit status
-/// 2 on a bad scenario or option, 1 when the outputs (tables or pictures) cannot be
-/// written, 130 when interrupted (the runs done so far are written). `--threads` above
-/// [`thread_limit`] is lowered to it with a notice on stderr.
-pub fn command(
-    file: &Path,
-    runs: usize,
-    threads: Option<usize>,
-    seed: u64,
-    out: &Path,
-    plots: bool,
-) -> std::process::ExitCode {
-    use std::process::ExitCode;
-    let sc = match Scenario::load(file) {
-        Ok(sc) => sc,
-        Err(e) => return crate::bad_input(e),
-    };
-    if let (_, Some(notice)) = threads_for(threads) {
-        eprintln!("notice: {notice}");
-    }
-    match montecarlo_plots(&sc, runs, threads, seed, out, plots) {
-        Ok((s, figs)) => {
-            let mut text = format_summary(&s);
-            text += &format!(
-                "Wrote {}/runs.csv and {}/summary.json\n",
-                out.display(),
-                out.display()
-            );
-            let mut code = 0;
-            if s.interrupted {
-                eprintln!(
-                    "error: {}: the {} runs done (of {}) are in {}/runs.csv; summary.json says \"interrupted\": true",
-                    crate::interrupt::MESSAGE,
-                    s.runs,
-                    s.runs_requested,
-                    out.display()
-                );
-                code = crate::EXIT_INTERRUPTED;
-            }
-            match figs {
-                Some(Ok(_)) => {
-                    text += &format!(
-                        "Wrote errors_histogram.svg/.png, paths.svg/.png in {}\n",
-                        out.display()
-                    )
-                }
-                Some(Err(e)) => {
-                    eprintln!("error: cannot draw the pictures: {e}");
-                    code = 1;
-                }
-                None => {}
-            }
-            match crate::print_out(&text) {
-                Err(stdout) if code == 0 => stdout,
-                _ => ExitCode::from(code),
-            }
-        }
-        Err(e @ MonteCarloError::Io { .. }) => {
-            eprintln!("error: {e}");
-            eprintln!(
-                "The previous outputs in {} were left as they were.",
-                out.display()
-            );
-            ExitCode::from(1)
-        }
-        Err(e @ MonteCarloError::Threads { .. }) => {
-            eprintln!("error: {e}");
-            ExitCode::from(1)
-        }
-        Err(e) => crate::bad_input(format_args!("{}: {e}", file.display())),
-    }
+    Ok(Study {
+        summary,
+        tally,
+        paths: kept,
+    })
 }

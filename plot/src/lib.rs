@@ -12,7 +12,7 @@
 //!   which a robot's command was clipped are shaded.
 //!
 //! Plotting is pure Rust ([`plotters`]); text is rendered from the embedded DejaVu Sans
-//! (`cli/assets/fonts`, Bitstream Vera licence beside it), so nothing is needed from the
+//! (`plot/assets/fonts`, Bitstream Vera licence beside it), so nothing is needed from the
 //! system. Every picture is drawn in memory and written through
 //! `formation_core::io::write_atomic`: a failed write is an error naming the file and
 //! leaves the previous picture as it was, never a truncated one.
@@ -29,7 +29,7 @@ use std::sync::OnceLock;
 use thiserror::Error;
 
 /// The embedded font (DejaVu Sans 2.37, Debian fonts-dejavu-core).
-static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static DEJAVU_SANS: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 
 /// The font family name the plots use.
 pub(crate) const FONT: &str = "sans-serif";
@@ -186,38 +186,4 @@ pub fn after_run(dir: &Path) -> Result<String, PlotError> {
         })
         .collect();
     Ok(format!("Wrote {} in {}\n", names.join(", "), dir.display()))
-}
-
-/// The `formation plot DIR` command. Exit status 2 on a missing or malformed CSV or
-/// summary, 1 on a drawing or writing failure.
-pub fn command(dir: &Path) -> std::process::ExitCode {
-    match plot_dir(dir) {
-        Ok(figs) => {
-            use std::fmt::Write as _;
-            let mut text = String::new();
-            for f in &figs {
-                let _ = writeln!(
-                    text,
-                    "Wrote {} and {} ({}×{} px)",
-                    f.svg.display(),
-                    f.png.display(),
-                    f.size.0,
-                    f.size.1
-                );
-            }
-            match crate::print_out(&text) {
-                Ok(()) => std::process::ExitCode::SUCCESS,
-                Err(code) => code,
-            }
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            let code = match e {
-                PlotError::Csv { .. } | PlotError::Summary { .. } => 2,
-                PlotError::Io { .. } if !dir.join("trajectory.csv").exists() => 2,
-                _ => 1,
-            };
-            std::process::ExitCode::from(code)
-        }
-    }
 }

@@ -482,36 +482,3 @@ pub fn format_analysis(a: &Analysis) -> String {
     }
     s
 }
-
-/// `formation analyze FILE [--json] [--pibar X] [--q Q]`: prints the analysis; exit
-/// status 2 on a bad scenario, option or a failed analysis.
-pub fn command(
-    file: &std::path::Path,
-    json: bool,
-    pibar: Option<f64>,
-    q: Option<&str>,
-) -> std::process::ExitCode {
-    use std::process::ExitCode;
-    let sc = match Scenario::load(file) {
-        Ok(sc) => sc,
-        Err(e) => return crate::bad_input(e),
-    };
-    let q = match q.map(|t| parse_q(t, sc.formation_map().dim())).transpose() {
-        Ok(q) => q,
-        Err(e) => return crate::bad_input(e),
-    };
-    match analyze(&sc, pibar, q.as_ref()) {
-        Ok(a) => {
-            let text = if json {
-                serde_json::to_string_pretty(&a).expect("analysis serializes") + "\n"
-            } else {
-                format_analysis(&a)
-            };
-            match crate::print_out(&text) {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(code) => code,
-            }
-        }
-        Err(e) => crate::bad_input(format_args!("{}: {e}", file.display())),
-    }
-}
