@@ -1,18 +1,32 @@
 //! The scalar type that formation maps and trajectories are written over.
 //!
 //! Maps written once as `fn forward<T: Real>(..)` run unchanged on `f64` (values),
-//! on [`Dual64`] (first directional derivatives, exact) and on [`HyperDual64`]
-//! (second directional derivatives, exact). This is how `formation-core` derives
-//! J̄ and J̄̇(z)z² of eqs. (28)-(29) without hand-written derivatives.
+//! on [`Dual64`](num_dual::Dual64) (first directional derivatives, exact) and on
+//! [`HyperDual64`](num_dual::HyperDual64) (second directional derivatives, exact). This is
+//! how `formation-core` derives J̄ and J̄̇(z)z² of eqs. (28)-(29) without hand-written
+//! derivatives.
+//!
+//! [`Real`] is implemented for *every* num-dual number over `f64` that nalgebra can use as
+//! a real field, so a user may differentiate a map further than the library does, e.g.
+//! with [`Dual2_64`](num_dual::Dual2_64) (second derivatives along one direction),
+//! [`Dual3_64`](num_dual::Dual3_64) (third), [`HyperHyperDual64`](num_dual::HyperHyperDual64)
+//! or [`DualSVec64`](num_dual::DualSVec64) (a whole gradient in one pass).
 
 use nalgebra::RealField;
-use num_dual::{Dual64, HyperDual64};
+use num_dual::{DualNum, DualStruct};
 
 /// A real scalar usable in formation maps: `f64` or a forward-mode dual number.
 ///
 /// Everything `nalgebra::RealField` offers (`sin`, `atan2`, `sqrt`, comparisons, ...) is
 /// available; comparisons of dual numbers compare their real parts, so domain checks
 /// written with `<` behave the same for every scalar.
+///
+/// # Requirements
+/// None to meet by hand: the trait is implemented for every type that is a num-dual
+/// [`DualNum`] with `f64` as its primitive, a [`RealField`] and `Copy` (`f64`, `Dual64`,
+/// `HyperDual64`, `Dual2_64`, `Dual3_64`, `HyperHyperDual64`, `DualSVec64<N>`, ...).
+/// A map must only use `T` arithmetic and [`cst`](Self::cst) for constants, so that the
+/// derivative parts flow through every operation.
 pub trait Real: RealField + Copy {
     /// The value (real part) as `f64`.
     fn re(&self) -> f64;
@@ -20,35 +34,45 @@ pub trait Real: RealField + Copy {
     fn cst(x: f64) -> Self;
 }
 
-impl Real for f64 {
+impl<T> Real for T
+where
+    T: DualNum<Primitive = f64> + RealField + Copy,
+{
     #[inline]
     fn re(&self) -> f64 {
-        *self
+        DualStruct::re(self)
     }
     #[inline]
     fn cst(x: f64) -> Self {
-        x
+        T::from(x)
     }
 }
 
-impl Real for Dual64 {
-    #[inline]
-    fn re(&self) -> f64 {
-        self.re
-    }
-    #[inline]
-    fn cst(x: f64) -> Self {
-        Dual64::from_re(x)
-    }
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use num_dual::{Dual2_64, Dual3_64, Dual64, HyperDual64};
 
-impl Real for HyperDual64 {
-    #[inline]
-    fn re(&self) -> f64 {
-        self.re
+    /// `f(x) = x sin x`, written once over `Real`.
+    fn f<T: Real>(x: T) -> T {
+        x * x.sin() + T::cst(0.5)
     }
-    #[inline]
-    fn cst(x: f64) -> Self {
-        HyperDual64::from_re(x)
+
+    #[test]
+    fn every_dual_number_is_a_real() {
+        let x = 0.7f64;
+        let (s, c) = x.sin_cos();
+        // f' = sin x + x cos x, f'' = 2 cos x − x sin x, f''' = −3 sin x − x cos x
+        let (d1, d2, d3) = (s + x * c, 2.0 * c - x * s, -3.0 * s - x * c);
+        assert!((Real::re(&f(x)) - (x * s + 0.5)).abs() < 1e-15);
+        assert!((f(Dual64::new(x, 1.0)).eps - d1).abs() < 1e-14);
+        assert!((f(HyperDual64::new(x, 1.0, 1.0, 0.0)).eps1eps2 - d2).abs() < 1e-14);
+        let y = f(Dual2_64::new(x, 1.0, 0.0));
+        assert!((y.v1 - d1).abs() < 1e-14 && (y.v2 - d2).abs() < 1e-14);
+        let y = f(Dual3_64::new(x, 1.0, 0.0, 0.0));
+        assert!((y.v3 - d3).abs() < 1e-13, "{} vs {d3}", y.v3);
+        // constants carry no derivative
+        assert_eq!(Dual3_64::cst(2.0).v1, 0.0);
+        assert_eq!(Real::re(&Dual2_64::cst(2.0)), 2.0);
     }
 }
