@@ -246,7 +246,7 @@ pub fn run_excite(args: &ExciteArgs) -> ExitCode {
         Ok(r) => r,
         Err(e) => return crate::bad_input(e),
     };
-    use formation_core::RobotModel;
+    use formation_core::{OutputLinearization, StateSpace};
     let exc = Excitation::for_limits(r.limits());
     let log = match simulate_log(&r, &exc, args.period, args.duration, noise, args.seed) {
         Ok(l) => l,

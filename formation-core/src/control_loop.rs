@@ -41,7 +41,7 @@
 //! use formation_core::control_loop::{ControlLoop, LoopConfig};
 //! use formation_core::{CentralizedController, Gains, PerComponent, Profile, Telemetry};
 //! # use formation_core::{Component, ComponentKind, FormationError, FormationMap, Real};
-//! # use formation_core::{Command, CommandLimits, Output, RobotModel};
+//! # use formation_core::{Command, CommandLimits, Output, StateSpace, Dynamics, OutputLinearization, TelemetryMap};
 //! # use formation_core::nalgebra::Vector2;
 //! # /// Two robots, z¹ = [x1, y1, x2 − x1, y2 − y1] (a linear map).
 //! # struct Offset;
@@ -59,17 +59,23 @@
 //! # }
 //! # /// A double integrator in the plane, state [x, y, psi, vx, vy], command = acceleration.
 //! # struct Point(CommandLimits);
-//! # impl RobotModel for Point {
+//! # impl StateSpace for Point {
 //! #     fn name(&self) -> &str { "point" }
 //! #     fn state_dim(&self) -> usize { 5 }
+//! # }
+//! # impl Dynamics for Point {
 //! #     fn derivative(&self, s: &[f64], c: Command, d: &[f64], out: &mut [f64]) {
 //! #         out[0] = s[3] + d[0]; out[1] = s[4] + d[1]; out[2] = 0.0; out[3] = c.u_ref; out[4] = c.w_ref;
 //! #     }
+//! # }
+//! # impl OutputLinearization for Point {
 //! #     fn output(&self, s: &[f64]) -> Output {
 //! #         Output { h: Vector2::new(s[0], s[1]), h_dot: Vector2::new(s[3], s[4]) }
 //! #     }
 //! #     fn linearizing_input(&self, _s: &[f64], v: Vector2<f64>) -> Command { Command::new(v.x, v.y) }
 //! #     fn limits(&self) -> &CommandLimits { &self.0 }
+//! # }
+//! # impl TelemetryMap for Point {
 //! #     fn telemetry(&self, s: &[f64]) -> Telemetry { Telemetry { x: s[0], y: s[1], psi: s[2], u: s[3], w: s[4], v: 0.0 } }
 //! #     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) { out.copy_from_slice(&[t.x, t.y, t.psi, t.u, t.w]); }
 //! # }

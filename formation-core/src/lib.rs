@@ -4,7 +4,10 @@
 //! De La Cruz & Carelli, "Dynamic Modeling and Centralized Formation Control of Mobile
 //! Robots" (IECON 2006). Equation numbers in the docs are the paper's.
 //!
-//! - [`RobotModel`]: a robot's dynamics, output point `h` and linearizing input (14).
+//! - [`RobotModel`]: a robot's dynamics, output point `h` and linearizing input (14);
+//!   the umbrella of the capability traits [`StateSpace`], [`Dynamics`] (what the
+//!   simulator needs), [`OutputLinearization`] (what the controller needs) and
+//!   [`TelemetryMap`] (what the control loop and sensors need).
 //! - [`FormationMap`]: φ₁ (27), φ₁⁻¹ (28) generic over [`Real`]; J̄ and J̄̇z² derived
 //!   exactly by dual numbers, or hand-written.
 //! - [`FormationController`] / [`CentralizedController`]: eq. (31) on the stacked
@@ -45,7 +48,10 @@ pub use controller::{CentralizedController, Fleet, FormationController, Gains};
 pub use error::{FormationError, LoadError, ParameterError, SimError};
 pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, derived};
 pub use integrate::{RK4_SCRATCH, rk4_step, try_rk4_step};
-pub use robot_model::{Command, CommandLimits, Output, RobotModel, Telemetry};
+pub use robot_model::{
+    Command, CommandLimits, Dynamics, Output, OutputLinearization, RobotModel, StateSpace,
+    Telemetry, TelemetryMap,
+};
 pub use scalar::Real;
 pub use simulation::{
     ControlMode, Disturbance, NoObserver, Observer, Outcome, SensorNoise, SimConfig, Simulator,

@@ -1,7 +1,61 @@
 //! The plant side: one robot with a velocity-input dynamic model and an output point `h`.
 //!
-//! The paper's unicycle (7) lives in the `robots` crate; this trait is what the
-//! controller and the simulator need from any robot model.
+//! The paper's unicycle (7) lives in the `robots` crate. What the rest of the library
+//! needs from any robot model is split into small capability traits, each stating its own
+//! requirements:
+//!
+//! | trait | methods | who needs it |
+//! |---|---|---|
+//! | [`StateSpace`] | `name`, `state_dim` | everyone: the layout of the state vector |
+//! | [`Dynamics`] | `derivative` | the [`Simulator`](crate::Simulator) (the plant, eq. 7) |
+//! | [`OutputLinearization`] | `output`, `linearizing_input`, `limits` | the controller (12), (14), (31) and the [`Actuator`](crate::Actuator) |
+//! | [`TelemetryMap`] | `telemetry`, `state_from_telemetry`, `lateral` | the [`ControlLoop`](crate::ControlLoop), sensors and logs |
+//!
+//! [`RobotModel`] is all four at once; it is implemented automatically for every type
+//! that implements them, and is what a scenario's fleet (`Box<dyn RobotModel>`) holds.
+//! `formation_core::testing::check_robot` (feature `testing`) verifies every
+//! requirement below that can be checked from outside.
+//!
+//! # Example
+//! A double integrator in the plane, commanded by its acceleration:
+//! ```
+//! use formation_core::nalgebra::Vector2;
+//! use formation_core::{Command, CommandLimits, Dynamics, Output, OutputLinearization};
+//! use formation_core::{RobotModel, StateSpace, Telemetry, TelemetryMap};
+//!
+//! /// State `[x, y, ψ, ẋ, ẏ]`; the command is the acceleration `(u_ref, w_ref) = ḧ`.
+//! struct Point(CommandLimits);
+//!
+//! impl StateSpace for Point {
+//!     fn name(&self) -> &str { "point" }
+//!     fn state_dim(&self) -> usize { 5 }
+//! }
+//! impl Dynamics for Point {
+//!     fn derivative(&self, s: &[f64], c: Command, d: &[f64], out: &mut [f64]) {
+//!         let f = [s[3], s[4], 0.0, c.u_ref, c.w_ref];
+//!         for k in 0..5 { out[k] = f[k] + d[k]; }
+//!     }
+//! }
+//! impl OutputLinearization for Point {
+//!     fn output(&self, s: &[f64]) -> Output {
+//!         Output { h: Vector2::new(s[0], s[1]), h_dot: Vector2::new(s[3], s[4]) }
+//!     }
+//!     fn linearizing_input(&self, _s: &[f64], v: Vector2<f64>) -> Command { Command::new(v.x, v.y) }
+//!     fn limits(&self) -> &CommandLimits { &self.0 }
+//! }
+//! impl TelemetryMap for Point {
+//!     fn telemetry(&self, s: &[f64]) -> Telemetry {
+//!         Telemetry { x: s[0], y: s[1], psi: s[2], u: s[3], w: s[4], v: 0.0 }
+//!     }
+//!     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {
+//!         out.copy_from_slice(&[t.x, t.y, t.psi, t.u, t.w]);
+//!     }
+//! }
+//!
+//! // the four capabilities make a RobotModel, usable as a trait object
+//! let fleet: Vec<Box<dyn RobotModel>> = vec![Box::new(Point(CommandLimits::unbounded()))];
+//! assert_eq!(fleet[0].state_dim(), 5);
+//! ```
 
 use crate::error::ParameterError;
 use nalgebra::Vector2;
@@ -198,31 +252,67 @@ fn rate_limit(x: f64, previous: f64, rate: f64, period: f64) -> f64 {
     clamp_total(x, previous - step, previous + step)
 }
 
-/// A robot model: the plant dynamics, its output point `h`, and the input that
-/// linearizes it to `ḧ = υ` (eq. 14 for the unicycle).
+/// The identity of a robot model and the layout of its state vector: what every
+/// consumer of a model needs.
 ///
 /// # Requirements
-/// - [`derivative`](Self::derivative) is the model's `Ẋ = f(X, command) + δ`, with the
-///   additive disturbance `δ` (the slip, castor and tool terms of (7)), one entry per
-///   state component.
-/// - [`linearizing_input`](Self::linearizing_input) must be the exact inverse of the
-///   model: feeding its command into `derivative` with `δ = 0` gives `ḧ = υ`. The
-///   conformance suite (`testing`) checks this to 1e-9.
-/// - State slices have length [`state_dim`](Self::state_dim); the first three
-///   components are `x, y, ψ` of the output point and heading.
+/// - [`name`](Self::name) is a short, non-empty name for messages and logs.
+/// - [`state_dim`](Self::state_dim) is the length `N ≥ 3` of the state vector `X`, the
+///   same for the life of the value. Every state slice passed to the other traits'
+///   methods has exactly `N` entries, in SI units.
+/// - The first three state components are `x`, `y` \[m\] of the output point `h` and the
+///   heading `ψ` \[rad\]; the others (velocities, actuator states, …) are the model's own.
 ///
-/// The trait is object-safe: a formation may mix robot models as `Box<dyn RobotModel>`.
-pub trait RobotModel: Send + Sync {
+/// The conformance check verifies `N ≥ 3` and that `x, y` are the output point (through
+/// [`TelemetryMap`] and [`OutputLinearization`]).
+pub trait StateSpace: Send + Sync {
     /// A short name for messages and logs (e.g. "unicycle").
     fn name(&self) -> &str;
 
-    /// Length of the state vector.
+    /// Length `N` of the state vector.
     fn state_dim(&self) -> usize;
+}
 
-    /// The state derivative `Ẋ = f(X, command) + δ`. `delta` has `state_dim()` entries
-    /// (all zero for the nominal model); `out` receives `state_dim()` entries.
+/// What the [`Simulator`](crate::Simulator) needs: the plant dynamics `Ẋ = f(X, command) + δ`.
+///
+/// # Requirements
+/// - [`derivative`](Self::derivative) writes all `N` entries of `out`, the time derivative
+///   of each state component (its unit per second), given `state` and `delta` of length `N`
+///   (`N` = [`state_dim`](StateSpace::state_dim)).
+/// - The disturbance enters additively: `derivative(X, c, δ) = derivative(X, c, 0) + δ`
+///   (`δ` is the slip, castor and tool term of (7); all zero for the nominal model).
+/// - It is a pure function of its arguments (the simulator evaluates it at the four RK4
+///   stages of every step), finite for finite inputs, and never panics on them.
+/// - The command is held (zero-order hold): the model reads `u_ref`, `w_ref` and, only if
+///   [`lateral`](TelemetryMap::lateral), `v_ref`.
+///
+/// The conformance check verifies that every entry is written and finite, the additive
+/// `δ`, and (with [`TelemetryMap::lateral`] false) that `v_ref` has no effect.
+pub trait Dynamics: StateSpace {
+    /// The state derivative `Ẋ = f(X, command) + δ` (eq. 7 for the unicycle). `delta` has
+    /// `state_dim()` entries (all zero for the nominal model); `out` receives
+    /// `state_dim()` entries.
     fn derivative(&self, state: &[f64], command: Command, delta: &[f64], out: &mut [f64]);
+}
 
+/// What the controller needs: the output point `h`, the input that linearizes the model to
+/// `ḧ = υ` (eq. 14 for the unicycle), and the limits its commands are clamped to.
+///
+/// # Requirements
+/// - [`output`](Self::output) gives `h` \[m\] and `ḣ` [m/s] as functions of the state alone
+///   (eqs. 12, 26), smooth in it. Where the type also implements [`Dynamics`], `ḣ` is the
+///   rate of change of `h` along the model's own `Ẋ` (δ = 0).
+/// - [`linearizing_input`](Self::linearizing_input) is the exact inverse of the nominal
+///   model: feeding its command for `υ` [m/s²] into [`Dynamics::derivative`] with `δ = 0`
+///   gives `ḧ = υ`, for every state off the model's documented singular set (e.g. `a = 0`
+///   for the unicycle). It is finite there and never panics. Without a lateral velocity
+///   ([`TelemetryMap::lateral`] false) its `v_ref` is 0.
+/// - [`limits`](Self::limits) pass [`CommandLimits::validate`] and do not change.
+///
+/// The conformance check verifies `ḣ` against a central difference of `h` along `Ẋ`,
+/// `ḧ = υ` to 1e-7 (ḧ by a central difference of `ḣ` along `Ẋ`, independent of the model's
+/// algebra), the limits, and that limited commands stay within them.
+pub trait OutputLinearization: StateSpace {
     /// The output point `h` and its velocity `ḣ` (eq. 12 for the unicycle).
     fn output(&self, state: &[f64]) -> Output;
 
@@ -230,34 +320,74 @@ pub trait RobotModel: Send + Sync {
     /// unicycle. Exact for the nominal model (δ = 0).
     fn linearizing_input(&self, state: &[f64], upsilon: Vector2<f64>) -> Command;
 
-    /// The robot's command limits.
+    /// The robot's command limits (applied by the [`Actuator`](crate::Actuator) to every
+    /// command sent).
     fn limits(&self) -> &CommandLimits;
+}
 
-    /// Pose and velocities for logs.
+/// What the [`ControlLoop`](crate::ControlLoop), sensors and logs need: the map between
+/// the model's state and what a real robot reports, a [`Telemetry`].
+///
+/// # Requirements
+/// - [`telemetry`](Self::telemetry) reads `x`, `y` of the output point `h` (the same point
+///   as [`OutputLinearization::output`]), the heading ψ \[rad\], the forward and angular
+///   velocities `u` [m/s], `ω` [rad/s] and, only when [`lateral`](Self::lateral), the
+///   lateral velocity `v` [m/s] (0 otherwise).
+/// - [`state_from_telemetry`](Self::state_from_telemetry) is its inverse: it writes all `N`
+///   entries of `out` (components a telemetry does not carry at rest, 0), and
+///   `telemetry(state_from_telemetry(t)) = t` for every `t` it could have produced.
+/// - [`lateral`](Self::lateral) says whether the robot has a lateral velocity channel:
+///   its commands' `v_ref` is meaningful (the control protocol sends it) and its telemetry
+///   reports `v`. When false, `v_ref` is ignored by [`Dynamics::derivative`], is 0 in every
+///   [`OutputLinearization::linearizing_input`], and `v` is 0 in every telemetry.
+///
+/// The conformance check verifies the round trip, that `x, y` are `h`, that every entry is
+/// written, and the three consequences of `lateral() == false`.
+pub trait TelemetryMap: StateSpace {
+    /// Pose and velocities for logs and for the measurements of real robots.
     fn telemetry(&self, state: &[f64]) -> Telemetry;
 
     /// The state with the given pose and velocities (the inverse of
     /// [`telemetry`](Self::telemetry); other state components at rest).
     fn state_from_telemetry(&self, telemetry: &Telemetry, out: &mut [f64]);
 
-    /// Whether the robot has a lateral velocity: it takes the command `v_ref` and
+    /// Whether the robot has a lateral velocity channel: it takes the command `v_ref` and
     /// reports `v` in its [`Telemetry`] (omnidirectional robots). Default: no.
     fn lateral(&self) -> bool {
         false
     }
 }
 
-impl<R: RobotModel + ?Sized> RobotModel for Box<R> {
+/// A complete robot model: the plant dynamics, its output point `h`, the input that
+/// linearizes it to `ḧ = υ` (eq. 14 for the unicycle), and its telemetry — the four
+/// capability traits [`StateSpace`], [`Dynamics`], [`OutputLinearization`] and
+/// [`TelemetryMap`] at once.
+///
+/// Implemented automatically for every type that implements the four; never implement it
+/// by hand. The requirements are those of the four traits.
+///
+/// The trait is object-safe: a formation may mix robot models as `Box<dyn RobotModel>`.
+pub trait RobotModel: Dynamics + OutputLinearization + TelemetryMap {}
+
+impl<R: Dynamics + OutputLinearization + TelemetryMap + ?Sized> RobotModel for R {}
+
+impl<R: StateSpace + ?Sized> StateSpace for Box<R> {
     fn name(&self) -> &str {
         (**self).name()
     }
     fn state_dim(&self) -> usize {
         (**self).state_dim()
     }
+}
+
+impl<R: Dynamics + ?Sized> Dynamics for Box<R> {
     #[inline]
     fn derivative(&self, state: &[f64], command: Command, delta: &[f64], out: &mut [f64]) {
         (**self).derivative(state, command, delta, out)
     }
+}
+
+impl<R: OutputLinearization + ?Sized> OutputLinearization for Box<R> {
     #[inline]
     fn output(&self, state: &[f64]) -> Output {
         (**self).output(state)
@@ -269,6 +399,9 @@ impl<R: RobotModel + ?Sized> RobotModel for Box<R> {
     fn limits(&self) -> &CommandLimits {
         (**self).limits()
     }
+}
+
+impl<R: TelemetryMap + ?Sized> TelemetryMap for Box<R> {
     fn telemetry(&self, state: &[f64]) -> Telemetry {
         (**self).telemetry(state)
     }

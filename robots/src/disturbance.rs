@@ -214,7 +214,9 @@ mod tests {
     use super::*;
     use crate::{KinematicUnicycle, Omnidirectional, TimeConstants, Unicycle, preset};
     use formation_core::nalgebra::Vector2;
-    use formation_core::{Command, CommandLimits, Output};
+    use formation_core::{
+        Command, CommandLimits, Dynamics, Output, OutputLinearization, StateSpace, TelemetryMap,
+    };
 
     fn pioneer() -> Unicycle {
         preset("pioneer3dx-camera").unwrap().robot(0.2).unwrap()
@@ -229,13 +231,17 @@ mod tests {
         }
     }
 
-    impl RobotModel for SwappedVelocities {
+    impl StateSpace for SwappedVelocities {
         fn name(&self) -> &str {
             "swapped"
         }
+
         fn state_dim(&self) -> usize {
             5
         }
+    }
+
+    impl Dynamics for SwappedVelocities {
         fn derivative(&self, state: &[f64], command: Command, delta: &[f64], out: &mut [f64]) {
             let mut d = [0.0; 5];
             self.0.derivative(
@@ -246,19 +252,28 @@ mod tests {
             );
             out.copy_from_slice(&Self::unicycle_state(&d));
         }
+    }
+
+    impl OutputLinearization for SwappedVelocities {
         fn output(&self, state: &[f64]) -> Output {
             self.0.output(&Self::unicycle_state(state))
         }
+
         fn linearizing_input(&self, state: &[f64], upsilon: Vector2<f64>) -> Command {
             self.0
                 .linearizing_input(&Self::unicycle_state(state), upsilon)
         }
+
         fn limits(&self) -> &CommandLimits {
             self.0.limits()
         }
+    }
+
+    impl TelemetryMap for SwappedVelocities {
         fn telemetry(&self, state: &[f64]) -> Telemetry {
             self.0.telemetry(&Self::unicycle_state(state))
         }
+
         fn state_from_telemetry(&self, telemetry: &Telemetry, out: &mut [f64]) {
             let mut x = [0.0; 5];
             self.0.state_from_telemetry(telemetry, &mut x);

@@ -820,7 +820,7 @@ mod tests {
     use super::*;
     use crate::excitation::{Excitation, simulate_log};
     use crate::presets::preset;
-    use formation_core::{Command, RobotModel};
+    use formation_core::{Command, Dynamics, OutputLinearization};
 
     #[test]
     fn velocity_rates_match_the_unicycle() {

@@ -7,8 +7,9 @@
 //! θ₃ = θ₅ = 0, θ₄ = θ₆ = 1, so `u = u_ref`, `ω = ω_ref`).
 //!
 //! From velocity references to `h` the relative degree is one, but the formation
-//! controller (31) commands accelerations `ḧ = υ` (relative degree two), and a
-//! [`RobotModel`]'s output `ḣ` must be a function of its state. So this model carries the
+//! controller (31) commands accelerations `ḧ = υ` (relative degree two), and a model's
+//! output `ḣ` ([`OutputLinearization::output`]) must be a function of its state. So this
+//! model carries the
 //! standard *dynamic extension*: the velocity references are states `(u, ω)`, integrated
 //! from the command, which for this model is the **rate of the velocity references**:
 //!
@@ -23,8 +24,8 @@
 //!
 //! # Limits
 //! Given [`CommandLimits`] in the robot's usual meaning (`u_max`, `w_max` speeds,
-//! `du_max`, `dw_max` accelerations), [`limits`](RobotModel::limits) returns the bounds on
-//! this model's command, the accelerations (`u_max ← du_max`, `w_max ← dw_max`), and the
+//! `du_max`, `dw_max` accelerations), [`limits`](OutputLinearization::limits) returns the
+//! bounds on this model's command, the accelerations (`u_max ← du_max`, `w_max ← dw_max`), and the
 //! speed bounds are enforced by the integrator itself: at a speed bound, a rate pushing
 //! outward is set to 0 (a saturated integrator; an integrator step that crosses the bound
 //! overshoots it by at most |rate|·dt). Inside the speed bounds the linearization is exact.
@@ -32,7 +33,10 @@
 use crate::unicycle::{body_to_world, point_accelerations, point_output, unicycle_telemetry};
 use formation_core::error::require_finite;
 use formation_core::nalgebra::Vector2;
-use formation_core::{Command, CommandLimits, Output, ParameterError, RobotModel, Telemetry};
+use formation_core::{
+    Command, CommandLimits, Dynamics, Output, OutputLinearization, ParameterError, StateSpace,
+    Telemetry, TelemetryMap,
+};
 
 /// The kinematic unicycle with dynamic extension (see the module docs).
 #[derive(Debug, Clone, PartialEq)]
@@ -101,7 +105,7 @@ fn saturated_rate(value: f64, rate: f64, max: f64) -> f64 {
     }
 }
 
-impl RobotModel for KinematicUnicycle {
+impl StateSpace for KinematicUnicycle {
     fn name(&self) -> &str {
         &self.name
     }
@@ -109,7 +113,9 @@ impl RobotModel for KinematicUnicycle {
     fn state_dim(&self) -> usize {
         5
     }
+}
 
+impl Dynamics for KinematicUnicycle {
     /// `delta = [δx, δy, δψ, δu, δω]`.
     #[inline]
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
@@ -122,7 +128,9 @@ impl RobotModel for KinematicUnicycle {
         out[3] = saturated_rate(u, cmd.u_ref, self.speed.u_max) + delta[3];
         out[4] = saturated_rate(w, cmd.w_ref, self.speed.w_max) + delta[4];
     }
+}
 
+impl OutputLinearization for KinematicUnicycle {
     /// `h = (x, y)`, `ḣ = M(ψ)[u; ω]` (12).
     #[inline]
     fn output(&self, x: &[f64]) -> Output {
@@ -140,7 +148,9 @@ impl RobotModel for KinematicUnicycle {
     fn limits(&self) -> &CommandLimits {
         &self.command_limits
     }
+}
 
+impl TelemetryMap for KinematicUnicycle {
     fn telemetry(&self, x: &[f64]) -> Telemetry {
         unicycle_telemetry(x)
     }

@@ -2,7 +2,8 @@
 //! input-output linearization to `ḧ = υ`.
 //!
 //! The paper's reference \[10\] controls formations of such robots; here the robot is a
-//! second [`RobotModel`] driven by the same formations and controller (31).
+//! second [`RobotModel`](formation_core::RobotModel) driven by the same formations and
+//! controller (31).
 //!
 //! # Math
 //! State `X = [x, y, ψ, u, v, ω]`: `h = (x, y)` \[m\] is a point at distance `a` \[m\] ahead
@@ -41,7 +42,10 @@ use crate::unicycle::body_to_world;
 use formation_core::angle::wrap_to_pi;
 use formation_core::error::{require_finite, require_positive};
 use formation_core::nalgebra::Vector2;
-use formation_core::{Command, CommandLimits, Output, ParameterError, RobotModel, Telemetry};
+use formation_core::{
+    Command, CommandLimits, Dynamics, Output, OutputLinearization, ParameterError, StateSpace,
+    Telemetry, TelemetryMap,
+};
 use serde::{Deserialize, Serialize};
 
 /// Time constants of the velocity loop \[s\], each > 0.
@@ -120,7 +124,7 @@ impl Omnidirectional {
     }
 }
 
-impl RobotModel for Omnidirectional {
+impl StateSpace for Omnidirectional {
     fn name(&self) -> &str {
         &self.name
     }
@@ -128,7 +132,9 @@ impl RobotModel for Omnidirectional {
     fn state_dim(&self) -> usize {
         6
     }
+}
 
+impl Dynamics for Omnidirectional {
     /// `delta = [δx, δy, δψ, δu, δv, δω]`.
     #[inline]
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
@@ -142,7 +148,9 @@ impl RobotModel for Omnidirectional {
         out[4] = (cmd.v_ref - v) / self.tau.v + delta[4];
         out[5] = (cmd.w_ref - w) / self.tau.w + delta[5];
     }
+}
 
+impl OutputLinearization for Omnidirectional {
     /// `h = (x, y)`, `ḣ = R(ψ)[u; v + aω]`.
     #[inline]
     fn output(&self, x: &[f64]) -> Output {
@@ -175,7 +183,9 @@ impl RobotModel for Omnidirectional {
     fn limits(&self) -> &CommandLimits {
         &self.limits
     }
+}
 
+impl TelemetryMap for Omnidirectional {
     /// Pose, forward, turn and lateral velocity.
     fn telemetry(&self, x: &[f64]) -> Telemetry {
         Telemetry {

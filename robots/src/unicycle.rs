@@ -20,7 +20,10 @@
 
 use formation_core::error::{require_finite, require_positive};
 use formation_core::nalgebra::Vector2;
-use formation_core::{Command, CommandLimits, Output, ParameterError, RobotModel, Telemetry};
+use formation_core::{
+    Command, CommandLimits, Dynamics, Output, OutputLinearization, ParameterError, StateSpace,
+    Telemetry, TelemetryMap,
+};
 use serde::{Deserialize, Serialize};
 
 /// The six parameters θ₁..θ₆ of model (7).
@@ -203,7 +206,7 @@ impl Unicycle {
     }
 }
 
-impl RobotModel for Unicycle {
+impl StateSpace for Unicycle {
     fn name(&self) -> &str {
         &self.name
     }
@@ -211,7 +214,9 @@ impl RobotModel for Unicycle {
     fn state_dim(&self) -> usize {
         5
     }
+}
 
+impl Dynamics for Unicycle {
     /// Eq. (7). `delta = [δx, δy, δψ, δu, δω]` (δψ is 0 in the paper).
     #[inline]
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
@@ -225,7 +230,9 @@ impl RobotModel for Unicycle {
         out[3] = (t3 * w * w - t4 * u + cmd.u_ref) / t1 + delta[3];
         out[4] = (-t5 * u * w - t6 * w + cmd.w_ref) / t2 + delta[4];
     }
+}
 
+impl OutputLinearization for Unicycle {
     /// `h = (x, y)`, `ḣ = [u cos ψ − a ω sin ψ; u sin ψ + a ω cos ψ]` (12).
     #[inline]
     fn output(&self, x: &[f64]) -> Output {
@@ -245,7 +252,9 @@ impl RobotModel for Unicycle {
     fn limits(&self) -> &CommandLimits {
         &self.limits
     }
+}
 
+impl TelemetryMap for Unicycle {
     fn telemetry(&self, x: &[f64]) -> Telemetry {
         unicycle_telemetry(x)
     }

@@ -25,7 +25,7 @@ use formation_core::analysis::{
 };
 use formation_core::io::Num;
 use formation_core::nalgebra::{DMatrix, DVector};
-use formation_core::{FormationMap, RobotModel, Workspace};
+use formation_core::{FormationMap, OutputLinearization, Workspace};
 use robots::DeltaSpec;
 use serde::Serialize;
 use thiserror::Error;

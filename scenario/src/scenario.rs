@@ -7,8 +7,8 @@ use formation_core::io::Num;
 use formation_core::simulation::MAX_DELAY_PERIODS;
 use formation_core::{
     CentralizedController, CommandLimits, ControlMode, DesiredTrajectory, FormationMap, Gains,
-    NoiseSpec, ParameterError, PathTrajectory, PerComponent, Profile, RobotModel, SimConfig,
-    Simulator, Telemetry, UniformNoise,
+    NoiseSpec, OutputLinearization, ParameterError, PathTrajectory, PerComponent, Profile,
+    RobotModel, SimConfig, Simulator, StateSpace, Telemetry, UniformNoise,
 };
 use formations::{AnyFormation, FormationSpec};
 use robots::{

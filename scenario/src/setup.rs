@@ -3,7 +3,7 @@
 //! its scenario.
 
 use crate::scenario::{FormationSource, Scenario};
-use formation_core::{FormationMap, ParameterError, RobotModel};
+use formation_core::{FormationMap, ParameterError};
 use formations::FormationSpec;
 use serde::{Deserialize, Serialize};
 

@@ -272,7 +272,7 @@ fn suite_catches_wrong_maps() {
 /// components reordered `[x1, y1, d12, θc] ↔ [d12, x1, y1, θc]`.
 #[test]
 fn two_robots_are_the_paper_pair() {
-    let xi = [0.4, -0.3, 1.5, 0.2];
+    let xi: [f64; 4] = [0.4, -0.3, 1.5, 0.2];
     let (mut a, mut b, mut c) = ([0.0; 4], [0.0; 4], [0.0; 4]);
     PaperPair { zeta: 0.0 }.forward(&xi, &mut a).unwrap();
     LeaderDistanceAngle::new(2, 0.0)

@@ -2,7 +2,7 @@
 //! `excite` data, honesty of the uncertainty report, the CLI's contract and bad logs.
 
 use formation_cli::identify::{ExciteArgs, IdentifyArgs, run_excite, run_identify};
-use formation_core::{Command, RobotModel};
+use formation_core::{Command, OutputLinearization};
 use formation_scenario::Scenario;
 use robots::identification::PARAMETER_NAMES;
 use robots::{

@@ -11,7 +11,7 @@
 //! The case budget is [`CASES`] (about 10 s in release); set `LOG_FUZZ_CASES` for a
 //! longer run.
 
-use formation_core::RobotModel;
+use formation_core::OutputLinearization;
 use proptest::prelude::*;
 use robots::{Excitation, IdentifyOptions, LogError, VelocityLog, identify, preset, simulate_log};
 use std::sync::atomic::{AtomicUsize, Ordering};

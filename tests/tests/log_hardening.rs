@@ -3,7 +3,7 @@
 //! field where there is one), never a panic, and never a non-finite number reported or
 //! written.
 
-use formation_core::RobotModel;
+use formation_core::OutputLinearization;
 use robots::identification::simulate_rms;
 use robots::log::{MAX_ABS_VALUE, MAX_PERIOD, MAX_SAMPLES, MIN_PERIOD};
 use robots::{

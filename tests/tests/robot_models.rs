@@ -4,7 +4,8 @@
 use formation_core::nalgebra::Vector2;
 use formation_core::testing::robot::{check_linearization, check_robot};
 use formation_core::{
-    Command, CommandLimits, Observer, Output, RobotModel, Snapshot, Telemetry, wrap_to_pi,
+    Command, CommandLimits, Dynamics, Observer, Output, OutputLinearization, RobotModel,
+    Snapshot, StateSpace, Telemetry, TelemetryMap, wrap_to_pi,
 };
 use formation_scenario::{Scenario, run_scenario};
 use robots::presets::PIONEER_LIMITS;
@@ -65,30 +66,43 @@ fn linearization_exact_and_limits_respected_for_every_other_model() {
 /// Model (7) with the published bug: θ₂ where 1/θ₂ belongs in the ω equation.
 struct Theta2Bug(Unicycle);
 
-impl RobotModel for Theta2Bug {
+impl StateSpace for Theta2Bug {
     fn name(&self) -> &str {
         "unicycle with θ₂ for 1/θ₂"
     }
+
     fn state_dim(&self) -> usize {
         5
     }
+}
+
+impl Dynamics for Theta2Bug {
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
         self.0.derivative(x, cmd, delta, out);
         let [_, t2, _, _, t5, t6] = self.0.theta().0;
         out[4] = (-t5 * x[3] * x[4] - t6 * x[4] + cmd.w_ref) * t2 + delta[4];
     }
+}
+
+impl OutputLinearization for Theta2Bug {
     fn output(&self, x: &[f64]) -> Output {
         self.0.output(x)
     }
+
     fn linearizing_input(&self, x: &[f64], v: Vector2<f64>) -> Command {
         self.0.linearizing_input(x, v)
     }
+
     fn limits(&self) -> &CommandLimits {
         self.0.limits()
     }
+}
+
+impl TelemetryMap for Theta2Bug {
     fn telemetry(&self, x: &[f64]) -> Telemetry {
         self.0.telemetry(x)
     }
+
     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {
         self.0.state_from_telemetry(t, out)
     }

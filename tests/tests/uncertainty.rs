@@ -235,7 +235,7 @@ fn noise_is_bounded_and_reproducible() {
     sim.run(&x0, &mut w).unwrap();
     // recompute: controller on (true state + the same UniformNoise) reproduces the commands
     let mut noise = formation_core::UniformNoise::new(spec, 5).unwrap();
-    use formation_core::{RobotModel, SensorNoise};
+    use formation_core::SensorNoise;
     let robots: Vec<_> = (0..2).map(|i| sc.robot(i).unwrap()).collect();
     let mut c = formation_core::CentralizedController::new(
         (0..2).map(|i| sc.robot(i).unwrap()).collect(),
