@@ -34,6 +34,7 @@ pub mod formation_map;
 pub mod integrate;
 pub mod io;
 pub mod robot_model;
+pub mod safety;
 pub mod scalar;
 pub mod simulation;
 #[cfg(feature = "testing")]
@@ -51,6 +52,10 @@ pub use integrate::{RK4_SCRATCH, rk4_step, try_rk4_step};
 pub use robot_model::{
     Command, CommandLimits, Dynamics, Output, OutputLinearization, RobotModel, StateSpace,
     Telemetry, TelemetryMap,
+};
+pub use safety::{
+    AffineCommandMap, Body, GeometryError, Obstacle, SafetyError, SafetyFilter, SafetyInput,
+    SafetyReport, SafetyRobot,
 };
 pub use scalar::Real;
 pub use simulation::{

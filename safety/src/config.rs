@@ -1,0 +1,123 @@
+//! Settings of the [`CbfFilter`](crate::CbfFilter), each with its unit, default and the
+//! reason for it.
+
+use crate::barrier::Gains;
+use formation_core::SafetyError;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the barrier-certificate filter.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CbfConfig {
+    /// The poles `p₁, p₂ > 0` \[1/s\] of `s² + k₁ s + k₀ = (s + p₁)(s + p₂)`: `k₁ = p₁ + p₂`,
+    /// `k₀ = p₁p₂`. Larger poles let robots approach faster and closer to the barrier;
+    /// smaller ones brake earlier. Default `[2, 2]`: `b` may decay no faster than `e^{−2t}`
+    /// (a 0.5 s time constant, five periods of the Pioneer's 0.1 s).
+    pub poles: [f64; 2],
+    /// The sensing range \[m\]: a pair of robots enters the QP when their output points are
+    /// at most this far apart, a robot–obstacle pair when the output point is at most this
+    /// far from the obstacle's reference set (a disc's centre, a wall). Must exceed every
+    /// `D`; see [`min_sensing_range`](crate::barrier::min_sensing_range) for the range that
+    /// guarantees the start condition. Default 2 m (`D = 0.84 m` Pioneers closing at
+    /// 0.6 m/s need 1.25 m with the default poles).
+    pub sensing_range: f64,
+    /// Bound `A` [m/s²] on each component of every `υ_i` (rows `|υ_ix|, |υ_iy| ≤ A`), or
+    /// infinite for none. Default: none.
+    pub accel_max: f64,
+    /// Tighten every barrier by its sampled-data margin
+    /// ([`hold_margin`](crate::barrier::hold_margin)), so that `b ≥ 0` holds between
+    /// samples too while `υ` is held. Needs a finite `accel_max`. Default: off.
+    pub hold_margin: bool,
+    /// The linear slack weight `ρ₁` [m/s²] of `ρ₁σ + ½ρ₂σ²`: the exact-penalty term that
+    /// keeps `σ = 0` whenever the barriers can be met (it must exceed the sum of the
+    /// barriers' multipliers, which are accelerations of the order of `|υ_nom|`).
+    /// Default 1e3.
+    pub slack_linear: f64,
+    /// The quadratic slack weight `ρ₂` [–]: makes the relaxed problem strictly convex in
+    /// σ. Default 1e4.
+    pub slack_quadratic: f64,
+    /// The interior-point tolerances (gap and feasibility, absolute and relative).
+    /// Default 1e-7: far below the accelerations that matter, loose enough to take about
+    /// ten iterations.
+    pub tolerance: f64,
+    /// The interior-point iteration limit. Default 50.
+    pub max_iterations: u32,
+}
+
+impl Default for CbfConfig {
+    fn default() -> Self {
+        Self {
+            poles: [2.0, 2.0],
+            sensing_range: 2.0,
+            accel_max: f64::INFINITY,
+            hold_margin: false,
+            slack_linear: 1e3,
+            slack_quadratic: 1e4,
+            tolerance: 1e-7,
+            max_iterations: 50,
+        }
+    }
+}
+
+fn invalid(field: &'static str, value: f64, reason: &'static str) -> SafetyError {
+    SafetyError::Config {
+        field,
+        value,
+        reason,
+    }
+}
+
+impl CbfConfig {
+    /// Checks every setting.
+    ///
+    /// # Errors
+    /// [`SafetyError::Config`] naming the first invalid setting.
+    pub fn validate(&self) -> Result<(), SafetyError> {
+        for p in self.poles {
+            if !(p.is_finite() && p > 0.0) {
+                return Err(invalid(
+                    "poles",
+                    p,
+                    "the poles must be finite and > 0 (real negative roots −p)",
+                ));
+            }
+        }
+        let positive_finite: [(&'static str, f64); 4] = [
+            ("sensing_range", self.sensing_range),
+            ("slack_linear", self.slack_linear),
+            ("slack_quadratic", self.slack_quadratic),
+            ("tolerance", self.tolerance),
+        ];
+        for (field, v) in positive_finite {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(field, v, "must be finite and > 0"));
+            }
+        }
+        if self.tolerance > 1e-3 {
+            return Err(invalid("tolerance", self.tolerance, "must be ≤ 1e-3"));
+        }
+        if !(self.accel_max > 0.0) {
+            return Err(invalid(
+                "accel_max",
+                self.accel_max,
+                "must be > 0 (infinite for no bound)",
+            ));
+        }
+        if self.hold_margin && !self.accel_max.is_finite() {
+            return Err(invalid(
+                "accel_max",
+                self.accel_max,
+                "the sampled-data margin needs a finite acceleration bound",
+            ));
+        }
+        if self.max_iterations == 0 {
+            return Err(invalid("max_iterations", 0.0, "must be ≥ 1"));
+        }
+        Ok(())
+    }
+
+    /// The barrier gains of [`poles`](Self::poles).
+    pub fn gains(&self) -> Gains {
+        Gains::from_poles(self.poles[0], self.poles[1])
+    }
+}

@@ -1,0 +1,560 @@
+//! [`CbfFilter`]: the barrier-certificate QP as a [`SafetyFilter`].
+
+use crate::barrier::{BarrierRow, Gains, Hold, obstacle_row, pair_row};
+use crate::config::CbfConfig;
+use crate::neighbours::CellGrid;
+use crate::qp::{self, Kind, Pattern, Row, key, unkey};
+use formation_core::nalgebra::Vector2;
+use formation_core::safety::{
+    Constraint, FilterStatus, SafetyReport, body_clearance, check_geometry, check_robot,
+    pair_distance,
+};
+use formation_core::{Obstacle, SafetyError, SafetyFilter, SafetyInput, SafetyRobot};
+use std::time::Instant;
+
+/// Coefficient norm below which a command does not depend on `υ` (its limit rows are
+/// vacuous).
+const NO_DEPENDENCE: f64 = 1e-12;
+
+/// The barrier-certificate safety filter: a QP solved by Clarabel each period (see the
+/// [crate documentation](crate) for the mathematics).
+///
+/// Allocates when it is built, at its first solve and whenever its sparsity pattern is
+/// rebuilt (a pair or robot–obstacle pair entered the sensing range that the pattern does
+/// not hold); otherwise a period allocates nothing.
+pub struct CbfFilter {
+    config: CbfConfig,
+    gains: Gains,
+    grid: CellGrid,
+    rows: Vec<Row>,
+    map: Vec<u32>,
+    mark: Vec<bool>,
+    x_nom: Vec<f64>,
+    q: Vec<f64>,
+    p_diag: Vec<f64>,
+    pattern: Option<Pattern>,
+    started: bool,
+    last_solved: bool,
+    rebuilds: usize,
+}
+
+impl std::fmt::Debug for CbfFilter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CbfFilter")
+            .field("config", &self.config)
+            .field("rows", &self.rows.len())
+            .field("rebuilds", &self.rebuilds)
+            .finish_non_exhaustive()
+    }
+}
+
+/// What one row of the last QP stands for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowKind {
+    /// A barrier (pair or robot–obstacle).
+    Barrier(Constraint),
+    /// Robot `robot`'s limit on command channel `channel` (0 `u_ref`, 1 `ω_ref`, 2 `v_ref`):
+    /// the upper bound when `upper`, else the lower.
+    Limit {
+        /// The robot (0-based).
+        robot: usize,
+        /// The channel.
+        channel: usize,
+        /// Upper or lower bound.
+        upper: bool,
+    },
+    /// Robot `robot`'s acceleration bound on axis `axis` (0 x, 1 y).
+    Accel {
+        /// The robot (0-based).
+        robot: usize,
+        /// The axis.
+        axis: usize,
+        /// Upper or lower bound.
+        upper: bool,
+    },
+    /// `σ ≥ 0`.
+    Slack,
+}
+
+fn row_kind(k: u64) -> RowKind {
+    let (kind, a, b) = unkey(k);
+    match kind {
+        0 => RowKind::Barrier(Constraint::Pair {
+            first: a,
+            second: b,
+        }),
+        1 => RowKind::Barrier(Constraint::Obstacle {
+            robot: a,
+            obstacle: b,
+        }),
+        2 => RowKind::Limit {
+            robot: a,
+            channel: b / 2,
+            upper: b % 2 == 0,
+        },
+        3 => RowKind::Accel {
+            robot: a,
+            axis: b / 2,
+            upper: b % 2 == 0,
+        },
+        _ => RowKind::Slack,
+    }
+}
+
+/// A copy of the last solved QP (unscaled), for checking its optimality conditions:
+/// `min ½xᵀPx + qᵀx` s.t. `Ax + s = b`, `s ≥ 0`, with multipliers `z ≥ 0`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QpSnapshot {
+    /// The diagonal of `P`.
+    pub p_diag: Vec<f64>,
+    /// `q`.
+    pub q: Vec<f64>,
+    /// `A` in CSC form: column pointers.
+    pub colptr: Vec<usize>,
+    /// Row index of each nonzero.
+    pub rowval: Vec<usize>,
+    /// Value of each nonzero.
+    pub nzval: Vec<f64>,
+    /// `b`.
+    pub b: Vec<f64>,
+    /// What each row stands for.
+    pub kinds: Vec<RowKind>,
+    /// Whether each row was live (not a vacuous `0·x ≤ 1` row kept for the pattern).
+    pub live: Vec<bool>,
+    /// The solution `x = [υ; σ]`.
+    pub x: Vec<f64>,
+    /// The multipliers `z`.
+    pub z: Vec<f64>,
+    /// The slacks `s`.
+    pub s: Vec<f64>,
+}
+
+impl CbfFilter {
+    /// A filter with `config`.
+    ///
+    /// # Errors
+    /// [`SafetyError::Config`] for an invalid setting.
+    pub fn new(config: CbfConfig) -> Result<Self, SafetyError> {
+        config.validate()?;
+        Ok(Self {
+            gains: config.gains(),
+            config,
+            grid: CellGrid::new(),
+            rows: Vec::new(),
+            map: Vec::new(),
+            mark: Vec::new(),
+            x_nom: Vec::new(),
+            q: Vec::new(),
+            p_diag: Vec::new(),
+            pattern: None,
+            started: false,
+            last_solved: false,
+            rebuilds: 0,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &CbfConfig {
+        &self.config
+    }
+
+    /// The barrier gains.
+    pub fn gains(&self) -> &Gains {
+        &self.gains
+    }
+
+    /// How many times the QP's pattern has been (re)built.
+    pub fn rebuilds(&self) -> usize {
+        self.rebuilds
+    }
+
+    /// The QP of the last period if it was solved (`None` after a period whose nominal
+    /// passed unchanged). Allocates: for tests and diagnostics.
+    pub fn last_qp(&self) -> Option<QpSnapshot> {
+        let p = self.pattern.as_ref().filter(|_| self.last_solved)?;
+        let sol = p.solution();
+        let mut live = vec![false; p.keys.len()];
+        for &m in &self.map {
+            live[m as usize] = true;
+        }
+        Some(QpSnapshot {
+            p_diag: p.p_diag.clone(),
+            q: p.q.clone(),
+            colptr: p.colptr.clone(),
+            rowval: p.rowval.clone(),
+            nzval: p.nzval.clone(),
+            b: p.b.clone(),
+            kinds: p.keys.iter().map(|&k| row_kind(k)).collect(),
+            live,
+            x: sol.x.to_vec(),
+            z: sol.z.to_vec(),
+            s: sol.s.to_vec(),
+        })
+    }
+
+    fn hold(&self, period: f64, robots: usize) -> Option<Hold> {
+        self.config.hold_margin.then(|| Hold {
+            period,
+            // |υ_i − υ_j| ≤ |υ_i| + |υ_j| ≤ 2·√2·A for a pair, √2·A for one robot
+            accel: std::f64::consts::SQRT_2 * self.config.accel_max * robots as f64,
+        })
+    }
+
+    fn validate(&self, input: &SafetyInput<'_>, upsilon: &[f64]) -> Result<(), SafetyError> {
+        let n = input.robots.len();
+        for (what, got) in [
+            ("nominal υ", input.nominal.len()),
+            ("filtered υ", upsilon.len()),
+        ] {
+            if got != 2 * n {
+                return Err(SafetyError::Dimension {
+                    what,
+                    expected: 2 * n,
+                    got,
+                });
+            }
+        }
+        const MAX_ITEMS: usize = (1 << 30) - 1;
+        if n > MAX_ITEMS || input.obstacles.len() > MAX_ITEMS {
+            return Err(SafetyError::Dimension {
+                what: "robots or obstacles (at most 2³⁰ − 1)",
+                expected: MAX_ITEMS,
+                got: n.max(input.obstacles.len()),
+            });
+        }
+        if !(input.period.is_finite() && input.period > 0.0) {
+            return Err(SafetyError::Config {
+                field: "period",
+                value: input.period,
+                reason: "the control period must be finite and > 0",
+            });
+        }
+        if let Some(&v) = input.nominal.iter().find(|v| !v.is_finite()) {
+            return Err(SafetyError::Config {
+                field: "nominal υ",
+                value: v,
+                reason: "every nominal acceleration must be finite",
+            });
+        }
+        let mut reach: f64 = 0.0;
+        for (i, r) in input.robots.iter().enumerate() {
+            check_robot(i, r)?;
+            reach = reach.max(r.body.reach());
+        }
+        let range = self.config.sensing_range;
+        if 2.0 * reach >= range {
+            return Err(SafetyError::Config {
+                field: "sensing_range",
+                value: range,
+                reason: "must exceed every pair distance D_ij = r_i + r_j + |a_i| + |a_j|",
+            });
+        }
+        for (k, o) in input.obstacles.iter().enumerate() {
+            o.validate(k + 1)?;
+        }
+        Ok(())
+    }
+
+    /// The rows of one period into `self.rows` (sorted), with the report's geometry.
+    fn build_rows(&mut self, input: &SafetyInput<'_>, report: &mut SafetyReport) {
+        let robots = input.robots;
+        let n = robots.len();
+        let sigma = (2 * n) as u32;
+        let range = self.config.sensing_range;
+        let gains = self.gains;
+        let hold_pair = self.hold(input.period, 2);
+        let hold_one = self.hold(input.period, 1);
+        let Self { grid, rows, .. } = self;
+        rows.clear();
+        let note = |row: &BarrierRow, report: &mut SafetyReport| {
+            report.min_barrier_gap = report.min_barrier_gap.min(row.distance - row.required);
+            if !row.start_condition_holds(&gains) {
+                report.start_condition_violations += 1;
+            }
+        };
+
+        grid.build(n, range, |i| robots[i].h);
+        grid.for_each_pair(
+            |i| robots[i].h,
+            |i, j| {
+                let (a, b) = (&robots[i], &robots[j]);
+                report.pairs += 1;
+                let clearance = body_clearance(a.h, a.psi, &a.body, b.h, b.psi, &b.body);
+                if clearance < report.min_pair_clearance {
+                    report.min_pair_clearance = clearance;
+                    report.closest_pair = Some(Constraint::Pair {
+                        first: i,
+                        second: j,
+                    });
+                }
+                let required = pair_distance(&a.body, &b.body);
+                let Some(row) = pair_row(
+                    &gains,
+                    hold_pair.as_ref(),
+                    a.h,
+                    a.h_dot,
+                    b.h,
+                    b.h_dot,
+                    required,
+                ) else {
+                    // coincident points: no direction to separate them along
+                    report.start_condition_violations += 1;
+                    report.min_barrier_gap = report.min_barrier_gap.min(-required);
+                    return;
+                };
+                note(&row, report);
+                let nrm = row.normal;
+                let (ci, cj) = (2 * i as u32, 2 * j as u32);
+                rows.push(Row {
+                    key: key(Kind::Pair, i, j),
+                    cols: [ci, ci + 1, cj, cj + 1, sigma],
+                    coef: [-nrm.x, -nrm.y, nrm.x, nrm.y, -1.0],
+                    len: 5,
+                    rhs: row.rhs,
+                });
+            },
+        );
+
+        for (i, r) in robots.iter().enumerate() {
+            for (k, o) in input.obstacles.iter().enumerate() {
+                let nearest = o.nearest(r.h);
+                if nearest.distance - o.inflation() > range {
+                    continue;
+                }
+                report.obstacle_pairs += 1;
+                let clearance = o.body_clearance(r.h, r.psi, &r.body);
+                if clearance < report.min_obstacle_clearance {
+                    report.min_obstacle_clearance = clearance;
+                    report.closest_obstacle = Some(Constraint::Obstacle {
+                        robot: i,
+                        obstacle: k,
+                    });
+                }
+                let segment = match *o {
+                    Obstacle::Segment { start, end } => {
+                        Some((Vector2::from(start), Vector2::from(end)))
+                    }
+                    _ => None,
+                };
+                let required = o.required_distance(&r.body);
+                let Some(row) = obstacle_row(
+                    &gains,
+                    hold_one.as_ref(),
+                    r.h,
+                    r.h_dot,
+                    &nearest,
+                    o.velocity(),
+                    segment,
+                    required,
+                ) else {
+                    report.start_condition_violations += 1;
+                    report.min_barrier_gap = report.min_barrier_gap.min(-required);
+                    continue;
+                };
+                note(&row, report);
+                let ci = 2 * i as u32;
+                rows.push(Row {
+                    key: key(Kind::Obstacle, i, k),
+                    cols: [ci, ci + 1, sigma, 0, 0],
+                    coef: [-row.normal.x, -row.normal.y, -1.0, 0.0, 0.0],
+                    len: 3,
+                    rhs: row.rhs,
+                });
+            }
+        }
+
+        for (i, r) in robots.iter().enumerate() {
+            limit_rows(i, r, input.period, rows, report);
+        }
+
+        let a = self.config.accel_max;
+        if a.is_finite() {
+            for i in 0..n {
+                for axis in 0..2 {
+                    for (side, sign) in [(0, 1.0), (1, -1.0)] {
+                        self.rows.push(Row {
+                            key: key(Kind::Accel, i, 2 * axis + side),
+                            cols: [(2 * i + axis) as u32, 0, 0, 0, 0],
+                            coef: [sign, 0.0, 0.0, 0.0, 0.0],
+                            len: 1,
+                            rhs: a,
+                        });
+                    }
+                }
+            }
+        }
+        self.rows.push(Row {
+            key: key(Kind::Slack, 0, 0),
+            cols: [sigma, 0, 0, 0, 0],
+            coef: [-1.0, 0.0, 0.0, 0.0, 0.0],
+            len: 1,
+            rhs: 0.0,
+        });
+        self.rows.sort_unstable_by_key(|r| r.key);
+    }
+}
+
+/// The rows `lo ≤ M_r υ + c_r ≤ hi` of robot `i`'s command channels, normalized by `|M_r|`.
+///
+/// `[lo, hi]` is the speed window `[−max, max]` met with the rate window
+/// `previous ± rate·T`; when they do not meet, the rate window (the actuator's output lies
+/// in it).
+fn limit_rows(
+    i: usize,
+    r: &SafetyRobot,
+    period: f64,
+    rows: &mut Vec<Row>,
+    report: &mut SafetyReport,
+) {
+    let l = &r.limits;
+    let prev = r.previous;
+    let channels = [
+        (l.u_max, l.du_max, prev.map(|p| p.u_ref)),
+        (l.w_max, l.dw_max, prev.map(|p| p.w_ref)),
+        (l.v_max, None, prev.map(|p| p.v_ref)),
+    ];
+    let ci = 2 * i as u32;
+    for (ch, (speed, rate, previous)) in channels.into_iter().enumerate() {
+        if speed.is_infinite() && rate.is_none() {
+            continue;
+        }
+        let (mut lo, mut hi) = (-speed, speed);
+        if let (Some(rate), Some(p)) = (rate, previous) {
+            let (wlo, whi) = (p - rate * period, p + rate * period);
+            if lo.max(wlo) <= hi.min(whi) {
+                (lo, hi) = (lo.max(wlo), hi.min(whi));
+            } else {
+                report.unenforceable_limits += 1;
+                (lo, hi) = (wlo, whi);
+            }
+        }
+        let m = Vector2::from(r.map.m[ch]);
+        let c = r.map.c[ch];
+        let norm = m.norm();
+        let live = norm > NO_DEPENDENCE;
+        if !live && (c < lo || c > hi) {
+            report.unenforceable_limits += 1;
+        }
+        for (side, sign, bound) in [(0, 1.0, hi), (1, -1.0, lo)] {
+            let (coef, rhs) = if live && bound.is_finite() {
+                (sign * m / norm, sign * (bound - c) / norm)
+            } else {
+                (Vector2::zeros(), 1.0)
+            };
+            rows.push(Row {
+                key: key(Kind::Limit, i, 2 * ch + side),
+                cols: [ci, ci + 1, 0, 0, 0],
+                coef: [coef.x, coef.y, 0.0, 0.0, 0.0],
+                len: 2,
+                rhs,
+            });
+        }
+    }
+}
+
+impl SafetyFilter for CbfFilter {
+    fn name(&self) -> &str {
+        "cbf"
+    }
+
+    fn filter(
+        &mut self,
+        input: &SafetyInput<'_>,
+        upsilon: &mut [f64],
+    ) -> Result<SafetyReport, SafetyError> {
+        let started_at = Instant::now();
+        self.last_solved = false;
+        self.validate(input, upsilon)?;
+        if !self.started {
+            check_geometry(input.robots, input.obstacles)?;
+            self.started = true;
+        }
+        let n = input.robots.len();
+        let vars = 2 * n + 1;
+        let mut report = SafetyReport::default();
+        self.build_rows(input, &mut report);
+
+        self.x_nom.clear();
+        self.x_nom.extend_from_slice(input.nominal);
+        self.x_nom.push(0.0);
+        let x_nom = &self.x_nom;
+        if self.rows.iter().all(|r| r.dot(x_nom) <= r.rhs) {
+            // υ_nom is feasible with σ = 0 and has cost 0: it is the QP's unique solution
+            upsilon.copy_from_slice(input.nominal);
+            report.solve_time = started_at.elapsed();
+            return Ok(report);
+        }
+
+        self.q.clear();
+        self.q.extend(input.nominal.iter().map(|v| -v));
+        self.q.push(self.config.slack_linear);
+        if self.p_diag.len() != vars {
+            self.p_diag.clear();
+            self.p_diag.resize(vars - 1, 1.0);
+            self.p_diag.push(self.config.slack_quadratic);
+        }
+        let reusable = match &self.pattern {
+            Some(p) => {
+                p.vars == vars
+                    && p.keys.len() <= 2 * self.rows.len() + 16
+                    && p.locate(&self.rows, &mut self.map)
+            }
+            None => false,
+        };
+        let failed = |failure| SafetyError::Solver {
+            failure,
+            pairs: report.pairs,
+            obstacle_pairs: report.obstacle_pairs,
+        };
+        if reusable {
+            let p = self.pattern.as_mut().expect("checked above");
+            p.update(&self.rows, &self.map, &self.q, &mut self.mark)
+                .map_err(failed)?;
+        } else {
+            self.pattern = None;
+            let settings = qp::settings(self.config.tolerance, self.config.max_iterations);
+            let p = Pattern::build(&self.rows, vars, &self.p_diag, &self.q, settings)
+                .map_err(failed)?;
+            self.pattern = Some(p);
+            self.map.clear();
+            self.map.extend(0..self.rows.len() as u32);
+            self.rebuilds += 1;
+            report.rebuilt = true;
+        }
+        let pattern = self.pattern.as_mut().expect("built above");
+        let sol = pattern.solve().map_err(failed)?;
+        upsilon.copy_from_slice(&sol.x[..2 * n]);
+        report.status = if sol.almost {
+            FilterStatus::AlmostSolved
+        } else {
+            FilterStatus::Solved
+        };
+        report.active = true;
+        report.slack = sol.x[2 * n].max(0.0);
+        report.iterations = sol.iterations;
+        report.correction = upsilon
+            .iter()
+            .zip(input.nominal)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        let mut best = 0.0;
+        for (r, &p) in self.rows.iter().zip(&self.map) {
+            let z = sol.z[p as usize];
+            if let RowKind::Barrier(c) = row_kind(r.key)
+                && z > best
+            {
+                best = z;
+                report.binding = Some(c);
+            }
+        }
+        self.last_solved = true;
+        report.solve_time = started_at.elapsed();
+        Ok(report)
+    }
+
+    fn reset(&mut self) {
+        self.started = false;
+        self.last_solved = false;
+    }
+}

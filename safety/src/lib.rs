@@ -1,0 +1,137 @@
+//! # formation-safety
+//!
+//! A safety filter between the formation law (31) and the robots: each control period a
+//! quadratic program changes the nominal `υ_nom` as little as possible so that no two
+//! robots' bodies meet, no body meets an obstacle and every command stays within its
+//! limits. [`CbfFilter`] implements [`formation_core::SafetyFilter`] with the
+//! interior-point solver Clarabel.
+//!
+//! # Model
+//! After the linearizing input (14) each robot's output point is an exact double
+//! integrator, `ḧ_i = υ_i`, and its command is affine in `υ_i`:
+//! `(u_ref, ω_ref, v_ref)_i = M_i υ_i + c_i`
+//! ([`AffineCommandMap`](formation_core::AffineCommandMap)). The barrier keeps output
+//! points `D_ij = r_i + r_j + |a_i| + |a_j|` apart, which keeps the bodies apart for every
+//! heading (the geometry is in [`formation_core::safety`]).
+//!
+//! # Barrier
+//! For a pair within the sensing range, `dp = h_i − h_j`, `dv = ḣ_i − ḣ_j`:
+//!
+//! ```text
+//! b = |dp|² − D_ij²,   ḃ = 2 dp·dv,   b̈ = 2|dv|² + 2 dp·(υ_i − υ_j)
+//! ```
+//!
+//! `b` has relative degree two in `υ`. The filter enforces the exponential
+//! (high-order) control-barrier condition
+//!
+//! ```text
+//! ψ = b̈ + k₁ ḃ + k₀ b ≥ 0,     s² + k₁ s + k₀ = (s + p₁)(s + p₂),  p₁, p₂ > 0 real
+//! ```
+//!
+//! as the linear row `−n·(υ_i − υ_j) − σ ≤ (2|dv|² + k₁ḃ + k₀b − m)/(2|dp|)` with
+//! `n = dp/|dp|` ([`barrier::pair_row`]); obstacles likewise with `υ_j = 0`
+//! ([`barrier::obstacle_row`]: a disc's centre moving at constant velocity, or the
+//! closest point of a wall, where `b = dist² − D²` is C¹ with the exact piecewise Hessian).
+//! Gains: `k₁ = p₁ + p₂`, `k₀ = p₁p₂`, default `p₁ = p₂ = 2 s⁻¹`.
+//!
+//! ## Why `{b ≥ 0}` is forward invariant
+//! Let `ψ₁ = ḃ + p₂ b`. Then `ψ̇₁ + p₁ψ₁ = b̈ + (p₁+p₂)ḃ + p₁p₂ b = ψ ≥ 0`, so by the
+//! comparison lemma `ψ₁(t) ≥ ψ₁(0) e^{−p₁t} ≥ 0` if `ψ₁(0) ≥ 0`; then `ḃ + p₂ b ≥ 0` gives
+//! `b(t) ≥ b(0) e^{−p₂t} ≥ 0` if `b(0) ≥ 0`. The roles of `p₁, p₂` can be swapped, so the
+//! **start condition** is `b ≥ 0` and `ḃ + p_max b ≥ 0` when the barrier enters the QP.
+//! Real roots matter: with complex roots `b` would oscillate and could cross zero. The
+//! start condition holds at `t = 0` for robots at rest outside each other's `D`
+//! ([`check_geometry`](formation_core::safety::check_geometry) rejects the rest), and
+//! for a pair entering the sensing range `R` with closing speed at most `w` when
+//! `R ≥ (w + √(w² + p_max²D²))/p_max + wT` ([`barrier::min_sensing_range`]). The report
+//! counts the barriers where it fails ([`SafetyReport::start_condition_violations`]
+//! (formation_core::SafetyReport)).
+//!
+//! ## Sampled data
+//! The filter runs at the samples `t_k`; `υ` is held for `T` (zero-order hold) and `ψ`
+//! drifts between samples. During a hold `b⃛ = 6 dv·α`, so with `|α| ≤ Ā` (the
+//! acceleration bound `A` per axis gives `Ā = 2√2 A` for a pair, `√2 A` for an obstacle),
+//! `V = |dv| + ĀT`, `P = |dp| + |dv|T + ĀT²/2`:
+//!
+//! ```text
+//! |ψ̇| ≤ L = 6VĀ + 2k₁(V² + PĀ) + 2k₀PV,     m = T·L   (+ 2V² per reachable wall end)
+//! ```
+//!
+//! ([`barrier::hold_margin`]). With [`CbfConfig::hold_margin`] the rows demand
+//! `ψ(t_k) ≥ m`, hence `ψ ≥ 0` on the whole hold and the continuous-time argument above
+//! holds exactly for the sampled double integrator. Without it `ψ ≥ −m̄` (`m̄` the largest
+//! margin met), and the same argument applied to `b + m̄/k₀` gives
+//! `|dp| ≥ √(D² − m̄/k₀) ≥ D − m̄/(k₀D)` ([`barrier::distance_bound_without_margin`]).
+//! On a real robot the command `(u_ref, ω_ref)`, not `υ`, is held, and `ḧ` drifts from
+//! `υ` within the period too; that, slip, noise and delay are not in the bound and must be
+//! measured (the closed-loop tests and Monte Carlo).
+//!
+//! # The QP
+//! Decision `x = [υ_1; …; υ_n; σ]`:
+//!
+//! ```text
+//! minimize   ½ Σ_i |υ_i − υ_nom,i|² + ρ₁ σ + ½ ρ₂ σ²
+//! subject to every barrier row (relaxed by σ), σ ≥ 0,
+//!            lo_r ≤ M_r υ_i + c_r ≤ hi_r   for each limited command channel r of robot i,
+//!            |υ_ix|, |υ_iy| ≤ A            (when A is finite)
+//! ```
+//!
+//! The command windows `[lo, hi]` are the speed limits met with the rate limits around the
+//! previous command; they are exact rows through (14), so the actuator will not clamp what
+//! the filter sends. The slack σ [m/s²] is shared by all barriers (it minimizes the worst
+//! relaxation); the linear term makes the penalty exact: σ = 0 whenever the barriers can
+//! be met and `ρ₁` exceeds the sum of their multipliers (a quadratic penalty alone would
+//! leave σ = Σz/ρ₂ > 0 whenever a barrier is active). Command and acceleration limits are
+//! hard: when they cannot hold together the filter returns
+//! [`SafetyError::Solver`](formation_core::SafetyError) — it never sends zeros or the
+//! nominal command in place of a solution.
+//!
+//! When `υ_nom` satisfies every row it is the unique solution (cost 0) and is returned
+//! unchanged without a solve ([`FilterStatus::Inactive`](formation_core::safety::FilterStatus)).
+//!
+//! # Size and cost
+//! Pairs within the sensing range are found by a hashed uniform grid
+//! ([`neighbours::CellGrid`]), so the QP has `2n + 1` variables and
+//! `pairs in range + robot–obstacle pairs in range + 4·(limited channels) + 4n + 1` rows,
+//! never the `n(n−1)/2` pairs of a team. The sparsity pattern is kept and the solver
+//! updated in place while the set of rows is unchanged or shrinks (the missing rows become
+//! `0·x ≤ 1`); it is rebuilt when a new pair enters the range ([`qp`]). A period that does
+//! not rebuild allocates nothing.
+//!
+//! # Example
+//! ```
+//! use formation_core::nalgebra::Vector2;
+//! use formation_core::safety::{AffineCommandMap, Body, SafetyRobot};
+//! use formation_core::{CommandLimits, SafetyFilter, SafetyInput};
+//! use formation_safety::{CbfConfig, CbfFilter};
+//!
+//! // two point robots (command = υ) 1 m apart, driving at each other at 0.5 m/s
+//! let robot = |x: f64, v: f64| SafetyRobot {
+//!     h: Vector2::new(x, 0.0),
+//!     h_dot: Vector2::new(v, 0.0),
+//!     psi: 0.0,
+//!     map: AffineCommandMap { m: [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]], c: [0.0; 3] },
+//!     limits: CommandLimits::unbounded(),
+//!     previous: None,
+//!     body: Body::new(0.2, 0.0).unwrap(),
+//! };
+//! let robots = [robot(0.0, 0.5), robot(1.0, -0.5)];
+//! let nominal = [0.0; 4]; // keep going
+//! let mut filter = CbfFilter::new(CbfConfig::default()).unwrap();
+//! let mut upsilon = [0.0; 4];
+//! let input = SafetyInput { robots: &robots, obstacles: &[], nominal: &nominal, period: 0.1 };
+//! let report = filter.filter(&input, &mut upsilon).unwrap();
+//! assert!(report.active && report.slack < 1e-6);
+//! assert!(upsilon[0] < 0.0 && upsilon[2] > 0.0); // both brake
+//! ```
+#![warn(missing_docs)]
+
+pub mod barrier;
+pub mod config;
+pub mod filter;
+pub mod neighbours;
+pub mod qp;
+
+pub use barrier::{Gains, Hold};
+pub use config::CbfConfig;
+pub use filter::{CbfFilter, QpSnapshot, RowKind};
