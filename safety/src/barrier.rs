@@ -65,6 +65,20 @@ pub struct BarrierRow {
     pub distance: f64,
     /// `D` \[m\].
     pub required: f64,
+    /// With the sampled-data margin for a pair or a disc: the second row, `ψ ≥ M` at the
+    /// end of the hold ([`held_rows`]).
+    pub end: Option<EndRow>,
+}
+
+/// The row `−direction·α − σ ≤ rhs` that asks `p(T) ≥ M` at the end of the hold (see
+/// [`held_rows`]); `direction` is a unit vector, or zero when `p(T)` does not depend on
+/// `α` (then the row is `−σ ≤ rhs`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EndRow {
+    /// Unit direction `g/|g|` of the row's dependence on `α` (or zero).
+    pub direction: Vector2<f64>,
+    /// Right-hand side [m/s²] (unnormalized when `direction` is zero).
+    pub rhs: f64,
 }
 
 impl BarrierRow {
@@ -92,8 +106,11 @@ pub struct Hold {
     pub accel: f64,
 }
 
-/// The sampled-data margin `m` \[m²/s²\] of one barrier: if `ψ(t_k) ≥ m` at the sample and
-/// `α` is held for `T`, then `ψ(t) ≥ 0` on `[t_k, t_k + T]`.
+/// A sampled-data margin `m` \[m²/s²\] of one barrier by a Lipschitz bound: if
+/// `ψ(t_k) ≥ m` at the sample and `α` is held for `T`, then `ψ(t) ≥ 0` on
+/// `[t_k, t_k + T]`. Used for walls (whose Hessian switches within a hold) and for the
+/// distance bound of a filter without margin ([`distance_bound_without_margin`]); pairs
+/// and discs use the sharper [`held_rows`].
 ///
 /// # Math
 /// During the hold `α` is constant, so `b⃛ = 6 dv·α` and
@@ -116,10 +133,120 @@ pub fn hold_margin(gains: &Gains, hold: &Hold, distance: f64, rel_speed: f64, ju
     t * l + f64::from(jumps) * 2.0 * v * v
 }
 
-/// The distance deficit the hold leaves *without* the margin: if `ψ ≥ −m̄` throughout and
-/// the start condition holds, then `b ≥ −m̄/k₀`, i.e.
-/// `dist ≥ √(D² − m̄/k₀) ≥ D − m̄/(k₀ D)` \[m\] (the last for `m̄ ≤ k₀ D²`). Returns the
-/// guaranteed lower bound on `dist` (0 when `m̄/k₀ ≥ D²`).
+/// The two rows that keep `ψ ≥ 0` through a hold for a pair or a disc: the margin `M`
+/// \[m²/s²\] that both rows subtract, and the end row.
+///
+/// # Math
+/// With `α` held, `dp(τ) = dp + dv τ + ατ²/2`, `dv(τ) = dv + ατ`, and
+/// `ψ(τ) = 2|dv(τ)|² + 2dp(τ)·α + 2k₁ dp(τ)·dv(τ) + k₀(|dp(τ)|² − D²)` is a polynomial in τ.
+/// Its terms in `|α|²` have the coefficient `3τ² + k₁τ³ + k₀τ⁴/4 ≥ 0`, so
+/// `ψ(τ) ≥ p(τ) = c₀ + c₁τ + c₂τ² + c₃τ³`, affine in `α`:
+///
+/// ```text
+/// c₀ = ψ(0) = 2|dv|² + 2dp·α + 2k₁dp·dv + k₀b
+/// c₁ = 6dv·α + 2k₁dp·α + 2k₁|dv|² + 2k₀dp·dv
+/// c₂ = 3k₁dv·α + k₀dp·α + k₀|dv|²
+/// c₃ = k₀dv·α
+/// ```
+///
+/// On `[0, T]` a C² function lies above the chord of its end values less
+/// `T²/8 · max|p''|`, and `|p''| ≤ 2(3k₁|dv|Ā + k₀|dp|Ā + k₀|dv|²) + 6k₀|dv|ĀT`. So the
+/// rows `p(0) ≥ M` and `p(T) ≥ M` with `M = T²/8 · that bound` give `ψ ≥ 0` on the whole
+/// hold. `p(T) = K + g·α` with `g = (2 + 2k₁T + k₀T²) dp + (6T + 3k₁T² + k₀T³) dv` and
+/// `K = 2|dv|² + 2k₁dp·dv + k₀b + T(2k₁|dv|² + 2k₀dp·dv) + T²k₀|dv|²`. The margin is
+/// `O(T²)`, against the `O(T)` of the Lipschitz bound [`hold_margin`].
+pub fn held_rows(
+    gains: &Gains,
+    hold: &Hold,
+    dp: Vector2<f64>,
+    dv: Vector2<f64>,
+    b: f64,
+) -> (f64, EndRow) {
+    let (k1, k0) = (gains.k1, gains.k0);
+    let (t, a) = (hold.period, hold.accel);
+    let (p0, v0) = (dp.norm(), dv.norm());
+    let pp = 2.0 * (3.0 * k1 * v0 * a + k0 * p0 * a + k0 * v0 * v0) + 6.0 * k0 * v0 * a * t;
+    let margin = t * t / 8.0 * pp;
+    let g =
+        (2.0 + 2.0 * k1 * t + k0 * t * t) * dp + (6.0 * t + 3.0 * k1 * t * t + k0 * t * t * t) * dv;
+    let dv2 = dv.norm_squared();
+    let pdv = dp.dot(&dv);
+    let k = 2.0 * dv2
+        + 2.0 * k1 * pdv
+        + k0 * b
+        + t * (2.0 * k1 * dv2 + 2.0 * k0 * pdv)
+        + t * t * k0 * dv2;
+    let gn = g.norm();
+    let end = if gn > 1e-9 * (1.0 + p0) {
+        EndRow {
+            direction: g / gn,
+            rhs: (k - margin) / gn,
+        }
+    } else {
+        EndRow {
+            direction: Vector2::zeros(),
+            rhs: k - margin,
+        }
+    };
+    (margin, end)
+}
+
+/// The coefficients `[c₀, c₁, c₂, c₃]` of the lower cubic `p(τ) ≤ ψ(τ)` of a pair (or a
+/// disc, with `dv` relative to it and `α = υ_i`) over a hold with `α` held (see
+/// [`held_rows`]; `ψ(τ) = p(τ) + (3τ² + k₁τ³ + k₀τ⁴/4)|α|²` exactly).
+pub fn lower_cubic(
+    gains: &Gains,
+    dp: Vector2<f64>,
+    dv: Vector2<f64>,
+    alpha: Vector2<f64>,
+    b: f64,
+) -> [f64; 4] {
+    let (k1, k0) = (gains.k1, gains.k0);
+    let (dv2, pdv, pa, va) = (
+        dv.norm_squared(),
+        dp.dot(&dv),
+        dp.dot(&alpha),
+        dv.dot(&alpha),
+    );
+    [
+        2.0 * dv2 + 2.0 * pa + 2.0 * k1 * pdv + k0 * b,
+        6.0 * va + 2.0 * k1 * pa + 2.0 * k1 * dv2 + 2.0 * k0 * pdv,
+        3.0 * k1 * va + k0 * pa + k0 * dv2,
+        k0 * va,
+    ]
+}
+
+/// How far `ψ` can dip below zero during a hold of `period` \[s\]: `max(0, −min p(τ))`
+/// over `τ ∈ [0, T]` for the lower cubic `c` of [`lower_cubic`] (end points and the
+/// critical points of the cubic).
+pub fn hold_dip(c: [f64; 4], period: f64) -> f64 {
+    let p = |t: f64| c[0] + t * (c[1] + t * (c[2] + t * c[3]));
+    let mut min = p(0.0).min(p(period));
+    // p'(τ) = c₁ + 2c₂τ + 3c₃τ²
+    let (qa, qb, qc) = (3.0 * c[3], 2.0 * c[2], c[1]);
+    let mut check = |t: f64| {
+        if t > 0.0 && t < period {
+            min = min.min(p(t));
+        }
+    };
+    if qa.abs() > 1e-300 {
+        let disc = qb * qb - 4.0 * qa * qc;
+        if disc >= 0.0 {
+            let r = disc.sqrt();
+            check((-qb + r) / (2.0 * qa));
+            check((-qb - r) / (2.0 * qa));
+        }
+    } else if qb.abs() > 1e-300 {
+        check(-qc / qb);
+    }
+    (-min).max(0.0)
+}
+
+/// The distance guaranteed *without* the sampled-data margin: if `ψ ≥ −ε̄` throughout
+/// (`ε̄` the largest [`hold_dip`] of the run) and the start condition holds, then
+/// `b ≥ −ε̄/k₀` (the invariance argument applied to `b + ε̄/k₀`), i.e.
+/// `dist ≥ √(D² − ε̄/k₀) ≥ D − ε̄/(k₀ D)` \[m\] (the last for `ε̄ ≤ k₀ D²`). Returns the
+/// lower bound on `dist` (0 when `ε̄/k₀ ≥ D²`).
 pub fn distance_bound_without_margin(gains: &Gains, required: f64, worst_margin: f64) -> f64 {
     (required * required - worst_margin / gains.k0)
         .max(0.0)
@@ -153,8 +280,7 @@ pub fn pair_row(
     let dv = v_i - v_j;
     let distance = dp.norm();
     let q = 2.0 * dv.norm_squared();
-    let margin = hold.map_or(0.0, |h| hold_margin(gains, h, distance, dv.norm(), 0));
-    row(gains, dp, dv, q, distance, required, margin)
+    row(gains, hold, dp, dv, q, distance, required, None)
 }
 
 /// The row of robot i (point `h`, velocity `ḣ`, body reach `required − R`) against an
@@ -181,35 +307,50 @@ pub fn obstacle_row(
         Some(t) => 2.0 * (dv.norm_squared() - t.dot(&dv).powi(2)).max(0.0),
         None => 2.0 * dv.norm_squared(),
     };
-    let margin = hold.map_or(0.0, |hd| {
-        let jumps = segment.map_or(0, |(a, b)| {
+    // walls: the Lipschitz margin (the Hessian switches within a hold); discs: held rows
+    let wall_margin = segment.zip(hold).map(|((a, b), hd)| {
+        let jumps = {
             let len = (b - a).norm();
-            if len <= 0.0 {
-                return 0;
-            }
-            let t = (b - a) / len;
+            let t = if len > 0.0 {
+                (b - a) / len
+            } else {
+                Vector2::zeros()
+            };
             let s = t.dot(&(h - a));
             let reach = dv.norm() * hd.period + 0.5 * hd.accel * hd.period * hd.period;
             u32::from(s.abs() <= reach) + u32::from((s - len).abs() <= reach)
-        });
+        };
         hold_margin(gains, hd, distance, dv.norm(), jumps)
     });
-    row(gains, dp, dv, q, distance, required, margin)
+    row(gains, hold, dp, dv, q, distance, required, wall_margin)
 }
 
+/// The row at the sample, and with a hold either the given Lipschitz margin (walls) or
+/// the held rows (pairs, discs).
+#[allow(clippy::too_many_arguments)]
 fn row(
     gains: &Gains,
+    hold: Option<&Hold>,
     dp: Vector2<f64>,
     dv: Vector2<f64>,
     q: f64,
     distance: f64,
     required: f64,
-    margin: f64,
+    wall_margin: Option<f64>,
 ) -> Option<BarrierRow> {
-    if !(distance > 1e-9) {
+    // NaN-safe: a NaN distance gives no row
+    if distance.is_nan() || distance <= 1e-9 {
         return None;
     }
     let b = distance * distance - required * required;
+    let (margin, end) = match (hold, wall_margin) {
+        (Some(_), Some(m)) => (m, None),
+        (Some(h), None) => {
+            let (m, end) = held_rows(gains, h, dp, dv, b);
+            (m, Some(end))
+        }
+        (None, _) => (0.0, None),
+    };
     let b_dot = 2.0 * dp.dot(&dv);
     let rhs = (q + gains.k1 * b_dot + gains.k0 * b - margin) / (2.0 * distance);
     Some(BarrierRow {
@@ -221,6 +362,7 @@ fn row(
         margin,
         distance,
         required,
+        end,
     })
 }
 
@@ -309,15 +451,110 @@ mod tests {
             ];
             let alpha = hold.accel * Vector2::new((f * 0.9).cos(), (f * 0.9).sin());
             let a = [alpha, Vector2::zeros()];
-            let row0 = pair_row(&g, Some(&hold), h[0], v[0], h[1], v[1], d).unwrap();
+            let row0 = pair_row(&g, None, h[0], v[0], h[1], v[1], d).unwrap();
+            let m = hold_margin(&g, &hold, row0.distance, (v[0] - v[1]).norm(), 0);
             let psi0 = row0.psi(&g, alpha);
             for s in 1..=20 {
                 let t = hold.period * s as f64 / 20.0;
                 let p = |k: usize| h[k] + v[k] * t + 0.5 * a[k] * t * t;
                 let w = |k: usize| v[k] + a[k] * t;
                 let r = pair_row(&g, None, p(0), w(0), p(1), w(1), d).unwrap();
-                assert!(r.psi(&g, alpha) >= psi0 - row0.margin - 1e-12);
+                assert!(r.psi(&g, alpha) >= psi0 - m - 1e-12);
             }
+        }
+    }
+
+    #[test]
+    fn held_rows_keep_psi_nonnegative_through_the_hold() {
+        // ψ(τ) recomputed from the motion over the hold, for α meeting both rows with
+        // equality or better: never below 0; and the end row is p(T) exactly
+        let g = Gains::from_poles(2.0, 3.0);
+        let hold = Hold {
+            period: 0.1,
+            accel: 2.0,
+        };
+        let d = 0.5;
+        let mut tight = 0;
+        for k in 0..400 {
+            let f = k as f64;
+            let h = [
+                Vector2::zeros(),
+                Vector2::new(0.6 + 0.005 * f, 0.3 * (f * 0.3).sin()),
+            ];
+            let v = [
+                Vector2::new(0.5 * (f * 0.7).cos(), 0.2),
+                Vector2::new(-0.4, 0.3 * (f * 1.1).sin()),
+            ];
+            let row = pair_row(&g, Some(&hold), h[0], v[0], h[1], v[1], d).unwrap();
+            let end = row.end.unwrap();
+            // the α of norm ≤ Ā that meets both rows best (scan directions)
+            for s in 0..16 {
+                let th = std::f64::consts::TAU * s as f64 / 16.0;
+                let alpha = hold.accel * Vector2::new(th.cos(), th.sin());
+                let ok0 = -row.normal.dot(&alpha) <= row.rhs;
+                let ok1 = -end.direction.dot(&alpha) <= end.rhs;
+                let psi = |t: f64| {
+                    let p = |k: usize| {
+                        h[k] + v[k] * t
+                            + if k == 0 {
+                                0.5 * alpha * t * t
+                            } else {
+                                Vector2::zeros()
+                            }
+                    };
+                    let w = |k: usize| v[k] + if k == 0 { alpha * t } else { Vector2::zeros() };
+                    pair_row(&g, None, p(0), w(0), p(1), w(1), d)
+                        .unwrap()
+                        .psi(&g, alpha)
+                };
+                if ok0 && ok1 {
+                    tight += 1;
+                    for q in 0..=40 {
+                        let t = hold.period * q as f64 / 40.0;
+                        assert!(psi(t) >= -1e-9, "ψ({t}) = {} < 0", psi(t));
+                    }
+                }
+                // p(T) = K + g·α, and ψ(T) ≥ p(T) (the |α|² terms are ≥ 0)
+                let t = hold.period;
+                let quad = (3.0 * t * t + g.k1 * t.powi(3) + g.k0 * t.powi(4) / 4.0)
+                    * alpha.norm_squared();
+                let gn = (2.0 + 2.0 * g.k1 * t + g.k0 * t * t) * (h[0] - h[1])
+                    + (6.0 * t + 3.0 * g.k1 * t * t + g.k0 * t.powi(3)) * (v[0] - v[1]);
+                let p_t = (end.rhs * gn.norm() + row.margin) + gn.dot(&alpha);
+                assert_relative_eq!(psi(t), p_t + quad, epsilon = 1e-9);
+            }
+        }
+        assert!(tight > 500, "only {tight} admissible samples");
+    }
+
+    #[test]
+    fn hold_dip_bounds_the_exact_psi_and_is_sharp_for_the_cubic() {
+        let g = Gains::from_poles(2.0, 2.0);
+        let t = 0.1;
+        let d = 0.6;
+        for k in 0..300 {
+            let f = k as f64;
+            let dp = Vector2::new(0.61 + 0.002 * f, 0.1 * (f * 0.37).sin());
+            let dv = Vector2::new(-0.8 * (f * 0.11).cos(), 0.3 * (f * 0.7).sin());
+            let alpha = Vector2::new(1.5 * (f * 0.53).cos(), 1.5 * (f * 0.29).sin());
+            let b = dp.norm_squared() - d * d;
+            let c = lower_cubic(&g, dp, dv, alpha, b);
+            let dip = hold_dip(c, t);
+            let mut sampled: f64 = 0.0;
+            let mut cubic_min = f64::INFINITY;
+            for q in 0..=200 {
+                let tau = t * q as f64 / 200.0;
+                let p = dp + dv * tau + 0.5 * alpha * tau * tau;
+                let w = dv + alpha * tau;
+                let r = pair_row(&g, None, p, w, Vector2::zeros(), Vector2::zeros(), d).unwrap();
+                sampled = sampled.max(-r.psi(&g, alpha));
+                cubic_min = cubic_min.min(c[0] + tau * (c[1] + tau * (c[2] + tau * c[3])));
+            }
+            assert!(
+                dip + 1e-12 >= sampled,
+                "dip {dip} below the exact ψ's {sampled}"
+            );
+            assert!((dip - (-cubic_min).max(0.0)).abs() < 1e-6 * (1.0 + dip));
         }
     }
 

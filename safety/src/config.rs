@@ -96,7 +96,7 @@ impl CbfConfig {
         if self.tolerance > 1e-3 {
             return Err(invalid("tolerance", self.tolerance, "must be ≤ 1e-3"));
         }
-        if !(self.accel_max > 0.0) {
+        if self.accel_max.is_nan() || self.accel_max <= 0.0 {
             return Err(invalid(
                 "accel_max",
                 self.accel_max,

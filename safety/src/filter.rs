@@ -21,7 +21,8 @@ const NO_DEPENDENCE: f64 = 1e-12;
 ///
 /// Allocates when it is built, at its first solve and whenever its sparsity pattern is
 /// rebuilt (a pair or robot–obstacle pair entered the sensing range that the pattern does
-/// not hold); otherwise a period allocates nothing.
+/// not hold); otherwise a period allocates nothing of its own (Clarabel's `solve()` makes
+/// one small allocation for its timers, see the [crate documentation](crate)).
 pub struct CbfFilter {
     config: CbfConfig,
     gains: Gains,
@@ -51,8 +52,14 @@ impl std::fmt::Debug for CbfFilter {
 /// What one row of the last QP stands for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RowKind {
-    /// A barrier (pair or robot–obstacle).
-    Barrier(Constraint),
+    /// A barrier (pair or robot–obstacle): at the sample, or (`end`) at the end of the
+    /// hold.
+    Barrier {
+        /// Which barrier.
+        constraint: Constraint,
+        /// The end-of-hold row of the sampled-data margin.
+        end: bool,
+    },
     /// Robot `robot`'s limit on command channel `channel` (0 `u_ref`, 1 `ω_ref`, 2 `v_ref`):
     /// the upper bound when `upper`, else the lower.
     Limit {
@@ -79,20 +86,26 @@ pub enum RowKind {
 fn row_kind(k: u64) -> RowKind {
     let (kind, a, b) = unkey(k);
     match kind {
-        0 => RowKind::Barrier(Constraint::Pair {
-            first: a,
-            second: b,
-        }),
-        1 => RowKind::Barrier(Constraint::Obstacle {
-            robot: a,
-            obstacle: b,
-        }),
-        2 => RowKind::Limit {
+        0 | 1 => RowKind::Barrier {
+            constraint: Constraint::Pair {
+                first: a,
+                second: b,
+            },
+            end: kind == 1,
+        },
+        2 | 3 => RowKind::Barrier {
+            constraint: Constraint::Obstacle {
+                robot: a,
+                obstacle: b,
+            },
+            end: kind == 3,
+        },
+        4 => RowKind::Limit {
             robot: a,
             channel: b / 2,
             upper: b % 2 == 0,
         },
-        3 => RowKind::Accel {
+        5 => RowKind::Accel {
             robot: a,
             axis: b / 2,
             upper: b % 2 == 0,
@@ -193,7 +206,7 @@ impl CbfFilter {
     }
 
     fn hold(&self, period: f64, robots: usize) -> Option<Hold> {
-        self.config.hold_margin.then(|| Hold {
+        self.config.hold_margin.then_some(Hold {
             period,
             // |υ_i − υ_j| ≤ |υ_i| + |υ_j| ≤ 2·√2·A for a pair, √2·A for one robot
             accel: std::f64::consts::SQRT_2 * self.config.accel_max * robots as f64,
@@ -312,6 +325,16 @@ impl CbfFilter {
                     len: 5,
                     rhs: row.rhs,
                 });
+                if let Some(end) = row.end {
+                    let g = end.direction;
+                    rows.push(Row {
+                        key: key(Kind::PairEnd, i, j),
+                        cols: [ci, ci + 1, cj, cj + 1, sigma],
+                        coef: [-g.x, -g.y, g.x, g.y, -1.0],
+                        len: 5,
+                        rhs: end.rhs,
+                    });
+                }
             },
         );
 
@@ -360,6 +383,16 @@ impl CbfFilter {
                     len: 3,
                     rhs: row.rhs,
                 });
+                if let Some(end) = row.end {
+                    let g = end.direction;
+                    rows.push(Row {
+                        key: key(Kind::ObstacleEnd, i, k),
+                        cols: [ci, ci + 1, sigma, 0, 0],
+                        coef: [-g.x, -g.y, -1.0, 0.0, 0.0],
+                        len: 3,
+                        rhs: end.rhs,
+                    });
+                }
             }
         }
 
@@ -518,6 +551,9 @@ impl SafetyFilter for CbfFilter {
             self.pattern = Some(p);
             self.map.clear();
             self.map.extend(0..self.rows.len() as u32);
+            // the scratch of later in-place updates, sized now (a rebuild allocates anyway)
+            self.mark.clear();
+            self.mark.resize(self.rows.len(), false);
             self.rebuilds += 1;
             report.rebuilt = true;
         }
@@ -541,7 +577,7 @@ impl SafetyFilter for CbfFilter {
         let mut best = 0.0;
         for (r, &p) in self.rows.iter().zip(&self.map) {
             let z = sol.z[p as usize];
-            if let RowKind::Barrier(c) = row_kind(r.key)
+            if let RowKind::Barrier { constraint: c, .. } = row_kind(r.key)
                 && z > best
             {
                 best = z;

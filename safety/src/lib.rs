@@ -49,22 +49,31 @@
 //!
 //! ## Sampled data
 //! The filter runs at the samples `t_k`; `υ` is held for `T` (zero-order hold) and `ψ`
-//! drifts between samples. During a hold `b⃛ = 6 dv·α`, so with `|α| ≤ Ā` (the
-//! acceleration bound `A` per axis gives `Ā = 2√2 A` for a pair, `√2 A` for an obstacle),
-//! `V = |dv| + ĀT`, `P = |dp| + |dv|T + ĀT²/2`:
+//! drifts between samples. With `α = υ_i − υ_j` held, `ψ(τ)` is a quartic in τ whose
+//! `|α|²` terms have nonnegative coefficients, so `ψ(τ) ≥ p(τ)`, a cubic *affine in α*
+//! ([`barrier::lower_cubic`]). A C² function lies above the chord of its end values less
+//! `T²/8 · max|p''|`, and `|p''|` is bounded through the acceleration bound
+//! (`|α| ≤ Ā = 2√2 A` for a pair, `√2 A` for an obstacle, from `|υ_ix|, |υ_iy| ≤ A`):
 //!
 //! ```text
-//! |ψ̇| ≤ L = 6VĀ + 2k₁(V² + PĀ) + 2k₀PV,     m = T·L   (+ 2V² per reachable wall end)
+//! M = T²/8 · [2(3k₁|dv|Ā + k₀|dp|Ā + k₀|dv|²) + 6k₀|dv|ĀT]
+//! rows:  p(0) = ψ(t_k) ≥ M   and   p(T) ≥ M
 //! ```
 //!
-//! ([`barrier::hold_margin`]). With [`CbfConfig::hold_margin`] the rows demand
-//! `ψ(t_k) ≥ m`, hence `ψ ≥ 0` on the whole hold and the continuous-time argument above
-//! holds exactly for the sampled double integrator. Without it `ψ ≥ −m̄` (`m̄` the largest
-//! margin met), and the same argument applied to `b + m̄/k₀` gives
-//! `|dp| ≥ √(D² − m̄/k₀) ≥ D − m̄/(k₀D)` ([`barrier::distance_bound_without_margin`]).
-//! On a real robot the command `(u_ref, ω_ref)`, not `υ`, is held, and `ḧ` drifts from
-//! `υ` within the period too; that, slip, noise and delay are not in the bound and must be
-//! measured (the closed-loop tests and Monte Carlo).
+//! ([`barrier::held_rows`]; a second, end-of-hold row per pair and disc). With
+//! [`CbfConfig::hold_margin`] these rows give `ψ ≥ 0` on the whole hold, so the
+//! continuous-time argument above holds exactly for the sampled double integrator: `b ≥ 0`
+//! between the samples too. The margin is `O(T²)`; a Lipschitz bound on `ψ̇` gives `O(T)`
+//! and is used only for walls, whose Hessian switches within a hold
+//! ([`barrier::hold_margin`], with `2V²` per reachable end point).
+//!
+//! Without the margin `ψ` may dip to `−ε_k` within hold k, `ε_k = max(0, −min p_k)`
+//! computable from the state and the chosen `υ` ([`barrier::hold_dip`]); the same
+//! argument applied to `b + ε̄/k₀` gives `|dp| ≥ √(D² − ε̄/k₀) ≥ D − ε̄/(k₀D)`
+//! ([`barrier::distance_bound_without_margin`]). On a real robot the command
+//! `(u_ref, ω_ref)`, not `υ`, is held, so `ḧ` drifts from `υ` within the period too; that,
+//! slip, noise and delay are not in either bound and must be measured (the closed-loop
+//! tests with the Pioneer's dynamics (7), and Monte Carlo).
 //!
 //! # The QP
 //! Decision `x = [υ_1; …; υ_n; σ]`:
@@ -96,7 +105,10 @@
 //! never the `n(n−1)/2` pairs of a team. The sparsity pattern is kept and the solver
 //! updated in place while the set of rows is unchanged or shrinks (the missing rows become
 //! `0·x ≤ 1`); it is rebuilt when a new pair enters the range ([`qp`]). A period that does
-//! not rebuild allocates nothing.
+//! not rebuild allocates nothing of its own; Clarabel 0.11's `solve()` makes one small
+//! allocation per call (it resets its internal timer tree, dropping and re-creating one
+//! map), which is freed by the next solve, so the heap does not grow. A period whose
+//! nominal passes unchanged allocates nothing at all.
 //!
 //! # Example
 //! ```

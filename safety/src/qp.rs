@@ -27,14 +27,18 @@ use formation_core::safety::SolverFailure;
 pub enum Kind {
     /// A pair of robots (other = the second robot).
     Pair = 0,
+    /// The end-of-hold row of a pair.
+    PairEnd = 1,
     /// A robot and an obstacle (other = the obstacle).
-    Obstacle = 1,
+    Obstacle = 2,
+    /// The end-of-hold row of a robot and a disc.
+    ObstacleEnd = 3,
     /// A command limit (other = 2·channel + side).
-    Limit = 2,
+    Limit = 4,
     /// An acceleration bound (other = 2·axis + side).
-    Accel = 3,
+    Accel = 5,
     /// `σ ≥ 0`.
-    Slack = 4,
+    Slack = 6,
 }
 
 /// A row's sort key: kind, robot, other.

@@ -1,0 +1,184 @@
+//! The filter allocates nothing of its own per period after its first one while its set of
+//! rows is unchanged (solving or not), with limits, rate windows, obstacles and the
+//! sampled-data margin; a counting global allocator (per thread) proves it.
+//!
+//! Clarabel 0.11's `solve()` itself makes one small allocation per call: `info.reset`
+//! resets its "solve" timer, which drops the nested timer map of "IP iteration", and the
+//! next iteration re-creates it (the map is freed again by the next solve, so the heap
+//! does not grow). [`clarabel_alone_allocates_once_per_solve`] pins that down, so a period
+//! that solves is allowed exactly that one allocation and no other.
+
+mod common;
+
+use common::alloc::{Counting, allocations};
+use formation_core::nalgebra::Vector2;
+use formation_core::safety::{Body, FilterStatus, SafetyRobot};
+use formation_core::{Command, CommandLimits, Obstacle, SafetyFilter, SafetyInput};
+use formation_safety::{CbfConfig, CbfFilter};
+use robots::Unicycle;
+use robots::presets::preset;
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Ten unicycles in two rows, all pairs within range, squeezed together by the nominal.
+fn fleet(k: usize, models: &[Unicycle], states: &mut [[f64; 5]], robots: &mut [SafetyRobot]) {
+    let body = Body {
+        radius: 0.2,
+        offset: 0.15,
+    };
+    for (i, x) in states.iter_mut().enumerate() {
+        let wobble = 1e-3 * ((k * 7 + i) as f64).sin();
+        *x = [
+            (i % 5) as f64 * 0.9 + wobble,
+            (i / 5) as f64 * 0.9,
+            0.3 * i as f64,
+            0.2,
+            0.1,
+        ];
+        robots[i] = SafetyRobot::from_model(&models[i], x, body, Some(Command::new(0.2, 0.1)));
+    }
+}
+
+/// What one `DefaultSolver::solve()` allocates after the first (its timer map).
+const CLARABEL_PER_SOLVE: usize = 1;
+
+#[test]
+fn clarabel_alone_allocates_once_per_solve() {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT};
+    // min ½|x|² − x₁ − x₂ s.t. x₁ + x₂ ≤ 1
+    let p = CscMatrix::new(2, 2, vec![0, 1, 2], vec![0, 1], vec![1.0, 1.0]);
+    let a = CscMatrix::new(1, 2, vec![0, 1, 2], vec![0, 0], vec![1.0, 1.0]);
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .build()
+        .unwrap();
+    let mut solver = DefaultSolver::new(
+        &p,
+        &[-1.0, -1.0],
+        &a,
+        &[1.0],
+        &[NonnegativeConeT(1)],
+        settings,
+    )
+    .unwrap();
+    solver.solve();
+    let mut b = vec![1.0];
+    for k in 0..10 {
+        b[0] = 1.0 + 0.01 * k as f64;
+        solver.update_b(&b).unwrap();
+        let before = allocations();
+        solver.solve();
+        assert_eq!(allocations() - before, CLARABEL_PER_SOLVE);
+        assert!((solver.solution.x[0] - 0.5 - 0.005 * k as f64).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn a_period_allocates_nothing_after_the_first() {
+    let theta = preset("pioneer3dx-camera").unwrap().theta;
+    let limits = CommandLimits {
+        u_max: 0.75,
+        w_max: 1.745,
+        v_max: f64::INFINITY,
+        du_max: Some(3.0),
+        dw_max: Some(17.0),
+    };
+    let models: Vec<Unicycle> = (0..10)
+        .map(|_| Unicycle::new(theta, 0.15, limits).unwrap())
+        .collect();
+    let mut states = [[0.0; 5]; 10];
+    let mut robots = [SafetyRobot::from_model(
+        &models[0],
+        &[0.0; 5],
+        Body {
+            radius: 0.2,
+            offset: 0.15,
+        },
+        None,
+    ); 10];
+    let obstacles = [
+        Obstacle::segment([-1.0, -1.0], [5.0, -1.0]),
+        Obstacle::circle([2.0, 2.3], 0.3),
+    ];
+    let mut nominal = [0.0; 20];
+    let mut u = [0.0; 20];
+    let config = CbfConfig {
+        sensing_range: 6.0,
+        accel_max: 2.0,
+        hold_margin: true,
+        ..CbfConfig::default()
+    };
+    let mut filter = CbfFilter::new(config).unwrap();
+    let mut solved = 0;
+    let mut during = 0;
+    for k in 0..60 {
+        fleet(k, &models, &mut states, &mut robots);
+        // toward the fleet's centre (2, 0.45), hard
+        for (i, r) in robots.iter().enumerate() {
+            let a = 1.5 * (Vector2::new(1.8, 0.45) - r.h);
+            nominal[2 * i] = a.x;
+            nominal[2 * i + 1] = a.y;
+        }
+        let input = SafetyInput {
+            robots: &robots,
+            obstacles: &obstacles,
+            nominal: &nominal,
+            period: 0.1,
+        };
+        let before = allocations();
+        let report = filter.filter(&input, &mut u).unwrap();
+        let made = allocations() - before;
+        if k >= 1 {
+            during += made;
+            assert!(!report.rebuilt, "period {k} rebuilt");
+            assert_eq!(made, CLARABEL_PER_SOLVE, "period {k}: {made} allocations");
+        }
+        assert_eq!(report.pairs, 45);
+        solved += usize::from(report.status == FilterStatus::Solved);
+    }
+    assert_eq!(solved, 60, "every period must need the QP");
+    assert_eq!(
+        during,
+        59 * CLARABEL_PER_SOLVE,
+        "allocations after the first period"
+    );
+    assert_eq!(filter.rebuilds(), 1);
+
+    // the pass-through path: robots spread out, nominal harmless
+    let mut far = robots;
+    for (i, r) in far.iter_mut().enumerate() {
+        r.h = Vector2::new(10.0 * i as f64, 0.0);
+        r.h_dot = Vector2::zeros();
+    }
+    let zero = [0.0; 20];
+    let input = SafetyInput {
+        robots: &far,
+        obstacles: &obstacles,
+        nominal: &zero,
+        period: 0.1,
+    };
+    filter.reset();
+    filter.filter(&input, &mut u).unwrap();
+    let before = allocations();
+    for _ in 0..20 {
+        let report = filter.filter(&input, &mut u).unwrap();
+        assert_eq!(report.status, FilterStatus::Inactive);
+    }
+    assert_eq!(allocations() - before, 0);
+
+    // a pair the pattern lacks: the counter sees the rebuild
+    fleet(0, &models, &mut states, &mut robots);
+    let input = SafetyInput {
+        robots: &robots,
+        obstacles: &[],
+        nominal: &nominal,
+        period: 0.1,
+    };
+    let mut fresh = CbfFilter::new(config).unwrap();
+    let before = allocations();
+    fresh.filter(&input, &mut u).unwrap();
+    assert!(allocations() > before);
+}
