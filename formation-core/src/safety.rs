@@ -350,14 +350,6 @@ impl AffineCommandMap {
             .map(|r| (exact[r] - affine[r]).abs())
             .fold(0.0, f64::max)
     }
-
-    fn is_finite(&self) -> bool {
-        self.m
-            .iter()
-            .flatten()
-            .chain(self.c.iter())
-            .all(|v| v.is_finite())
-    }
 }
 
 /// One robot as the filter sees it in one control period.
@@ -747,11 +739,12 @@ pub fn check_robot(index: usize, robot: &SafetyRobot) -> Result<(), GeometryErro
             value,
         });
     }
-    if !robot.map.is_finite() {
+    let map = robot.map.m.iter().flatten().chain(robot.map.c.iter());
+    if let Some(&value) = map.into_iter().find(|v| !v.is_finite()) {
         return Err(GeometryError::NonFinite {
             what: "robot command map (M, c)",
             index: index + 1,
-            value: f64::NAN,
+            value,
         });
     }
     Ok(())

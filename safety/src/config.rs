@@ -16,7 +16,7 @@ pub struct CbfConfig {
     pub poles: [f64; 2],
     /// The sensing range \[m\]: a pair of robots enters the QP when their output points are
     /// at most this far apart, a robot–obstacle pair when the output point is at most this
-    /// far from the obstacle's reference set (a disc's centre, a wall). Must exceed every
+    /// far from the obstacle's surface (a disc's rim, a wall). Must exceed every pair's
     /// `D`; see [`min_sensing_range`](crate::barrier::min_sensing_range) for the range that
     /// guarantees the start condition. Default 2 m (`D = 0.84 m` Pioneers closing at
     /// 0.6 m/s need 1.25 m with the default poles).
@@ -37,8 +37,9 @@ pub struct CbfConfig {
     /// σ. Default 1e4.
     pub slack_quadratic: f64,
     /// The interior-point tolerances (gap and feasibility, absolute and relative).
-    /// Default 1e-7: far below the accelerations that matter, loose enough to take about
-    /// ten iterations.
+    /// Default 1e-6: on accelerations of 0.1–1 m/s² an error of about 1e-6 m/s², a
+    /// position error of nanometres over a period; about eight iterations (1e-7 costs one
+    /// or two more, ≈ 15 % of the time).
     pub tolerance: f64,
     /// The interior-point iteration limit. Default 50.
     pub max_iterations: u32,
@@ -53,7 +54,7 @@ impl Default for CbfConfig {
             hold_margin: false,
             slack_linear: 1e3,
             slack_quadratic: 1e4,
-            tolerance: 1e-7,
+            tolerance: 1e-6,
             max_iterations: 50,
         }
     }

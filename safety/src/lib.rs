@@ -44,8 +44,8 @@
 //! ([`check_geometry`](formation_core::safety::check_geometry) rejects the rest), and
 //! for a pair entering the sensing range `R` with closing speed at most `w` when
 //! `R ≥ (w + √(w² + p_max²D²))/p_max + wT` ([`barrier::min_sensing_range`]). The report
-//! counts the barriers where it fails ([`SafetyReport::start_condition_violations`]
-//! (formation_core::SafetyReport)).
+//! counts the barriers where it fails
+//! ([`start_condition_violations`](formation_core::SafetyReport::start_condition_violations)).
 //!
 //! ## Sampled data
 //! The filter runs at the samples `t_k`; `υ` is held for `T` (zero-order hold) and `ψ`

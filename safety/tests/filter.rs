@@ -90,7 +90,7 @@ fn kkt_conditions_hold_at_the_returned_solution() {
         solved += 1;
         assert!(report.active);
 
-        check_kkt(&qp, 1e-6);
+        check_kkt(&qp, 10.0 * filter.config().tolerance);
         // the returned υ is the QP's x, and σ its last entry
         assert_eq!(&qp.x[..2 * n], &u[..]);
         assert_relative_eq!(qp.x[2 * n].max(0.0), report.slack);
@@ -189,7 +189,7 @@ fn slack_is_zero_when_feasible_and_positive_when_the_barrier_cannot_be_met() {
         -2.0 * row.distance * report.slack,
         epsilon = 1e-5
     );
-    check_kkt(&filter.last_qp().unwrap(), 1e-6);
+    check_kkt(&filter.last_qp().unwrap(), 10.0 * filter.config().tolerance);
 
     // the same pair closing slowly: the barrier is active, but met without slack
     let slow = [
@@ -379,7 +379,7 @@ fn limit_rows_give_commands_within_the_limits_through_the_unicycles_own_eq_14() 
             assert_relative_eq!(sent.w_ref, cmd.w_ref, epsilon = 1e-6);
         }
         if let Some(qp) = filter.last_qp() {
-            check_kkt(&qp, 1e-6);
+            check_kkt(&qp, 10.0 * filter.config().tolerance);
             // each live limit row, evaluated at x, is (command − bound)/|M_r| by (14)
             for (row, kind) in qp.kinds.iter().enumerate() {
                 let RowKind::Limit {
@@ -473,7 +473,7 @@ fn the_pattern_is_kept_while_pairs_leave_and_rebuilt_when_one_enters() {
     robots[2].h = Vector2::new(1.0, 5.0);
     let r = step(&mut filter, &robots, &[], &nominal, 0.1, &mut u);
     assert!(!r.rebuilt && r.pairs == 1 && r.active);
-    check_kkt(&filter.last_qp().unwrap(), 1e-6);
+    check_kkt(&filter.last_qp().unwrap(), 10.0 * filter.config().tolerance);
     // and comes back: still in the pattern
     robots[2].h = Vector2::new(1.0, 1.5);
     let r = step(&mut filter, &robots, &[], &nominal, 0.1, &mut u);

@@ -29,8 +29,8 @@ pub fn point(h: [f64; 2], v: [f64; 2], body: Body) -> SafetyRobot {
 /// Checks the KKT conditions of `min ½xᵀPx + qᵀx s.t. Ax + s = b, s ≥ 0` at the snapshot's
 /// `(x, s, z)`: stationarity `Px + q + Aᵀz = 0`, primal feasibility `Ax + s = b`, `s ≥ 0`,
 /// dual feasibility `z ≥ 0` and complementarity `sᵢzᵢ = 0`, each to `tol` relative to the
-/// size of its terms (as an interior-point solver measures them). Returns the largest
-/// relative residual.
+/// size of its terms (as an interior-point solver measures them; the tests pass ten times
+/// the solver's tolerance). Returns the largest relative residual.
 pub fn check_kkt(qp: &QpSnapshot, tol: f64) -> f64 {
     let (n, m) = (qp.q.len(), qp.b.len());
     assert_eq!(qp.x.len(), n);
