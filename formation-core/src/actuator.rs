@@ -90,6 +90,24 @@ impl Actuator {
         self.sent_saturated.iter_mut().for_each(|s| *s = false);
     }
 
+    /// Replaces each robot's limits (one per robot, as many as before) and forgets the
+    /// previous commands and time ([`reset`](Self::reset)).
+    ///
+    /// # Errors
+    /// Not one limit per robot; the actuator is then unchanged.
+    pub fn set_limits(&mut self, limits: Vec<CommandLimits>) -> Result<(), ParameterError> {
+        if limits.len() != self.limits.len() {
+            return Err(ParameterError::new(
+                "limits",
+                format!("{} robots", limits.len()),
+                format!("the actuator drives {} robots", self.limits.len()),
+            ));
+        }
+        self.limits = limits;
+        self.reset();
+        Ok(())
+    }
+
     /// Limits `commands` (one per robot) computed at time `t` \[s\]; the actuator does not
     /// change until the returned proposal is [committed](Proposal::commit).
     ///
@@ -229,6 +247,23 @@ mod tests {
         // no previous command: speed limits only
         a.apply(5.0, &[Command::new(-3.0, 0.0); 2]).unwrap();
         assert_eq!(a.commands()[1].u_ref, -0.5);
+    }
+
+    #[test]
+    fn new_limits_apply_from_a_fresh_start_and_must_cover_every_robot() {
+        let mut a = Actuator::new(vec![limits(); 2], 0.1, true, Elapsed::Nominal).unwrap();
+        a.apply(0.0, &[Command::new(0.4, 0.0); 2]).unwrap();
+        let before = a.clone();
+        assert!(a.set_limits(vec![CommandLimits::speeds(0.2, 1.0)]).is_err());
+        assert_eq!(a, before, "a refused set_limits changes nothing");
+        a.set_limits(vec![CommandLimits::speeds(0.2, 1.0); 2])
+            .unwrap();
+        assert_eq!(a.time(), None);
+        assert_eq!(
+            a.apply(0.1, &[Command::new(0.4, 0.0); 2]).unwrap(),
+            &[true, true]
+        );
+        assert_eq!(a.commands()[0].u_ref, 0.2);
     }
 
     #[test]

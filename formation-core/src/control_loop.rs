@@ -5,9 +5,15 @@
 //! One period at time `t` evaluates the centralized controller: the formation state
 //! `z¹ = φ₁(ξ)`, `z² = J(ξ)ξ̇` (27, 38) from the measured output points, the commanded
 //! accelerations `μ` of eq. (31), and per robot the linearizing input (14), then clamps
-//! each command to the robot's [`CommandLimits`](crate::CommandLimits) (speed limits, and
-//! rate limits over the time elapsed since the previous command). It is the same
-//! computation as one control period of the [`Simulator`](crate::Simulator).
+//! each command to the robot's [`CommandLimits`] (speed limits, and
+//! rate limits over the time elapsed since the previous command).
+//!
+//! The [`Simulator`](crate::Simulator)'s control stage is a `ControlLoop`: each control
+//! period it calls [`update`](ControlLoop::update) with the simulated (noisy, possibly
+//! delayed) [`Telemetry`] of its robots and sends the commands it returns, so a simulated
+//! run and a real robot driven through this loop compute the same commands by
+//! construction. (The simulator's rate limits use the nominal period rather than the
+//! measured elapsed time: see [`Elapsed`].)
 //!
 //! # Call order
 //! A period is `begin(t)`, then `measure(i, …)` once for every robot `i`, then
@@ -15,9 +21,9 @@
 //! strictly from one accepted period to the next. Calling out of order, measuring a robot
 //! twice, a missing robot, a non-finite value or a time that does not increase is a
 //! [`ControlLoopError`], never silently accepted. After an error in `compute` (the
-//! robots left the formation map's domain, or the computed command is not finite) the
-//! period is dropped and the loop waits for the next `begin`; [`ControlLoop::abort`]
-//! drops a period by hand.
+//! desired trajectory is not finite, the robots left the formation map's domain, or the
+//! computed command is not finite) the period is dropped and the loop waits for the next
+//! `begin`; [`ControlLoop::abort`] drops a period by hand.
 //!
 //! # A rejected period changes nothing
 //! Only a period that produces commands changes the loop: its commands become the
@@ -109,10 +115,10 @@
 
 use crate::actuator::{Actuator, Elapsed};
 use crate::controller::CentralizedController;
-use crate::error::{FormationError, ParameterError, require_positive};
+use crate::error::{FormationError, ParameterError, StepError, require_positive};
 use crate::formation_map::{Component, FormationMap};
 use crate::io::Num;
-use crate::robot_model::{Command, RobotModel, Telemetry};
+use crate::robot_model::{Command, CommandLimits, RobotModel, Telemetry};
 use std::fmt;
 use thiserror::Error;
 
@@ -122,7 +128,7 @@ pub struct LoopConfig {
     /// The nominal control period T \[s\] (> 0). Rate limits use the time actually elapsed
     /// since the previous command; T is used for the first command of a run.
     pub control_period: f64,
-    /// Clamp commands to each robot's [`CommandLimits`](crate::CommandLimits).
+    /// Clamp commands to each robot's [`CommandLimits`].
     pub saturate: bool,
 }
 
@@ -232,8 +238,26 @@ pub enum ControlLoopError {
     Formation {
         /// The period's time \[s\].
         t: f64,
-        /// What the map reported (or the z¹ or z¹_d component that is not finite).
+        /// What the map reported (or the z¹ component that is not finite).
         source: FormationError,
+    },
+    /// The desired trajectory or one of its first two derivatives is not finite at the
+    /// period's time (it overflowed): the controller cannot follow it
+    /// ([`StepError::DesiredNotFinite`]). The period is dropped.
+    #[error(
+        "at t = {} s the desired trajectory is not finite: {what} component {component} = {}",
+        Num(*.t),
+        Num(*.value)
+    )]
+    DesiredNotFinite {
+        /// The period's time \[s\].
+        t: f64,
+        /// "z¹_d", "ż¹_d" or "z̈¹_d".
+        what: &'static str,
+        /// Component (1-based).
+        component: usize,
+        /// Its value (NaN or infinite).
+        value: f64,
     },
     /// The command computed for a robot (eq. 14 with μ of eq. 31, before the limits, or
     /// after them) is NaN or infinite: the measured states are beyond what the
@@ -302,6 +326,16 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         controller: CentralizedController<R, F>,
         config: LoopConfig,
     ) -> Result<Self, ParameterError> {
+        Self::with_elapsed(controller, config, Elapsed::Measured)
+    }
+
+    /// A loop whose rate limits use `elapsed` ([`Elapsed::Nominal`]: the simulator's,
+    /// whose periods are exactly one control period apart).
+    pub(crate) fn with_elapsed(
+        controller: CentralizedController<R, F>,
+        config: LoopConfig,
+        elapsed: Elapsed,
+    ) -> Result<Self, ParameterError> {
         require_positive("control_period", config.control_period)?;
         let limits = controller
             .fleet()
@@ -309,12 +343,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
             .iter()
             .map(|r| *r.limits())
             .collect();
-        let actuator = Actuator::new(
-            limits,
-            config.control_period,
-            config.saturate,
-            Elapsed::Measured,
-        )?;
+        let actuator = Actuator::new(limits, config.control_period, config.saturate, elapsed)?;
         let n = controller.fleet().len();
         let len = controller.fleet().state_len();
         let m = controller.formation().z1().len();
@@ -365,6 +394,22 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// The controller (robots, formation, gains, desired trajectory).
     pub fn controller(&self) -> &CentralizedController<R, F> {
         &self.controller
+    }
+    /// The limits the loop applies, one per robot.
+    pub fn limits(&self) -> &[CommandLimits] {
+        self.actuator.limits()
+    }
+
+    /// Applies `limits` (one per robot) instead of the controller's robots' own: the
+    /// simulator's, whose plant may be other robots than the controller's models. The
+    /// previous commands and time are forgotten (as [`reset`](Self::reset)).
+    ///
+    /// # Errors
+    /// Not one limit per robot.
+    pub(crate) fn set_limits(&mut self, limits: Vec<CommandLimits>) -> Result<(), ParameterError> {
+        self.actuator.set_limits(limits)?;
+        self.reset();
+        Ok(())
     }
     /// The components of z¹ (names and units).
     pub fn components(&self) -> &[Component] {
@@ -421,6 +466,15 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         if self.measured[index] {
             return Err(ControlLoopError::AlreadyMeasured { index });
         }
+        self.load(index, state)?;
+        self.measured[index] = true;
+        self.n_measured += 1;
+        Ok(())
+    }
+
+    /// Checks robot `index`'s (in range) measurement and writes its state into the
+    /// stacked measured states.
+    fn load(&mut self, index: usize, state: &Telemetry) -> Result<(), ControlLoopError> {
         for (field, value) in [
             ("x", state.x),
             ("y", state.y),
@@ -440,8 +494,6 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         let fleet = self.controller.fleet();
         let range = fleet.range(index);
         fleet.robots()[index].state_from_telemetry(state, &mut self.states[range]);
-        self.measured[index] = true;
-        self.n_measured += 1;
         Ok(())
     }
 
@@ -450,10 +502,12 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     ///
     /// # Errors
     /// Not after `begin`; a robot not measured (the period stays open: measure it); the
-    /// configuration outside the formation map's domain, or z¹ or z¹_d not finite
+    /// desired sample z¹_d, ż¹_d or z̈¹_d not finite
+    /// ([`DesiredNotFinite`](ControlLoopError::DesiredNotFinite), checked first); the
+    /// configuration outside the formation map's domain, or z¹ not finite
     /// ([`Formation`](ControlLoopError::Formation)); a command, before or after the
     /// limits, not finite ([`NonFiniteCommand`](ControlLoopError::NonFiniteCommand)).
-    /// In the last two cases the period is dropped and the loop is exactly as before it
+    /// In the last three cases the period is dropped and the loop is exactly as before it
     /// (see the [module documentation](self)).
     pub fn compute(&mut self) -> Result<&[Command], ControlLoopError> {
         if self.phase != Phase::Measuring {
@@ -474,12 +528,57 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         }
         // the period ends here, accepted or not
         self.phase = Phase::Idle;
-        let t = self.period_t;
+        self.period(self.period_t)
+    }
+
+    /// The continuous-time control law at `t` \[s\] for the robots' `telemetry` (one per
+    /// robot): eq. (31) and (14), the limits, committed as a period would be, without the
+    /// call order and without requiring `t` to increase. The simulator's
+    /// [`ControlMode::Continuous`](crate::ControlMode::Continuous) evaluates it at every
+    /// integrator stage (two of which share a time).
+    ///
+    /// # Errors
+    /// As [`measure`](Self::measure) and [`compute`](Self::compute); the loop is then
+    /// unchanged.
+    pub(crate) fn evaluate(
+        &mut self,
+        t: f64,
+        telemetry: &[Telemetry],
+    ) -> Result<&[Command], ControlLoopError> {
+        let robots = self.robots();
+        if telemetry.len() != robots {
+            return Err(ControlLoopError::RobotCount {
+                expected: robots,
+                got: telemetry.len(),
+            });
+        }
+        self.phase = Phase::Idle;
+        for (i, s) in telemetry.iter().enumerate() {
+            self.load(i, s)?;
+        }
+        self.period(t)
+    }
+
+    /// One period at `t` on the measured states: the controller, the checks, the limits,
+    /// and the commit of an accepted period.
+    fn period(&mut self, t: f64) -> Result<&[Command], ControlLoopError> {
+        let robots = self.robots();
         let formation = |source| ControlLoopError::Formation { t, source };
-        self.controller.step(t, &self.states).map_err(formation)?;
+        self.controller.step(t, &self.states).map_err(|e| match e {
+            StepError::DesiredNotFinite {
+                what,
+                component,
+                value,
+            } => ControlLoopError::DesiredNotFinite {
+                t,
+                what,
+                component,
+                value,
+            },
+            StepError::Formation(source) => formation(source),
+        })?;
         let f = self.controller.formation();
         FormationError::check_finite("z¹", f.z1()).map_err(formation)?;
-        FormationError::check_finite("z¹_d", f.z1_desired()).map_err(formation)?;
         let commands = self.controller.commands();
         for (i, c) in commands.iter().enumerate() {
             check_command(i, t, c)?;

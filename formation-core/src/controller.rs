@@ -16,7 +16,7 @@
 //! `z¹ = φ₁(ξ)` and `z² = J(ξ)ξ̇` (Remark 2, eq. 38) and never inverts a matrix.
 
 use crate::angle::wrap_to_pi;
-use crate::error::{FormationError, ParameterError};
+use crate::error::{FormationError, ParameterError, StepError};
 use crate::formation_map::{Component, FormationMap, Workspace};
 use crate::robot_model::{Command, RobotModel};
 use crate::trajectory::DesiredTrajectory;
@@ -243,6 +243,28 @@ impl<F: FormationMap> FormationController<F> {
         desired.sample(t, &mut self.z1d, &mut self.z2d, &mut self.z2d_dot);
     }
 
+    /// `Ok` if the desired sample in place (z¹_d, z²_d = ż¹_d, ż²_d = z̈¹_d of (31)) is
+    /// finite, else the first value that is not.
+    ///
+    /// # Errors
+    /// [`StepError::DesiredNotFinite`] naming the quantity and the component (1-based).
+    pub fn check_desired(&self) -> Result<(), StepError> {
+        for (what, v) in [
+            ("z¹_d", &self.z1d),
+            ("ż¹_d", &self.z2d),
+            ("z̈¹_d", &self.z2d_dot),
+        ] {
+            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+                return Err(StepError::DesiredNotFinite {
+                    what,
+                    component: k + 1,
+                    value: v[k],
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// z¹ of the last call.
     pub fn z1(&self) -> &[f64] {
         &self.z1
@@ -386,9 +408,13 @@ impl<R: RobotModel, F: FormationMap> CentralizedController<R, F> {
     /// then eq. (14) per robot. Returns the unsaturated commands (one per robot).
     ///
     /// # Errors
-    /// The configuration is outside the formation map's domain.
-    pub fn step(&mut self, t: f64, states: &[f64]) -> Result<&[Command], FormationError> {
+    /// The desired sample z¹_d(t), ż¹_d(t), z̈¹_d(t) not finite
+    /// ([`StepError::DesiredNotFinite`], checked first: a trajectory that overflows is an
+    /// error, never a run on saturated commands); the configuration outside the
+    /// formation map's domain ([`StepError::Formation`]).
+    pub fn step(&mut self, t: f64, states: &[f64]) -> Result<&[Command], StepError> {
         self.formation.set_desired(self.desired.as_ref(), t);
+        self.formation.check_desired()?;
         self.fleet.outputs(states, &mut self.xi, &mut self.xi_dot);
         let mu = self.formation.compute(&self.xi, &self.xi_dot)?;
         for (i, r) in self.fleet.robots.iter().enumerate() {

@@ -141,6 +141,28 @@ impl FormationError {
     }
 }
 
+/// Why one step of the [`CentralizedController`](crate::CentralizedController) (eq. 31
+/// and 14) produced no commands.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum StepError {
+    /// The desired trajectory or one of its first two derivatives is not finite at the
+    /// step's time (it overflowed): the controller cannot follow it. Checked first, before
+    /// the measured states are used.
+    #[error("the desired trajectory is not finite: {what} component {component} = {}", Num(*value))]
+    DesiredNotFinite {
+        /// "z¹_d", "ż¹_d" or "z̈¹_d".
+        what: &'static str,
+        /// Component (1-based).
+        component: usize,
+        /// Its value (NaN or infinite).
+        value: f64,
+    },
+    /// The measured configuration is outside the formation map's domain.
+    #[error(transparent)]
+    Formation(#[from] FormationError),
+}
+
 /// Invalid construction parameters (gains, periods, robot parameters...).
 #[derive(Debug, Clone, PartialEq, Error)]
 #[error("invalid {field} = {value}: {reason}")]
@@ -191,9 +213,29 @@ pub fn require_finite(field: impl Into<String>, value: f64) -> Result<(), Parame
     }
 }
 
+/// Why an [`Observer`](crate::Observer) stopped a run.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum ObserverError {
+    /// The observer was asked to stop the run early (e.g. a signal, or a study that
+    /// ends): the run itself did not fail. Match this variant, not a message.
+    #[error("the run was interrupted")]
+    Interrupted,
+    /// The observer failed (e.g. an I/O error while writing its record).
+    #[error(transparent)]
+    Failed(Box<dyn std::error::Error + Send + Sync>),
+}
+
+impl ObserverError {
+    /// [`ObserverError::Failed`] from any error (or a message).
+    pub fn failed(source: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        Self::Failed(source.into())
+    }
+}
+
 /// Errors of a simulation run. The trajectory up to the failure has been handed to the
 /// observer before this is returned.
-#[derive(Debug, Clone, PartialEq, Error)]
+#[derive(Debug, Error)]
 #[non_exhaustive]
 pub enum SimError {
     /// The robots left the formation map's domain at time `t`.
@@ -237,14 +279,77 @@ pub enum SimError {
     /// Bad configuration.
     #[error(transparent)]
     Parameter(#[from] ParameterError),
-    /// An observer asked to stop with an error (e.g. an I/O failure while logging).
-    #[error("observer failed at t = {} s: {message}", Seconds(*t))]
+    /// The command computed for a robot (eq. 14 with μ of eq. 31, before or after the
+    /// limits) is not finite: the state is beyond what the controller can compute in
+    /// floating point (e.g. ω = 1e160). No such command reaches the plant.
+    #[error(
+        "at t = {} s the command of robot {robot} is not finite ({field} = {}): the state is beyond what the controller can compute",
+        Seconds(*t),
+        Num(*value)
+    )]
+    NonFiniteCommand {
+        /// Simulated time \[s\].
+        t: f64,
+        /// Robot (1-based).
+        robot: usize,
+        /// `u_ref`, `w_ref` or `v_ref`.
+        field: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// The control loop refused a period for another reason (e.g. a measurement that a
+    /// [`SensorNoise`](crate::SensorNoise) made non-finite).
+    #[error("at t = {} s the control loop refused the period: {source}", Seconds(*t))]
+    Control {
+        /// Simulated time \[s\].
+        t: f64,
+        /// What the loop reported.
+        source: crate::control_loop::ControlLoopError,
+    },
+    /// An observer stopped the run ([`ObserverError::Interrupted`]), or failed (e.g. an
+    /// I/O error while logging).
+    #[error("observer failed at t = {} s: {source}", Seconds(*t))]
     Observer {
         /// Simulated time \[s\].
         t: f64,
-        /// Its message.
-        message: String,
+        /// Why.
+        source: ObserverError,
     },
+}
+
+impl SimError {
+    /// The error of the simulator's control loop at time `t` \[s\] as a run error: the
+    /// formation leaving its domain and the desired trajectory overflowing keep their
+    /// own variants.
+    pub(crate) fn from_control(t: f64, e: crate::control_loop::ControlLoopError) -> Self {
+        use crate::control_loop::ControlLoopError as E;
+        match e {
+            E::Formation { t, source } => Self::LeftDomain { t, source },
+            E::DesiredNotFinite {
+                t,
+                what,
+                component,
+                value,
+            } => Self::DesiredNotFinite {
+                t,
+                what,
+                component,
+                value,
+            },
+            E::NonFiniteCommand {
+                index,
+                t,
+                field,
+                value,
+            } => Self::NonFiniteCommand {
+                t,
+                robot: index + 1,
+                field,
+                value,
+            },
+            source => Self::Control { t, source },
+        }
+    }
 }
 
 /// Why a text file (a scenario, a robot file) could not be loaded: the messages name the

@@ -12,7 +12,8 @@
 //! - [`Simulator`]: sampled-data loop with zero-order hold, RK4, saturation; plant
 //!   mismatch, measurement noise and delay, disturbances ([`Disturbance`]; signals and
 //!   noise in [`uncertainty`], the unicycle's δ of (7) in the `robots` crate).
-//! - [`ControlLoop`]: the same controller for real robots, one call per control period.
+//! - [`ControlLoop`]: the controller for real robots, one call per control period; the
+//!   simulator's control stage is a `ControlLoop` too, fed the simulated measurements.
 //! - [`Actuator`]: the command limits and rate limits both of them apply;
 //!   [`integrate`]: the one RK4 step of the simulator, the conformance suite and the
 //!   robot tools.
@@ -42,7 +43,7 @@ pub use actuator::{Actuator, Elapsed, Proposal};
 pub use angle::{angle_on_branch, wrap_to_pi};
 pub use control_loop::{ControlLoop, ControlLoopError, LoopConfig};
 pub use controller::{CentralizedController, Fleet, FormationController, Gains};
-pub use error::{FormationError, LoadError, ParameterError, SimError};
+pub use error::{FormationError, LoadError, ObserverError, ParameterError, SimError, StepError};
 pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, derived};
 pub use integrate::{RK4_SCRATCH, rk4_step, try_rk4_step};
 pub use robot_model::{Command, CommandLimits, Output, RobotModel, Telemetry};

@@ -2,6 +2,22 @@
 //! the plant integrated by classical RK4 with step `dt` (`T` a multiple of `dt`),
 //! per-robot command saturation, and a continuous-control mode for checking theory.
 //!
+//! # The control stage is the control loop
+//! The simulator owns a [`ControlLoop`] and drives it as a real robot's loop is driven
+//! (`formation control`): each control period at `t = p·T` it takes every robot's
+//! [`Telemetry`] (from the plant's [`RobotModel::telemetry`], corrupted by the
+//! [`SensorNoise`] and delayed, if any), calls [`ControlLoop::update`] with it, and holds
+//! the commands the loop returns until the next period. A simulated run and a robot fed
+//! the same measurements compute the same commands by construction. Two differences,
+//! both of the simulator's making:
+//! - the rate limits act over the nominal period `T` ([`Elapsed::Nominal`]), since the
+//!   simulated periods are `T` apart by construction;
+//! - the limits are the plant's robots' ([`Simulator::with_plant`]): they belong to the
+//!   real robots, not to the controller's models.
+//!
+//! In [`ControlMode::Continuous`] the loop evaluates the control law at every integrator
+//! stage instead (the limits then act between consecutive stages).
+//!
 //! Logging and stopping are [`Observer`]s, not branches in the loop.
 //!
 //! # Uncertainty
@@ -16,9 +32,10 @@
 //!
 //! Noise and delay model a sampled system and need [`ControlMode::Sampled`].
 
-use crate::actuator::{Actuator, Elapsed};
+use crate::actuator::Elapsed;
+use crate::control_loop::{ControlLoop, LoopConfig};
 use crate::controller::{CentralizedController, Fleet};
-use crate::error::{ParameterError, SimError, require_positive};
+use crate::error::{ObserverError, ParameterError, SimError, require_positive};
 use crate::formation_map::FormationMap;
 use crate::integrate::{RK4_SCRATCH, try_rk4_step};
 use crate::robot_model::{Command, RobotModel, Telemetry};
@@ -178,7 +195,9 @@ pub trait Disturbance: Send {
     fn delta(&mut self, t: f64, robot: usize, state: &[f64], out: &mut [f64]);
 }
 
-/// Measurement noise: corrupts what the controller sees of one robot.
+/// Measurement noise: corrupts what the controller sees of one robot. The corrupted
+/// telemetry must stay finite: a NaN or infinite measurement stops the run
+/// ([`SimError::Control`]).
 pub trait SensorNoise: Send {
     /// Adds the measurement error of control period `period` (0-based) for robot `robot`
     /// (0-based) to its true pose and velocities `telemetry`.
@@ -192,8 +211,14 @@ pub struct Snapshot<'a> {
     pub t: f64,
     /// Stacked robot states (the plant's true states).
     pub states: &'a [f64],
-    /// Each robot's pose and velocities (from [`RobotModel::telemetry`]).
+    /// Each robot's pose and velocities (from [`RobotModel::telemetry`] of the plant's
+    /// true state).
     pub telemetry: &'a [Telemetry],
+    /// What the control loop measured at `t` and computed the commands from: the true
+    /// telemetry corrupted by the [`SensorNoise`] and delayed by
+    /// [`Simulator::with_delay`] (`telemetry` itself without either). Fed to a
+    /// [`ControlLoop`] built from the same controller, it gives `commands`.
+    pub measured: &'a [Telemetry],
     /// Commands sent at `t` (after saturation), one per robot.
     pub commands: &'a [Command],
     /// Whether a limit clipped robot i's command at `t`.
@@ -211,8 +236,10 @@ pub struct Snapshot<'a> {
 /// Watches a run. All methods have no-op defaults.
 pub trait Observer {
     /// Called once per control period with the state at the period's start and the
-    /// commands sent then. Returning an error stops the run.
-    fn observe(&mut self, _snapshot: &Snapshot<'_>) -> Result<(), String> {
+    /// commands sent then. Returning an error stops the run
+    /// ([`SimError::Observer`]); return [`ObserverError::Interrupted`] to stop it on
+    /// request (a signal) rather than on a failure.
+    fn observe(&mut self, _snapshot: &Snapshot<'_>) -> Result<(), ObserverError> {
         Ok(())
     }
 }
@@ -235,72 +262,43 @@ pub struct Outcome {
 
 /// Drives the closed loop of a [`CentralizedController`] and its robots.
 pub struct Simulator<R, F> {
-    controller: CentralizedController<R, F>,
+    /// The control stage: the controller, its limits and the commands sent.
+    control: ControlLoop<R, F>,
     config: SimConfig,
     substeps: usize,
     disturbance: Option<Box<dyn Disturbance>>,
     plant: Option<Fleet<R>>,
     noise: Option<Box<dyn SensorNoise>>,
     delay: usize,
-    /// Ring buffer of `delay + 1` stacked measurements.
-    history: Vec<f64>,
+    /// Ring buffer of `delay + 1` periods of measured telemetry, one per robot each.
+    history: Vec<Telemetry>,
     state: Vec<f64>,
     /// RK4 scratch ([`RK4_SCRATCH`] stacked states).
     scratch: Vec<f64>,
     delta: Vec<f64>,
-    /// Limits of the plant's robots, rate limits over one nominal period.
-    actuator: Actuator,
+    /// The plant's true telemetry (of the period's state, or of an integrator stage).
     telemetry: Vec<Telemetry>,
 }
 
-/// The actuator of `fleet` for `config` (nominal elapsed time: one control period).
-fn actuator_for<R: RobotModel>(
-    fleet: &Fleet<R>,
-    config: &SimConfig,
-) -> Result<Actuator, ParameterError> {
-    let limits = fleet.robots().iter().map(|r| *r.limits()).collect();
-    Actuator::new(
-        limits,
-        config.control_period,
-        config.saturate,
-        Elapsed::Nominal,
-    )
-}
-
-/// Computes the commands for `states` at `t` and sends them through the actuator:
-/// returns how many were clipped.
-fn control<R: RobotModel, F: FormationMap>(
-    controller: &mut CentralizedController<R, F>,
-    actuator: &mut Actuator,
-    t: f64,
-    states: &[f64],
-) -> Result<usize, SimError> {
-    let stepped = controller.step(t, states).map(|_| ());
-    // a desired value that overflowed is named as such, before what it caused
-    check_desired(controller, t)?;
-    stepped.map_err(|source| SimError::LeftDomain { t, source })?;
-    let flags = actuator.apply(t, controller.commands())?;
-    Ok(flags.iter().filter(|&&s| s).count())
-}
-
-/// The desired sample the controller just used must be finite (a trajectory that
-/// overflows is an error, not a run on saturated commands).
-fn check_desired<R: RobotModel, F: FormationMap>(
-    controller: &CentralizedController<R, F>,
-    t: f64,
-) -> Result<(), SimError> {
-    let f = controller.formation();
-    for (what, v) in [("z¹_d", &f.z1d), ("ż¹_d", &f.z2d), ("z̈¹_d", &f.z2d_dot)] {
-        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-            return Err(SimError::DesiredNotFinite {
-                t,
-                what,
-                component: k + 1,
-                value: v[k],
-            });
-        }
+/// Each robot's telemetry of the stacked `states` (by the models of `fleet`) into `out`.
+fn telemetry_of<R: RobotModel>(fleet: &Fleet<R>, states: &[f64], out: &mut [Telemetry]) {
+    for (i, (r, tel)) in fleet.robots().iter().zip(out.iter_mut()).enumerate() {
+        *tel = r.telemetry(&states[fleet.range(i)]);
     }
-    Ok(())
+}
+
+/// What the control loop measures: history slot `slot` (sampled: noisy and delayed), or
+/// the true telemetry (continuous).
+fn measured<'a>(
+    mode: ControlMode,
+    history: &'a [Telemetry],
+    truth: &'a [Telemetry],
+    slot: usize,
+) -> &'a [Telemetry] {
+    match mode {
+        ControlMode::Sampled => &history[slot * truth.len()..(slot + 1) * truth.len()],
+        ControlMode::Continuous => truth,
+    }
 }
 
 impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
@@ -315,21 +313,27 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         let substeps = config.substeps()?;
         let len = controller.fleet().state_len();
         let n = controller.fleet().len();
-        let actuator = actuator_for(controller.fleet(), &config)?;
-        Ok(Self {
+        let control = ControlLoop::with_elapsed(
             controller,
+            LoopConfig {
+                control_period: config.control_period,
+                saturate: config.saturate,
+            },
+            Elapsed::Nominal,
+        )?;
+        Ok(Self {
+            control,
             config,
             substeps,
             disturbance: None,
             plant: None,
             noise: None,
             delay: 0,
-            history: vec![0.0; len],
+            history: vec![Telemetry::default(); n],
             state: vec![0.0; len],
             scratch: vec![0.0; RK4_SCRATCH * len],
             delta: vec![0.0; len],
-            actuator,
-            telemetry: Vec::with_capacity(n),
+            telemetry: vec![Telemetry::default(); n],
         })
     }
 
@@ -341,11 +345,13 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
 
     /// Integrates `robots` as the plant instead of the controller's own models: the
     /// controller keeps using its models in (14) (parametric uncertainty, model mismatch).
+    /// The plant's telemetry is what the controller measures, and the plant's limits are
+    /// the ones applied.
     ///
     /// # Errors
     /// A different number of robots or a robot with another state dimension.
     pub fn with_plant(mut self, robots: Vec<R>) -> Result<Self, ParameterError> {
-        let ctl = self.controller.fleet();
+        let ctl = self.control.controller().fleet();
         if robots.len() != ctl.len() {
             return Err(ParameterError::new(
                 "plant",
@@ -363,7 +369,8 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             }
         }
         let plant = Fleet::new(robots);
-        self.actuator = actuator_for(&plant, &self.config)?;
+        self.control
+            .set_limits(plant.robots().iter().map(|r| *r.limits()).collect())?;
         self.plant = Some(plant);
         Ok(self)
     }
@@ -377,7 +384,8 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
     /// Delays every measurement by `periods` whole control periods (sampled mode only).
     ///
     /// # Errors
-    /// More than [`MAX_DELAY_PERIODS`] periods (the buffer holds `periods + 1` states).
+    /// More than [`MAX_DELAY_PERIODS`] periods (the buffer holds `periods + 1`
+    /// measurements of every robot).
     pub fn with_delay(mut self, periods: usize) -> Result<Self, ParameterError> {
         if periods > MAX_DELAY_PERIODS {
             return Err(ParameterError::new(
@@ -387,18 +395,25 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             ));
         }
         self.delay = periods;
-        self.history = vec![0.0; (periods + 1) * self.state.len()];
+        self.history = vec![Telemetry::default(); (periods + 1) * self.control.robots()];
         Ok(self)
     }
 
     /// The plant's robots (the controller's own unless [`with_plant`](Self::with_plant)).
     pub fn plant(&self) -> &Fleet<R> {
-        self.plant.as_ref().unwrap_or(self.controller.fleet())
+        self.plant
+            .as_ref()
+            .unwrap_or(self.control.controller().fleet())
     }
 
     /// The controller.
     pub fn controller(&self) -> &CentralizedController<R, F> {
-        &self.controller
+        self.control.controller()
+    }
+    /// The control loop of the simulator's control stage (the commands, saturation flags
+    /// and formation state of the last period).
+    pub fn control_loop(&self) -> &ControlLoop<R, F> {
+        &self.control
     }
     /// The configuration.
     pub fn config(&self) -> &SimConfig {
@@ -409,78 +424,83 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         &self.state
     }
 
-    /// Takes the measurement of period `p` (noise) into the ring buffer and returns the
-    /// slot the controller uses now (delay), or `None` when it sees the true state.
-    fn measure(&mut self, p: usize) -> Option<usize> {
-        if self.noise.is_none() && self.delay == 0 {
-            return None;
-        }
-        let len = self.state.len();
+    /// The plant's true telemetry of the current state into `self.telemetry`.
+    fn true_telemetry(&mut self) {
+        let fleet = self
+            .plant
+            .as_ref()
+            .unwrap_or(self.control.controller().fleet());
+        telemetry_of(fleet, &self.state, &mut self.telemetry);
+    }
+
+    /// Takes the measurement of period `p` (the true telemetry, corrupted by the noise)
+    /// into the ring buffer and returns the slot the controller uses now: that of period
+    /// `p − d` for a delay of `d` periods (the first measurement until then).
+    fn measure(&mut self, p: usize) -> usize {
+        let n = self.telemetry.len();
         let d = self.delay;
         let slot = p % (d + 1);
-        let buf = &mut self.history[slot * len..(slot + 1) * len];
-        buf.copy_from_slice(&self.state);
+        let buf = &mut self.history[slot * n..(slot + 1) * n];
+        buf.copy_from_slice(&self.telemetry);
         if let Some(noise) = self.noise.as_mut() {
-            let fleet = self.plant.as_ref().unwrap_or(self.controller.fleet());
-            for (i, r) in fleet.robots().iter().enumerate() {
-                let rg = fleet.range(i);
-                let mut tel = r.telemetry(&self.state[rg.clone()]);
-                noise.corrupt(p, i, &mut tel);
-                r.state_from_telemetry(&tel, &mut buf[rg]);
+            for (i, tel) in buf.iter_mut().enumerate() {
+                noise.corrupt(p, i, tel);
             }
         }
-        Some(if p >= d { (p - d) % (d + 1) } else { 0 })
+        if p >= d { (p - d) % (d + 1) } else { 0 }
     }
 
-    /// Computes and limits the commands of a control period at `t` for the measurement
-    /// in history slot `slot`, or the true state.
-    fn control(&mut self, t: f64, slot: Option<usize>) -> Result<usize, SimError> {
-        let len = self.state.len();
-        let states = match slot {
-            Some(k) => &self.history[k * len..(k + 1) * len],
-            None => &self.state[..],
+    /// The control stage of a period at `t`: the loop's commands for the measurement in
+    /// history slot `slot` (sampled) or the true telemetry (continuous). Returns how
+    /// many commands a limit clipped.
+    fn control(&mut self, t: f64, slot: usize) -> Result<usize, SimError> {
+        let measured = measured(self.config.mode, &self.history, &self.telemetry, slot);
+        let result = match self.config.mode {
+            ControlMode::Sampled => self.control.update(t, measured).map(|_| ()),
+            ControlMode::Continuous => self.control.evaluate(t, measured).map(|_| ()),
         };
-        control(&mut self.controller, &mut self.actuator, t, states)
+        result.map_err(|e| SimError::from_control(t, e))?;
+        Ok(self.control.saturated().iter().filter(|&&s| s).count())
     }
 
-    fn observe(&mut self, t: f64, obs: &mut dyn Observer) -> Result<(), SimError> {
-        let fleet = self.plant.as_ref().unwrap_or(self.controller.fleet());
-        self.telemetry.clear();
-        for (i, r) in fleet.robots().iter().enumerate() {
-            self.telemetry
-                .push(r.telemetry(&self.state[fleet.range(i)]));
-        }
-        let f = self.controller.formation();
+    fn observe(&mut self, t: f64, slot: usize, obs: &mut dyn Observer) -> Result<(), SimError> {
+        let f = self.control.controller().formation();
+        let measured = measured(self.config.mode, &self.history, &self.telemetry, slot);
         let snap = Snapshot {
             t,
             states: &self.state,
             telemetry: &self.telemetry,
-            commands: self.actuator.commands(),
-            saturated: self.actuator.saturated(),
+            measured,
+            commands: self.control.commands(),
+            saturated: self.control.saturated(),
             z1: f.z1(),
             z2: f.z2(),
             z1_desired: f.z1_desired(),
             z2_desired: f.z2_desired(),
         };
         obs.observe(&snap)
-            .map_err(|message| SimError::Observer { t, message })
+            .map_err(|source| SimError::Observer { t, source })
     }
 
     /// One classical RK4 step of length `dt` from `t` ([`try_rk4_step`]); in continuous
-    /// mode the commands are recomputed (and limited) at every stage.
+    /// mode the control loop evaluates the commands at every stage.
     fn rk4(&mut self, t: f64, dt: f64) -> Result<(), SimError> {
         let continuous = self.config.mode == ControlMode::Continuous;
-        let controller = &mut self.controller;
-        let actuator = &mut self.actuator;
+        let control = &mut self.control;
         let plant = self.plant.as_ref();
         let disturbance = &mut self.disturbance;
         let delta = &mut self.delta;
+        let telemetry = &mut self.telemetry;
         let derivative = |t: f64, stage: &[f64], out: &mut [f64]| -> Result<(), SimError> {
             if continuous {
-                control(controller, actuator, t, stage)?;
+                let fleet = plant.unwrap_or(control.controller().fleet());
+                telemetry_of(fleet, stage, telemetry);
+                control
+                    .evaluate(t, telemetry)
+                    .map_err(|e| SimError::from_control(t, e))?;
             }
-            let fleet = plant.unwrap_or(controller.fleet());
-            let sent = actuator.commands();
+            let fleet = plant.unwrap_or(control.controller().fleet());
+            let sent = control.commands();
             for (i, r) in fleet.robots().iter().enumerate() {
                 let rg = fleet.range(i);
                 let s = &stage[rg.clone()];
@@ -496,7 +516,7 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
     }
 
     fn check_finite(&self, t: f64) -> Result<(), SimError> {
-        let fleet = self.controller.fleet();
+        let fleet = self.control.controller().fleet();
         for i in 0..fleet.len() {
             let rg = fleet.range(i);
             if let Some(c) = self.state[rg].iter().position(|v| !v.is_finite()) {
@@ -510,12 +530,22 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         Ok(())
     }
 
+    /// One control period's start at `t`: measure, control, observe.
+    fn period(&mut self, p: usize, t: f64, observer: &mut dyn Observer) -> Result<usize, SimError> {
+        self.true_telemetry();
+        let slot = self.measure(p);
+        let saturated = self.control(t, slot)?;
+        self.observe(t, slot, observer)?;
+        Ok(saturated)
+    }
+
     /// Runs from the stacked initial state `initial` at t = 0 for the configured duration,
     /// calling `observer` once per control period and at the final time.
     ///
     /// # Errors
-    /// Leaving the formation's domain, divergence, or an observer's error; everything
-    /// up to the failure has been observed.
+    /// Leaving the formation's domain, a desired trajectory or a command that is not
+    /// finite, divergence, or an observer's error; everything up to the failure has
+    /// been observed.
     pub fn run(
         &mut self,
         initial: &[f64],
@@ -538,25 +568,21 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             .into());
         }
         self.state.copy_from_slice(initial);
-        self.actuator.reset();
+        self.control.reset();
         self.check_finite(0.0)?;
         let periods = self.config.periods();
         let dt = self.config.control_period / self.substeps as f64;
         let mut saturated = 0;
         for p in 0..periods {
             let t = p as f64 * self.config.control_period;
-            let slot = self.measure(p);
-            saturated += self.control(t, slot)?;
-            self.observe(t, observer)?;
+            saturated += self.period(p, t, observer)?;
             for s in 0..self.substeps {
                 self.rk4(t + s as f64 * dt, dt)?;
             }
             self.check_finite(t + self.config.control_period)?;
         }
         let t_end = periods as f64 * self.config.control_period;
-        let slot = self.measure(periods);
-        self.control(t_end, slot)?;
-        self.observe(t_end, observer)?;
+        self.period(periods, t_end, observer)?;
         Ok(Outcome {
             t: t_end,
             periods,

@@ -29,7 +29,7 @@ use crate::run::{Recorder, RunError, Summary};
 use crate::scenario::{PlantSpec, Scenario};
 use formation_core::io::AtomicFile;
 use formation_core::uncertainty::mix64;
-use formation_core::{FormationMap, Observer, Snapshot};
+use formation_core::{FormationMap, Observer, ObserverError, Snapshot};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -194,7 +194,7 @@ impl PathRecorder {
 }
 
 impl Observer for PathRecorder {
-    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), ObserverError> {
         self.last_t = s.t;
         for (h, tel) in self.last_h.iter_mut().zip(s.telemetry) {
             *h = (tel.x, tel.y);
@@ -218,9 +218,9 @@ struct Both<'a> {
 }
 
 impl Observer for Both<'_> {
-    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), ObserverError> {
         if (self.stop)() {
-            return Err(crate::interrupt::MESSAGE.to_string());
+            return Err(ObserverError::Interrupted);
         }
         self.rec.observe(s)?;
         match self.path.as_deref_mut() {

@@ -8,7 +8,9 @@
 
 use crate::scenario::{Bounds, FormationSource, Scenario};
 use formation_core::io::{AtomicFile, Num};
-use formation_core::{Component, ComponentKind, FormationMap, Observer, SimError, Snapshot};
+use formation_core::{
+    Component, ComponentKind, FormationMap, Observer, ObserverError, SimError, Snapshot,
+};
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -164,7 +166,8 @@ impl Recorder {
     /// back uncommitted, [`finish`](Self::finish) renames it into place.
     ///
     /// Every observed period first checks [`crate::interrupt::requested`]: after a
-    /// signal the recorder stops the run with [`crate::interrupt::MESSAGE`].
+    /// signal the recorder stops the run with [`ObserverError::Interrupted`] (the
+    /// summary's error then says [`crate::interrupt::MESSAGE`]).
     ///
     /// # Errors
     /// The temporary CSV cannot be created or written.
@@ -319,9 +322,9 @@ impl Recorder {
 }
 
 impl Observer for Recorder {
-    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), ObserverError> {
         if crate::interrupt::requested() {
-            return Err(crate::interrupt::MESSAGE.to_string());
+            return Err(ObserverError::Interrupted);
         }
         self.last_t = s.t;
         self.periods += 1;
@@ -371,8 +374,9 @@ impl Observer for Recorder {
             let r = write_row(w, s, self.components.len());
             if let Err(e) = r {
                 let msg = format!("cannot write {}: {e}", self.path.display());
+                let failed = ObserverError::failed(std::io::Error::new(e.kind(), msg));
                 self.io_error = Some(e);
-                return Err(msg);
+                return Err(failed);
             }
         }
         Ok(())
@@ -452,7 +456,10 @@ pub fn run_scenario<F: FormationSource>(
     let result = sim.run(&x0, &mut rec);
     let err = result.as_ref().err();
     let (mut summary, csv) = rec.finish_parts(&scenario.name, scenario.bounds, err)?;
-    if matches!(err, Some(SimError::Observer { message, .. }) if message == crate::interrupt::MESSAGE)
+    if let Some(SimError::Observer {
+        source: ObserverError::Interrupted,
+        ..
+    }) = err
     {
         summary.error = Some(format!(
             "{} at t = {} s",

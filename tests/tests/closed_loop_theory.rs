@@ -33,7 +33,7 @@ struct Errors {
 }
 
 impl Observer for Errors {
-    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), formation_core::ObserverError> {
         let mut e = [0.0; 4];
         let mut v = [0.0; 4];
         for k in 0..4 {

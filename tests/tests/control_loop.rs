@@ -17,7 +17,7 @@ struct Tape {
 }
 
 impl Observer for Tape {
-    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), formation_core::ObserverError> {
         self.rows.push((
             s.t,
             s.telemetry.to_vec(),

@@ -116,7 +116,7 @@ struct Errors {
 }
 
 impl Observer for Errors {
-    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), formation_core::ObserverError> {
         let e: Vec<f64> =
             s.z1.iter()
                 .zip(s.z1_desired)
@@ -222,7 +222,7 @@ struct LimitWatch {
 }
 
 impl Observer for LimitWatch {
-    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), formation_core::ObserverError> {
         for (i, c) in s.commands.iter().enumerate() {
             let l = &self.limits[i];
             let eps = 1e-12;
@@ -230,27 +230,36 @@ impl Observer for LimitWatch {
                 || c.w_ref.abs() > l.w_max + eps
                 || c.v_ref.abs() > l.v_max + eps
             {
-                return Err(format!("t = {}: robot {i} command {c:?} beyond {l:?}", s.t));
+                return Err(formation_core::ObserverError::failed(format!(
+                    "t = {}: robot {i} command {c:?} beyond {l:?}",
+                    s.t
+                )));
             }
             if let Some(p) = &self.previous {
                 if let Some(du) = l.du_max
                     && (c.u_ref - p[i].u_ref).abs() > du * self.period + eps
                 {
-                    return Err(format!("t = {}: robot {i} u_ref rate", s.t));
+                    return Err(formation_core::ObserverError::failed(format!(
+                        "t = {}: robot {i} u_ref rate",
+                        s.t
+                    )));
                 }
                 if let Some(dw) = l.dw_max
                     && (c.w_ref - p[i].w_ref).abs() > dw * self.period + eps
                 {
-                    return Err(format!("t = {}: robot {i} w_ref rate", s.t));
+                    return Err(formation_core::ObserverError::failed(format!(
+                        "t = {}: robot {i} w_ref rate",
+                        s.t
+                    )));
                 }
             }
             let (umax, wmax) = self.speed_bounds[i];
             let tel = s.telemetry[i];
             if tel.u.abs() > umax + 1e-9 || tel.w.abs() > wmax + 1e-9 {
-                return Err(format!(
+                return Err(formation_core::ObserverError::failed(format!(
                     "t = {}: robot {i} speed {tel:?} beyond bounds",
                     s.t
-                ));
+                )));
             }
             self.lateral_used |= c.v_ref.abs() > 1e-3;
         }

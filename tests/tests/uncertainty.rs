@@ -22,7 +22,7 @@ struct Watch {
 }
 
 impl Observer for Watch {
-    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), String> {
+    fn observe(&mut self, s: &Snapshot<'_>) -> Result<(), formation_core::ObserverError> {
         let m = s.z1.len();
         let comps = self.map.components();
         let e1: Vec<f64> = (0..m)
@@ -45,7 +45,7 @@ impl Observer for Watch {
             col[j] = 1.0;
             self.map
                 .jbar_mul(s.z1, &col, &mut out, &mut self.ws)
-                .map_err(|e| e.to_string())?;
+                .map_err(formation_core::ObserverError::failed)?;
             for r in 0..m {
                 jbar[(r, j)] = out[r];
             }
