@@ -136,6 +136,78 @@ fn simulation_loop_allocates_independently_of_its_length() {
 }
 
 #[test]
+fn simulation_with_noise_delay_rate_limits_or_continuous_control_allocates_independently_of_its_length()
+ {
+    // The control stage is the control loop in every mode: measured telemetry through
+    // noise and a delay buffer, rate limits, or evaluation at every integrator stage.
+    let map = AnyFormation::Chain(Chain::new(8, 0.0).unwrap());
+    let limits = formation_core::CommandLimits {
+        du_max: Some(0.1),
+        dw_max: Some(0.2),
+        ..formation_core::CommandLimits::speeds(0.05, 0.2)
+    };
+    let robot = robots::Unicycle::new(
+        *robots::preset("pioneer3dx-camera")
+            .unwrap()
+            .robot(0.12)
+            .unwrap()
+            .theta(),
+        0.12,
+        limits,
+    )
+    .unwrap();
+    for mode in [
+        formation_core::ControlMode::Sampled,
+        formation_core::ControlMode::Continuous,
+    ] {
+        let count = |duration: f64| {
+            let c = CentralizedController::new(
+                vec![robot.clone(); 8],
+                map.clone(),
+                Gains::Diagonal(vec![0.3; map.dim()]),
+                Gains::Diagonal(vec![1.1; map.dim()]),
+                desired(&map, true),
+            )
+            .unwrap();
+            let mut sim = Simulator::new(
+                c,
+                SimConfig {
+                    control_period: 0.05,
+                    dt: 0.01,
+                    duration,
+                    mode,
+                    saturate: true,
+                },
+            )
+            .unwrap();
+            if mode == formation_core::ControlMode::Sampled {
+                let noise = formation_core::NoiseSpec {
+                    position: 0.005,
+                    heading: 0.01,
+                    ..Default::default()
+                };
+                sim = sim
+                    .with_noise(Box::new(
+                        formation_core::UniformNoise::new(noise, 3).unwrap(),
+                    ))
+                    .with_delay(2)
+                    .unwrap();
+            }
+            let x = states(8);
+            let before = allocations();
+            let outcome = sim.run(&x, &mut NoObserver).unwrap();
+            (allocations() - before, outcome.saturated)
+        };
+        let ((short, _), (long, saturated)) = (count(0.5), count(20.0));
+        assert!(saturated > 0, "{mode:?}: the limits act");
+        assert_eq!(
+            short, long,
+            "{mode:?}: 10 periods: {short} allocations, 400 periods: {long}"
+        );
+    }
+}
+
+#[test]
 fn bench_fast_path_does_not_allocate() {
     let work = Workload::default();
     let n = 1000;
