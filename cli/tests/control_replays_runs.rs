@@ -105,7 +105,11 @@ fn max_command_difference(replies: &[Value], tape: &Tape, lateral: &[bool]) -> f
         // `formation control` reads numbers with serde_json's default parser, which may
         // round a 17-digit decimal to a neighbouring f64 (1.4000000000000001 to 1.4)
         let t = reply["t"].as_f64().unwrap();
-        assert!((t - p.t).abs() <= 1e-12 * p.t.abs().max(1.0), "{t} vs {}", p.t);
+        assert!(
+            (t - p.t).abs() <= 1e-12 * p.t.abs().max(1.0),
+            "{t} vs {}",
+            p.t
+        );
         let commands = reply["commands"].as_array().unwrap();
         assert_eq!(commands.len(), p.commands.len());
         for ((got, want), &lat) in commands.iter().zip(&p.commands).zip(lateral) {
@@ -149,7 +153,10 @@ fn replay(name: &str, lateral: &[bool]) -> (Tape, usize) {
     let replies = control(&path, &tape);
     let worst = max_command_difference(&replies, &tape, lateral);
     assert!(worst <= 1e-12, "{name}: commands differ by {worst:e}");
-    eprintln!("{name}: {} periods, commands within {worst:e}", tape.0.len());
+    eprintln!(
+        "{name}: {} periods, commands within {worst:e}",
+        tape.0.len()
+    );
     let clipped = tape
         .0
         .iter()

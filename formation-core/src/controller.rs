@@ -2,8 +2,9 @@
 //! multi-robot system (26).
 //!
 //! # Math
-//! With each robot linearized to `ḧⁱ = υⁱ` by its [`RobotModel::linearizing_input`]
-//! (eq. 14), the stacked system is `ξ̈ = μ + Π` (26). The controller (31) is
+//! With each robot linearized to `ḧⁱ = υⁱ` by its linearizing input (eq. 14,
+//! [`OutputLinearization::linearizing_input`](crate::OutputLinearization::linearizing_input)),
+//! the stacked system is `ξ̈ = μ + Π` (26). The controller (31) is
 //!
 //! ```text
 //! μ = J̄(z¹) (K1 z̃¹ + K2 z̃² + ż²_d) + J̄̇(z) z²,   z̃¹ = z¹_d − z¹,  z̃² = z²_d − z²

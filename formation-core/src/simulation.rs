@@ -5,7 +5,8 @@
 //! # The control stage is the control loop
 //! The simulator owns a [`ControlLoop`] and drives it as a real robot's loop is driven
 //! (`formation control`): each control period at `t = p·T` it takes every robot's
-//! [`Telemetry`] (from the plant's [`RobotModel::telemetry`], corrupted by the
+//! [`Telemetry`] (from the plant's
+//! [`TelemetryMap::telemetry`](crate::TelemetryMap::telemetry), corrupted by the
 //! [`SensorNoise`] and delayed, if any), calls [`ControlLoop::update`] with it, and holds
 //! the commands the loop returns until the next period. A simulated run and a robot fed
 //! the same measurements compute the same commands by construction. Two differences,
@@ -211,8 +212,9 @@ pub struct Snapshot<'a> {
     pub t: f64,
     /// Stacked robot states (the plant's true states).
     pub states: &'a [f64],
-    /// Each robot's pose and velocities (from [`RobotModel::telemetry`] of the plant's
-    /// true state).
+    /// Each robot's pose and velocities (from
+    /// [`TelemetryMap::telemetry`](crate::TelemetryMap::telemetry) of the plant's true
+    /// state).
     pub telemetry: &'a [Telemetry],
     /// What the control loop measured at `t` and computed the commands from: the true
     /// telemetry corrupted by the [`SensorNoise`] and delayed by
