@@ -12,7 +12,7 @@
 //! [`Dual3_64`](num_dual::Dual3_64) (third), [`HyperHyperDual64`](num_dual::HyperHyperDual64)
 //! or [`DualSVec64`](num_dual::DualSVec64) (a whole gradient in one pass).
 
-use nalgebra::RealField;
+use nalgebra::{Const, RealField, Scalar};
 use num_dual::{DualNum, DualStruct};
 
 /// A real scalar usable in formation maps: `f64` or a forward-mode dual number.
@@ -22,11 +22,17 @@ use num_dual::{DualNum, DualStruct};
 /// written with `<` behave the same for every scalar.
 ///
 /// # Requirements
-/// None to meet by hand: the trait is implemented for every type that is a num-dual
-/// [`DualNum`] with `f64` as its primitive, a [`RealField`] and `Copy` (`f64`, `Dual64`,
-/// `HyperDual64`, `Dual2_64`, `Dual3_64`, `HyperHyperDual64`, `DualSVec64<N>`, ...).
-/// A map must only use `T` arithmetic and [`cst`](Self::cst) for constants, so that the
-/// derivative parts flow through every operation.
+/// None to meet by hand: the trait is implemented for `f64` and for every num-dual number
+/// that is a [`DualNum`] with `f64` as its primitive, a [`RealField`] and `Copy` —
+/// `Dual64`, `HyperDual64`, `Dual2_64`, `Dual3_64`, `HyperHyperDual64`, `DualSVec64<N>`,
+/// `HyperDualSVec64<M, N>`, `Dual2SVec64<N>`, `num_dual::Real<f64>`. A map must use only
+/// `T` arithmetic and [`cst`](Self::cst) for constants, so that the derivative parts flow
+/// through every operation.
+///
+/// The blanket impls are one per num-dual number type (each generic over its inner type
+/// and bounded by `DualNum<Primitive = f64> + RealField + Copy`) rather than a single
+/// `impl<T> Real for T`: with a single one, `map.forward(&[0.0, 1.0], &mut z)` could no
+/// longer infer `f64` for float literals.
 pub trait Real: RealField + Copy {
     /// The value (real part) as `f64`.
     fn re(&self) -> f64;
@@ -34,24 +40,79 @@ pub trait Real: RealField + Copy {
     fn cst(x: f64) -> Self;
 }
 
-impl<T> Real for T
-where
-    T: DualNum<Primitive = f64> + RealField + Copy,
-{
+impl Real for f64 {
     #[inline]
     fn re(&self) -> f64 {
-        DualStruct::re(self)
+        *self
     }
     #[inline]
     fn cst(x: f64) -> Self {
-        T::from(x)
+        x
     }
+}
+
+/// `Real` for the num-dual number type `$ty` with the generic parameters `$g`.
+macro_rules! real_for_dual {
+    ($($ty:ty, [$($g:tt)*];)*) => {$(
+        impl<$($g)*> Real for $ty
+        where
+            Self: DualNum<Primitive = f64> + RealField + Copy,
+        {
+            #[inline]
+            fn re(&self) -> f64 {
+                DualStruct::re(self)
+            }
+            #[inline]
+            fn cst(x: f64) -> Self {
+                Self::from(x)
+            }
+        }
+    )*};
+}
+
+// The vector-valued duals are `Copy` only for sizes fixed at compile time.
+real_for_dual! {
+    num_dual::Real<T>, [T];
+    num_dual::Dual<T>, [T];
+    num_dual::Dual2<T>, [T];
+    num_dual::Dual3<T>, [T];
+    num_dual::HyperDual<T>, [T];
+    num_dual::HyperHyperDual<T>, [T];
+    num_dual::DualVec<T, Const<N>>, [T: Scalar, const N: usize];
+    num_dual::Dual2Vec<T, Const<N>>, [T: Scalar, const N: usize];
+    num_dual::HyperDualVec<T, Const<M>, Const<N>>, [T: Scalar, const M: usize, const N: usize];
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use num_dual::{Dual2_64, Dual3_64, Dual64, HyperDual64};
+    use num_dual::{
+        Dual2_64, Dual2SVec64, Dual3_64, Dual64, DualSVec64, HyperDual64, HyperDualSVec64,
+        HyperHyperDual64,
+    };
+
+    fn is_real<T: Real>() {}
+
+    #[test]
+    fn every_num_dual_number_over_f64_is_real() {
+        is_real::<f64>();
+        is_real::<num_dual::Real<f64>>();
+        is_real::<Dual64>();
+        is_real::<Dual2_64>();
+        is_real::<Dual3_64>();
+        is_real::<HyperDual64>();
+        is_real::<HyperHyperDual64>();
+        is_real::<DualSVec64<3>>();
+        is_real::<Dual2SVec64<2>>();
+        is_real::<HyperDualSVec64<2, 3>>();
+        // float literals still infer f64 through a map generic over Real
+        fn twice<T: Real>(x: &[T], out: &mut [T]) {
+            out[0] = x[0] + x[0];
+        }
+        let mut out = [0.0; 1];
+        twice(&[0.25], &mut out);
+        assert!((out[0].abs() - 0.5).abs() < 1e-15);
+    }
 
     /// `f(x) = x sin x`, written once over `Real`.
     fn f<T: Real>(x: T) -> T {
