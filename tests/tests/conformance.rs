@@ -1,9 +1,13 @@
 //! The public conformance suite (`formation_core::testing`) run on every built-in
-//! formation, one line each, plus checks that the suite itself can fail.
+//! formation, one line each, plus checks that the suite itself can fail, and cannot be
+//! escaped by a panicking or NaN-returning map.
 
 mod common;
 use common::mutants::{Defect, Mutant};
-use formation_core::testing::{Conformance, strategies::via_inverse};
+use formation_core::testing::{
+    Case, CaseKind, Check, Conformance, ConformanceError, Method, Tolerances, check_point,
+    strategies::via_inverse,
+};
 use formation_core::{FormationMap, conformance_test};
 use formations::{CentroidAndSpread, Chain, LeaderDistanceAngle, MIN_DISTANCE, PaperPair};
 use proptest::collection::vec;
@@ -236,17 +240,18 @@ conformance_test!(centroid_6, centroid(6));
 fn suite_without_cases_fails() {
     let map = Chain::new(3, 0.0).unwrap();
     let e = Conformance::new(map).run().unwrap_err();
-    assert!(e.contains("no random cases"), "{e}");
+    assert_eq!(e, ConformanceError::NoCases(CaseKind::Random), "{e}");
+    assert!(e.to_string().contains("no random cases"), "{e}");
     let e = Conformance::new(map)
         .random(via_inverse(map, link_z(3), 1.0), 4)
         .run()
         .unwrap_err();
-    assert!(e.contains("no edge cases"), "{e}");
+    assert_eq!(e, ConformanceError::NoCases(CaseKind::Edge), "{e}");
     let e = chain(3)
         .random(via_inverse(map, link_z(3), 1.0), 0)
         .run()
         .unwrap_err();
-    assert!(e.contains("no random cases"), "{e}");
+    assert_eq!(e, ConformanceError::NoCases(CaseKind::Random), "{e}");
 }
 
 #[test]
@@ -261,18 +266,236 @@ fn suite_catches_wrong_maps() {
         },
     );
     let e = link_suite(wrong, true).run().unwrap_err();
-    assert!(e.contains("jbar_dot_z2") || e.contains("J̄̇z²"), "{e}");
+    assert!(
+        matches!(
+            e.innermost(),
+            ConformanceError::Mismatch {
+                check: Check::JbarDotZ2FiniteDifference | Check::JbarDotZ2Derived,
+                ..
+            }
+        ),
+        "{e}"
+    );
     // an inverse that does not reject negative distances
     let lenient = Mutant::new(c, Defect::InverseAcceptsAll);
     let e = link_suite(lenient, true).run().unwrap_err();
-    assert!(e.contains("rejection"), "{e}");
+    assert!(
+        matches!(&e, ConformanceError::Rejection { source, .. }
+            if matches!(**source, ConformanceError::Accepted { call: ref c, .. } if c.method == Method::Inverse)),
+        "{e}"
+    );
+}
+
+/// A persistence file of its own for one test run.
+fn scratch_file(name: &str) -> &'static str {
+    let p = std::env::temp_dir().join(format!("formation-{name}-{}.txt", std::process::id()));
+    let _ = std::fs::remove_file(&p);
+    Box::leak(p.to_string_lossy().into_owned().into_boxed_str())
+}
+
+/// An `inverse` that panics on some inputs (the last link longer than 2 m) does not
+/// escape the suite: the suite returns a failed random case naming `inverse`, the panic
+/// message and the input, shrunk to the boundary of the panicking region, and persists it
+/// so that the next run replays it first.
+#[test]
+fn a_panicking_inverse_is_a_shrunk_failed_case() {
+    let c = Chain::new(3, 0.0).unwrap();
+    // z¹ = [x1, y1, d2, θ2, d3, θ3]: panics where d3 > 2 m, which no edge case reaches
+    let map = Mutant::new(
+        c,
+        Defect::InversePanicsBeyond {
+            component: 4,
+            above: 2.0,
+        },
+    );
+    let file = scratch_file("inverse-panics");
+    let e = link_suite(map, true)
+        .persist_failures(file)
+        .run()
+        .unwrap_err();
+    let ConformanceError::Random { case, source } = &e else {
+        panic!("not a random case: {e}");
+    };
+    let ConformanceError::Panicked { call, message } = &**source else {
+        panic!("not a panic: {e}");
+    };
+    assert_eq!(call.method, Method::Inverse, "{e}");
+    assert!(message.contains("is beyond 2"), "{message}");
+    assert!(matches!(case, Case::Invalid(_)), "{case:?}");
+    let z = call.get("z¹").expect("the input is reported");
+    assert_eq!(z.len(), 6);
+    // shrunk: every component that does not matter at its simplest value (proptest
+    // shrinks a float towards 0 or its range's bound; a random draw is never exactly it),
+    // d3 still past the threshold
+    assert_eq!(
+        [z[0], z[1], z[2], z[3], z[5]],
+        [0.0, 0.0, 0.05, 0.0, 0.0],
+        "not shrunk: {z:?}"
+    );
+    assert!(z[4] > 2.0, "{z:?}");
+    let text = e.to_string();
+    assert!(
+        text.contains("inverse(z¹ = [") && text.contains("panicked"),
+        "{text}"
+    );
+    // saved like any other failure, and replayed first by the next run
+    let saved = std::fs::read_to_string(file).expect("the failing case is persisted");
+    assert!(saved.lines().any(|l| l.starts_with("cc ")), "{saved}");
+    let again = link_suite(map, true)
+        .persist_failures(file)
+        .run()
+        .unwrap_err();
+    assert_eq!(again.call().and_then(|c| c.get("z¹")), Some(z), "{again}");
+    std::fs::remove_file(file).unwrap();
+}
+
+/// A NaN that `forward` produces is blamed on `forward`, not on `inverse` rejecting it.
+#[test]
+fn a_nan_from_forward_is_blamed_on_forward() {
+    let map = Mutant::new(
+        Chain::new(3, 0.0).unwrap(),
+        Defect::ForwardNan { component: 3 },
+    );
+    let e = link_suite(map, true).run().unwrap_err();
+    assert!(matches!(e, ConformanceError::Edge { .. }), "{e}");
+    match e.innermost() {
+        ConformanceError::NonFinite {
+            call,
+            output,
+            index,
+            value,
+        } => {
+            assert_eq!(call.method, Method::Forward, "{e}");
+            assert_eq!((*output, *index), ("z¹", 3), "{e}");
+            assert!(value.is_nan());
+            assert_eq!(call.get("ξ").map(<[f64]>::len), Some(6));
+        }
+        other => panic!("not blamed on forward's output: {other}"),
+    }
+    // through check_point alone too
+    let xi = placed(3, true, &[(1.0, 0.5)]);
+    let e = check_point(&map, &xi, &velocities(6), Tolerances::default()).unwrap_err();
+    assert_eq!(e.method(), Some(Method::Forward), "{e}");
+}
+
+/// A `forward` that writes fewer entries than the map's dimension is reported as such.
+#[test]
+fn a_forward_of_the_wrong_length_is_reported() {
+    let map = Mutant::new(Chain::new(4, 0.0).unwrap(), Defect::ForwardShort);
+    let e = link_suite(map, true).run().unwrap_err();
+    match e.innermost() {
+        ConformanceError::Unwritten {
+            call,
+            output,
+            index,
+            len,
+        } => {
+            assert_eq!(call.method, Method::Forward, "{e}");
+            assert_eq!((*output, *index, *len), ("z¹", 7, 8), "{e}");
+        }
+        other => panic!("not reported as forward's length: {other}"),
+    }
+    assert!(e.to_string().contains("unwritten"), "{e}");
+}
+
+/// A hand-written Jacobian method that panics (index out of bounds) is a failed case
+/// naming it and carrying the panic message, not a panic of the suite.
+#[test]
+fn a_panicking_jbar_dot_z2_is_a_failed_case() {
+    let map = Mutant::new(Chain::new(3, 0.0).unwrap(), Defect::JbarDotZ2OutOfBounds);
+    let e = link_suite(map, true).run().unwrap_err();
+    match e.innermost() {
+        ConformanceError::Panicked { call, message } => {
+            assert_eq!(call.method, Method::JbarDotZ2, "{e}");
+            assert!(message.contains("index out of bounds"), "{message}");
+            assert!(call.get("z¹").is_some() && call.get("z²").is_some());
+        }
+        other => panic!("not a panic of jbar_dot_z2: {other}"),
+    }
+}
+
+/// `Real` is implemented for every num-dual number over f64: a second-order dual number
+/// (`Dual2_64`, no explicit impl) gives the second directional derivative of the chain's
+/// φ₁⁻¹, equal to the library's hyper-dual J̄̇z² and to central finite differences; and
+/// a third-order one (`Dual3_64`) the third derivative, against differences of the second.
+#[test]
+fn other_dual_numbers_differentiate_the_maps() {
+    use formation_core::Workspace;
+    use formation_core::num_dual::{Dual2_64, Dual3_64};
+    for (map, z) in [
+        (
+            CentroidAndSpread::new(3, 0.0).unwrap(),
+            vec![0.3, -0.2, 0.7, 1.4, 0.2, -0.3],
+        ),
+        (
+            CentroidAndSpread::new(2, 0.0).unwrap(),
+            vec![1.0, 0.5, -2.0, 0.8],
+        ),
+    ] {
+        let m = map.dim();
+        let v: Vec<f64> = (0..m).map(|k| 0.4 * ((k as f64) * 1.7).cos()).collect();
+        let second = |z: &[f64]| -> Vec<f64> {
+            let zin: Vec<Dual2_64> = (0..m).map(|k| Dual2_64::new(z[k], v[k], 0.0)).collect();
+            let mut out = vec![Dual2_64::new(0.0, 0.0, 0.0); m];
+            map.inverse(&zin, &mut out).unwrap();
+            out.iter().map(|d| d.v2).collect()
+        };
+        let d2 = second(&z);
+        // exact against exact: the library's hyper-dual J̄̇z² with z² = v
+        let mut jdot = vec![0.0; m];
+        map.jbar_dot_z2(&z, &v, &mut jdot, &mut Workspace::new(m))
+            .unwrap();
+        // and against (ξ(z + hv) − 2ξ(z) + ξ(z − hv)) / h²
+        let h = 1e-4;
+        let at = |s: f64| -> Vec<f64> {
+            let zs: Vec<f64> = (0..m).map(|k| z[k] + s * v[k]).collect();
+            let mut xi = vec![0.0; m];
+            map.inverse(&zs, &mut xi).unwrap();
+            xi
+        };
+        let (p, c, n) = (at(h), at(0.0), at(-h));
+        let scale = 1.0 + d2.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        for k in 0..m {
+            assert!(
+                (d2[k] - jdot[k]).abs() < 1e-12 * scale,
+                "{k}: {} vs {}",
+                d2[k],
+                jdot[k]
+            );
+            let fd = (p[k] - 2.0 * c[k] + n[k]) / (h * h);
+            assert!(
+                (d2[k] - fd).abs() < 1e-5 * scale,
+                "{k}: {} vs fd {fd}",
+                d2[k]
+            );
+        }
+        assert!(d2.iter().any(|x| x.abs() > 1e-3), "a nonlinear map: {d2:?}");
+        // third derivative by Dual3_64 against central differences of the second
+        let zin: Vec<Dual3_64> = (0..m)
+            .map(|k| Dual3_64::new(z[k], v[k], 0.0, 0.0))
+            .collect();
+        let mut out = vec![Dual3_64::new(0.0, 0.0, 0.0, 0.0); m];
+        map.inverse(&zin, &mut out).unwrap();
+        let shifted =
+            |s: f64| -> Vec<f64> { second(&(0..m).map(|k| z[k] + s * v[k]).collect::<Vec<_>>()) };
+        let (p, n) = (shifted(h), shifted(-h));
+        for k in 0..m {
+            assert!((out[k].v2 - d2[k]).abs() < 1e-12 * scale);
+            let fd = (p[k] - n[k]) / (2.0 * h);
+            assert!(
+                (out[k].v3 - fd).abs() < 1e-5 * (1.0 + fd.abs()),
+                "{k}: {} vs {fd}",
+                out[k].v3
+            );
+        }
+    }
 }
 
 /// For n = 2 the leader–distance–angle map and the chain are the paper's map with the
 /// components reordered `[x1, y1, d12, θc] ↔ [d12, x1, y1, θc]`.
 #[test]
 fn two_robots_are_the_paper_pair() {
-    let xi: [f64; 4] = [0.4, -0.3, 1.5, 0.2];
+    let xi = [0.4, -0.3, 1.5, 0.2];
     let (mut a, mut b, mut c) = ([0.0; 4], [0.0; 4], [0.0; 4]);
     PaperPair { zeta: 0.0 }.forward(&xi, &mut a).unwrap();
     LeaderDistanceAngle::new(2, 0.0)

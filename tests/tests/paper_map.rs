@@ -32,7 +32,7 @@ proptest! {
         prop_assume!(z[3] - zeta > 1e-3 && zeta + TAU - z[3] > 1e-3);
         prop_assert!(z[3] >= zeta && z[3] < zeta + TAU);
         if let Err(e) = check_point(&map, &xi, &xid, Tolerances::default()) {
-            return Err(TestCaseError::fail(e));
+            return Err(TestCaseError::fail(e.to_string()));
         }
     }
 
@@ -107,6 +107,7 @@ fn a_wrong_jacobian_is_caught() {
         &[0.3, -0.2, 0.1, 0.4],
         Tolerances::default(),
     )
-    .unwrap_err();
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("jbar_dot_z2") || e.contains("J̄̇z²"), "{e}");
 }

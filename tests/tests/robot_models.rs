@@ -1,11 +1,14 @@
 //! Robot models: the conformance suite for every preset and every model, and
 //! the models driving the unchanged formation controller, alone and mixed.
 
+mod common;
+use common::mutants::{RobotDefect, RobotMutant};
 use formation_core::nalgebra::Vector2;
-use formation_core::testing::robot::{check_linearization, check_robot};
+use formation_core::testing::robot::{check_linearization, check_output_rate, check_robot};
+use formation_core::testing::{CaseKind, ConformanceError, Method};
 use formation_core::{
-    Command, CommandLimits, Dynamics, Observer, Output, OutputLinearization, RobotModel,
-    Snapshot, StateSpace, Telemetry, TelemetryMap, wrap_to_pi,
+    Command, CommandLimits, Dynamics, Observer, Output, OutputLinearization, RobotModel, Snapshot,
+    StateSpace, Telemetry, TelemetryMap, wrap_to_pi,
 };
 use formation_scenario::{Scenario, run_scenario};
 use robots::presets::PIONEER_LIMITS;
@@ -57,8 +60,9 @@ fn linearization_exact_and_limits_respected_for_every_other_model() {
     for m in &models {
         assert_eq!(check_robot(m, CASES, 5).unwrap(), CASES, "{}", m.name());
     }
-    assert!(
-        check_robot(&models[0], 0, 5).is_err(),
+    assert_eq!(
+        check_robot(&models[0], 0, 5),
+        Err(ConformanceError::NoCases(CaseKind::RobotState)),
         "no cases must be an error"
     );
 }
@@ -113,12 +117,113 @@ fn the_check_catches_the_published_theta2_bug() {
     for p in presets() {
         let bug = Theta2Bug(p.robot(0.12).unwrap());
         let e = check_robot(&bug, 50, 1).unwrap_err();
-        assert!(e.contains("ḧ"), "{}: {e}", p.name);
+        assert!(
+            matches!(e.innermost(), ConformanceError::Linearization { .. }),
+            "{}: {e}",
+            p.name
+        );
+        assert!(e.to_string().contains("ḧ"), "{}: {e}", p.name);
     }
     // and a single state where ω̇ matters
     let bug = Theta2Bug(presets()[0].robot(0.12).unwrap());
     let x = [0.0, 0.0, 0.3, 0.2, 0.5];
     assert!(check_linearization(&bug, &x, Vector2::new(0.5, -0.2), 1e-7).is_err());
+}
+
+fn mutant(defect: RobotDefect) -> RobotMutant<Unicycle> {
+    RobotMutant {
+        robot: presets()[0].robot(0.12).unwrap(),
+        defect,
+    }
+}
+
+/// A panic in a model's method does not escape `check_robot`: it is a failed case with
+/// the model, the case, the seed, the method, its input and the panic message.
+#[test]
+fn a_panicking_robot_method_is_a_failed_case() {
+    let m = mutant(RobotDefect::LinearizingPanicsBeyond { heading: 5.0 });
+    let e = check_robot(&m, 200, 3).unwrap_err();
+    let ConformanceError::Robot {
+        robot, case, seed, ..
+    } = &e
+    else {
+        panic!("not a robot case: {e}");
+    };
+    assert_eq!((robot.as_str(), *seed), ("mutant", 3), "{e}");
+    let ConformanceError::Panicked { call, message } = e.innermost() else {
+        panic!("not a panic: {e}");
+    };
+    assert_eq!(call.method, Method::LinearizingInput, "{e}");
+    assert!(message.contains("is beyond 5"), "{message}");
+    let state = call.get("state").unwrap();
+    assert!(state[2] > 5.0, "{state:?}");
+    // reproducible from (seed, case): the cases before it pass
+    assert_eq!(check_robot(&m, *case, 3), Ok(*case));
+}
+
+/// A NaN from `derivative` is blamed on `derivative`; an unwritten state entry on
+/// `state_from_telemetry`.
+#[test]
+fn bad_robot_outputs_are_blamed_on_their_method() {
+    let e = check_robot(&mutant(RobotDefect::DerivativeNan { component: 4 }), 20, 1).unwrap_err();
+    match e.innermost() {
+        ConformanceError::NonFinite {
+            call,
+            output,
+            index,
+            ..
+        } => {
+            assert_eq!(
+                (call.method, *output, *index),
+                (Method::Derivative, "Ẋ", 4),
+                "{e}"
+            );
+        }
+        other => panic!("{other}"),
+    }
+    let e = check_robot(&mutant(RobotDefect::ShortStateFromTelemetry), 20, 1).unwrap_err();
+    match e.innermost() {
+        ConformanceError::Unwritten {
+            call, index, len, ..
+        } => {
+            assert_eq!(
+                (call.method, *index, *len),
+                (Method::StateFromTelemetry, 3, 5),
+                "{e}"
+            );
+        }
+        other => panic!("{other}"),
+    }
+}
+
+/// The requirements of the capability traits that `check_robot` adds: δ enters additively,
+/// `ḣ` is the rate of `h` along the model's `Ẋ`, and a model without a lateral channel
+/// does not use `v_ref`.
+#[test]
+fn the_robot_check_enforces_the_trait_requirements() {
+    let e = check_robot(&mutant(RobotDefect::DoubleDelta), 20, 1).unwrap_err();
+    assert!(
+        matches!(e.innermost(), ConformanceError::NotAdditive { .. }),
+        "{e}"
+    );
+    let e = check_robot(&mutant(RobotDefect::LateralLeak), 20, 1).unwrap_err();
+    assert!(
+        matches!(
+            e.innermost(),
+            ConformanceError::LateralUsed {
+                method: Method::LinearizingInput,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let fast = mutant(RobotDefect::FastOutputRate);
+    let x = [0.1, 0.2, 0.3, 0.4, -0.5];
+    let e = check_output_rate(&fast, &x, Command::new(0.2, 0.1), 1e-7).unwrap_err();
+    assert!(matches!(e, ConformanceError::OutputRate { .. }), "{e}");
+    // the correct model passes each of them
+    let ok = presets()[0].robot(0.12).unwrap();
+    assert!(check_output_rate(&ok, &x, Command::new(0.2, 0.1), 1e-7).is_ok());
 }
 
 /// Records `z̃ = z¹_d − z¹` (angles wrapped) and `z̃' = z²_d − z²` at each control period.
