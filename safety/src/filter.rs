@@ -249,17 +249,23 @@ impl CbfFilter {
                 reason: "every nominal acceleration must be finite",
             });
         }
-        let mut reach: f64 = 0.0;
+        // the two largest reaches: the largest D_ij, or the one reach that meets obstacles
+        let (mut first, mut second): (f64, f64) = (0.0, 0.0);
         for (i, r) in input.robots.iter().enumerate() {
             check_robot(i, r)?;
-            reach = reach.max(r.body.reach());
+            let reach = r.body.reach();
+            if reach > first {
+                (first, second) = (reach, first);
+            } else if reach > second {
+                second = reach;
+            }
         }
         let range = self.config.sensing_range;
-        if 2.0 * reach >= range {
+        if first + second >= range || first >= range {
             return Err(SafetyError::Config {
                 field: "sensing_range",
                 value: range,
-                reason: "must exceed every pair distance D_ij = r_i + r_j + |a_i| + |a_j|",
+                reason: "must exceed every pair distance D_ij = r_i + r_j + |a_i| + |a_j| and every r_i + |a_i|",
             });
         }
         for (k, o) in input.obstacles.iter().enumerate() {
