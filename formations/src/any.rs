@@ -41,42 +41,32 @@ pub enum FormationSpec {
 }
 
 impl FormationSpec {
-    /// Checks the robot count (≥ 2) and ζ (finite); names the field on failure.
+    /// Checks the robot count (≥ 2) and ζ (finite); names the field on failure. The
+    /// same checks as [`build`](Self::build), which runs them.
+    ///
+    /// # Errors
+    /// As [`build`](Self::build).
     pub fn validate(&self) -> Result<(), ParameterError> {
-        match *self {
-            FormationSpec::PaperPair { zeta } => {
-                formation_core::error::require_finite("formation.zeta", zeta)
-            }
-            FormationSpec::LeaderDistanceAngle { robots, zeta }
-            | FormationSpec::Chain { robots, zeta }
-            | FormationSpec::CentroidAndSpread { robots, zeta } => {
-                if robots < 2 {
-                    return Err(ParameterError::new(
-                        "formation.robots",
-                        robots,
-                        "a formation needs at least 2 robots",
-                    ));
-                }
-                formation_core::error::require_finite("formation.zeta", zeta)
-            }
-        }
+        self.build().map(drop)
     }
 
-    /// Builds the formation. Call [`validate`](Self::validate) first: an unvalidated
-    /// robot count below 2 builds a formation that `FormationController::new` rejects.
-    pub fn build(&self) -> AnyFormation {
-        match *self {
-            FormationSpec::PaperPair { zeta } => AnyFormation::PaperPair(PaperPair { zeta }),
+    /// Builds the formation through its validating constructor ([`PaperPair::new`],
+    /// [`LeaderDistanceAngle::new`], [`Chain::new`], [`CentroidAndSpread::new`]): the
+    /// one place its parameters are checked, so no evaluation checks them again.
+    ///
+    /// # Errors
+    /// Fewer than 2 robots (`formation.robots`) or ζ not finite (`formation.zeta`).
+    pub fn build(&self) -> Result<AnyFormation, ParameterError> {
+        Ok(match *self {
+            FormationSpec::PaperPair { zeta } => AnyFormation::PaperPair(PaperPair::new(zeta)?),
             FormationSpec::LeaderDistanceAngle { robots, zeta } => {
-                AnyFormation::LeaderDistanceAngle(LeaderDistanceAngle::unchecked(robots, zeta))
+                AnyFormation::LeaderDistanceAngle(LeaderDistanceAngle::new(robots, zeta)?)
             }
-            FormationSpec::Chain { robots, zeta } => {
-                AnyFormation::Chain(Chain::unchecked(robots, zeta))
-            }
+            FormationSpec::Chain { robots, zeta } => AnyFormation::Chain(Chain::new(robots, zeta)?),
             FormationSpec::CentroidAndSpread { robots, zeta } => {
-                AnyFormation::CentroidAndSpread(CentroidAndSpread::unchecked(robots, zeta))
+                AnyFormation::CentroidAndSpread(CentroidAndSpread::new(robots, zeta)?)
             }
-        }
+        })
     }
 }
 
@@ -154,5 +144,74 @@ impl FormationMap for AnyFormation {
         ws: &mut Workspace,
     ) -> Result<(), FormationError> {
         dispatch!(self, f => f.acceleration(z1, z2, r, mu, ws))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(kind: &str, robots: usize) -> FormationSpec {
+        match kind {
+            "pair" => FormationSpec::PaperPair { zeta: 0.0 },
+            "leader" => FormationSpec::LeaderDistanceAngle { robots, zeta: 0.0 },
+            "chain" => FormationSpec::Chain { robots, zeta: 0.0 },
+            _ => FormationSpec::CentroidAndSpread { robots, zeta: 0.0 },
+        }
+    }
+
+    /// The constructors are the one check: `build` rejects what `validate` rejects,
+    /// naming the field, and accepts the rest.
+    #[test]
+    fn build_validates_through_the_constructors() {
+        for kind in ["leader", "chain", "centroid"] {
+            for robots in [0, 1] {
+                let e = spec(kind, robots).build().unwrap_err();
+                assert_eq!(e.field, "formation.robots");
+                assert_eq!(spec(kind, robots).validate().unwrap_err(), e);
+            }
+            assert_eq!(spec(kind, 2).build().unwrap().robot_count(), 2);
+        }
+        for zeta in [f64::NAN, f64::INFINITY] {
+            for s in [
+                FormationSpec::PaperPair { zeta },
+                FormationSpec::Chain { robots: 3, zeta },
+            ] {
+                assert_eq!(s.build().unwrap_err().field, "formation.zeta");
+            }
+        }
+    }
+
+    /// Slices of the wrong length are errors, not panics, for every built-in map
+    /// (the robot count itself is not re-checked: the constructor guaranteed it).
+    #[test]
+    fn wrong_lengths_are_errors() {
+        let mut ws = Workspace::new(4);
+        for kind in ["pair", "chain", "leader", "centroid"] {
+            let map = spec(kind, 2).build().unwrap();
+            let ok = [0.3, 0.2, 1.5, -0.4];
+            let short = [0.3, 0.2, 1.5];
+            let mut out4 = [0.0; 4];
+            let mut out3 = [0.0; 3];
+            assert!(map.forward(&short, &mut out4).is_err(), "{kind}");
+            assert!(map.forward(&ok, &mut out3).is_err(), "{kind}");
+            let mut z = [0.0; 4];
+            map.forward(&ok, &mut z).unwrap();
+            assert!(map.inverse(&short, &mut out4).is_err(), "{kind}");
+            assert!(map.inverse(&z, &mut out3).is_err(), "{kind}");
+            assert!(
+                map.jbar_mul(&z, &short, &mut out4, &mut ws).is_err(),
+                "{kind}"
+            );
+            assert!(
+                map.jbar_dot_z2(&z, &short, &mut out4, &mut ws).is_err(),
+                "{kind}"
+            );
+            let (mut z1, mut z2) = ([0.0; 4], [0.0; 4]);
+            assert!(
+                map.state(&ok, &short, &mut z1, &mut z2, &mut ws).is_err(),
+                "{kind}"
+            );
+        }
     }
 }

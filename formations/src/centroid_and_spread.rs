@@ -37,7 +37,6 @@
 //! across the direction ζ.
 
 use crate::MIN_DISTANCE;
-use crate::links::check_len;
 use formation_core::{
     Component, ComponentKind, FormationError, FormationMap, ParameterError, Real, angle_on_branch,
 };
@@ -52,15 +51,15 @@ pub struct CentroidAndSpread {
 impl CentroidAndSpread {
     /// A formation of `n ≥ 2` robots with heading branch start ζ \[rad\].
     ///
+    /// The one place the parameters are checked: every evaluation relies on `n ≥ 2`
+    /// and does not check it again.
+    ///
     /// # Errors
-    /// `n < 2` or ζ not finite.
+    /// `n < 2` or ζ not finite ([`ParameterError`] naming `formation.robots` or
+    /// `formation.zeta`).
     pub fn new(n: usize, zeta: f64) -> Result<Self, ParameterError> {
         crate::links::validate(n, zeta)?;
         Ok(Self { n, zeta })
-    }
-    /// Without validation (for [`FormationSpec::build`](crate::FormationSpec::build)).
-    pub(crate) fn unchecked(n: usize, zeta: f64) -> Self {
-        Self { n, zeta }
     }
     /// ζ \[rad\].
     pub fn zeta(&self) -> f64 {
@@ -95,8 +94,8 @@ impl FormationMap for CentroidAndSpread {
 
     fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
         let n = self.n;
-        check_len("ξ", 2 * n, xi.len())?;
-        check_len("z¹", 2 * n, z.len())?;
+        FormationError::check_len("ξ", 2 * n, xi.len())?;
+        FormationError::check_len("z¹", 2 * n, z.len())?;
         FormationError::check_finite("ξ", xi)?;
         let (dx, dy) = (xi[0] - xi[2], xi[1] - xi[3]);
         let d12 = (dx * dx + dy * dy).sqrt();
@@ -136,8 +135,8 @@ impl FormationMap for CentroidAndSpread {
 
     fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
         let n = self.n;
-        check_len("z¹", 2 * n, z.len())?;
-        check_len("ξ", 2 * n, xi.len())?;
+        FormationError::check_len("z¹", 2 * n, z.len())?;
+        FormationError::check_len("ξ", 2 * n, xi.len())?;
         FormationError::check_finite("z¹", z)?;
         let s = z[3];
         if !(s.re() > 0.0) {

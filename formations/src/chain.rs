@@ -39,15 +39,15 @@ pub struct Chain {
 impl Chain {
     /// A chain of `n ≥ 2` robots with bearing branch start ζ \[rad\].
     ///
+    /// The one place the parameters are checked: every evaluation relies on `n ≥ 2`
+    /// and does not check it again.
+    ///
     /// # Errors
-    /// `n < 2` or ζ not finite.
+    /// `n < 2` or ζ not finite ([`ParameterError`] naming `formation.robots` or
+    /// `formation.zeta`).
     pub fn new(n: usize, zeta: f64) -> Result<Self, ParameterError> {
         links::validate(n, zeta)?;
         Ok(Self { n, zeta })
-    }
-    /// Without validation (for [`FormationSpec::build`](crate::FormationSpec::build)).
-    pub(crate) fn unchecked(n: usize, zeta: f64) -> Self {
-        Self { n, zeta }
     }
     /// ζ \[rad\].
     pub fn zeta(&self) -> f64 {

@@ -9,6 +9,9 @@
 //! the paper's convention (39)-(41) applied link by link. The parent is `i` for the
 //! chain and robot 1 for the leader formation. Every formula here is O(1) per link, so
 //! the maps, their Jacobian products and the fused acceleration (31) are O(n).
+//!
+//! The kernels check slice lengths and the domain of their input, not the robot count:
+//! `n ≥ 2` is guaranteed once, by the maps' constructors ([`validate`]).
 
 use crate::MIN_DISTANCE;
 use formation_core::{FormationError, Real, angle_on_branch};
@@ -102,23 +105,6 @@ impl LinkState {
     }
 }
 
-/// Lengths must match, and a formation has at least 2 robots (an unvalidated
-/// `FormationSpec` may build one with fewer: it is rejected here, not by a panic).
-pub(crate) fn check_len(
-    what: &'static str,
-    expected: usize,
-    got: usize,
-) -> Result<(), FormationError> {
-    if expected < 4 {
-        return Err(FormationError::Dimension {
-            what: "robots (at least 2)",
-            expected: 2,
-            got: expected / 2,
-        });
-    }
-    FormationError::check_len(what, expected, got)
-}
-
 /// φ₁: `z = [x1, y1, d_2, θ_2, …, d_n, θ_n]` where link `j` joins robot `j` to its parent.
 pub(crate) fn forward<T: Real>(
     top: Topology,
@@ -127,8 +113,8 @@ pub(crate) fn forward<T: Real>(
     xi: &[T],
     z: &mut [T],
 ) -> Result<(), FormationError> {
-    check_len("ξ", 2 * n, xi.len())?;
-    check_len("z¹", 2 * n, z.len())?;
+    FormationError::check_len("ξ", 2 * n, xi.len())?;
+    FormationError::check_len("z¹", 2 * n, z.len())?;
     FormationError::check_finite("ξ", xi)?;
     z[0] = xi[0];
     z[1] = xi[1];
@@ -146,7 +132,7 @@ pub(crate) fn forward<T: Real>(
 
 /// Checks the domain of φ₁⁻¹: every distance finite and > 0, every angle finite.
 pub(crate) fn check_inverse_domain<T: Real>(n: usize, z: &[T]) -> Result<(), FormationError> {
-    check_len("z¹", 2 * n, z.len())?;
+    FormationError::check_len("z¹", 2 * n, z.len())?;
     FormationError::check_finite("z¹", z)?;
     for j in 1..n {
         let d = z[2 * j].re();
@@ -169,7 +155,7 @@ pub(crate) fn inverse<T: Real>(
     xi: &mut [T],
 ) -> Result<(), FormationError> {
     check_inverse_domain(n, z)?;
-    check_len("ξ", 2 * n, xi.len())?;
+    FormationError::check_len("ξ", 2 * n, xi.len())?;
     xi[0] = z[0];
     xi[1] = z[1];
     for j in 1..n {
@@ -193,8 +179,8 @@ pub(crate) fn state(
     z2: &mut [f64],
 ) -> Result<(), FormationError> {
     forward(top, n, zeta, xi, z1)?;
-    check_len("ξ̇", 2 * n, xi_dot.len())?;
-    check_len("z²", 2 * n, z2.len())?;
+    FormationError::check_len("ξ̇", 2 * n, xi_dot.len())?;
+    FormationError::check_len("z²", 2 * n, z2.len())?;
     FormationError::check_finite("ξ̇", xi_dot)?;
     z2[0] = xi_dot[0];
     z2[1] = xi_dot[1];
@@ -221,7 +207,8 @@ pub(crate) fn jbar_mul(
     out: &mut [f64],
 ) -> Result<(), FormationError> {
     check_inverse_domain(n, z1)?;
-    check_len("r", 2 * n, r.len())?;
+    FormationError::check_len("r", 2 * n, r.len())?;
+    FormationError::check_len("J̄ r", 2 * n, out.len())?;
     out[0] = r[0];
     out[1] = r[1];
     for j in 1..n {
@@ -245,10 +232,10 @@ pub(crate) fn acceleration(
     mu: &mut [f64],
 ) -> Result<(), FormationError> {
     check_inverse_domain(n, z1)?;
-    check_len("z²", 2 * n, z2.len())?;
-    check_len("μ", 2 * n, mu.len())?;
+    FormationError::check_len("z²", 2 * n, z2.len())?;
+    FormationError::check_len("μ", 2 * n, mu.len())?;
     if let Some(r) = r {
-        check_len("r", 2 * n, r.len())?;
+        FormationError::check_len("r", 2 * n, r.len())?;
         mu[0] = r[0];
         mu[1] = r[1];
     } else {
@@ -286,6 +273,7 @@ pub(crate) fn components(top: Topology, n: usize, zeta: f64) -> Vec<formation_co
     v
 }
 
+/// The constructors' check: `n ≥ 2` robots and a finite branch start ζ \[rad\].
 pub(crate) fn validate(n: usize, zeta: f64) -> Result<(), formation_core::ParameterError> {
     if n < 2 {
         return Err(formation_core::ParameterError::new(

@@ -17,7 +17,8 @@
 use crate::MIN_DISTANCE;
 use crate::links::LinkState;
 use formation_core::{
-    Component, ComponentKind, FormationError, FormationMap, Real, Workspace, angle_on_branch,
+    Component, ComponentKind, FormationError, FormationMap, ParameterError, Real, Workspace,
+    angle_on_branch,
 };
 
 /// The two-robot formation of (39)-(41), with branch start ζ \[rad\] for θc.
@@ -34,6 +35,15 @@ impl Default for PaperPair {
 }
 
 impl PaperPair {
+    /// The pair with branch start ζ \[rad\] for θc.
+    ///
+    /// # Errors
+    /// ζ not finite ([`ParameterError`] naming `formation.zeta`).
+    pub fn new(zeta: f64) -> Result<Self, ParameterError> {
+        formation_core::error::require_finite("formation.zeta", zeta)?;
+        Ok(Self { zeta })
+    }
+
     /// J̄(z¹) of (41), hand-written (row-major 4 × 4).
     pub fn jbar_analytic(z1: &[f64]) -> [[f64; 4]; 4] {
         let (d, th) = (z1[0], z1[3]);
@@ -45,6 +55,11 @@ impl PaperPair {
             [-s, 0.0, 1.0, -d * c],
         ]
     }
+}
+
+/// Every slice of the pair holds `2n = 4` values.
+fn check_len(what: &'static str, v: usize) -> Result<(), FormationError> {
+    FormationError::check_len(what, 4, v)
 }
 
 fn check_inverse_domain(d: f64) -> Result<(), FormationError> {
@@ -75,6 +90,8 @@ impl FormationMap for PaperPair {
 
     /// Eqs. (39)-(40).
     fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
+        check_len("ξ", xi.len())?;
+        check_len("z¹", z.len())?;
         let (dx, dy) = (xi[0] - xi[2], xi[1] - xi[3]);
         let d = (dx * dx + dy * dy).sqrt();
         FormationError::check_separated(1, 2, d.re(), MIN_DISTANCE)?;
@@ -87,6 +104,8 @@ impl FormationMap for PaperPair {
 
     /// The inverse of (39)-(40).
     fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
+        check_len("z¹", z.len())?;
+        check_len("ξ", xi.len())?;
         check_inverse_domain(z[0].re())?;
         let (d, th) = (z[0], z[3]);
         xi[0] = z[1];
@@ -106,6 +125,8 @@ impl FormationMap for PaperPair {
         _ws: &mut Workspace,
     ) -> Result<(), FormationError> {
         self.forward(xi, z1)?;
+        check_len("ξ̇", xi_dot.len())?;
+        check_len("z²", z2.len())?;
         let l = LinkState::new(
             xi[0] - xi[2],
             xi[1] - xi[3],
@@ -127,6 +148,9 @@ impl FormationMap for PaperPair {
         out: &mut [f64],
         _ws: &mut Workspace,
     ) -> Result<(), FormationError> {
+        check_len("z¹", z1.len())?;
+        check_len("r", r.len())?;
+        check_len("J̄ r", out.len())?;
         check_inverse_domain(z1[0])?;
         let (d, (s, c)) = (z1[0], z1[3].sin_cos());
         out[0] = r[1];
@@ -145,6 +169,9 @@ impl FormationMap for PaperPair {
         out: &mut [f64],
         _ws: &mut Workspace,
     ) -> Result<(), FormationError> {
+        check_len("z¹", z1.len())?;
+        check_len("z²", z2.len())?;
+        check_len("J̄̇ z²", out.len())?;
         check_inverse_domain(z1[0])?;
         // robot 2's row is the link's acceleration with d̈ = θ̈ = 0
         let (ax, ay) = LinkState::polar(z1[0], z1[3], z2[0], z2[3]).acceleration(0.0, 0.0);

@@ -326,7 +326,7 @@ fn snapshot_rows(t: &[f64], step: f64) -> Vec<usize> {
 /// Each robot's desired point φ₁⁻¹(z¹_d(t)) (28), when the formation is known.
 fn desired_paths(data: &RunData, info: &RunInfo) -> Option<Vec<Vec<(f64, f64)>>> {
     let setup = info.setup.as_ref()?;
-    let map = setup.formation.build();
+    let map = setup.formation.build().ok()?;
     let (n, m) = (map.robot_count(), map.dim());
     if n != data.robots.len() || m != data.states.len() {
         return None;

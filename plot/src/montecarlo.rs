@@ -376,7 +376,7 @@ fn histogram_panel<DB: DrawingBackend>(
 /// (every run follows the same reference).
 fn desired_paths(base: &Scenario, paths: &[&RunPath]) -> Option<Vec<Vec<(f64, f64)>>> {
     let path = paths.first()?;
-    let map = RunSetup::from_scenario(base).ok()?.formation.build();
+    let map = RunSetup::from_scenario(base).ok()?.formation.build().ok()?;
     let (n, m) = (map.robot_count(), map.dim());
     if n != path.h.len() {
         return None;

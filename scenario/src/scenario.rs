@@ -207,8 +207,11 @@ impl FormationSource for FormationSpec {
     fn validate(&self) -> Result<(), ParameterError> {
         FormationSpec::validate(self)
     }
+    /// # Panics
+    /// If [`validate`](FormationSource::validate) fails: `build` is called after it
+    /// succeeded, and the built-in constructors check the same values.
     fn build(&self) -> AnyFormation {
-        FormationSpec::build(self)
+        FormationSpec::build(self).expect("FormationSource::build is called after validate")
     }
     fn builtin(&self) -> Option<FormationSpec> {
         Some(self.clone())

@@ -286,8 +286,8 @@ fn two_robots_are_the_paper_pair() {
     }
 }
 
-/// A scenario spec with too few robots is rejected by `validate`, and a map built from
-/// it anyway returns errors instead of panicking.
+/// A scenario spec with too few robots is rejected by `validate`, and building a map
+/// from it anyway is the same error (the constructors validate, once), never a map.
 #[test]
 fn too_few_robots_are_errors() {
     use formations::FormationSpec;
@@ -299,13 +299,16 @@ fn too_few_robots_are_errors() {
         ] {
             let e = spec.validate().unwrap_err();
             assert_eq!(e.field, "formation.robots");
-            let map = spec.build();
-            let m = map.dim();
-            let (xi, mut z) = (vec![0.5; m], vec![0.0; m]);
-            assert!(map.forward(&xi, &mut z).is_err(), "{spec:?}");
-            assert!(map.inverse(&xi, &mut z).is_err(), "{spec:?}");
+            let e = spec.build().unwrap_err();
+            assert_eq!(e.field, "formation.robots", "{spec:?}");
         }
     }
+    let e = FormationSpec::PaperPair {
+        zeta: f64::INFINITY,
+    }
+    .build()
+    .unwrap_err();
+    assert_eq!(e.field, "formation.zeta");
     assert!(Chain::new(1, 0.0).is_err());
     assert!(CentroidAndSpread::new(2, f64::NAN).is_err());
 }
