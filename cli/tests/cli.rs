@@ -20,10 +20,10 @@ fn default_run_writes_the_paper_results() {
     );
     let csv = std::fs::read_to_string(dir.join("out/paper/trajectory.csv")).unwrap();
     let header = csv.lines().next().unwrap();
-    // the contract columns, then the per-robot saturation flags
+    // the contract columns, then the per-robot saturation flags and desired points
     assert_eq!(
         header,
-        "t,x1,y1,psi1,u1,w1,u_ref1,w_ref1,x2,y2,psi2,u2,w2,u_ref2,w_ref2,z1,z1_des,z2,z2_des,z3,z3_des,z4,z4_des,sat1,sat2"
+        "t,x1,y1,psi1,u1,w1,u_ref1,w_ref1,x2,y2,psi2,u2,w2,u_ref2,w_ref2,z1,z1_des,z2,z2_des,z3,z3_des,z4,z4_des,sat1,sat2,x1_des,y1_des,x2_des,y2_des"
     );
     // one row per control period over 30 s, plus the header
     assert_eq!(csv.lines().count(), 302);

@@ -119,7 +119,8 @@ fn resize<T: Copy>(v: &mut Vec<T>, n: usize, fill: T) {
 /// - `components()` has length [`dim`](Self::dim) = `2 · robot_count()` and marks every
 ///   angle with its branch, so the controller wraps its error.
 ///
-/// Only these four are required; the Jacobian methods have exact automatic defaults.
+/// Only these four are required; the Jacobian methods have exact automatic defaults,
+/// and [`links`](Self::links) (what the pictures draw) defaults to a chain.
 pub trait FormationMap: Send + Sync {
     /// Number of robots `n`.
     fn robot_count(&self) -> usize;
@@ -136,6 +137,18 @@ pub trait FormationMap: Send + Sync {
     /// Dimension `m = 2n` of `ξ` and `z¹`.
     fn dim(&self) -> usize {
         2 * self.robot_count()
+    }
+
+    /// The robot pairs `[i, j]` (1-based, `i ≠ j`, both in `1..=n`) that the formation
+    /// links: what the pictures draw between the robots, recorded with every run
+    /// (`setup.links` of `summary.json`), so that a run is redrawn without knowing the
+    /// map's type.
+    ///
+    /// Default: a chain `1–2, 2–3, …, (n−1)–n`. Override it to show the map's real
+    /// structure: the pairs whose distance or bearing it holds (a star around a leader),
+    /// or the outline of a shape (a closed ring `…, n–1`).
+    fn links(&self) -> Vec<[usize; 2]> {
+        (1..self.robot_count()).map(|i| [i, i + 1]).collect()
     }
 
     /// `z¹ = φ₁(ξ)` and `z² = J(ξ)ξ̇` (27, 38) at once. Default: one dual evaluation.

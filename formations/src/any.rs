@@ -101,6 +101,9 @@ impl FormationMap for AnyFormation {
     fn components(&self) -> Vec<Component> {
         dispatch!(self, f => f.components())
     }
+    fn links(&self) -> Vec<[usize; 2]> {
+        dispatch!(self, f => f.links())
+    }
     fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
         dispatch!(self, f => f.forward(xi, z))
     }
@@ -157,6 +160,45 @@ mod tests {
             "leader" => FormationSpec::LeaderDistanceAngle { robots, zeta: 0.0 },
             "chain" => FormationSpec::Chain { robots, zeta: 0.0 },
             _ => FormationSpec::CentroidAndSpread { robots, zeta: 0.0 },
+        }
+    }
+
+    /// Every built-in formation's links are the pairs its map holds: the pair's one
+    /// link, the chain's consecutive robots, the leader's star, the centroid-and-spread
+    /// outline (closed from robot n back to 1).
+    #[test]
+    fn links_reflect_each_maps_structure() {
+        let links = |kind, n| spec(kind, n).build().unwrap().links();
+        assert_eq!(links("pair", 2), vec![[1, 2]]);
+        assert_eq!(links("chain", 4), vec![[1, 2], [2, 3], [3, 4]]);
+        assert_eq!(links("leader", 4), vec![[1, 2], [1, 3], [1, 4]]);
+        assert_eq!(links("centroid", 4), vec![[1, 2], [2, 3], [3, 4], [4, 1]]);
+        assert_eq!(links("centroid", 2), vec![[1, 2]]);
+        // the link formations: one link per distance component d{p}_{j}
+        for kind in ["chain", "leader"] {
+            let map = spec(kind, 5).build().unwrap();
+            let names: Vec<String> = map
+                .links()
+                .iter()
+                .map(|[p, j]| format!("d{p}_{j}"))
+                .collect();
+            let distances: Vec<String> = map
+                .components()
+                .into_iter()
+                .map(|c| c.name)
+                .filter(|n| n.starts_with('d'))
+                .collect();
+            assert_eq!(names, distances, "{kind}");
+        }
+        // every pair is in range and joins two different robots
+        for kind in ["pair", "chain", "leader", "centroid"] {
+            for n in [2, 3, 7] {
+                let map = spec(kind, n).build().unwrap();
+                let m = map.robot_count();
+                for [i, j] in map.links() {
+                    assert!(i != j && (1..=m).contains(&i) && (1..=m).contains(&j));
+                }
+            }
         }
     }
 

@@ -72,6 +72,18 @@ impl FormationMap for CentroidAndSpread {
         self.n
     }
 
+    /// The outline of the group, a closed ring `1–2, 2–3, …, n–1` (just `1–2` for two
+    /// robots): the map holds the whole shape rather than particular pairs, and its
+    /// first edge `1–2` carries the heading.
+    fn links(&self) -> Vec<[usize; 2]> {
+        let n = self.n;
+        let mut v: Vec<[usize; 2]> = (1..n).map(|i| [i, i + 1]).collect();
+        if n > 2 {
+            v.push([n, 1]);
+        }
+        v
+    }
+
     fn components(&self) -> Vec<Component> {
         let mut v = vec![
             Component::new("cx", ComponentKind::Position),

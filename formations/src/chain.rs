@@ -64,6 +64,10 @@ macro_rules! link_formation {
             fn components(&self) -> Vec<Component> {
                 links::components($top, self.n, self.zeta)
             }
+            /// Each robot `j ≥ 2` with the robot its link hangs on: `[p(j), j]`.
+            fn links(&self) -> Vec<[usize; 2]> {
+                links::pairs($top, self.n)
+            }
             fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
                 links::forward($top, self.n, self.zeta, xi, z)
             }

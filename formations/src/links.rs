@@ -253,6 +253,11 @@ pub(crate) fn acceleration(
     Ok(())
 }
 
+/// The linked pairs `[p(j), j]` (1-based), one per link `d{p}_{j}, theta{p}_{j}`.
+pub(crate) fn pairs(top: Topology, n: usize) -> Vec<[usize; 2]> {
+    (1..n).map(|j| [top.parent(j) + 1, j + 1]).collect()
+}
+
 /// Components `x1, y1, d{p}_{j}, theta{p}_{j}` (1-based robot numbers).
 pub(crate) fn components(top: Topology, n: usize, zeta: f64) -> Vec<formation_core::Component> {
     use formation_core::{Component, ComponentKind};

@@ -79,6 +79,11 @@ impl FormationMap for PaperPair {
         2
     }
 
+    /// The one link, `d12` and `θc`: `[[1, 2]]`.
+    fn links(&self) -> Vec<[usize; 2]> {
+        vec![[1, 2]]
+    }
+
     fn components(&self) -> Vec<Component> {
         vec![
             Component::new("d12", ComponentKind::Length),

@@ -1,5 +1,8 @@
-//! What the plots read: `trajectory.csv` (the header contract of `formation_scenario::run::csv_header`)
-//! and `summary.json` (names, units, bounds, settle time and the run's [`RunSetup`]).
+//! What the plots read: `trajectory.csv` (the header contract of `formation_scenario::run::csv_header`,
+//! and when present the desired points `x{i}_des, y{i}_des` of
+//! `formation_scenario::run::desired_header`) and `summary.json` (names, units, bounds,
+//! settle time and the run's [`RunSetup`]: limits and links). Nothing here depends on the
+//! formation's type.
 
 use super::PlotError;
 use formation_core::wrap_to_pi;
@@ -27,6 +30,10 @@ pub struct RobotTrace {
     pub w_ref: Vec<f64>,
     /// Saturation flags, when the CSV has a `saturated{i}` or `sat{i}` column.
     pub saturated: Option<Vec<bool>>,
+    /// The desired point `φ₁⁻¹(z¹_d(t))` (eq. 28) `(x, y)` \[m\] per row, when the CSV has
+    /// `x{i}_des` and `y{i}_des` (runs written before these columns have not); `NaN`
+    /// where `z¹_d` left the map's domain.
+    pub desired: Option<Vec<(f64, f64)>>,
 }
 
 /// One formation state's columns `z{k}`, `z{k}_des`.
@@ -53,7 +60,8 @@ const ROBOT_COLUMNS: [&str; 7] = ["x", "y", "psi", "u", "w", "u_ref", "w_ref"];
 
 impl RunData {
     /// Reads `trajectory.csv`. Columns are found by name, so extra columns (anywhere) are
-    /// ignored; robots are `1..` while `x{i}` exists, states `1..` while `z{k}` exists.
+    /// ignored; robots are `1..` while `x{i}` exists, states `1..` while `z{k}` exists;
+    /// robot i's desired points are read when both `x{i}_des` and `y{i}_des` exist.
     ///
     /// # Errors
     /// A missing file, a missing column of the contract, or a cell that is not a number
@@ -87,6 +95,7 @@ impl RunData {
         let t_col = col("t")?;
         let mut robot_cols = Vec::new();
         let mut sat_cols = Vec::new();
+        let mut des_cols = Vec::new();
         for i in 1.. {
             if !index.contains_key(format!("x{i}").as_str()) {
                 break;
@@ -101,6 +110,12 @@ impl RunData {
                     .get(format!("saturated{i}").as_str())
                     .or_else(|| index.get(format!("sat{i}").as_str()))
                     .copied(),
+            );
+            des_cols.push(
+                index
+                    .get(format!("x{i}_des").as_str())
+                    .copied()
+                    .zip(index.get(format!("y{i}_des").as_str()).copied()),
             );
         }
         if robot_cols.is_empty() {
@@ -121,9 +136,12 @@ impl RunData {
             robots: vec![RobotTrace::default(); robot_cols.len()],
             states: vec![StateTrace::default(); state_cols.len()],
         };
-        for (r, s) in data.robots.iter_mut().zip(&sat_cols) {
+        for ((r, s), d) in data.robots.iter_mut().zip(&sat_cols).zip(&des_cols) {
             if s.is_some() {
                 r.saturated = Some(Vec::new());
+            }
+            if d.is_some() {
+                r.desired = Some(Vec::new());
             }
         }
         for record in reader.records() {
@@ -144,7 +162,16 @@ impl RunData {
                 })
             };
             data.t.push(num(t_col)?);
-            for ((trace, cols), sat) in data.robots.iter_mut().zip(&robot_cols).zip(&sat_cols) {
+            for (((trace, cols), sat), des) in data
+                .robots
+                .iter_mut()
+                .zip(&robot_cols)
+                .zip(&sat_cols)
+                .zip(&des_cols)
+            {
+                if let (Some((cx, cy)), Some(points)) = (des, trace.desired.as_mut()) {
+                    points.push((num(*cx)?, num(*cy)?));
+                }
                 trace.x.push(num(cols[0])?);
                 trace.y.push(num(cols[1])?);
                 trace.psi.push(num(cols[2])?);

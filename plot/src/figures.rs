@@ -2,7 +2,6 @@
 
 use super::data::{RunData, RunInfo};
 use super::{FONT, Figure, PanelInfo, PlotError, SeriesInfo};
-use formation_core::FormationMap;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -232,6 +231,7 @@ pub(super) fn panel_info<DB: DrawingBackend>(
         pixel_min: chart.backend_coord(&(x.0, y.0)),
         pixel_max: chart.backend_coord(&(x.1, y.1)),
         series,
+        links: Vec::new(),
     }
 }
 
@@ -323,27 +323,36 @@ fn snapshot_rows(t: &[f64], step: f64) -> Vec<usize> {
     rows
 }
 
-/// Each robot's desired point φ₁⁻¹(z¹_d(t)) (28), when the formation is known.
-fn desired_paths(data: &RunData, info: &RunInfo) -> Option<Vec<Vec<(f64, f64)>>> {
-    let setup = info.setup.as_ref()?;
-    let map = setup.formation.build().ok()?;
-    let (n, m) = (map.robot_count(), map.dim());
-    if n != data.robots.len() || m != data.states.len() {
+/// Each robot's desired path φ₁⁻¹(z¹_d(t)) (28), from the CSV's `x{i}_des, y{i}_des`
+/// columns (rows outside the map's domain, `NaN`, are left out); None when the CSV has
+/// none (runs written before them), an empty path for a robot without them.
+fn desired_paths(data: &RunData) -> Option<Vec<Vec<(f64, f64)>>> {
+    if data.robots.iter().all(|r| r.desired.is_none()) {
         return None;
     }
-    let mut paths = vec![Vec::with_capacity(data.t.len()); n];
-    let (mut z, mut xi) = (vec![0.0; m], vec![0.0; m]);
-    for row in 0..data.t.len() {
-        for (k, s) in data.states.iter().enumerate() {
-            z[k] = s.z_des[row];
-        }
-        if map.inverse::<f64>(&z, &mut xi).is_ok() {
-            for (i, p) in paths.iter_mut().enumerate() {
-                p.push((xi[2 * i], xi[2 * i + 1]));
-            }
-        }
+    Some(
+        data.robots
+            .iter()
+            .map(|r| {
+                r.desired
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    .collect()
+            })
+            .collect(),
+    )
+}
+
+/// The links drawn: the run's `setup.links` (the map's `FormationMap::links`), else a
+/// chain `1–2, …, (n−1)–n`; only pairs of two different robots that exist.
+fn links_drawn(info: &RunInfo, n: usize) -> Vec<[usize; 2]> {
+    let valid = |[a, b]: &[usize; 2]| a != b && (1..=n).contains(a) && (1..=n).contains(b);
+    match &info.setup {
+        Some(s) => s.links.iter().copied().filter(valid).collect(),
+        None => (1..n).map(|i| [i, i + 1]).collect(),
     }
-    Some(paths)
 }
 
 fn title_suffix(info: &RunInfo) -> String {
@@ -371,7 +380,7 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
         .iter()
         .map(|r| r.x.iter().copied().zip(r.y.iter().copied()).collect())
         .collect();
-    let desired = desired_paths(data, info);
+    let desired = desired_paths(data);
     let all: Vec<(f64, f64)> = paths
         .iter()
         .chain(desired.iter().flatten())
@@ -394,7 +403,7 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
         series.push(draw_line(&mut chart, label, color(i), 3, p)?);
     }
     if let Some(desired) = &desired {
-        draw_desired_paths(&mut chart, desired, (7, 7), 1)?;
+        series.extend(draw_desired_paths(&mut chart, desired, (7, 7), 1)?);
     }
 
     // Robots at regular intervals: links, circles with heading, time labels.
@@ -402,17 +411,11 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
     let step = snapshot_step(duration.max(1e-9), 8);
     let rows = snapshot_rows(&data.t, step);
     let heading = 18.0 * scale; // 18 px long heading marks
-    let links = info
-        .setup
-        .as_ref()
-        .map(|s| s.links.clone())
-        .unwrap_or_else(|| (1..data.robots.len()).map(|i| [i, i + 1]).collect());
+    let links = links_drawn(info, data.robots.len());
     let pos = |i: usize, row: usize| (data.robots[i].x[row], data.robots[i].y[row]);
-    let n = data.robots.len();
-    let valid = |[a, b]: [usize; 2]| (1..=n).contains(&a) && (1..=n).contains(&b);
     let mut link_legend = false;
     for &row in &rows {
-        for &l in links.iter().filter(|l| valid(**l)) {
+        for &l in &links {
             let s = chart
                 .draw_series(std::iter::once(PathElement::new(
                     vec![pos(l[0] - 1, row), pos(l[1] - 1, row)],
@@ -459,7 +462,9 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
             .map_err(de)?;
     }
     draw_legend(&mut chart, legend_corner(x, y, &all))?;
-    Ok(vec![panel_info(&chart, &title, x, y, series)])
+    let mut panel = panel_info(&chart, &title, x, y, series);
+    panel.links = links;
+    Ok(vec![panel])
 }
 
 /// Components grouped by unit: (unit, axis description, component indices).
@@ -715,15 +720,21 @@ pub(crate) fn commands<DB: DrawingBackend>(
 }
 
 /// Each robot's desired path `φ₁⁻¹(z¹_d)` (28), dashed (`dash` = drawn, gap in px) in the
-/// dark shade of its colour, `width` px, with its legend entry.
+/// dark shade of its colour, `width` px, with its legend entry; returns what each shows
+/// (robots without a desired path are skipped).
 pub(super) fn draw_desired_paths<DB: DrawingBackend>(
     chart: &mut Chart<'_, DB>,
     desired: &[Vec<(f64, f64)>],
     dash: (u32, u32),
     width: u32,
-) -> R<()> {
+) -> R<Vec<SeriesInfo>> {
+    let mut infos = Vec::new();
     for (i, p) in desired.iter().enumerate() {
+        if p.is_empty() {
+            continue;
+        }
         let c = dark(color(i));
+        let label = format!("robot {} desired, φ₁⁻¹(z¹_d)", i + 1);
         chart
             .draw_series(DashedLineSeries::new(
                 p.iter().copied(),
@@ -732,10 +743,11 @@ pub(super) fn draw_desired_paths<DB: DrawingBackend>(
                 c.stroke_width(width),
             ))
             .map_err(de)?
-            .label(format!("robot {} desired, φ₁⁻¹(z¹_d)", i + 1))
+            .label(label.clone())
             .legend(line_legend(c, width));
+        infos.push(series_info(label, c, p));
     }
-    Ok(())
+    Ok(infos)
 }
 
 /// A time-series panel over `x` (time [s]) and `y`, with its caption, axis descriptions

@@ -4,6 +4,12 @@
 //!   path `φ₁⁻¹(z¹_d(t))` (eq. 28), and the robots drawn as circles with their heading at
 //!   regular intervals, joined by the formation's links (the paper's Fig. 4). Equal
 //!   aspect ratio.
+//!
+//! Everything is drawn from data alone, so any run is redrawn, a user's formation
+//! included, without knowing its type: the desired paths are the `x{i}_des, y{i}_des`
+//! columns of `trajectory.csv` (a CSV without them, written by an earlier version, is
+//! drawn without desired paths) and the links are `setup.links` of `summary.json` (the
+//! map's `FormationMap::links`).
 //! - `errors.svg`/`.png`: each formation-state error `z¹_d − z¹` against time (angles
 //!   wrapped into (−π, π]), distances/positions \[m\] and angles \[rad\] on separate axes,
 //!   with the settle time and the bounds marked, and a zoom on `t ≥ settle time`
@@ -122,8 +128,12 @@ pub struct PanelInfo {
     pub pixel_min: (i32, i32),
     /// Pixel position of `(x_range.1, y_range.1)` (upper right corner).
     pub pixel_max: (i32, i32),
-    /// The data lines drawn (not bounds, limits or markers).
+    /// The data lines drawn (not bounds, limits or markers): on the trajectory panel
+    /// each robot's path of h, then each desired path `φ₁⁻¹(z¹_d)` (28) the CSV holds.
     pub series: Vec<SeriesInfo>,
+    /// The robot pairs (1-based) joined by formation links in the snapshots (the
+    /// trajectory panel; empty on the others): the run's `setup.links`, else a chain.
+    pub links: Vec<[usize; 2]>,
 }
 
 /// A figure written as SVG and PNG.

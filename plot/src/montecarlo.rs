@@ -15,10 +15,11 @@ use super::figures::{
     BOUND, Chart, Draw, MARGIN, R, X_LABEL, Y_LABEL, color, de, draw_desired_paths, draw_legend,
     extent, legend_corner, line_legend, pad, panel_info, render_svg_png, series_info,
 };
-use super::{FONT, Figure, PanelInfo, PlotError, RunSetup, SeriesInfo, register_fonts};
+use super::{FONT, Figure, PanelInfo, PlotError, SeriesInfo, register_fonts};
 use formation_core::FormationMap;
 use formation_scenario::Scenario;
 use formation_scenario::montecarlo::{MonteCarloSummary, PATH_RUNS, RunPath, RunResult, Tally};
+use formation_scenario::scenario::FormationSource;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -58,9 +59,12 @@ pub struct McFigures {
 }
 
 /// Counts of `values` in `bins` equal bins over `[lo, hi]` (the last closed). Values
-/// outside, or not finite, are not counted.
+/// outside, or not finite, are not counted (and none with `bins = 0`).
 pub fn bin_counts(values: &[f64], lo: f64, hi: f64, bins: usize) -> Vec<usize> {
     let mut counts = vec![0; bins];
+    if bins == 0 {
+        return counts;
+    }
     let w = (hi - lo) / bins as f64;
     for &v in values {
         if !(v.is_finite() && v >= lo && v <= hi) {
@@ -150,13 +154,14 @@ pub fn histograms_of(tally: &Tally) -> Vec<Histogram> {
     out
 }
 
-/// Draws both figures into `dir` from the study's results.
+/// Draws both figures into `dir` from the study's results. Any formation source works:
+/// the desired paths are `φ₁⁻¹(z¹_d)` of the base scenario's own map.
 ///
 /// # Errors
 /// Drawing or writing failed.
-pub fn plot_montecarlo(
+pub fn plot_montecarlo<F: FormationSource>(
     dir: &Path,
-    base: &Scenario,
+    base: &Scenario<F>,
     results: &[RunResult],
     summary: &MonteCarloSummary,
 ) -> Result<McFigures, PlotError> {
@@ -173,9 +178,9 @@ pub fn plot_montecarlo(
 ///
 /// # Errors
 /// Drawing or writing failed.
-pub fn plot_study(
+pub fn plot_study<F: FormationSource>(
     dir: &Path,
-    base: &Scenario,
+    base: &Scenario<F>,
     tally: &Tally,
     paths: &[&RunPath],
     summary: &MonteCarloSummary,
@@ -373,10 +378,15 @@ fn histogram_panel<DB: DrawingBackend>(
 }
 
 /// The desired path of each robot, φ₁⁻¹(z¹_d(t)) (28), from the first recorded run
-/// (every run follows the same reference).
-fn desired_paths(base: &Scenario, paths: &[&RunPath]) -> Option<Vec<Vec<(f64, f64)>>> {
+/// (every run follows the same reference), by the base scenario's map, whatever its
+/// type (a validated scenario's map: the study ran it).
+fn desired_paths<F: FormationSource>(
+    base: &Scenario<F>,
+    paths: &[&RunPath],
+) -> Option<Vec<Vec<(f64, f64)>>> {
     let path = paths.first()?;
-    let map = RunSetup::from_scenario(base).ok()?.formation.build().ok()?;
+    base.validate().ok()?;
+    let map = base.formation_map();
     let (n, m) = (map.robot_count(), map.dim());
     if n != path.h.len() {
         return None;
@@ -460,7 +470,7 @@ fn draw_paths<DB: DrawingBackend>(
         series.extend(info);
     }
     if let Some(desired) = desired {
-        draw_desired_paths(&mut chart, desired, (8, 6), 2)?;
+        series.extend(draw_desired_paths(&mut chart, desired, (8, 6), 2)?);
         pts.extend(desired.iter().flatten().copied());
     }
     draw_legend(&mut chart, legend_corner(x, y, &pts))?;

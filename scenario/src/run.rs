@@ -8,7 +8,9 @@
 
 use crate::scenario::{Bounds, FormationSource, Scenario};
 use formation_core::io::{AtomicFile, Num};
-use formation_core::{Component, ComponentKind, FormationMap, Observer, SimError, Snapshot};
+use formation_core::{
+    Component, ComponentKind, FormationError, FormationMap, Observer, SimError, Snapshot,
+};
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -109,9 +111,21 @@ pub struct Summary {
     pub setup: Option<crate::setup::RunSetup>,
 }
 
+/// φ₁⁻¹ (28) of a run's formation, `z¹ ↦ ξ`, for `f64`.
+type Inverse = Box<dyn Fn(&[f64], &mut [f64]) -> Result<(), FormationError> + Send + Sync>;
+
+/// φ₁⁻¹ of a run's formation with its output buffer: each row's desired points (28).
+struct DesiredPoints {
+    inverse: Inverse,
+    /// `ξ_d = φ₁⁻¹(z¹_d)`, `2n` values (allocated once).
+    xi: Vec<f64>,
+}
+
 /// An observer that streams `trajectory.csv` and accumulates error statistics.
 pub struct Recorder {
     csv: Option<AtomicFile>,
+    /// Present when the recorder knows the formation map: the `x{i}_des, y{i}_des` columns.
+    desired: Option<DesiredPoints>,
     path: PathBuf,
     components: Vec<Component>,
     settle: f64,
@@ -142,6 +156,16 @@ pub fn saturation_header(robots: usize) -> Vec<String> {
     (1..=robots).map(|i| format!("sat{i}")).collect()
 }
 
+/// Columns appended after [`saturation_header`] by a recorder that knows the formation
+/// map ([`Recorder::for_formation`]): `x{i}_des, y{i}_des`, robot i's desired output point
+/// `φ₁⁻¹(z¹_d(t))` (eq. 28) \[m\], one pair per robot. `NaN` in a row where `z¹_d(t)` lies
+/// outside the domain of φ₁⁻¹.
+pub fn desired_header(robots: usize) -> Vec<String> {
+    (1..=robots)
+        .flat_map(|i| [format!("x{i}_des"), format!("y{i}_des")])
+        .collect()
+}
+
 /// The header of `trajectory.csv`: `t`, per robot `x{i},y{i},psi{i},u{i},w{i},u_ref{i},w_ref{i}`,
 /// per formation state `z{k},z{k}_des`.
 pub fn csv_header(robots: usize, states: usize) -> Vec<String> {
@@ -159,9 +183,12 @@ pub fn csv_header(robots: usize, states: usize) -> Vec<String> {
 }
 
 impl Recorder {
-    /// A recorder writing `dir/trajectory.csv` (or only statistics when `dir` is None).
-    /// The CSV goes to a temporary file; [`finish_parts`](Self::finish_parts) hands it
-    /// back uncommitted, [`finish`](Self::finish) renames it into place.
+    /// A recorder writing `dir/trajectory.csv` (or only statistics when `dir` is None)
+    /// with the columns [`csv_header`] and [`saturation_header`]: without the formation
+    /// map it cannot write the desired points ([`desired_header`]); runs use
+    /// [`for_formation`](Self::for_formation). The CSV goes to a temporary file;
+    /// [`finish_parts`](Self::finish_parts) hands it back uncommitted,
+    /// [`finish`](Self::finish) renames it into place.
     ///
     /// Every observed period first checks [`crate::interrupt::requested`]: after a
     /// signal the recorder stops the run with [`crate::interrupt::MESSAGE`].
@@ -174,6 +201,37 @@ impl Recorder {
         components: Vec<Component>,
         settle: f64,
     ) -> Result<Self, RunError> {
+        Self::create(dir, robots, components, settle, None)
+    }
+
+    /// As [`new`](Self::new) for the robots and components of `map`, and with the
+    /// trailing columns [`desired_header`]: each row's `φ₁⁻¹(z¹_d(t))` (28), computed with
+    /// `map` (a clone is kept; nothing is allocated per row). What `formation plot`
+    /// draws the desired paths from, for any formation.
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn for_formation<M: FormationMap + Clone + 'static>(
+        dir: Option<&Path>,
+        map: &M,
+        settle: f64,
+    ) -> Result<Self, RunError> {
+        let (n, components) = (map.robot_count(), map.components());
+        let map = map.clone();
+        let desired = DesiredPoints {
+            xi: vec![0.0; 2 * n],
+            inverse: Box::new(move |z, xi| map.inverse::<f64>(z, xi)),
+        };
+        Self::create(dir, n, components, settle, Some(desired))
+    }
+
+    fn create(
+        dir: Option<&Path>,
+        robots: usize,
+        components: Vec<Component>,
+        settle: f64,
+        desired: Option<DesiredPoints>,
+    ) -> Result<Self, RunError> {
         let path = dir.map(|d| d.join("trajectory.csv")).unwrap_or_default();
         let csv = match dir {
             Some(_) => {
@@ -183,6 +241,9 @@ impl Recorder {
                 })?;
                 let mut header = csv_header(robots, components.len());
                 header.extend(saturation_header(robots));
+                if desired.is_some() {
+                    header.extend(desired_header(robots));
+                }
                 writeln!(w, "{}", header.join(",")).map_err(|source| RunError::Io {
                     path: path.clone(),
                     source,
@@ -194,6 +255,7 @@ impl Recorder {
         let m = components.len();
         Ok(Self {
             csv,
+            desired,
             path,
             components,
             settle,
@@ -368,7 +430,7 @@ impl Observer for Recorder {
             .sum();
         self.prev = Some(s.t);
         if let Some(w) = self.csv.as_mut() {
-            let r = write_row(w, s, self.components.len());
+            let r = write_row(w, s, self.components.len(), self.desired.as_mut());
             if let Err(e) = r {
                 let msg = format!("cannot write {}: {e}", self.path.display());
                 self.io_error = Some(e);
@@ -395,8 +457,14 @@ fn nan_max(a: f64, b: f64) -> f64 {
     }
 }
 
-/// One CSV row (no allocation: numbers are written straight into the buffer).
-fn write_row(w: &mut impl Write, s: &Snapshot<'_>, m: usize) -> std::io::Result<()> {
+/// One CSV row (no allocation: numbers are written straight into the buffer), with the
+/// desired points `φ₁⁻¹(z¹_d)` when the map is known (`NaN` outside its domain).
+fn write_row(
+    w: &mut impl Write,
+    s: &Snapshot<'_>,
+    m: usize,
+    desired: Option<&mut DesiredPoints>,
+) -> std::io::Result<()> {
     write!(w, "{}", s.t)?;
     for (tel, c) in s.telemetry.iter().zip(s.commands) {
         write!(
@@ -410,6 +478,14 @@ fn write_row(w: &mut impl Write, s: &Snapshot<'_>, m: usize) -> std::io::Result<
     }
     for &sat in s.saturated {
         write!(w, ",{}", sat as u8)?;
+    }
+    if let Some(d) = desired {
+        if (d.inverse)(s.z1_desired, &mut d.xi).is_err() {
+            d.xi.fill(f64::NAN);
+        }
+        for v in &d.xi {
+            write!(w, ",{v}")?;
+        }
     }
     writeln!(w)
 }
@@ -433,8 +509,9 @@ pub struct RunReport {
 /// run in `out_dir` ([`RUN_FIGURES`]) are removed with them, as they no longer describe
 /// its trajectory.
 ///
-/// Any formation source works (a user's own formation too); the summary's `setup`, which
-/// the pictures need, is filled only for built-in formations.
+/// Any formation source works (a user's own formation too): the CSV's desired points
+/// (`x{i}_des, y{i}_des`) and the summary's `setup` (limits and the map's links) are all
+/// that the pictures need, whatever the formation's type.
 pub fn run_scenario<F: FormationSource>(
     scenario: &Scenario<F>,
     out_dir: Option<&Path>,
@@ -446,9 +523,8 @@ pub fn run_scenario<F: FormationSource>(
             source,
         })?;
     }
-    let components = sim.controller().formation().map().components();
-    let n = sim.controller().fleet().len();
-    let mut rec = Recorder::new(out_dir, n, components, scenario.settle_time)?;
+    let map = sim.controller().formation().map();
+    let mut rec = Recorder::for_formation(out_dir, map, scenario.settle_time)?;
     let result = sim.run(&x0, &mut rec);
     let err = result.as_ref().err();
     let (mut summary, csv) = rec.finish_parts(&scenario.name, scenario.bounds, err)?;

@@ -1,11 +1,14 @@
 //! What a run records for its pictures beyond the trajectory: the [`RunSetup`] written
-//! into `summary.json` as `setup`, so that `formation plot DIR` can redraw a run without
-//! its scenario.
+//! into `summary.json` as `setup`, so that `formation plot DIR` can redraw any run, a
+//! user's formation included, without its scenario and without knowing the formation's
+//! type. The desired positions φ₁⁻¹(z¹_d(t)) (28) are columns of `trajectory.csv`
+//! (`x{i}_des, y{i}_des`, see [`crate::run::desired_header`]); the links come from
+//! [`FormationMap::links`].
 
 use crate::scenario::{FormationSource, Scenario};
 use formation_core::{FormationMap, ParameterError, RobotModel};
 use formations::FormationSpec;
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
 /// One robot's limits as plotted. `None` where a limit is absent (infinite).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -24,31 +27,42 @@ pub struct RobotSetup {
 pub struct RunSetup {
     /// Control period T \[s\].
     pub control_period: f64,
-    /// The formation (to map z¹_d back to each robot's desired point by φ₁⁻¹, eq. 28).
-    pub formation: FormationSpec,
+    /// The formation's description when it is a built-in one, else `None` (`null`).
+    /// Informative only: the pictures draw the desired paths from the `x{i}_des,
+    /// y{i}_des` columns of `trajectory.csv`, never by rebuilding the map. Read
+    /// leniently: a description this version does not know (a user's formation, a newer
+    /// variant) reads as `None` rather than failing the summary.
+    #[serde(default, deserialize_with = "known_formation")]
+    pub formation: Option<FormationSpec>,
     /// Per robot, in the formation's order.
     pub robots: Vec<RobotSetup>,
-    /// Robot pairs (1-based) drawn as the formation's links: every distance component
-    /// named `d{i}{j}` or `d{i}_{j}`, else a chain 1-2-…-n.
+    /// Robot pairs (1-based) drawn as the formation's links: the map's
+    /// [`FormationMap::links`].
     pub links: Vec<[usize; 2]>,
 }
 
+/// `setup.formation` as a [`FormationSpec`] if it is one, else `None`.
+fn known_formation<'de, D: Deserializer<'de>>(d: D) -> Result<Option<FormationSpec>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Known {
+        Spec(FormationSpec),
+        Other(serde::de::IgnoredAny),
+    }
+    Ok(match Option::<Known>::deserialize(d)? {
+        Some(Known::Spec(f)) => Some(f),
+        Some(Known::Other(_)) | None => None,
+    })
+}
+
 impl RunSetup {
-    /// The setup of `scenario`.
+    /// The setup of `scenario`, for any formation source (a user's own formation too).
     ///
     /// # Errors
-    /// An invalid robot (as [`Scenario::robot`]), or a formation that is not built in
-    /// (the pictures rebuild the map from its description).
+    /// An invalid robot (as [`Scenario::robot`]).
     pub fn from_scenario<F: FormationSource>(
         scenario: &Scenario<F>,
     ) -> Result<Self, ParameterError> {
-        let formation = scenario.formation.builtin().ok_or_else(|| {
-            ParameterError::new(
-                "formation",
-                format!("{:?}", scenario.formation),
-                "pictures are drawn for built-in formations only",
-            )
-        })?;
         let finite = |v: f64| v.is_finite().then_some(v);
         let robots = (0..scenario.robots.len())
             .map(|i| {
@@ -59,64 +73,55 @@ impl RunSetup {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let map = scenario.formation_map();
-        let names: Vec<String> = map.components().into_iter().map(|c| c.name).collect();
         Ok(Self {
             control_period: scenario.control_period,
-            formation,
-            links: links_from_names(&names, map.robot_count()),
+            formation: scenario.formation.builtin(),
+            links: scenario.formation_map().links(),
             robots,
         })
     }
-}
-
-/// Links from component names `d{i}{j}` / `d{i}_{j}` (1-based robots), else a chain.
-pub fn links_from_names(names: &[String], robots: usize) -> Vec<[usize; 2]> {
-    let mut links = Vec::new();
-    for name in names {
-        let Some(rest) = name.strip_prefix('d') else {
-            continue;
-        };
-        let pair = if let Some((a, b)) = rest.split_once('_') {
-            a.parse().ok().zip(b.parse().ok())
-        } else if rest.len() == 2 && rest.chars().all(|c| c.is_ascii_digit()) {
-            rest[..1].parse().ok().zip(rest[1..].parse().ok())
-        } else {
-            None
-        };
-        if let Some((i, j)) = pair
-            && (1..=robots).contains(&i)
-            && (1..=robots).contains(&j)
-            && i != j
-        {
-            links.push([i, j]);
-        }
-    }
-    if links.is_empty() {
-        links = (1..robots).map(|i| [i, i + 1]).collect();
-    }
-    links
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// Summaries of earlier versions (a built-in `formation`) read as before; an unknown
+    /// description and a missing one read as `None`; the other fields are kept.
     #[test]
-    fn links_come_from_distance_names_or_a_chain() {
-        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
-        assert_eq!(
-            links_from_names(&names(&["d12", "x1", "y1", "theta_c"]), 2),
-            vec![[1, 2]]
-        );
-        assert_eq!(
-            links_from_names(&names(&["d1_2", "d2_3", "d13", "x1"]), 3),
-            vec![[1, 2], [2, 3], [1, 3]]
-        );
-        // out of range or malformed names do not make links; then a chain
-        assert_eq!(
-            links_from_names(&names(&["d19", "dx", "d1_1", "x1"]), 3),
-            vec![[1, 2], [2, 3]]
-        );
+    fn setup_reads_any_formation_description() {
+        let with = |formation: &str| {
+            format!(
+                r#"{{"control_period": 0.1, {formation} "robots": [], "links": [[1, 2], [2, 1]]}}"#
+            )
+        };
+        let old: RunSetup =
+            serde_json::from_str(&with(r#""formation": {"PaperPair": {"zeta": 0.0}},"#)).unwrap();
+        assert_eq!(old.formation, Some(FormationSpec::PaperPair { zeta: 0.0 }));
+        assert_eq!(old.links, vec![[1, 2], [2, 1]]);
+        for other in [
+            r#""formation": {"Diamond": {"side": 1.0}},"#,
+            r#""formation": "Triangle","#,
+            r#""formation": null,"#,
+            "",
+        ] {
+            let s: RunSetup = serde_json::from_str(&with(other)).unwrap();
+            assert_eq!(s.formation, None, "{other}");
+            assert_eq!(s.control_period, 0.1);
+            assert_eq!(s.links, vec![[1, 2], [2, 1]]);
+        }
+        // and a setup written now reads back whole
+        let json = serde_json::to_string(&old).unwrap();
+        assert_eq!(serde_json::from_str::<RunSetup>(&json).unwrap(), old);
+    }
+
+    /// The setup of a built-in scenario keeps its description and takes the links from
+    /// the map (the paper's pair: one link).
+    #[test]
+    fn setup_of_the_paper_scenario() {
+        let s = RunSetup::from_scenario(&Scenario::paper()).unwrap();
+        assert_eq!(s.formation, Some(FormationSpec::PaperPair { zeta: 0.0 }));
+        assert_eq!(s.links, vec![[1, 2]]);
+        assert_eq!(s.robots.len(), 2);
     }
 }

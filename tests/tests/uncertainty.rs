@@ -382,7 +382,10 @@ fn indices_and_saturation_columns_match_the_trajectory() {
     let (header, rows) = read_csv(&dir.join("trajectory.csv"));
     let contract = formation_scenario::run::csv_header(2, 4);
     assert_eq!(&header[..contract.len()], &contract[..], "contract prefix");
-    assert_eq!(&header[contract.len()..], &["sat1", "sat2"]);
+    assert_eq!(
+        &header[contract.len()..],
+        &["sat1", "sat2", "x1_des", "y1_des", "x2_des", "y2_des"]
+    );
     let sat: f64 = rows
         .iter()
         .map(|r| r[contract.len()] + r[contract.len() + 1])
