@@ -1254,46 +1254,96 @@ pub struct BenchResult {
     pub final_time: f64,
 }
 
+/// Why [`run_bench`] failed: an argument out of range (naming the flag, its value and
+/// the limit) or a failed run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum BenchError {
+    /// `--steps` or `--threads` is 0.
+    #[error("invalid --{flag} = 0: must be at least 1")]
+    Zero {
+        /// The flag (`steps`, `threads`).
+        flag: &'static str,
+    },
+    /// A count above its limit.
+    #[error("invalid --{flag} = {value}: above the limit of {limit} {flag} ({constant})")]
+    AboveLimit {
+        /// The flag (`robots`, `steps`, `threads`).
+        flag: &'static str,
+        /// The value asked for.
+        value: usize,
+        /// The largest value allowed.
+        limit: usize,
+        /// The constant that sets it ([`MAX_ROBOTS`], [`MAX_STEPS`], [`MAX_THREADS`]).
+        constant: &'static str,
+    },
+    /// `robots × steps` above [`MAX_ROBOT_STEPS`].
+    #[error(
+        "invalid --robots = {robots} with --steps = {steps}: {robot_steps} robot-steps, above the limit of {MAX_ROBOT_STEPS} (MAX_ROBOT_STEPS)"
+    )]
+    TooMuchWork {
+        /// `--robots`.
+        robots: usize,
+        /// `--steps`.
+        steps: usize,
+        /// Their product.
+        robot_steps: u64,
+    },
+    /// `--robots` is not a valid chain (fewer than 2 robots).
+    #[error("invalid --robots: {0}")]
+    Robots(#[source] ParameterError),
+    /// The fast chain could not be set up.
+    #[error(transparent)]
+    Parameter(#[from] ParameterError),
+    /// The final state left the chain's domain.
+    #[error("the final state left the chain's domain: {0}")]
+    LeftDomain(#[source] formation_core::FormationError),
+    /// The final formation error `|x̃1|, |ỹ1|, max |d̃|, max |θ̃|` is not finite.
+    #[error("the final formation error is not finite: {0:?}")]
+    NotFinite([f64; 4]),
+}
+
 /// Runs the benchmark: builds the fast chain, warms it up briefly, times `steps` steps.
 ///
 /// # Errors
 /// `robots < 2` or above [`MAX_ROBOTS`], `steps = 0` or above [`MAX_STEPS`], `robots ×
 /// steps` above [`MAX_ROBOT_STEPS`], `threads = 0` or above [`MAX_THREADS`], or a
-/// non-finite / out-of-domain final state. Each message names the flag, its value and
-/// the limit.
-pub fn run_bench(robots: usize, steps: usize, threads: usize) -> Result<BenchResult, String> {
+/// non-finite / out-of-domain final state ([`BenchError`]: each message names the flag,
+/// its value and the limit).
+pub fn run_bench(robots: usize, steps: usize, threads: usize) -> Result<BenchResult, BenchError> {
+    let above = |flag, value, limit, constant| BenchError::AboveLimit {
+        flag,
+        value,
+        limit,
+        constant,
+    };
     if steps == 0 {
-        return Err("invalid --steps = 0: must be at least 1".into());
+        return Err(BenchError::Zero { flag: "steps" });
     }
     if steps > MAX_STEPS {
-        return Err(format!(
-            "invalid --steps = {steps}: above the limit of {MAX_STEPS} steps (MAX_STEPS)"
-        ));
+        return Err(above("steps", steps, MAX_STEPS, "MAX_STEPS"));
     }
     if robots > MAX_ROBOTS {
-        return Err(format!(
-            "invalid --robots = {robots}: above the limit of {MAX_ROBOTS} robots (MAX_ROBOTS)"
-        ));
+        return Err(above("robots", robots, MAX_ROBOTS, "MAX_ROBOTS"));
     }
-    let work = robots as u64 * steps as u64;
-    if work > MAX_ROBOT_STEPS {
-        return Err(format!(
-            "invalid --robots = {robots} with --steps = {steps}: {work} robot-steps, above the limit of {MAX_ROBOT_STEPS} (MAX_ROBOT_STEPS)"
-        ));
+    let robot_steps = robots as u64 * steps as u64;
+    if robot_steps > MAX_ROBOT_STEPS {
+        return Err(BenchError::TooMuchWork {
+            robots,
+            steps,
+            robot_steps,
+        });
     }
     if threads == 0 {
-        return Err("invalid --threads = 0: must be at least 1".into());
+        return Err(BenchError::Zero { flag: "threads" });
     }
     if threads > MAX_THREADS {
-        return Err(format!(
-            "invalid --threads = {threads}: above the limit of {MAX_THREADS} threads (MAX_THREADS)"
-        ));
+        return Err(above("threads", threads, MAX_THREADS, "MAX_THREADS"));
     }
     let work = Workload::default();
-    let chain = Chain::new(robots, 0.0).map_err(|e| format!("invalid --robots: {e}"))?;
+    let chain = Chain::new(robots, 0.0).map_err(BenchError::Robots)?;
     let init = initial_layout(robots, &work);
-    let mut fast = FastChain::new(chain, bench_robot(&work), work, &init, threads)
-        .map_err(|e| e.to_string())?;
+    let mut fast = FastChain::new(chain, bench_robot(&work), work, &init, threads)?;
     let s0 = Soa::from_stacked(&init);
     // warm-up (pages, caches, thread pool), then back to the initial layout
     fast.run(&s0, steps.min(20));
@@ -1302,13 +1352,9 @@ pub fn run_bench(robots: usize, steps: usize, threads: usize) -> Result<BenchRes
     fast.run(&s0, steps);
     let wall = t0.elapsed().as_secs_f64();
     let final_time = ((steps - 1) % RESET_EVERY + 1) as f64 * DT;
-    let final_errors = fast
-        .errors(final_time)
-        .map_err(|e| format!("the final state left the chain's domain: {e}"))?;
+    let final_errors = fast.errors(final_time).map_err(BenchError::LeftDomain)?;
     if final_errors.iter().any(|v| !v.is_finite()) {
-        return Err(format!(
-            "the final formation error is not finite: {final_errors:?}"
-        ));
+        return Err(BenchError::NotFinite(final_errors));
     }
     Ok(BenchResult {
         line: BenchLine {
@@ -1394,9 +1440,21 @@ mod tests {
 
     #[test]
     fn rejects_bad_arguments() {
-        assert!(run_bench(1, 10, 1).unwrap_err().contains("--robots"));
-        assert!(run_bench(5, 0, 1).unwrap_err().contains("--steps"));
-        assert!(run_bench(5, 10, 0).unwrap_err().contains("--threads"));
+        let msg = |r, s, t| run_bench(r, s, t).unwrap_err().to_string();
+        assert!(msg(1, 10, 1).contains("--robots"));
+        assert!(matches!(
+            run_bench(1, 10, 1),
+            Err(BenchError::Robots(ref e)) if e.field == "formation.robots"
+        ));
+        assert_eq!(
+            run_bench(5, 0, 1).unwrap_err(),
+            BenchError::Zero { flag: "steps" }
+        );
+        assert_eq!(msg(5, 0, 1), "invalid --steps = 0: must be at least 1");
+        assert_eq!(
+            run_bench(5, 10, 0).unwrap_err(),
+            BenchError::Zero { flag: "threads" }
+        );
         for (r, s, t, flag) in [
             (MAX_ROBOTS + 1, 1, 1, "--robots"),
             (5, MAX_STEPS + 1, 1, "--steps"),
@@ -1404,9 +1462,24 @@ mod tests {
             (100_000, 1_000_000, 1, "robot-steps"),
             (5, 10, MAX_THREADS + 1, "--threads"),
         ] {
-            let e = run_bench(r, s, t).unwrap_err();
+            let e = msg(r, s, t);
             assert!(e.contains(flag) && e.contains("limit"), "{e}");
         }
+        assert_eq!(
+            msg(5, MAX_STEPS + 1, 1),
+            format!(
+                "invalid --steps = {}: above the limit of {MAX_STEPS} steps (MAX_STEPS)",
+                MAX_STEPS + 1
+            )
+        );
+        assert_eq!(
+            run_bench(100_000, 1_000_000, 1).unwrap_err(),
+            BenchError::TooMuchWork {
+                robots: 100_000,
+                steps: 1_000_000,
+                robot_steps: 100_000_000_000
+            }
+        );
     }
 
     #[test]
