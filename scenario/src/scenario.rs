@@ -1153,6 +1153,8 @@ impl<F: FormationSource> Scenario<F> {
     pub fn centralized_controller(
         &self,
     ) -> Result<CentralizedController<Box<dyn RobotModel>, F::Map>, ParameterError> {
+        // the map is built from a checked description (FormationSource::build's contract)
+        self.formation.validate()?;
         CentralizedController::new(
             self.controller_robots()?,
             self.formation_map(),

@@ -59,10 +59,11 @@ impl RunSetup {
     /// The setup of `scenario`, for any formation source (a user's own formation too).
     ///
     /// # Errors
-    /// An invalid robot (as [`Scenario::robot`]).
+    /// An invalid formation description or robot (as [`Scenario::robot`]).
     pub fn from_scenario<F: FormationSource>(
         scenario: &Scenario<F>,
     ) -> Result<Self, ParameterError> {
+        scenario.formation.validate()?;
         let finite = |v: f64| v.is_finite().then_some(v);
         let robots = (0..scenario.robots.len())
             .map(|i| {
@@ -113,6 +114,22 @@ mod tests {
         // and a setup written now reads back whole
         let json = serde_json::to_string(&old).unwrap();
         assert_eq!(serde_json::from_str::<RunSetup>(&json).unwrap(), old);
+    }
+
+    /// A scenario put together in code with an invalid formation is an error naming the
+    /// field, from the setup and from the builder of the controller, never a panic.
+    #[test]
+    fn an_invalid_formation_is_an_error() {
+        let mut sc = Scenario::paper();
+        sc.formation = FormationSpec::Chain {
+            robots: 1,
+            zeta: 0.0,
+        };
+        let e = RunSetup::from_scenario(&sc).unwrap_err();
+        assert_eq!(e.field, "formation.robots");
+        let e = sc.centralized_controller().err().unwrap();
+        assert_eq!(e.field, "formation.robots");
+        assert!(sc.build().is_err());
     }
 
     /// The setup of a built-in scenario keeps its description and takes the links from
