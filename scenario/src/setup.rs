@@ -6,7 +6,7 @@
 //! [`FormationMap::links`].
 
 use crate::scenario::{FormationSource, Scenario};
-use formation_core::{FormationMap, ParameterError, RobotModel};
+use formation_core::{FormationMap, ParameterError};
 use formations::FormationSpec;
 use serde::{Deserialize, Deserializer, Serialize};
 
