@@ -6,7 +6,8 @@
 //! `sin_cos`, measured). These are the same algorithms (Cephes coefficients, as in
 //! Agner Fog's vector class library and `wide`) written with plain `f64`/`u64`
 //! arithmetic and no branches, so that the compiler vectorizes the loops that call them
-//! for whatever instruction set the calling function enables (see `bench::kernel`).
+//! for whatever instruction set the calling function enables (the fast path's
+//! `#[target_feature(enable = "avx2,fma")]` kernel in this crate).
 //!
 //! Accuracy: within 2 ulp of the C library for `|x| < 1e8` (tested below); beyond that
 //! the three-part reduction by π/2 loses bits, so callers keep angles below that.

@@ -1013,17 +1013,9 @@ impl FastChain {
         self
     }
 
-    /// The chain map.
-    pub fn chain(&self) -> &Chain {
-        &self.chain
-    }
     /// Number of threads in use.
     pub fn threads(&self) -> usize {
         self.parts.len()
-    }
-    /// Number of robots, ghosts included (a multiple of [`LANES`]).
-    pub fn padded_len(&self) -> usize {
-        self.state.len()
     }
     /// The state of the n robots (without the ghosts).
     pub fn state(&self) -> Soa {
