@@ -19,6 +19,7 @@ use super::{FONT, Figure, PanelInfo, PlotError, RunSetup, SeriesInfo, register_f
 use formation_core::FormationMap;
 use formation_scenario::Scenario;
 use formation_scenario::montecarlo::{MonteCarloSummary, PATH_RUNS, RunPath, RunResult, Tally};
+use formation_scenario::scenario::{FormationSource, RobotSource};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -154,9 +155,9 @@ pub fn histograms_of(tally: &Tally) -> Vec<Histogram> {
 ///
 /// # Errors
 /// Drawing or writing failed.
-pub fn plot_montecarlo(
+pub fn plot_montecarlo<F: FormationSource, R: RobotSource>(
     dir: &Path,
-    base: &Scenario,
+    base: &Scenario<F, R>,
     results: &[RunResult],
     summary: &MonteCarloSummary,
 ) -> Result<McFigures, PlotError> {
@@ -173,9 +174,9 @@ pub fn plot_montecarlo(
 ///
 /// # Errors
 /// Drawing or writing failed.
-pub fn plot_study(
+pub fn plot_study<F: FormationSource, R: RobotSource>(
     dir: &Path,
-    base: &Scenario,
+    base: &Scenario<F, R>,
     tally: &Tally,
     paths: &[&RunPath],
     summary: &MonteCarloSummary,
@@ -374,7 +375,10 @@ fn histogram_panel<DB: DrawingBackend>(
 
 /// The desired path of each robot, φ₁⁻¹(z¹_d(t)) (28), from the first recorded run
 /// (every run follows the same reference).
-fn desired_paths(base: &Scenario, paths: &[&RunPath]) -> Option<Vec<Vec<(f64, f64)>>> {
+fn desired_paths<F: FormationSource, R: RobotSource>(
+    base: &Scenario<F, R>,
+    paths: &[&RunPath],
+) -> Option<Vec<Vec<(f64, f64)>>> {
     let path = paths.first()?;
     let map = RunSetup::from_scenario(base).ok()?.formation.build();
     let (n, m) = (map.robot_count(), map.dim());

@@ -19,13 +19,13 @@
 //! `|ω| ≤ (C_γ3 + C_γ4)/|a|`, `C_γ3 = C_pe + C_xpd + C_δ`, `C_γ4 = C_pe + C_ypd + C_δ`,
 //! `C_δ` the bound of the slip speed `√(σ_l² + ū^s²)`.
 
-use crate::scenario::Scenario;
+use crate::scenario::{FormationSource, RobotSource, Scenario};
 use formation_core::analysis::{
     AnalysisError, Lyapunov, LyapunovMethod, UltimateBound, internal_dynamics_bound,
 };
 use formation_core::io::Num;
 use formation_core::nalgebra::{DMatrix, DVector};
-use formation_core::{FormationMap, RobotModel, Workspace};
+use formation_core::{FormationMap, Workspace};
 use robots::DeltaSpec;
 use serde::Serialize;
 use thiserror::Error;
@@ -209,8 +209,8 @@ pub fn parse_q(text: &str, m: usize) -> Result<DMatrix<f64>, formation_core::Par
 /// # Errors
 /// `pibar` negative or NaN, A_z not Hurwitz, a numerical failure, or the desired
 /// trajectory leaving the formation's domain.
-pub fn analyze(
-    scenario: &Scenario,
+pub fn analyze<F: FormationSource, R: RobotSource>(
+    scenario: &Scenario<F, R>,
     pibar: Option<f64>,
     q: Option<&DMatrix<f64>>,
 ) -> Result<Analysis, AnalyzeError> {
@@ -282,11 +282,16 @@ pub fn analyze(
     let mut robots = Vec::with_capacity(n);
     let mut etas = Vec::with_capacity(n);
     for i in 0..n {
-        let r = scenario.unicycle(i)?;
-        let w_max = r.limits().w_max;
-        let eta = delta.eta_bound(r.a(), w_max);
+        let r = scenario.built_robot(i)?;
+        // (16) and (25) are bounds of unicycle-like robots (a `Unicycle`, or a model
+        // built with its offset `a`); any other is refused as the θ features refuse it
+        let a = r
+            .offset()
+            .map_or_else(|| scenario.unicycle(i).map(|u| u.a()), Ok)?;
+        let w_max = r.model().limits().w_max;
+        let eta = delta.eta_bound(a, w_max);
         etas.push(eta);
-        robots.push((r.a(), w_max, eta));
+        robots.push((a, w_max, eta));
     }
     let (pibar, source) = match pibar {
         Some(p) => (Some(p), "option"),

@@ -68,10 +68,10 @@
 //! except for a closed standard output (broken pipe: the reader went away), which ends
 //! it quietly. A scenario that cannot be loaded is exit status 2 before the ready line.
 
-use crate::scenario::Scenario;
+use crate::scenario::{FormationSource, RobotSource, Scenario};
 use formation_core::io::Num;
 use formation_core::{
-    ControlLoop, ControlLoopError, LoopConfig, ParameterError, RobotModel, Telemetry,
+    ControlLoop, ControlLoopError, FormationMap, LoopConfig, ParameterError, RobotModel, Telemetry,
 };
 use formations::AnyFormation;
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
@@ -79,8 +79,10 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::io::{self, BufRead, Read, Write};
 
-/// The control loop of a scenario: its robots, formation, gains and desired trajectory.
-pub type ScenarioLoop = ControlLoop<Box<dyn RobotModel>, AnyFormation>;
+/// The control loop of a scenario: its robots, formation, gains and desired trajectory;
+/// `M` is the formation's map (`F::Map` of a `Scenario<F, R>`, the built-in
+/// [`AnyFormation`] by default).
+pub type ScenarioLoop<M = AnyFormation> = ControlLoop<Box<dyn RobotModel>, M>;
 
 /// Builds the [`ControlLoop`] of `scenario` (its initial states are not used: a real
 /// loop measures them). The controller is the simulator's
@@ -89,7 +91,9 @@ pub type ScenarioLoop = ControlLoop<Box<dyn RobotModel>, AnyFormation>;
 ///
 /// # Errors
 /// An invalid robot, gain or period (naming the scenario field).
-pub fn control_loop(scenario: &Scenario) -> Result<ScenarioLoop, ParameterError> {
+pub fn control_loop<F: FormationSource, R: RobotSource>(
+    scenario: &Scenario<F, R>,
+) -> Result<ScenarioLoop<F::Map>, ParameterError> {
     ControlLoop::new(
         scenario.centralized_controller()?,
         LoopConfig {
@@ -615,8 +619,8 @@ fn skip_line(input: &mut impl BufRead) -> io::Result<()> {
 /// Only I/O errors on `input` or `output` (bad lines are answered, not returned); the
 /// error keeps the [`io::ErrorKind`] (e.g. `BrokenPipe` when the reader of `output`
 /// went away).
-pub fn serve(
-    control: &mut ScenarioLoop,
+pub fn serve<M: FormationMap>(
+    control: &mut ScenarioLoop<M>,
     scenario: &str,
     mut input: impl BufRead,
     mut output: impl Write,

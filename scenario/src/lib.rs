@@ -20,6 +20,7 @@
 pub mod analyze;
 pub mod control;
 pub mod montecarlo;
+pub mod plugin;
 pub mod run;
 pub mod scenario;
 pub mod setup;

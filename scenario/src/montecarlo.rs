@@ -26,7 +26,7 @@
 
 use crate::analyze::analyze;
 use crate::run::{Recorder, RunError, Summary};
-use crate::scenario::{PlantSpec, Scenario};
+use crate::scenario::{FormationSource, PlantSpec, RobotSource, Scenario};
 use formation_core::io::AtomicFile;
 use formation_core::uncertainty::mix64;
 use formation_core::{FormationMap, Observer, Snapshot};
@@ -236,8 +236,8 @@ type OneRun = Option<(Summary, bool, Option<RunPath>)>;
 
 /// Runs one scenario without files (as [`crate::run::run_scenario`] with no output
 /// directory), recording its path when `record` is set.
-fn run_one(
-    sc: &Scenario,
+fn run_one<F: FormationSource, R: RobotSource>(
+    sc: &Scenario<F, R>,
     record: bool,
     stop: &dyn Fn() -> bool,
 ) -> Result<OneRun, formation_core::ParameterError> {
@@ -359,11 +359,11 @@ pub fn run_seed(seed: u64, run: usize) -> u64 {
 ///
 /// # Errors
 /// The base's plant cannot be built.
-pub fn randomized(
-    base: &Scenario,
+pub fn randomized<F: FormationSource, R: RobotSource>(
+    base: &Scenario<F, R>,
     seed: u64,
     run: usize,
-) -> Result<Scenario, formation_core::ParameterError> {
+) -> Result<Scenario<F, R>, formation_core::ParameterError> {
     let s = run_seed(seed, run);
     let mut rng = StdRng::seed_from_u64(s);
     let mut sc = base.clone();
@@ -412,8 +412,8 @@ pub fn randomized(
 ///
 /// # Errors
 /// Invalid draws, or the threads failing to start.
-pub fn run_all(
-    base: &Scenario,
+pub fn run_all<F: FormationSource, R: RobotSource>(
+    base: &Scenario<F, R>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
@@ -429,8 +429,8 @@ pub fn run_all(
 ///
 /// # Errors
 /// Invalid draws, or the threads failing to start.
-pub fn run_all_paths(
-    base: &Scenario,
+pub fn run_all_paths<F: FormationSource, R: RobotSource>(
+    base: &Scenario<F, R>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
@@ -465,8 +465,8 @@ pub struct Streamed {
 ///
 /// # Errors
 /// Invalid draws, a thread failing to start, or the sink's error (the runs then stop).
-pub fn stream_runs(
-    base: &Scenario,
+pub fn stream_runs<F: FormationSource, R: RobotSource>(
+    base: &Scenario<F, R>,
     runs: usize,
     threads: usize,
     seed: u64,
@@ -592,7 +592,7 @@ pub fn stream_runs(
 }
 
 /// The ultimate bound (37) for the largest disturbance the draws allow.
-fn ultimate_bound(base: &Scenario) -> Option<f64> {
+fn ultimate_bound<F: FormationSource, R: RobotSource>(base: &Scenario<F, R>) -> Option<f64> {
     let mut sc = base.clone();
     let s = base.montecarlo.map(|m| m.disturbance_scale).unwrap_or(0.0);
     if let Some(u) = sc.uncertainty.as_mut() {
@@ -675,9 +675,9 @@ impl Tally {
     }
 
     /// The summary of the runs counted, `requested` having been asked for.
-    pub fn summary(
+    pub fn summary<F: FormationSource, R: RobotSource>(
         &self,
-        base: &Scenario,
+        base: &Scenario<F, R>,
         seed: u64,
         bound: Option<f64>,
         requested: usize,
@@ -714,8 +714,8 @@ impl Tally {
 }
 
 /// Statistics of the runs (all of those asked for: not interrupted).
-pub fn summarize(
-    base: &Scenario,
+pub fn summarize<F: FormationSource, R: RobotSource>(
+    base: &Scenario<F, R>,
     seed: u64,
     results: &[RunResult],
     bound: Option<f64>,
@@ -852,7 +852,9 @@ impl RunsCsv {
 }
 
 /// The components of `base`'s formation map, as `(name, unit)`.
-fn components_of(base: &Scenario) -> Vec<(String, String)> {
+fn components_of<F: FormationSource, R: RobotSource>(
+    base: &Scenario<F, R>,
+) -> Vec<(String, String)> {
     base.formation_map()
         .components()
         .into_iter()
@@ -979,8 +981,8 @@ pub struct Study {
 ///
 /// # Errors
 /// See [`study`].
-pub fn montecarlo(
-    base: &Scenario,
+pub fn montecarlo<F: FormationSource, R: RobotSource>(
+    base: &Scenario<F, R>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
@@ -997,8 +999,8 @@ pub fn montecarlo(
 /// # Errors
 /// `runs` of 0 or above [`MAX_RUNS`], `threads` of 0, invalid draws, the threads failing
 /// to start, or the outputs not being written (the previous outputs then stay).
-pub fn study(
-    base: &Scenario,
+pub fn study<F: FormationSource, R: RobotSource>(
+    base: &Scenario<F, R>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,

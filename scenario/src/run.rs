@@ -6,7 +6,7 @@
 //! it. A run stopped by SIGINT/SIGTERM ([`crate::interrupt`]) writes the trajectory up to
 //! the signal with a summary saying `"completed": false`.
 
-use crate::scenario::{Bounds, FormationSource, Scenario};
+use crate::scenario::{Bounds, FormationSource, RobotSource, Scenario};
 use formation_core::io::{AtomicFile, Num};
 use formation_core::{Component, ComponentKind, FormationMap, Observer, SimError, Snapshot};
 use serde::Serialize;
@@ -435,8 +435,8 @@ pub struct RunReport {
 ///
 /// Any formation source works (a user's own formation too); the summary's `setup`, which
 /// the pictures need, is filled only for built-in formations.
-pub fn run_scenario<F: FormationSource>(
-    scenario: &Scenario<F>,
+pub fn run_scenario<F: FormationSource, R: RobotSource>(
+    scenario: &Scenario<F, R>,
     out_dir: Option<&Path>,
 ) -> Result<RunReport, RunError> {
     let (mut sim, x0) = scenario.build()?;

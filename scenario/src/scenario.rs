@@ -131,12 +131,12 @@ fn one() -> f64 {
     1.0
 }
 
-/// One robot of the scenario.
+/// One robot of the scenario; `R` is what its `model:` field holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RobotEntry {
+#[serde(deny_unknown_fields, bound = "R: RobotSource")]
+pub struct RobotEntry<R = ModelSpec> {
     /// The model.
-    pub model: ModelSpec,
+    pub model: R,
     /// Initial state.
     pub initial: Initial,
     /// Command limits for this robot (overrides the scenario's and the preset's).
@@ -176,10 +176,18 @@ pub struct Bounds {
 /// What a scenario file's `formation:` field holds: a description that validates and
 /// builds a [`FormationMap`]. The built-in [`FormationSpec`] is the default; a crate
 /// with its own formation implements this for its own spec type and reads files as
-/// `Scenario<ItsSpec>`, with every other field, check and output unchanged (see the
-/// triangle example in `examples/`).
+/// `Scenario<ItsSpec>` (or, beside the built-ins, `Scenario<Plugin<FormationSpec,
+/// ItsSpec>>`, see [`crate::plugin`]), with every other field, check and output
+/// unchanged (see the triangle example in `examples/`).
 pub trait FormationSource:
-    std::fmt::Debug + Clone + PartialEq + Serialize + serde::de::DeserializeOwned + 'static
+    std::fmt::Debug
+    + Clone
+    + PartialEq
+    + Serialize
+    + serde::de::DeserializeOwned
+    + Send
+    + Sync
+    + 'static
 {
     /// The map it builds.
     type Map: FormationMap + Clone + 'static;
@@ -223,17 +231,18 @@ impl FormationSource for FormationSpec {
     }
 }
 
-/// A complete scenario; `F` is what its `formation:` field holds.
+/// A complete scenario; `F` is what its `formation:` field holds, `R` what its robots'
+/// `model:` fields hold. `Scenario` with no parameters is the built-in format.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, bound = "F: FormationSource")]
-pub struct Scenario<F = FormationSpec> {
+#[serde(deny_unknown_fields, bound = "F: FormationSource, R: RobotSource")]
+pub struct Scenario<F = FormationSpec, R = ModelSpec> {
     /// Name, used in messages.
     pub name: String,
     /// Free text.
     #[serde(default)]
     pub description: String,
     /// The robots, in the formation's order.
-    pub robots: Vec<RobotEntry>,
+    pub robots: Vec<RobotEntry<R>>,
     /// The formation.
     pub formation: F,
     /// The desired trajectory z¹_d(t).
@@ -283,11 +292,308 @@ pub struct Scenario<F = FormationSpec> {
     pub montecarlo: Option<MonteCarloSpec>,
 }
 
-/// A built robot: the dynamic unicycle, whose θ plant mismatch and the kinematic
-/// baseline change, or any other model.
-enum RobotBuild {
+/// What a scenario file's `model:` field holds: a description that checks its values and
+/// builds a [`RobotModel`]. The built-in [`ModelSpec`] is the default; a crate with its
+/// own robot model implements this for its own spec type and reads files as
+/// `Scenario<F, ItsSpec>` (or, beside the built-ins,
+/// `Scenario<F, Plugin<ModelSpec, ItsSpec>>`, see [`crate::plugin`]), with every other
+/// field, check and output unchanged (see the wheel-speed unicycle in `examples/`).
+///
+/// # Requirements
+/// - [`build`](Self::build) checks every value before using it and names the field of a
+///   bad one by its full path in the scenario file ([`RobotContext::field`],
+///   [`RobotContext::prefix`]: `robots[1].model.r`); it never panics on bad values.
+/// - The model it builds passes `formation_core::testing::robot::check_robot`.
+/// - Its limits are the robot's own (`robots[i].limits`), else the scenario's
+///   (`limits`), else the model's defaults ([`RobotContext::limits`]).
+pub trait RobotSource:
+    std::fmt::Debug
+    + Clone
+    + PartialEq
+    + Serialize
+    + serde::de::DeserializeOwned
+    + Send
+    + Sync
+    + 'static
+{
+    /// Checks the description's values and builds robot `ctx.index`.
+    ///
+    /// # Errors
+    /// An invalid value, naming its field.
+    fn build(&self, ctx: &RobotContext<'_>) -> Result<BuiltRobot, ParameterError>;
+
+    /// What `formation robots` prints after the presets about the models this type
+    /// describes: how they are written in a scenario, whole lines each ending in a
+    /// newline. Default: nothing.
+    fn help() -> String {
+        String::new()
+    }
+}
+
+/// A robot built from its `model:` description.
+pub enum BuiltRobot {
+    /// The dynamic unicycle (7): plant mismatch (`uncertainty.plant`,
+    /// `montecarlo.theta_relative`), the δ of (7) (`uncertainty.disturbance`), the
+    /// kinematic baseline (`controller: Kinematic`) and the analysis use its θ and `a`.
     Unicycle(Unicycle),
-    Other(Box<dyn RobotModel>),
+    /// Any other model.
+    Other {
+        /// The model.
+        model: Box<dyn RobotModel>,
+        /// For a unicycle-like robot (its output point `h` lies `a` \[m\] ahead of its
+        /// wheel axle and turns with its heading, so its ω limit bounds `a`): the offset
+        /// `a`, with which `formation analyze` gives the bounds (16) and (25). None for
+        /// robots those bounds do not apply to (the analysis then refuses the scenario).
+        offset: Option<f64>,
+    },
+}
+
+impl BuiltRobot {
+    /// The model, whatever it is.
+    pub fn into_model(self) -> Box<dyn RobotModel> {
+        match self {
+            BuiltRobot::Unicycle(r) => Box::new(r),
+            BuiltRobot::Other { model, .. } => model,
+        }
+    }
+
+    /// The model, borrowed.
+    pub fn model(&self) -> &dyn RobotModel {
+        match self {
+            BuiltRobot::Unicycle(r) => r,
+            BuiltRobot::Other { model, .. } => model.as_ref(),
+        }
+    }
+
+    /// The offset `a` \[m\] of a unicycle-like robot's output point (the `Unicycle`'s, or
+    /// the one given with [`BuiltRobot::Other`]).
+    pub fn offset(&self) -> Option<f64> {
+        match self {
+            BuiltRobot::Unicycle(r) => Some(r.a()),
+            BuiltRobot::Other { offset, .. } => *offset,
+        }
+    }
+}
+
+/// What a robot's description is built with: its place in the scenario, the limits the
+/// scenario gives it, and the scenario's folder and trust for the files it names.
+#[derive(Debug, Clone, Copy)]
+pub struct RobotContext<'a> {
+    /// The robot's index in `robots` (0-based).
+    pub index: usize,
+    /// `robots[index].limits`, if given.
+    pub own_limits: Option<CommandLimits>,
+    /// The scenario's `limits`, if given.
+    pub scenario_limits: Option<CommandLimits>,
+    /// The scenario's `saturate`: whether limits apply at all.
+    pub saturate: bool,
+    /// The scenario's control period T \[s\].
+    pub control_period: f64,
+    base_dir: Option<&'a Path>,
+    load_options: LoadOptions,
+}
+
+impl RobotContext<'_> {
+    /// The robot's limits as the scenario gives them: its own, else the scenario's
+    /// (None when neither is given: the model's defaults apply).
+    pub fn limits(&self) -> Option<CommandLimits> {
+        self.own_limits.or(self.scenario_limits)
+    }
+
+    /// The full path of the model's field `name` in the scenario file:
+    /// `robots[i].model.name`.
+    pub fn field(&self, name: &str) -> String {
+        format!("robots[{}].model.{name}", self.index)
+    }
+
+    /// Prefixes a model constructor's error field with `robots[i].` (a field of
+    /// `limits`) or `robots[i].model.` (a model parameter).
+    pub fn prefix(&self, err: ParameterError) -> ParameterError {
+        let i = self.index;
+        ParameterError {
+            field: if err.field.starts_with("limits") {
+                format!("robots[{i}].{}", err.field)
+            } else {
+                format!("robots[{i}].model.{}", err.field)
+            },
+            ..err
+        }
+    }
+
+    /// Loads the robot file at `path` (relative to the scenario's folder), with the trust
+    /// of the scenario's [`LoadOptions`]: inside the folder (after resolving `..` and
+    /// symbolic links), or anywhere if allowed, but then without quoting the file's text.
+    ///
+    /// # Errors
+    /// Why the file is refused or cannot be read (without the field: the caller names it).
+    pub fn robot_file(&self, path: &str) -> Result<RobotFile, String> {
+        let base = self
+            .base_dir
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        let base = if base.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            base
+        };
+        let full = base.join(path);
+        let allow = self.load_options.allow_outside_files;
+        let canon_base = base.canonicalize();
+        let folder = match &canon_base {
+            Ok(b) => b.display().to_string(),
+            Err(_) => base.display().to_string(),
+        };
+        let outside = || {
+            format!(
+                "is outside the scenario's folder {folder}: robot files must be inside it (--allow-outside-files, LoadOptions::allow_outside_files, allow others)"
+            )
+        };
+        // refused before the file system is asked, so the error says nothing about what
+        // exists outside the folder
+        if !allow && !lexically_inside(Path::new(path)) {
+            return Err(outside());
+        }
+        let inside = match (&canon_base, full.canonicalize()) {
+            (Ok(b), Ok(p)) => {
+                if p.starts_with(b) && !p.is_file() {
+                    return Err(format!("{}: not a regular file", full.display()));
+                }
+                p.starts_with(b)
+            }
+            (Err(e), _) if !allow => {
+                return Err(format!(
+                    "the scenario's folder {folder} cannot be resolved: {e}"
+                ));
+            }
+            (_, Err(e)) if !allow => {
+                return Err(format!("{}: cannot read: {e}", full.display()));
+            }
+            _ => false,
+        };
+        if inside {
+            RobotFile::load(&full).map_err(|e| e.to_string())
+        } else if allow {
+            RobotFile::load_opaque(&full).map_err(|e| e.to_string())
+        } else {
+            // a symbolic link out of the folder
+            Err(format!("resolves to a file that {}", outside()))
+        }
+    }
+}
+
+/// θ₁..θ₆ from a list written in the scenario at `field`.
+fn theta_of(t: &[f64], field: String) -> Result<Theta, ParameterError> {
+    Ok(Theta(t.try_into().map_err(|_| {
+        ParameterError::new(
+            field,
+            format!("{} numbers", t.len()),
+            "θ has six entries θ1..θ6",
+        )
+    })?))
+}
+
+impl RobotSource for ModelSpec {
+    fn build(&self, ctx: &RobotContext<'_>) -> Result<BuiltRobot, ParameterError> {
+        let f = format!("robots[{}].model", ctx.index);
+        match self {
+            ModelSpec::Unicycle {
+                preset: Some(_),
+                file: Some(_),
+                ..
+            } => Err(ParameterError::new(
+                f,
+                "Unicycle with both preset and file",
+                "give one of `preset: Some(\"...\")` or `file: Some(\"robot.ron\")`",
+            )),
+            ModelSpec::Unicycle {
+                preset: None,
+                file: Some(path),
+                theta,
+                a,
+            } => {
+                let rf = ctx.robot_file(path).map_err(|reason| {
+                    ParameterError::new(ctx.field("file"), format!("{path:?}"), reason)
+                })?;
+                let th = match theta {
+                    Some(t) => theta_of(t, ctx.field("theta"))?,
+                    None => rf.theta(),
+                };
+                let limits = ctx.limits().or(rf.limits).unwrap_or_default();
+                let r = Unicycle::new(th, *a, limits)
+                    .map_err(|err| ctx.prefix(err))?
+                    .named(rf.name.clone());
+                Ok(BuiltRobot::Unicycle(r))
+            }
+            ModelSpec::Omnidirectional {
+                tau,
+                a,
+                heading,
+                heading_gain,
+            } => {
+                let limits = ctx.limits().unwrap_or_default();
+                let r = Omnidirectional::new(*tau, *a, *heading, *heading_gain, limits)
+                    .map_err(|err| ctx.prefix(err))?;
+                Ok(BuiltRobot::Other {
+                    model: Box::new(r),
+                    offset: None,
+                })
+            }
+            ModelSpec::KinematicUnicycle { a } => {
+                // the speed bounds act inside the model (saturated integrator), so
+                // `saturate: false` must remove them here
+                let limits = if ctx.saturate {
+                    ctx.limits().unwrap_or_default()
+                } else {
+                    CommandLimits::unbounded()
+                };
+                let r = KinematicUnicycle::new(*a, limits).map_err(|err| ctx.prefix(err))?;
+                Ok(BuiltRobot::Other {
+                    model: Box::new(r),
+                    offset: None,
+                })
+            }
+            ModelSpec::Unicycle {
+                preset: name,
+                file: None,
+                theta,
+                a,
+            } => {
+                let p = match name {
+                    Some(n) => Some(preset(n).ok_or_else(|| {
+                        ParameterError::new(
+                            ctx.field("preset"),
+                            format!("{n:?}"),
+                            "unknown preset (`formation robots` lists them)",
+                        )
+                    })?),
+                    None => None,
+                };
+                let th = match (theta, p) {
+                    (Some(t), _) => theta_of(t, ctx.field("theta"))?,
+                    (None, Some(p)) => p.theta,
+                    (None, None) => {
+                        return Err(ParameterError::new(
+                            f,
+                            "Unicycle without preset or theta",
+                            "give `preset: \"...\"` or `theta: [θ1, ..., θ6]`",
+                        ));
+                    }
+                };
+                let limits = ctx.limits().or(p.map(|p| p.limits)).unwrap_or_default();
+                let r = Unicycle::new(th, *a, limits).map_err(|err| ctx.prefix(err))?;
+                let r = match name {
+                    Some(n) => r.named(n.clone()),
+                    None => r,
+                };
+                Ok(BuiltRobot::Unicycle(r))
+            }
+        }
+    }
+
+    fn help() -> String {
+        "Also in scenarios: Unicycle(file: Some(\"robot.ron\"), a: ..) (a file from `formation identify --out`),\n\
+         Omnidirectional(tau: (u: .., v: .., w: ..), a: .., heading: .., heading_gain: ..), KinematicUnicycle(a: ..).\n"
+            .to_string()
+    }
 }
 
 /// The control law.
@@ -450,7 +756,7 @@ impl Scenario {
     }
 }
 
-impl<F: FormationSource> Scenario<F> {
+impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
     /// Parses RON text whose `formation:` is an `F`; `file` names the source in
     /// messages, relative robot `file` paths are taken from `base_dir` (else the working
     /// directory). For built-in formations [`Scenario::from_ron_in`] says the same.
@@ -818,11 +1124,11 @@ impl<F: FormationSource> Scenario<F> {
     }
 
     /// Builds robot `i` (0-based).
+    ///
+    /// # Errors
+    /// There is no robot `i`, or its description is invalid (naming the field).
     pub fn robot(&self, i: usize) -> Result<Box<dyn RobotModel>, ParameterError> {
-        Ok(match self.build_robot(i)? {
-            RobotBuild::Unicycle(r) => Box::new(r),
-            RobotBuild::Other(r) => r,
-        })
+        Ok(self.built_robot(i)?.into_model())
     }
 
     /// Builds robot `i` (0-based) as the concrete dynamic unicycle (7), for plant
@@ -831,204 +1137,45 @@ impl<F: FormationSource> Scenario<F> {
     /// # Errors
     /// As [`robot`](Self::robot), and a robot that is not a `Unicycle`.
     pub fn unicycle(&self, i: usize) -> Result<Unicycle, ParameterError> {
-        match self.build_robot(i)? {
-            RobotBuild::Unicycle(r) => Ok(r),
-            RobotBuild::Other(r) => Err(ParameterError::new(
+        match self.built_robot(i)? {
+            BuiltRobot::Unicycle(r) => Ok(r),
+            BuiltRobot::Other { model, .. } => Err(ParameterError::new(
                 format!("robots[{i}].model"),
-                r.name().to_string(),
+                model.name().to_string(),
                 "plant mismatch (`uncertainty.plant`, `montecarlo.theta_relative`) and `controller: Kinematic` need Unicycle models (θ of (7))",
             )),
         }
     }
 
-    fn build_robot(&self, i: usize) -> Result<RobotBuild, ParameterError> {
-        let e = self.robots.get(i).ok_or_else(|| {
-            ParameterError::new(
-                "robots",
-                format!("{} robots", self.robots.len()),
-                format!("there is no robot {}", i + 1),
-            )
-        })?;
-        let f = format!("robots[{i}].model");
-        match &e.model {
-            ModelSpec::Unicycle {
-                preset: Some(_),
-                file: Some(_),
-                ..
-            } => Err(ParameterError::new(
-                f.to_string(),
-                "Unicycle with both preset and file",
-                "give one of `preset: Some(\"...\")` or `file: Some(\"robot.ron\")`",
-            )),
-            ModelSpec::Unicycle {
-                preset: None,
-                file: Some(path),
-                theta,
-                a,
-            } => {
-                let field = format!("{f}.file");
-                let rf = self.robot_file(path).map_err(|reason| {
-                    ParameterError::new(field.clone(), format!("{path:?}"), reason)
-                })?;
-                let th = match theta {
-                    Some(t) => Theta(t.as_slice().try_into().map_err(|_| {
-                        ParameterError::new(
-                            format!("{f}.theta"),
-                            format!("{} numbers", t.len()),
-                            "θ has six entries θ1..θ6",
-                        )
-                    })?),
-                    None => rf.theta(),
-                };
-                let limits = e.limits.or(self.limits).or(rf.limits).unwrap_or_default();
-                let r = Unicycle::new(th, *a, limits)
-                    .map_err(|err| self.prefix_error(i, err))?
-                    .named(rf.name.clone());
-                Ok(RobotBuild::Unicycle(r))
-            }
-            ModelSpec::Omnidirectional {
-                tau,
-                a,
-                heading,
-                heading_gain,
-            } => {
-                let limits = e.limits.or(self.limits).unwrap_or_default();
-                let r = Omnidirectional::new(*tau, *a, *heading, *heading_gain, limits)
-                    .map_err(|err| self.prefix_error(i, err))?;
-                Ok(RobotBuild::Other(Box::new(r)))
-            }
-            ModelSpec::KinematicUnicycle { a } => {
-                // the speed bounds act inside the model (saturated integrator), so
-                // `saturate: false` must remove them here
-                let limits = if self.saturate {
-                    e.limits.or(self.limits).unwrap_or_default()
-                } else {
-                    CommandLimits::unbounded()
-                };
-                let r =
-                    KinematicUnicycle::new(*a, limits).map_err(|err| self.prefix_error(i, err))?;
-                Ok(RobotBuild::Other(Box::new(r)))
-            }
-            ModelSpec::Unicycle {
-                preset: name,
-                file: None,
-                theta,
-                a,
-            } => {
-                let p = match name {
-                    Some(n) => Some(preset(n).ok_or_else(|| {
-                        ParameterError::new(
-                            format!("{f}.preset"),
-                            format!("{n:?}"),
-                            "unknown preset (`formation robots` lists them)",
-                        )
-                    })?),
-                    None => None,
-                };
-                let th = match (theta, p) {
-                    (Some(t), _) => Theta(t.as_slice().try_into().map_err(|_| {
-                        ParameterError::new(
-                            format!("{f}.theta"),
-                            format!("{} numbers", t.len()),
-                            "θ has six entries θ1..θ6",
-                        )
-                    })?),
-                    (None, Some(p)) => p.theta,
-                    (None, None) => {
-                        return Err(ParameterError::new(
-                            f.clone(),
-                            "Unicycle without preset or theta",
-                            "give `preset: \"...\"` or `theta: [θ1, ..., θ6]`",
-                        ));
-                    }
-                };
-                let limits = e
-                    .limits
-                    .or(self.limits)
-                    .or(p.map(|p| p.limits))
-                    .unwrap_or_default();
-                let prefix = |err: ParameterError| ParameterError {
-                    field: if err.field.starts_with("limits") {
-                        format!("robots[{i}].{}", err.field)
-                    } else {
-                        format!("{f}.{}", err.field)
-                    },
-                    ..err
-                };
-                let r = Unicycle::new(th, *a, limits).map_err(prefix)?;
-                let r = match name {
-                    Some(n) => r.named(n.clone()),
-                    None => r,
-                };
-                Ok(RobotBuild::Unicycle(r))
-            }
-        }
+    /// Builds robot `i` (0-based) from its `model:` description ([`RobotSource::build`]).
+    ///
+    /// # Errors
+    /// As [`robot`](Self::robot).
+    pub fn built_robot(&self, i: usize) -> Result<BuiltRobot, ParameterError> {
+        self.robots[..]
+            .get(i)
+            .ok_or_else(|| {
+                ParameterError::new(
+                    "robots",
+                    format!("{} robots", self.robots.len()),
+                    format!("there is no robot {}", i + 1),
+                )
+            })?
+            .model
+            .build(&self.robot_context(i))
     }
 
-    /// Loads the robot file at `path` (relative to the scenario's folder), enforcing the
-    /// trust of [`LoadOptions`]: inside the folder (after resolving `..` and symbolic
-    /// links), or anywhere if allowed, but then without quoting the file's text.
-    fn robot_file(&self, path: &str) -> Result<RobotFile, String> {
-        let base = self.base_dir.clone().unwrap_or_else(|| PathBuf::from("."));
-        let base = if base.as_os_str().is_empty() {
-            PathBuf::from(".")
-        } else {
-            base
-        };
-        let full = base.join(path);
-        let allow = self.load_options.allow_outside_files;
-        let canon_base = base.canonicalize();
-        let folder = match &canon_base {
-            Ok(b) => b.display().to_string(),
-            Err(_) => base.display().to_string(),
-        };
-        let outside = || {
-            format!(
-                "is outside the scenario's folder {folder}: robot files must be inside it (--allow-outside-files, LoadOptions::allow_outside_files, allow others)"
-            )
-        };
-        // refused before the file system is asked, so the error says nothing about what
-        // exists outside the folder
-        if !allow && !lexically_inside(Path::new(path)) {
-            return Err(outside());
-        }
-        let inside = match (&canon_base, full.canonicalize()) {
-            (Ok(b), Ok(p)) => {
-                if p.starts_with(b) && !p.is_file() {
-                    return Err(format!("{}: not a regular file", full.display()));
-                }
-                p.starts_with(b)
-            }
-            (Err(e), _) if !allow => {
-                return Err(format!(
-                    "the scenario's folder {folder} cannot be resolved: {e}"
-                ));
-            }
-            (_, Err(e)) if !allow => {
-                return Err(format!("{}: cannot read: {e}", full.display()));
-            }
-            _ => false,
-        };
-        if inside {
-            RobotFile::load(&full).map_err(|e| e.to_string())
-        } else if allow {
-            RobotFile::load_opaque(&full).map_err(|e| e.to_string())
-        } else {
-            // a symbolic link out of the folder
-            Err(format!("resolves to a file that {}", outside()))
-        }
-    }
-
-    /// Prefixes a robot constructor's error field with `robots[i].` (limits) or
-    /// `robots[i].model.` (model parameters).
-    fn prefix_error(&self, i: usize, err: ParameterError) -> ParameterError {
-        ParameterError {
-            field: if err.field.starts_with("limits") {
-                format!("robots[{i}].{}", err.field)
-            } else {
-                format!("robots[{i}].model.{}", err.field)
-            },
-            ..err
+    /// What robot `i`'s description is built with (its limits, the scenario's folder
+    /// and trust).
+    pub fn robot_context(&self, i: usize) -> RobotContext<'_> {
+        RobotContext {
+            index: i,
+            own_limits: self.robots.get(i).and_then(|e| e.limits),
+            scenario_limits: self.limits,
+            saturate: self.saturate,
+            control_period: self.control_period,
+            base_dir: self.base_dir.as_deref(),
+            load_options: self.load_options,
         }
     }
 

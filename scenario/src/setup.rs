@@ -2,7 +2,7 @@
 //! into `summary.json` as `setup`, so that `formation plot DIR` can redraw a run without
 //! its scenario.
 
-use crate::scenario::{FormationSource, Scenario};
+use crate::scenario::{FormationSource, RobotSource, Scenario};
 use formation_core::{FormationMap, ParameterError, RobotModel};
 use formations::FormationSpec;
 use serde::{Deserialize, Serialize};
@@ -39,8 +39,8 @@ impl RunSetup {
     /// # Errors
     /// An invalid robot (as [`Scenario::robot`]), or a formation that is not built in
     /// (the pictures rebuild the map from its description).
-    pub fn from_scenario<F: FormationSource>(
-        scenario: &Scenario<F>,
+    pub fn from_scenario<F: FormationSource, R: RobotSource>(
+        scenario: &Scenario<F, R>,
     ) -> Result<Self, ParameterError> {
         let formation = scenario.formation.builtin().ok_or_else(|| {
             ParameterError::new(
