@@ -2,9 +2,12 @@
 //! crates, prints, and returns the exit status (0 done, 1 an output could not be
 //! written, 2 bad input or a run that stopped, 130 interrupted).
 
-use crate::{EXIT_INTERRUPTED, bad_input, print_out};
+use crate::{EXIT_INTERRUPTED, bad_input, interrupt, print_out};
 use formation_core::FormationMap as _;
-use formation_scenario::Scenario;
+use formation_core::io::Num;
+use formation_scenario::run::format_table;
+use formation_scenario::scenario::{FormationSource, PAPER_SCENARIO, RobotSource};
+use formation_scenario::{RunError, Scenario, run_scenario};
 use std::io::{self, Write as _};
 use std::path::Path;
 use std::process::ExitCode;
@@ -44,13 +47,13 @@ impl mc::Progress for Bar {
 
 /// `formation analyze FILE [--json] [--pibar X] [--q Q]`: prints the analysis; exit
 /// status 2 on a bad scenario, option or a failed analysis.
-pub fn analyze(
+pub fn analyze<F: FormationSource, R: RobotSource>(
     file: &std::path::Path,
     json: bool,
     pibar: Option<f64>,
     q: Option<&str>,
 ) -> std::process::ExitCode {
-    let sc = match Scenario::load(file) {
+    let sc = match Scenario::<F, R>::read(file) {
         Ok(sc) => sc,
         Err(e) => return bad_input(e),
     };
@@ -81,8 +84,8 @@ pub fn analyze(
 /// and output. Exit status 2 on a bad scenario, 0 at end of input, 1 when standard input
 /// cannot be read or a reply cannot be written (quietly when standard output was
 /// closed: a broken pipe).
-pub fn control(file: &Path) -> ExitCode {
-    let scenario = match Scenario::load(file) {
+pub fn control<F: FormationSource, R: RobotSource>(file: &Path) -> ExitCode {
+    let scenario = match Scenario::<F, R>::read(file) {
         Ok(s) => s,
         Err(e) => return bad_input(e),
     };
@@ -108,7 +111,7 @@ pub fn control(file: &Path) -> ExitCode {
 /// written, 130 when interrupted (the runs done so far are written). `--threads` above
 /// `formation_scenario::montecarlo::thread_limit` is lowered to it with a notice on
 /// stderr. The progress bar is drawn only when stderr is a terminal.
-pub fn montecarlo(
+pub fn montecarlo<F: FormationSource, R: RobotSource>(
     file: &Path,
     runs: usize,
     threads: Option<usize>,
@@ -116,7 +119,7 @@ pub fn montecarlo(
     out: &Path,
     plots: bool,
 ) -> std::process::ExitCode {
-    let sc = match Scenario::load(file) {
+    let sc = match Scenario::<F, R>::read(file) {
         Ok(sc) => sc,
         Err(e) => return bad_input(e),
     };
@@ -263,4 +266,174 @@ pub fn plot(dir: &Path) -> std::process::ExitCode {
             std::process::ExitCode::from(code)
         }
     }
+}
+
+/// `formation run FILE [--out DIR]`: runs the scenario file, draws its pictures unless
+/// `plots` is off, prints the table. Exit status: 0; 2 for a bad scenario or a run that
+/// stopped (left the domain, diverged); 1 when an output could not be written (files,
+/// pictures or stdout); 130 when interrupted.
+pub fn run<F: FormationSource, R: RobotSource>(file: &Path, out: &Path, plots: bool) -> ExitCode {
+    match Scenario::<F, R>::read(file) {
+        Ok(sc) => execute(&sc, out, plots, false),
+        Err(e) => bad_input(e),
+    }
+}
+
+/// `formation paper [--out DIR]` (and `formation` alone): runs the embedded paper
+/// scenario (`scenarios/paper.ron`) into `out`, as [`run`] does a file.
+pub fn paper<F: FormationSource, R: RobotSource>(out: &Path, plots: bool) -> ExitCode {
+    let sc = match paper_scenario::<F, R>() {
+        Ok(sc) => sc,
+        Err(e) => return bad_input(e),
+    };
+    let intro = format!(
+        "Running the paper's experiment (De La Cruz & Carelli, Section V): two Pioneer 3-DX,\n\
+         T = {} s, |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, {} s simulated.\n",
+        Num(sc.control_period),
+        Num(sc.duration)
+    );
+    // A closed stdout does not stop the run: its files are still written (exit 1 after).
+    let stdout_failed = print_out(&intro).is_err();
+    execute(&sc, out, plots, stdout_failed)
+}
+
+/// The embedded paper scenario read as a `Scenario<F, R>` (whose formation and robots
+/// are built in: an error only for an `F` or `R` without the built-ins).
+fn paper_scenario<F: FormationSource, R: RobotSource>()
+-> Result<Scenario<F, R>, formation_scenario::ScenarioError> {
+    Scenario::parse(PAPER_SCENARIO, "scenarios/paper.ron (embedded)", None)
+}
+
+/// Whether `sc` is the paper's Section V scenario: the embedded one, or a file with the
+/// same content (where it was read from and with what trust aside).
+fn is_paper<F: FormationSource, R: RobotSource>(sc: &Scenario<F, R>) -> bool {
+    let Ok(paper) = paper_scenario::<F, R>() else {
+        return false;
+    };
+    let mut same = sc.clone();
+    same.base_dir.clone_from(&paper.base_dir);
+    same.load_options = paper.load_options;
+    same == paper
+}
+
+/// The line after the table: the paper's claim for the paper's scenario, else the
+/// scenario's own bounds, else nothing.
+fn claim<F: FormationSource, R: RobotSource>(sc: &Scenario<F, R>) -> String {
+    if is_paper(sc) {
+        "Paper's claim (Section V, real robots): distance errors < 0.05 m and angle error < 0.03 rad after 17.5 s.\n".into()
+    } else if let Some(b) = &sc.bounds {
+        format!(
+            "Bounds of scenario {:?}: distance errors < {} m and angle errors < {} rad after {} s.\n",
+            sc.name,
+            Num(b.length),
+            Num(b.angle),
+            Num(sc.settle_time)
+        )
+    } else {
+        String::new()
+    }
+}
+
+/// Runs `sc` into `out`, draws its pictures, prints the table. Exit status: 0; 2 for a
+/// bad scenario or a run that stopped (left the domain, diverged); 1 when an output
+/// could not be written (files, pictures or stdout); 130 when interrupted.
+fn execute<F: FormationSource, R: RobotSource>(
+    sc: &Scenario<F, R>,
+    out: &Path,
+    plots: bool,
+    stdout_failed: bool,
+) -> ExitCode {
+    let result = run_scenario(sc, Some(out));
+    let interrupted = interrupt::requested();
+    let mut text = String::new();
+    let mut picture_failed = false;
+    if plots && !interrupted && !matches!(result, Err(RunError::Parameter(_) | RunError::Io { .. }))
+    {
+        match formation_plot::after_run(out) {
+            Ok(line) => text += &line,
+            Err(e) => {
+                eprintln!("error: cannot draw the pictures: {e}");
+                picture_failed = true;
+            }
+        }
+    }
+    let code: u8 = match result {
+        Ok(report) => {
+            text += &format_table(&report.summary);
+            text += &claim(sc);
+            text += &format!(
+                "Wrote {}/trajectory.csv and {}/summary.json\n",
+                out.display(),
+                out.display()
+            );
+            if picture_failed { 1 } else { 0 }
+        }
+        Err(RunError::Simulation { source, summary }) => {
+            text += &format_table(&summary);
+            if interrupted {
+                eprintln!(
+                    "error: {}",
+                    summary.error.as_deref().unwrap_or(interrupt::MESSAGE)
+                );
+                eprintln!(
+                    "The trajectory up to t = {} s and its summary (\"completed\": false) were written to {}",
+                    formation_scenario::run::seconds(summary.final_time),
+                    out.display()
+                );
+                EXIT_INTERRUPTED
+            } else {
+                eprintln!("error: {source}");
+                eprintln!(
+                    "The trajectory up to t = {} s was written to {}/trajectory.csv",
+                    formation_scenario::run::seconds(summary.final_time),
+                    out.display()
+                );
+                if picture_failed { 1 } else { 2 }
+            }
+        }
+        Err(RunError::Parameter(e)) => return bad_input(e),
+        Err(e) => {
+            eprintln!("error: {e}");
+            if matches!(e, RunError::Io { .. }) {
+                eprintln!(
+                    "The previous outputs in {} were left as they were.",
+                    out.display()
+                );
+            }
+            1
+        }
+    };
+    if stdout_failed {
+        return ExitCode::from(code.max(1));
+    }
+    match print_out(&text) {
+        Err(stdout) if code == 0 => stdout,
+        _ => ExitCode::from(code),
+    }
+}
+
+/// What `formation robots` prints: the presets with their θ, then how the models of `R`
+/// are written in a scenario ([`RobotSource::help`]).
+pub fn robots_text<R: RobotSource>() -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<22} {:<62} θ1..θ6 [s, s, s·m/rad², -, s/m, -]",
+        "preset", "robot"
+    );
+    for p in robots::presets() {
+        let th: Vec<String> = p.theta.0.iter().map(|v| format!("{v}")).collect();
+        let _ = writeln!(
+            s,
+            "{:<22} {:<62} [{}]",
+            p.name,
+            p.description,
+            th.join(", ")
+        );
+    }
+    s += "\nSources: see `robots::presets` (De La Cruz & Carelli 2006; Martins, MATLAB File Exchange 44850).\n";
+    s += "Pioneer 3-DX presets carry |u_ref| <= 0.75 m/s, |w_ref| <= 1.745 rad/s, |du| <= 0.3 m/s², |dw| <= 1.745 rad/s².\n";
+    s += &R::help();
+    s
 }

@@ -4,15 +4,20 @@
 //! handling and exit statuses. The work is done by the library crates:
 //! `formation-scenario` (scenarios, runs, Monte Carlo, analysis, the control protocol),
 //! `formation-plot` (pictures), `formation-bench` (the benchmark kernel) and `robots`
-//! (identification). [`commands`] holds one function per command.
+//! (identification). [`commands`] holds one function per command, [`app`] the argument
+//! parsing and the program itself: [`main`] (the `formation` binary), [`main_with`] (the
+//! same program for a user's own formations and robot models beside the built-in ones).
 //!
 //! Standard output is written through [`print_out`], so a closed pipe or a full disk
 //! behind stdout ends a command with exit status 1 instead of a panic; [`interrupt`] lets
 //! SIGINT/SIGTERM stop a run cleanly.
 #![warn(missing_docs)]
 
+pub mod app;
 pub mod commands;
 pub mod identify;
+
+pub use app::{main, main_for, main_with};
 
 use std::io::Write as _;
 use std::process::ExitCode;
