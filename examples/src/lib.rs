@@ -3,39 +3,24 @@
 // Domain checks are written `!(d >= MIN)` on purpose: they reject NaN as well.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod spec;
 pub mod triangle;
+pub mod wheel;
 
+pub use spec::{TriangleSpec, WheelSpec};
 pub use triangle::Triangle;
+pub use wheel::{WheelUnicycle, Wheels};
 
-use formation_core::{ParameterError, error::require_finite};
-use formation_scenario::scenario::{FormationSource, Scenario};
-use serde::{Deserialize, Serialize};
-
-/// `formation: Triangle(zeta: …)` in a scenario file: what a scenario needs to know of
-/// the user's formation (its values' checks and how to build the map).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub enum TriangleSpec {
-    /// The [`Triangle`] with heading branch start ζ \[rad\].
-    Triangle {
-        /// ζ \[rad\], default 0.
-        #[serde(default)]
-        zeta: f64,
-    },
-}
-
-impl FormationSource for TriangleSpec {
-    type Map = Triangle;
-    fn validate(&self) -> Result<(), ParameterError> {
-        let Self::Triangle { zeta } = *self;
-        require_finite("formation.zeta", zeta)
-    }
-    fn build(&self) -> Triangle {
-        let Self::Triangle { zeta } = *self;
-        Triangle { zeta }
-    }
-}
+use formation_scenario::plugin::Plugin;
+use formation_scenario::scenario::{ModelSpec, Scenario};
+use formations::FormationSpec;
 
 /// A scenario file of the CLI's format (every field, check and output of `formation run`)
-/// whose formation is the triangle: read it with [`Scenario::read`], run it with
-/// [`formation_scenario::run::run_scenario`].
+/// whose formation is the triangle and whose robots are built-in models: read it with
+/// [`Scenario::read`], run it with [`formation_scenario::run::run_scenario`].
 pub type TriangleScenario = Scenario<TriangleSpec>;
+
+/// What `formation-example` reads: any built-in formation or the triangle, any built-in
+/// robot model or the wheel-speed unicycle, in one file.
+pub type ExampleScenario =
+    Scenario<Plugin<FormationSpec, TriangleSpec>, Plugin<ModelSpec, WheelSpec>>;
