@@ -1,6 +1,8 @@
 //! A user-defined robot model: a differential-drive unicycle whose two wheels are
 //! speed-controlled, each by its own first-order loop, up to a wheel-speed bound. It is
-//! not in the `robots` crate; it needs `formation-core` alone.
+//! not in the `robots` crate; it needs `formation-core` alone, whose four capability
+//! traits (`StateSpace`, `Dynamics`, `OutputLinearization`, `TelemetryMap`) it implements
+//! and so is a `formation_core::RobotModel`.
 //!
 //! # Math
 //! State `X = [x, y, ψ, u, ω]`: the output point `h = (x, y)` \[m\] at distance `a` ahead
@@ -52,7 +54,10 @@
 //! `a ≠ 0` (`M(ψ)` is singular at `a = 0`), `r, b, τ_R, τ_L > 0`, `φ̇_max > 0` or none.
 
 use formation_core::nalgebra::Vector2;
-use formation_core::{Command, CommandLimits, Output, ParameterError, RobotModel, Telemetry};
+use formation_core::{
+    Command, CommandLimits, Dynamics, Output, OutputLinearization, ParameterError, StateSpace,
+    Telemetry, TelemetryMap,
+};
 
 /// The wheel-speed unicycle (see the module docs).
 #[derive(Debug, Clone, PartialEq)]
@@ -158,7 +163,11 @@ fn saturated(speed: f64, accel: f64, max: f64) -> f64 {
     }
 }
 
-impl RobotModel for WheelUnicycle {
+// The four capabilities of `formation_core::RobotModel` (implemented for it by the
+// library): the state's layout, the dynamics the simulator integrates, what the controller
+// needs (output point, linearizing input, limits), what the control loop and logs need.
+
+impl StateSpace for WheelUnicycle {
     fn name(&self) -> &str {
         &self.name
     }
@@ -166,7 +175,9 @@ impl RobotModel for WheelUnicycle {
     fn state_dim(&self) -> usize {
         5
     }
+}
 
+impl Dynamics for WheelUnicycle {
     /// The model of the module docs; `delta = [δx, δy, δψ, δu, δω]` is added.
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
         let (psi, u, w) = (x[2], x[3], x[4]);
@@ -182,7 +193,9 @@ impl RobotModel for WheelUnicycle {
         out[3] = 0.5 * self.radius * (acc_r + acc_l) + delta[3];
         out[4] = self.radius * (acc_r - acc_l) / self.track + delta[4];
     }
+}
 
+impl OutputLinearization for WheelUnicycle {
     /// `h = (x, y)`, `ḣ = M(ψ)[u; ω]` (12).
     fn output(&self, x: &[f64]) -> Output {
         let (psi, u, w) = (x[2], x[3], x[4]);
@@ -210,7 +223,9 @@ impl RobotModel for WheelUnicycle {
     fn limits(&self) -> &CommandLimits {
         &self.limits
     }
+}
 
+impl TelemetryMap for WheelUnicycle {
     fn telemetry(&self, x: &[f64]) -> Telemetry {
         Telemetry {
             x: x[0],

@@ -4,7 +4,10 @@
 
 use formation_core::nalgebra::Vector2;
 use formation_core::testing::robot::{check_linearization, check_robot};
-use formation_core::{Command, CommandLimits, LoadError, Output, RobotModel, Telemetry};
+use formation_core::{
+    Command, CommandLimits, Dynamics, LoadError, Output, OutputLinearization, StateSpace,
+    Telemetry, TelemetryMap,
+};
 use formation_examples::{ExampleScenario, WheelUnicycle, Wheels};
 use std::path::Path;
 
@@ -59,16 +62,22 @@ fn the_wheel_unicycle_passes_the_robot_conformance_suite() {
 /// it ignores the coupling of unequal loops, so ḧ ≠ υ.
 struct Uncoupled(WheelUnicycle, f64);
 
-impl RobotModel for Uncoupled {
+impl StateSpace for Uncoupled {
     fn name(&self) -> &str {
         "uncoupled"
     }
     fn state_dim(&self) -> usize {
         5
     }
+}
+
+impl Dynamics for Uncoupled {
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
         self.0.derivative(x, cmd, delta, out)
     }
+}
+
+impl OutputLinearization for Uncoupled {
     fn output(&self, x: &[f64]) -> Output {
         self.0.output(x)
     }
@@ -82,6 +91,9 @@ impl RobotModel for Uncoupled {
     fn limits(&self) -> &CommandLimits {
         self.0.limits()
     }
+}
+
+impl TelemetryMap for Uncoupled {
     fn telemetry(&self, x: &[f64]) -> Telemetry {
         self.0.telemetry(x)
     }
