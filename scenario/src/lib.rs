@@ -1,7 +1,8 @@
 //! # formation-scenario
 //!
 //! Everything the `formation` command does, as a library: scenario files and their
-//! validation ([`scenario`]), building the simulator and the control loop from a scenario
+//! validation ([`scenario`]), open to a user's own formations and robot models
+//! (`FormationSource`, `RobotSource`) beside the built-in ones ([`plugin`]), building the simulator and the control loop from a scenario
 //! (one builder for both, [`Scenario::centralized_controller`]), runs with their records
 //! and metrics ([`run`], [`setup`]), Monte Carlo studies ([`montecarlo`]), the scenario
 //! analysis ([`analyze`]) and the JSON-lines control protocol for real robots

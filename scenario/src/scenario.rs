@@ -1152,7 +1152,7 @@ impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
     /// # Errors
     /// As [`robot`](Self::robot).
     pub fn built_robot(&self, i: usize) -> Result<BuiltRobot, ParameterError> {
-        self.robots[..]
+        self.robots
             .get(i)
             .ok_or_else(|| {
                 ParameterError::new(
