@@ -2,7 +2,7 @@
 //! multi-robot system (26).
 //!
 //! # Math
-//! With each robot linearized to `ḧⁱ = υⁱ` by its [`RobotModel::linearizing_input`]
+//! With each robot linearized to `ḧⁱ = υⁱ` by its [`RobotModel::linearizing_input`](crate::OutputLinearization::linearizing_input)
 //! (eq. 14), the stacked system is `ξ̈ = μ + Π` (26). The controller (31) is
 //!
 //! ```text

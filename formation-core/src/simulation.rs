@@ -192,7 +192,7 @@ pub struct Snapshot<'a> {
     pub t: f64,
     /// Stacked robot states (the plant's true states).
     pub states: &'a [f64],
-    /// Each robot's pose and velocities (from [`RobotModel::telemetry`]).
+    /// Each robot's pose and velocities (from [`RobotModel::telemetry`](crate::TelemetryMap::telemetry)).
     pub telemetry: &'a [Telemetry],
     /// Commands sent at `t` (after saturation), one per robot.
     pub commands: &'a [Command],

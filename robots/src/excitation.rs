@@ -22,7 +22,9 @@ use crate::unicycle::Unicycle;
 use formation_core::error::require_positive;
 use formation_core::integrate::{RK4_SCRATCH, rk4_step};
 use formation_core::io::Num;
-use formation_core::{Command, CommandLimits, Dynamics, OutputLinearization, ParameterError, StateSpace};
+use formation_core::{
+    Command, CommandLimits, Dynamics, OutputLinearization, ParameterError, StateSpace,
+};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, Normal};

@@ -4,8 +4,8 @@
 use formation_core::nalgebra::Vector2;
 use formation_core::testing::robot::{check_linearization, check_robot};
 use formation_core::{
-    Command, CommandLimits, Dynamics, Observer, Output, OutputLinearization, RobotModel,
-    Snapshot, StateSpace, Telemetry, TelemetryMap, wrap_to_pi,
+    Command, CommandLimits, Dynamics, Observer, Output, OutputLinearization, RobotModel, Snapshot,
+    StateSpace, Telemetry, TelemetryMap, wrap_to_pi,
 };
 use formation_scenario::{Scenario, run_scenario};
 use robots::presets::PIONEER_LIMITS;
