@@ -3,6 +3,7 @@
 //! scenario files beside the built-in models (field names and `line:column` of errors).
 
 use formation_core::nalgebra::Vector2;
+use formation_core::testing::ConformanceError;
 use formation_core::testing::robot::{check_linearization, check_robot};
 use formation_core::{
     Command, CommandLimits, Dynamics, LoadError, Output, OutputLinearization, StateSpace,
@@ -110,7 +111,10 @@ fn unequal_wheel_loops_need_the_coupled_input() {
     // unequal loops: it is not, and the suite says so
     let unequal = Uncoupled(robot(0.1, 0.3, 0.15), 0.2);
     let e = check_robot(&unequal, 100, 5).unwrap_err();
-    assert!(e.contains("ḧ"), "{e}");
+    assert!(
+        matches!(e.innermost(), ConformanceError::Linearization { .. }),
+        "{e}"
+    );
 }
 
 #[test]
