@@ -53,6 +53,11 @@ impl FormationMap for Triangle {
         ]
     }
 
+    /// The triangle's three sides, drawn by the pictures.
+    fn links(&self) -> Vec<[usize; 2]> {
+        vec![[1, 2], [2, 3], [3, 1]]
+    }
+
     fn forward<T: Real>(&self, xi: &[T], z: &mut [T]) -> Result<(), FormationError> {
         FormationError::check_finite("ξ", xi)?;
         let (ux, uy) = (xi[2] - xi[0], xi[3] - xi[1]);

@@ -50,8 +50,11 @@
 //!   (entries beyond the formation's are not stored);
 //! - a time that does not increase; a configuration outside the formation map's
 //!   domain (robots are numbered from 1 in that message: "robots 1 and 2 coincide");
-//!   a command that is not finite (the measured state is beyond what the controller can
-//!   compute, e.g. `w` = 1e160; the message names the robot as `robots[i]`).
+//!   a desired trajectory that is not finite at the request's time (it overflowed: "at
+//!   t = … s the desired trajectory is not finite: z¹_d component 2 = inf", for z¹_d,
+//!   ż¹_d or z̈¹_d); a command that is not finite (the measured state is beyond what the
+//!   controller can compute, e.g. `w` = 1e160; the message names the robot as
+//!   `robots[i]`).
 //!
 //! Blank lines (only white space) are ignored and get no reply.
 //!

@@ -198,7 +198,8 @@ pub trait FormationSource:
     fn validate(&self) -> Result<(), ParameterError>;
     /// The map (called after [`validate`](Self::validate) succeeded).
     fn build(&self) -> Self::Map;
-    /// The built-in description, if this is one (run pictures rebuild the map from it).
+    /// The built-in description, if this is one: recorded as `setup.formation` in
+    /// `summary.json` (the pictures do not need it; they draw from the run's data).
     fn builtin(&self) -> Option<FormationSpec> {
         None
     }
