@@ -18,6 +18,8 @@ pub mod guide {
     pub mod formations {}
     #[doc = include_str!("../../docs/guide/src/control.md")]
     pub mod control {}
+    #[doc = include_str!("../../docs/guide/src/safety.md")]
+    pub mod safety {}
     #[doc = include_str!("../../docs/guide/src/analysis.md")]
     pub mod analysis {}
     #[doc = include_str!("../../docs/guide/src/robots.md")]
