@@ -1,5 +1,7 @@
 //! `formation bench`: the closed loop of an n-robot chain, timed, on exactly the
-//! workload of `shared/bench/chain_numpy.py`.
+//! workload of the project's numpy baseline `docs/bench/chain_numpy.py`, through the
+//! fused kernel [`FastChain`] (the default) or the generic [`Simulator`]
+//! (`formation bench --generic`, [`BenchPath::Generic`]).
 //!
 //! # Workload
 //! Per step (dt = 0.01 s, control every step, zero-order hold): measure the robots'
@@ -1220,6 +1222,47 @@ pub fn generic_run(
     Ok(sim.state().to_vec())
 }
 
+/// The formation error `|x̃1|, |ỹ1|, max |d̃|, max |θ̃|` (m, m, m, rad) of the stacked
+/// state `stacked` (`[x, y, ψ, u, ω]` per robot) at time `t` \[s\], from the library's
+/// chain map (numpy's `form_errors`).
+///
+/// # Errors
+/// The state does not hold the chain's robots, is outside its domain or not finite.
+pub fn stacked_errors(
+    chain: &Chain,
+    work: &Workload,
+    stacked: &[f64],
+    t: f64,
+) -> Result<[f64; 4], formation_core::FormationError> {
+    let n = chain.robot_count();
+    let xi: Vec<f64> = stacked.chunks_exact(5).flat_map(|r| [r[0], r[1]]).collect();
+    let mut z = vec![0.0; 2 * n];
+    chain.forward(&xi, &mut z)?;
+    let mut e = [
+        (work.x0 + work.vx * t - z[0]).abs(),
+        z[1].abs(),
+        0.0f64,
+        0.0f64,
+    ];
+    for j in 1..n {
+        e[2] = e[2].max((work.d - z[2 * j]).abs());
+        e[3] = e[3].max(wrap_to_pi(work.theta - z[2 * j + 1]).abs());
+    }
+    Ok(e)
+}
+
+/// Which implementation of the workload `formation bench` times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BenchPath {
+    /// The fused structure-of-arrays kernel [`FastChain`] (the default).
+    Fused,
+    /// The library's generic [`Simulator`] with a [`CentralizedController`] of [`Chain`]
+    /// and [`Unicycle`]s ([`generic_simulator`]), on one thread: what `formation run`
+    /// executes (`formation bench --generic`).
+    Generic,
+}
+
 /// The JSON line of `formation bench`.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct BenchLine {
@@ -1233,6 +1276,8 @@ pub struct BenchLine {
     pub wall_s: f64,
     /// `robots · steps / wall_s`.
     pub robot_steps_per_s: f64,
+    /// The implementation timed: `"fused"` or `"generic"`.
+    pub path: BenchPath,
 }
 
 /// The outcome of a benchmark run.
@@ -1293,6 +1338,9 @@ pub enum BenchError {
     /// The final formation error `|x̃1|, |ỹ1|, max |d̃|, max |θ̃|` is not finite.
     #[error("the final formation error is not finite: {0:?}")]
     NotFinite([f64; 4]),
+    /// The generic simulator failed (`--generic`): its message.
+    #[error("the generic simulation failed: {0}")]
+    Simulation(String),
 }
 
 /// Runs the benchmark: builds the fast chain, warms it up briefly, times `steps` steps.
@@ -1303,6 +1351,25 @@ pub enum BenchError {
 /// non-finite / out-of-domain final state ([`BenchError`]: each message names the flag,
 /// its value and the limit).
 pub fn run_bench(robots: usize, steps: usize, threads: usize) -> Result<BenchResult, BenchError> {
+    run_bench_on(robots, steps, threads, BenchPath::Fused)
+}
+
+/// Runs the benchmark on `path`: the fused kernel as [`run_bench`], or the generic
+/// [`Simulator`] on the same workload (same layout, resets every [`RESET_EVERY`] steps,
+/// same final-error report). The generic path runs on one thread whatever `threads`
+/// says (the line's `threads` is then 1); each of its 60 s segments is one
+/// [`Simulator::run`], which also evaluates the controller once at the segment's end
+/// (one extra control evaluation per segment, included in the time).
+///
+/// # Errors
+/// As [`run_bench`]; on the generic path also a failed simulation
+/// ([`BenchError::Simulation`]).
+pub fn run_bench_on(
+    robots: usize,
+    steps: usize,
+    threads: usize,
+    path: BenchPath,
+) -> Result<BenchResult, BenchError> {
     let above = |flag, value, limit, constant| BenchError::AboveLimit {
         flag,
         value,
@@ -1335,6 +1402,9 @@ pub fn run_bench(robots: usize, steps: usize, threads: usize) -> Result<BenchRes
     let work = Workload::default();
     let chain = Chain::new(robots, 0.0).map_err(BenchError::Robots)?;
     let init = initial_layout(robots, &work);
+    if path == BenchPath::Generic {
+        return generic_bench(&chain, &work, &init, steps);
+    }
     let mut fast = FastChain::new(chain, bench_robot(&work), work, &init, threads)?;
     let s0 = Soa::from_stacked(&init);
     // warm-up (pages, caches, thread pool), then back to the initial layout
@@ -1355,6 +1425,69 @@ pub fn run_bench(robots: usize, steps: usize, threads: usize) -> Result<BenchRes
             threads: fast.threads(),
             wall_s: wall,
             robot_steps_per_s: robots as f64 * steps as f64 / wall,
+            path: BenchPath::Fused,
+        },
+        final_errors,
+        final_time,
+    })
+}
+
+/// The generic path of [`run_bench_on`]: `steps` steps from `init` in segments of at
+/// most [`RESET_EVERY`] steps, each one [`Simulator::run`] from the initial layout.
+fn generic_bench(
+    chain: &Chain,
+    work: &Workload,
+    init: &[f64],
+    steps: usize,
+) -> Result<BenchResult, BenchError> {
+    let robots = chain.robot_count();
+    let sim_err = |e: formation_core::SimError| BenchError::Simulation(e.to_string());
+    let full = steps / RESET_EVERY;
+    let tail = steps % RESET_EVERY;
+    // both simulators are built before the clock starts
+    let mut full_sim = if full > 0 {
+        Some(generic_simulator(robots, work, RESET_EVERY as f64 * DT)?)
+    } else {
+        None
+    };
+    let mut tail_sim = if tail > 0 {
+        Some(generic_simulator(robots, work, tail as f64 * DT)?)
+    } else {
+        None
+    };
+    // warm-up (pages, caches) on a short run
+    generic_simulator(robots, work, steps.min(20) as f64 * DT)?
+        .run(init, &mut NoObserver)
+        .map_err(sim_err)?;
+    let t0 = Instant::now();
+    if let Some(sim) = full_sim.as_mut() {
+        for _ in 0..full {
+            sim.run(init, &mut NoObserver).map_err(sim_err)?;
+        }
+    }
+    if let Some(sim) = tail_sim.as_mut() {
+        sim.run(init, &mut NoObserver).map_err(sim_err)?;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let last = tail_sim
+        .as_ref()
+        .or(full_sim.as_ref())
+        .map(Simulator::state);
+    let last = last.ok_or(BenchError::Zero { flag: "steps" })?;
+    let final_time = ((steps - 1) % RESET_EVERY + 1) as f64 * DT;
+    let final_errors =
+        stacked_errors(chain, work, last, final_time).map_err(BenchError::LeftDomain)?;
+    if final_errors.iter().any(|v| !v.is_finite()) {
+        return Err(BenchError::NotFinite(final_errors));
+    }
+    Ok(BenchResult {
+        line: BenchLine {
+            robots,
+            steps,
+            threads: 1,
+            wall_s: wall,
+            robot_steps_per_s: robots as f64 * steps as f64 / wall,
+            path: BenchPath::Generic,
         },
         final_errors,
         final_time,

@@ -134,10 +134,11 @@ enum Command {
     /// Simulate a robot under a rich excitation (sums of sinusoids within its command
     /// limits) and write a velocity log for `identify`.
     Excite(crate::identify::ExciteArgs),
-    /// Time the closed loop of an n-robot chain on the workload of
-    /// shared/bench/chain_numpy.py and print one JSON line
-    /// {"robots":N,"steps":S,"threads":K,"wall_s":…,"robot_steps_per_s":…}
-    /// (the final formation error follows on stderr).
+    /// Time the closed loop of an n-robot chain on the workload of the project's numpy
+    /// baseline docs/bench/chain_numpy.py and print one JSON line
+    /// {"robots":N,"steps":S,"threads":K,"wall_s":…,"robot_steps_per_s":…,"path":"fused"}
+    /// (the final formation error follows on stderr). docs/bench_vs_numpy.py prints
+    /// numpy, --generic and the fused kernel side by side.
     Bench {
         /// Number of robots n (≥ 2).
         #[arg(long)]
@@ -148,6 +149,11 @@ enum Command {
         /// Worker threads.
         #[arg(long, default_value_t = 1)]
         threads: usize,
+        /// Run the workload through the generic simulator (the `Simulator` with a
+        /// `CentralizedController` that `formation run` uses, one thread) instead of the
+        /// fused kernel; the line then says "path":"generic".
+        #[arg(long)]
+        generic: bool,
     },
 }
 
@@ -192,7 +198,8 @@ pub fn main_for<F: FormationSource, R: RobotSource>() -> ExitCode {
             robots,
             steps,
             threads,
-        }) => commands::bench(robots, steps, threads),
+            generic,
+        }) => commands::bench(robots, steps, threads, generic),
         Some(Command::Robots) => match print_out(&commands::robots_text::<R>()) {
             Ok(()) => ExitCode::SUCCESS,
             Err(code) => code,

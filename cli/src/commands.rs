@@ -191,11 +191,17 @@ pub fn montecarlo<F: FormationSource, R: RobotSource>(
     }
 }
 
-/// `formation bench`: prints the JSON line on stdout and the final formation error on
+/// `formation bench [--generic]`: times the fused kernel or the generic simulator, prints
+/// the JSON line (with `"path"`) on stdout and the final formation error on
 /// stderr; exit status 2 on bad arguments or a failed run, 1 when stdout cannot be
 /// written (quietly for a closed pipe).
-pub fn bench(robots: usize, steps: usize, threads: usize) -> std::process::ExitCode {
-    match formation_bench::run_bench(robots, steps, threads) {
+pub fn bench(robots: usize, steps: usize, threads: usize, generic: bool) -> std::process::ExitCode {
+    let path = if generic {
+        formation_bench::BenchPath::Generic
+    } else {
+        formation_bench::BenchPath::Fused
+    };
+    match formation_bench::run_bench_on(robots, steps, threads, path) {
         Ok(r) => {
             let line = formation_bench::BenchLine {
                 threads,
@@ -215,7 +221,9 @@ pub fn bench(robots: usize, steps: usize, threads: usize) -> std::process::ExitC
             eprintln!(
                 "final formation error at t = {:.2} s: |x1 err| = {ex:.3e} m, |y1 err| = {ey:.3e} m, max |d err| = {ed:.3e} m, max |theta err| = {et:.3e} rad{}",
                 r.final_time,
-                if r.line.threads != threads {
+                if r.line.threads != threads && generic {
+                    " (1 thread used: --generic runs on one thread)".to_string()
+                } else if r.line.threads != threads {
                     format!(
                         " ({} thread(s) used: {} robots make {} block(s) of {})",
                         r.line.threads,
