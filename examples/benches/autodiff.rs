@@ -43,8 +43,8 @@ impl FormationMap for Offsets {
         let n = self.0;
         let (mut cx, mut cy) = (xi[0], xi[1]);
         for j in 1..n {
-            cx = cx + xi[2 * j];
-            cy = cy + xi[2 * j + 1];
+            cx += xi[2 * j];
+            cy += xi[2 * j + 1];
             z[2 * j] = xi[2 * j] - xi[0];
             z[2 * j + 1] = xi[2 * j + 1] - xi[1];
         }
@@ -59,8 +59,8 @@ impl FormationMap for Offsets {
         let n = self.0;
         let (mut sx, mut sy) = (T::cst(0.0), T::cst(0.0));
         for j in 1..n {
-            sx = sx + z[2 * j];
-            sy = sy + z[2 * j + 1];
+            sx += z[2 * j];
+            sy += z[2 * j + 1];
         }
         let inv = T::cst(1.0 / n as f64);
         xi[0] = z[0] - sx * inv;
