@@ -38,6 +38,117 @@ impl std::fmt::Display for Num {
     }
 }
 
+/// A number as data files (`trajectory.csv`, the floats of `summary.json`) write it: the
+/// shortest decimal digits that read back to the same `f64` (Rust's shortest round-trip
+/// digits), in plain decimal or in exponent form, whichever is shorter (plain decimal on a
+/// tie). So `0.1` stays `0.1`, `30` stays `30`, `1e-7` and `1e308` are written with an
+/// exponent, and a subnormal such as `5e-324` is never a 326-character decimal. `NaN`,
+/// `inf` and `-inf` as Rust spells them. Every output parses back (`str::parse::<f64>`) to
+/// the same bits (`-0` for −0). Formatting does not allocate.
+///
+/// ```
+/// use formation_core::io::Short;
+/// assert_eq!(Short(0.1).to_string(), "0.1");
+/// assert_eq!(Short(30.0).to_string(), "30");
+/// assert_eq!(Short(1e-7).to_string(), "1e-7");
+/// assert_eq!(Short(5e-324).to_string(), "5e-324");
+/// assert_eq!(Short(1e308).to_string(), "1e308");
+/// assert_eq!(Short(-2.5e-9).to_string(), "-2.5e-9");
+/// assert_eq!(Short(0.001).to_string(), "1e-3");
+/// assert_eq!(Short(0.01).to_string(), "0.01");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Short(pub f64);
+
+/// A stack buffer for the exponent form of an `f64` (at most 24 bytes: `-`, 17 digits,
+/// `.`, `e-324`).
+struct ExpBuf {
+    bytes: [u8; 32],
+    len: usize,
+}
+
+impl std::fmt::Write for ExpBuf {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        let end = self.len + s.len();
+        if end > self.bytes.len() {
+            return Err(std::fmt::Error);
+        }
+        self.bytes[self.len..end].copy_from_slice(s.as_bytes());
+        self.len = end;
+        Ok(())
+    }
+}
+
+impl Short {
+    /// Writes the shorter form into `f`; `integer_suffix` is appended to a plain decimal
+    /// without a `.` (JSON's `30.0`).
+    fn write(self, f: &mut std::fmt::Formatter<'_>, integer_suffix: &str) -> std::fmt::Result {
+        use std::fmt::Write as _;
+        let v = self.0;
+        if !v.is_finite() {
+            return write!(f, "{v}");
+        }
+        let mut e = ExpBuf {
+            bytes: [0; 32],
+            len: 0,
+        };
+        write!(e, "{v:e}")?;
+        let text = std::str::from_utf8(&e.bytes[..e.len]).map_err(|_| std::fmt::Error)?;
+        let (mantissa, exp) = text.split_once('e').ok_or(std::fmt::Error)?;
+        let exp: i32 = exp.parse().map_err(|_| std::fmt::Error)?;
+        let sign = usize::from(mantissa.starts_with('-'));
+        let digits = mantissa.bytes().filter(u8::is_ascii_digit).count();
+        // Length of Rust's plain decimal of the same digits.
+        let decimal = sign
+            + if exp >= 0 {
+                let int = exp as usize + 1;
+                if digits <= int { int } else { digits + 1 }
+            } else {
+                digits + 1 + exp.unsigned_abs() as usize
+            };
+        if decimal <= text.len() {
+            write!(f, "{v}")?;
+            if exp >= 0 && digits <= exp as usize + 1 {
+                f.write_str(integer_suffix)?;
+            }
+            Ok(())
+        } else {
+            f.write_str(text)
+        }
+    }
+}
+
+impl std::fmt::Display for Short {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.write(f, "")
+    }
+}
+
+/// A number as a JSON file writes it: [`Short`], with `.0` after a plain integer (`30.0`,
+/// as `serde_json` writes an `f64`), and `null` for NaN and ±∞ (JSON has no such numbers;
+/// `serde_json` writes `null` too). Parses back to the same `f64`.
+///
+/// ```
+/// use formation_core::io::JsonNum;
+/// assert_eq!(JsonNum(30.0).to_string(), "30.0");
+/// assert_eq!(JsonNum(0.1).to_string(), "0.1");
+/// assert_eq!(JsonNum(5e-324).to_string(), "5e-324");
+/// assert_eq!(JsonNum(1e15).to_string(), "1e15");
+/// assert_eq!(JsonNum(f64::NAN).to_string(), "null");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JsonNum(pub f64);
+
+impl std::fmt::Display for JsonNum {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0.is_finite() {
+            Short(self.0).write(f, ".0")
+        } else {
+            f.write_str("null")
+        }
+    }
+}
+
 /// The largest text file (scenario, robot file, log, trajectory) the project reads: 256 MiB.
 pub const MAX_TEXT_BYTES: u64 = 256 * 1024 * 1024;
 
@@ -188,6 +299,84 @@ mod tests {
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d
+    }
+
+    /// Checks `Short` and `JsonNum` of `v`: they parse back to the same bits and `Short` is
+    /// never longer than the shorter of Rust's shortest plain (`{}`) and exponent (`{:e}`)
+    /// forms.
+    fn check_short(v: f64) {
+        let s = Short(v).to_string();
+        let plain = format!("{v}");
+        let exp = format!("{v:e}");
+        if v.is_nan() {
+            assert_eq!(s, "NaN");
+            assert_eq!(JsonNum(v).to_string(), "null");
+            return;
+        }
+        let back: f64 = s.parse().unwrap();
+        assert_eq!(back.to_bits(), v.to_bits(), "{v:e} written as {s}");
+        assert!(s.len() <= plain.len().min(exp.len()), "{s} for {v:e}");
+        assert!(
+            s == plain || s == exp,
+            "{s} is one of Rust's forms of {v:e}"
+        );
+        let j = JsonNum(v).to_string();
+        if v.is_finite() {
+            let back: f64 = j.parse().unwrap();
+            assert_eq!(back.to_bits(), v.to_bits(), "{v:e} in JSON as {j}");
+            assert!(j.contains(['.', 'e']), "{j} reads as a JSON float");
+            assert!(j.len() <= s.len() + 2);
+        } else {
+            assert_eq!(j, "null");
+        }
+    }
+
+    #[test]
+    fn short_numbers_at_the_edges() {
+        for v in [
+            0.0,
+            -0.0,
+            0.1,
+            30.0,
+            100.0,
+            1e-7,
+            5e-324,
+            -5e-324,
+            2.2250738585072014e-308,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            1e15,
+            1e16,
+            123456.789,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ] {
+            check_short(v);
+        }
+        assert_eq!(Short(5e-324).to_string().len(), 6);
+        assert_eq!(Short(-0.0).to_string(), "-0");
+        assert_eq!(Short(30.0).to_string(), "30");
+        assert_eq!(Short(100.0).to_string(), "100");
+        assert_eq!(Short(1000.0).to_string(), "1e3");
+        assert_eq!(Short(0.000123).to_string(), "1.23e-4");
+        assert_eq!(Short(2.046179122168927).to_string(), "2.046179122168927");
+        assert_eq!(JsonNum(-0.0).to_string(), "-0.0");
+        assert_eq!(JsonNum(100.0).to_string(), "100.0");
+        assert_eq!(JsonNum(1e300).to_string(), "1e300");
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn short_numbers_read_back_bit_exactly(bits in proptest::num::u64::ANY) {
+            check_short(f64::from_bits(bits));
+        }
+
+        #[test]
+        fn short_numbers_of_ordinary_values(v in -1e6f64..1e6) {
+            check_short(v);
+            check_short(v * 1e-12);
+        }
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! the signal with a summary saying `"completed": false`.
 
 use crate::scenario::{Bounds, FormationSource, RobotSource, Scenario};
-use formation_core::io::{AtomicFile, Num};
+use formation_core::io::{AtomicFile, Num, Short};
 use formation_core::{
     Component, ComponentKind, FormationError, FormationMap, Observer, ObserverError, SimError,
     Snapshot,
@@ -468,16 +468,22 @@ fn write_row(
     m: usize,
     desired: Option<&mut DesiredPoints>,
 ) -> std::io::Result<()> {
-    write!(w, "{}", s.t)?;
+    write!(w, "{}", Short(s.t))?;
     for (tel, c) in s.telemetry.iter().zip(s.commands) {
         write!(
             w,
             ",{},{},{},{},{},{},{}",
-            tel.x, tel.y, tel.psi, tel.u, tel.w, c.u_ref, c.w_ref
+            Short(tel.x),
+            Short(tel.y),
+            Short(tel.psi),
+            Short(tel.u),
+            Short(tel.w),
+            Short(c.u_ref),
+            Short(c.w_ref)
         )?;
     }
     for k in 0..m {
-        write!(w, ",{},{}", s.z1[k], s.z1_desired[k])?;
+        write!(w, ",{},{}", Short(s.z1[k]), Short(s.z1_desired[k]))?;
     }
     for &sat in s.saturated {
         write!(w, ",{}", sat as u8)?;
@@ -487,7 +493,7 @@ fn write_row(
             d.xi.fill(f64::NAN);
         }
         for v in &d.xi {
-            write!(w, ",{v}")?;
+            write!(w, ",{}", Short(*v))?;
         }
     }
     writeln!(w)
