@@ -6,8 +6,8 @@
 //! it. A run stopped by SIGINT/SIGTERM ([`crate::interrupt`]) writes the trajectory up to
 //! the signal with a summary saying `"completed": false`.
 
-use crate::scenario::{Bounds, FormationSource, RobotSource, Scenario};
-use formation_core::io::{AtomicFile, Num, Short};
+use crate::scenario::{Bounds, FormationSource, Record, RobotSource, Scenario};
+use formation_core::io::{AtomicFile, JsonNum, Num, Short};
 use formation_core::{
     Component, ComponentKind, FormationError, FormationMap, Observer, ObserverError, SimError,
     Snapshot,
@@ -149,6 +149,11 @@ pub struct Recorder {
     prev_power: f64,
     final_norm: f64,
     max_norm_after: f64,
+    /// Write every `stride`-th period (scenario field `record`), and the last one.
+    stride: u64,
+    /// The latest row not written (stride > 1), written by `finish_parts` if it is the
+    /// last; reused for every row (one row's bytes, O(n)).
+    pending: Vec<u8>,
 }
 
 /// Columns appended after the [`csv_header`] contract: `sat{i}` (1 when a limit clipped
@@ -275,7 +280,19 @@ impl Recorder {
             prev_power: 0.0,
             final_norm: f64::NAN,
             max_norm_after: 0.0,
+            stride: 1,
+            pending: Vec::new(),
         })
+    }
+
+    /// Writes only every k-th control period to the CSV (rows at t = 0, k·T, 2k·T, …)
+    /// and always the last one (scenario field `record`); the summary's metrics are
+    /// still computed on every period. `Every(0)` is taken as `Every(1)` (validation
+    /// refuses it).
+    #[must_use]
+    pub fn with_record(mut self, record: Record) -> Self {
+        self.stride = record.stride().max(1);
+        self
     }
 
     /// Flushes the CSV, renames it into place, and returns the summary.
@@ -308,7 +325,7 @@ impl Recorder {
         error: Option<&SimError>,
     ) -> Result<(Summary, Option<AtomicFile>), RunError> {
         if let Some(w) = self.csv.as_mut()
-            && let Err(source) = w.flush()
+            && let Err(source) = w.write_all(&self.pending).and_then(|()| w.flush())
         {
             return Err(RunError::Io {
                 path: self.path,
@@ -432,7 +449,21 @@ impl Observer for Recorder {
             .sum();
         self.prev = Some(s.t);
         if let Some(w) = self.csv.as_mut() {
-            let r = write_row(w, s, self.components.len(), self.desired.as_mut());
+            let m = self.components.len();
+            let r = if self.stride == 1 {
+                write_row(w, s, m, self.desired.as_mut())
+            } else {
+                // The row is kept until the next one (it is the last if none comes).
+                self.pending.clear();
+                let r = write_row(&mut self.pending, s, m, self.desired.as_mut());
+                if (self.periods - 1) as u64 % self.stride == 0 {
+                    let r = r.and_then(|()| w.write_all(&self.pending));
+                    self.pending.clear();
+                    r
+                } else {
+                    r
+                }
+            };
             if let Err(e) = r {
                 let msg = format!("cannot write {}: {e}", self.path.display());
                 let failed = ObserverError::failed(std::io::Error::new(e.kind(), msg));
@@ -533,7 +564,8 @@ pub fn run_scenario<F: FormationSource, R: RobotSource>(
         })?;
     }
     let map = sim.controller().formation().map();
-    let mut rec = Recorder::for_formation(out_dir, map, scenario.settle_time)?;
+    let mut rec =
+        Recorder::for_formation(out_dir, map, scenario.settle_time)?.with_record(scenario.record);
     let result = sim.run(&x0, &mut rec);
     let err = result.as_ref().err();
     let (mut summary, csv) = rec.finish_parts(&scenario.name, scenario.bounds, err)?;
@@ -550,7 +582,7 @@ pub fn run_scenario<F: FormationSource, R: RobotSource>(
     }
     summary.setup = crate::setup::RunSetup::from_scenario(scenario).ok();
     if let (Some(d), Some(csv)) = (out_dir, csv) {
-        let text = serde_json::to_string_pretty(&summary).expect("summary serializes") + "\n";
+        let text = to_json_pretty(&summary) + "\n";
         commit_with_summary(csv, &d.join("summary.json"), &text, &RUN_FIGURES)
             .map_err(|(path, source)| RunError::Io { path, source })?;
     }
@@ -564,6 +596,75 @@ pub fn run_scenario<F: FormationSource, R: RobotSource>(
             summary: Box::new(summary),
         }),
     }
+}
+
+/// `serde_json`'s pretty printer with the floats written as [`JsonNum`]: shortest
+/// round-trip digits, with an exponent when that is shorter (so the floats of
+/// `summary.json` are written as those of `trajectory.csv`).
+struct ShortFloats(serde_json::ser::PrettyFormatter<'static>);
+
+impl serde_json::ser::Formatter for ShortFloats {
+    fn write_f64<W: ?Sized + Write>(&mut self, w: &mut W, value: f64) -> std::io::Result<()> {
+        write!(w, "{}", JsonNum(value))
+    }
+    fn write_f32<W: ?Sized + Write>(&mut self, w: &mut W, value: f32) -> std::io::Result<()> {
+        // f32 → f64 is exact; the shortest f64 digits of it read back to the same f32.
+        write!(w, "{}", JsonNum(f64::from(value)))
+    }
+    fn begin_array<W: ?Sized + Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.0.begin_array(w)
+    }
+    fn end_array<W: ?Sized + Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.0.end_array(w)
+    }
+    fn begin_array_value<W: ?Sized + Write>(
+        &mut self,
+        w: &mut W,
+        first: bool,
+    ) -> std::io::Result<()> {
+        self.0.begin_array_value(w, first)
+    }
+    fn end_array_value<W: ?Sized + Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.0.end_array_value(w)
+    }
+    fn begin_object<W: ?Sized + Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.0.begin_object(w)
+    }
+    fn end_object<W: ?Sized + Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.0.end_object(w)
+    }
+    fn begin_object_key<W: ?Sized + Write>(
+        &mut self,
+        w: &mut W,
+        first: bool,
+    ) -> std::io::Result<()> {
+        self.0.begin_object_key(w, first)
+    }
+    fn begin_object_value<W: ?Sized + Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.0.begin_object_value(w)
+    }
+    fn end_object_value<W: ?Sized + Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.0.end_object_value(w)
+    }
+}
+
+/// `value` as pretty JSON (as `serde_json::to_string_pretty`), with every float in
+/// shortest round-trip form with an exponent when that is shorter ([`JsonNum`]: `5e-324`,
+/// `1e-7`, `0.1`, `30.0`; NaN and ±∞ as `null`). Used for `summary.json`.
+///
+/// # Panics
+/// Never for the project's types (they serialize to JSON without error: no map with
+/// non-string keys).
+pub fn to_json_pretty<T: Serialize + ?Sized>(value: &T) -> String {
+    let mut out = Vec::new();
+    let mut ser = serde_json::Serializer::with_formatter(
+        &mut out,
+        ShortFloats(serde_json::ser::PrettyFormatter::new()),
+    );
+    value
+        .serialize(&mut ser)
+        .expect("the value serializes to JSON");
+    String::from_utf8(out).expect("serde_json writes UTF-8")
 }
 
 /// The pictures of a run (`formation plot`), removed when a new trajectory replaces the

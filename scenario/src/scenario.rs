@@ -294,6 +294,48 @@ pub struct Scenario<F = FormationSpec, R = ModelSpec> {
     /// Ranges for `formation montecarlo`'s randomized copies (default: none randomized).
     #[serde(default)]
     pub montecarlo: Option<MonteCarloSpec>,
+    /// Which control periods `trajectory.csv` holds (default: every one, `Every(1)`).
+    /// Thins the file only: the summary's metrics are computed on every period.
+    #[serde(default)]
+    pub record: Record,
+}
+
+/// Which control periods a run writes to `trajectory.csv` (scenario field `record`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Record {
+    /// Every k-th control period (the rows at t = 0, k·T, 2k·T, …) and always the last
+    /// one; k ≥ 1. `Every(1)` (the default) writes every period.
+    Every(u64),
+}
+
+impl Default for Record {
+    fn default() -> Self {
+        Self::Every(1)
+    }
+}
+
+impl Record {
+    /// The stride k \[control periods\], at least 1.
+    pub fn stride(self) -> u64 {
+        match self {
+            Self::Every(k) => k,
+        }
+    }
+
+    /// Checks k ≥ 1 (the error names `record` and the value).
+    ///
+    /// # Errors
+    /// k = 0.
+    pub fn validate(self) -> Result<(), ParameterError> {
+        match self {
+            Self::Every(0) => Err(ParameterError::new(
+                "record",
+                "Every(0)",
+                "must be Every(k) with k >= 1 (every k-th control period)",
+            )),
+            Self::Every(_) => Ok(()),
+        }
+    }
 }
 
 /// What a scenario file's `model:` field holds: a description that checks its values and
@@ -918,6 +960,7 @@ impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
         self.k1.validate("k1", m)?;
         self.k2.validate("k2", m)?;
         self.sim_config().substeps()?;
+        self.record.validate()?;
         require_finite("settle_time", self.settle_time)?;
         if self.settle_time < 0.0 || self.settle_time > self.duration {
             return Err(ParameterError::new(
