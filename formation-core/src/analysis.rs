@@ -153,6 +153,58 @@ pub fn sigma_max(a: &DMatrix<f64>) -> Result<f64, AnalysisError> {
     Ok(s.first().copied().unwrap_or(0.0))
 }
 
+/// All singular values of a matrix, non-increasing (faer's SVD).
+///
+/// # Errors
+/// The SVD did not converge.
+pub fn singular_values(a: &DMatrix<f64>) -> Result<Vec<f64>, AnalysisError> {
+    to_faer(a)
+        .singular_values()
+        .map_err(|_| AnalysisError::Numerical {
+            step: "singular values",
+        })
+}
+
+/// Up to this many columns [`singular_value_extremes`] uses the SVD; beyond, the
+/// eigenvalues of the Gram matrix.
+pub const GRAM_MIN_COLS: usize = 64;
+
+/// `(σmin, σmax)` of a matrix with at least one row and column.
+///
+/// # Math
+/// Up to [`GRAM_MIN_COLS`] columns: faer's SVD. Beyond: `σ = √λ(AᵀA)` from the symmetric
+/// eigenvalues of the Gram matrix (a matrix product and a tridiagonalization, a few
+/// times cheaper than the SVD); squaring costs accuracy at the small end: the absolute
+/// error of σmin² is about `ε σmax²`, so σmin has relative error about
+/// `ε κ(A)² / 2` (1e-9 for κ = 3000, a chain of 1000 robots).
+///
+/// # Errors
+/// An empty matrix, or the SVD / eigenvalue iteration not converging.
+pub fn singular_value_extremes(a: &DMatrix<f64>) -> Result<(f64, f64), AnalysisError> {
+    if a.nrows() == 0 || a.ncols() == 0 {
+        return Err(AnalysisError::Invalid {
+            what: "matrix",
+            reason: "empty".into(),
+        });
+    }
+    if a.ncols() <= GRAM_MIN_COLS {
+        let sv = singular_values(a)?;
+        let lo = sv.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = sv.iter().copied().fold(0.0, f64::max);
+        return Ok((lo, hi));
+    }
+    let f = to_faer(a);
+    let g = f.as_ref().transpose() * f.as_ref();
+    let ev =
+        g.self_adjoint_eigenvalues(faer::Side::Lower)
+            .map_err(|_| AnalysisError::Numerical {
+                step: "eigenvalues of J̄ᵀJ̄",
+            })?;
+    let lo = ev.iter().copied().fold(f64::INFINITY, f64::min).max(0.0);
+    let hi = ev.iter().copied().fold(0.0, f64::max);
+    Ok((lo.sqrt(), hi.sqrt()))
+}
+
 /// Checks that `a` is Hurwitz: every eigenvalue has a negative real part. Returns the
 /// rightmost eigenvalue `(re, im)`.
 ///
@@ -198,47 +250,163 @@ pub fn lyapunov_diagonal(
     q1: &[f64],
     q2: &[f64],
 ) -> Result<DMatrix<f64>, AnalysisError> {
-    let m = k1.len();
-    if k2.len() != m || q1.len() != m || q2.len() != m {
-        return Err(AnalysisError::Invalid {
-            what: "diagonal gains",
-            reason: format!(
-                "lengths k1 {}, k2 {}, q1 {}, q2 {} must agree",
-                m,
-                k2.len(),
-                q1.len(),
-                q2.len()
-            ),
-        });
-    }
-    let mut p = DMatrix::zeros(2 * m, 2 * m);
-    for i in 0..m {
-        let (a, b) = (k1[i], k2[i]);
-        if !(a.is_finite() && b.is_finite() && a > 0.0 && b > 0.0) {
-            // roots of s² + b s + a: report the rightmost
-            let disc = b * b - 4.0 * a;
-            let (re, im) = if disc >= 0.0 {
-                ((-b + disc.sqrt()) / 2.0, 0.0)
-            } else {
-                (-b / 2.0, (-disc).sqrt() / 2.0)
-            };
-            return Err(AnalysisError::NotHurwitz { re, im });
-        }
-        if !(q1[i] > 0.0 && q2[i] > 0.0 && q1[i].is_finite() && q2[i].is_finite()) {
+    Ok(DiagonalLyapunov::new(k1, k2, q1, q2)?.dense())
+}
+
+/// Above this size of A_z (`2m`), [`Lyapunov::new`] does not cross-check the closed form
+/// against the O(m³) Bartels–Stewart solver (the tests compare them on small formations).
+pub const CROSS_CHECK_MAX_DIM: usize = 128;
+
+/// Sorts eigenvalues `(re, im)` by real part, then imaginary part (a canonical order for
+/// both solvers).
+pub fn sort_complex(ev: &mut [(f64, f64)]) {
+    ev.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
+}
+
+/// The closed-form solution of (36) for diagonal gains and diagonal Q, kept per
+/// coordinate: O(m) storage, and every spectrum of the analysis in closed form.
+///
+/// # Math
+/// Coordinate i decouples into `A = [[0, 1], [−a, −b]]` (a = k1ᵢ [1/s²], b = k2ᵢ [1/s]),
+/// `Q = diag(q₁, q₂)`, with P as in [`lyapunov_diagonal`]. Then exactly:
+/// - the eigenvalues of A_z (34) are the roots of `s² + b s + a` for every i;
+/// - the eigenvalues of P are those of each 2 × 2 block,
+///   `(p₁₁ + p₂₂)/2 ± √(((p₁₁ − p₂₂)/2)² + p₁₂²)`;
+/// - the columns of P's right block column `P_R = P[:, m..2m]` are orthogonal (column i
+///   has `p₁₂` in row i and `p₂₂` in row m + i), so `σmax(P_R) = maxᵢ √(p₁₂² + p₂₂²)`;
+/// - the residual of (36) is the Frobenius sum of the 2 × 2 residuals.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiagonalLyapunov {
+    /// Per coordinate `[a, b, q₁, q₂, p₁₁, p₁₂, p₂₂]`.
+    coords: Vec<[f64; 7]>,
+}
+
+impl DiagonalLyapunov {
+    /// Solves (36) per coordinate (see [`lyapunov_diagonal`] for the formulas).
+    ///
+    /// # Errors
+    /// As [`lyapunov_diagonal`]: lengths differ, a gain not finite and > 0
+    /// ([`AnalysisError::NotHurwitz`]), or a Q entry not finite and > 0.
+    pub fn new(k1: &[f64], k2: &[f64], q1: &[f64], q2: &[f64]) -> Result<Self, AnalysisError> {
+        let m = k1.len();
+        if k2.len() != m || q1.len() != m || q2.len() != m {
             return Err(AnalysisError::Invalid {
-                what: "Q",
-                reason: format!("diagonal entries must be finite and > 0 (coordinate {i})"),
+                what: "diagonal gains",
+                reason: format!(
+                    "lengths k1 {}, k2 {}, q1 {}, q2 {} must agree",
+                    m,
+                    k2.len(),
+                    q1.len(),
+                    q2.len()
+                ),
             });
         }
-        let p12 = q1[i] / (2.0 * a);
-        let p22 = (q1[i] / a + q2[i]) / (2.0 * b);
-        let p11 = b * p12 + a * p22;
-        p[(i, i)] = p11;
-        p[(i, m + i)] = p12;
-        p[(m + i, i)] = p12;
-        p[(m + i, m + i)] = p22;
+        let mut coords = Vec::with_capacity(m);
+        for i in 0..m {
+            let (a, b) = (k1[i], k2[i]);
+            if !(a.is_finite() && b.is_finite() && a > 0.0 && b > 0.0) {
+                // roots of s² + b s + a: report the rightmost
+                let disc = b * b - 4.0 * a;
+                let (re, im) = if disc >= 0.0 {
+                    ((-b + disc.sqrt()) / 2.0, 0.0)
+                } else {
+                    (-b / 2.0, (-disc).sqrt() / 2.0)
+                };
+                return Err(AnalysisError::NotHurwitz { re, im });
+            }
+            if !(q1[i] > 0.0 && q2[i] > 0.0 && q1[i].is_finite() && q2[i].is_finite()) {
+                return Err(AnalysisError::Invalid {
+                    what: "Q",
+                    reason: format!("diagonal entries must be finite and > 0 (coordinate {i})"),
+                });
+            }
+            let p12 = q1[i] / (2.0 * a);
+            let p22 = (q1[i] / a + q2[i]) / (2.0 * b);
+            let p11 = b * p12 + a * p22;
+            coords.push([a, b, q1[i], q2[i], p11, p12, p22]);
+        }
+        Ok(Self { coords })
     }
-    Ok(p)
+
+    /// Number of formation components m.
+    pub fn m(&self) -> usize {
+        self.coords.len()
+    }
+
+    /// The dense `2m × 2m` P in the order `z̃ = [z̃¹; z̃²]`.
+    pub fn dense(&self) -> DMatrix<f64> {
+        let m = self.m();
+        let mut p = DMatrix::zeros(2 * m, 2 * m);
+        for (i, c) in self.coords.iter().enumerate() {
+            p[(i, i)] = c[4];
+            p[(i, m + i)] = c[5];
+            p[(m + i, i)] = c[5];
+            p[(m + i, m + i)] = c[6];
+        }
+        p
+    }
+
+    /// The 2m eigenvalues of A_z (34), roots of `s² + k2ᵢ s + k1ᵢ`, sorted by
+    /// [`sort_complex`] \[1/s\].
+    pub fn a_z_eigenvalues(&self) -> Vec<(f64, f64)> {
+        let mut ev = Vec::with_capacity(2 * self.m());
+        for c in &self.coords {
+            let (a, b) = (c[0], c[1]);
+            let disc = b * b - 4.0 * a;
+            if disc >= 0.0 {
+                // the root of larger magnitude without cancellation, the other from a = s₁s₂
+                let s1 = -(b + disc.sqrt()) / 2.0;
+                ev.push((s1, 0.0));
+                ev.push((a / s1, 0.0));
+            } else {
+                let im = (-disc).sqrt() / 2.0;
+                ev.push((-b / 2.0, -im));
+                ev.push((-b / 2.0, im));
+            }
+        }
+        sort_complex(&mut ev);
+        ev
+    }
+
+    /// The 2m eigenvalues of P, non-decreasing.
+    pub fn p_eigenvalues(&self) -> Vec<f64> {
+        let mut ev = Vec::with_capacity(2 * self.m());
+        for c in &self.coords {
+            let (p11, p12, p22) = (c[4], c[5], c[6]);
+            let mean = 0.5 * (p11 + p22);
+            let r = (0.5 * (p11 - p22)).hypot(p12);
+            let hi = mean + r;
+            // the smaller from det = λ₁λ₂ (no cancellation)
+            let lo = (p11 * p22 - p12 * p12) / hi;
+            ev.push(lo);
+            ev.push(hi);
+        }
+        ev.sort_by(f64::total_cmp);
+        ev
+    }
+
+    /// `σmax(P[:, m..2m]) = maxᵢ √(p₁₂² + p₂₂²)`.
+    pub fn sigma_p_right(&self) -> f64 {
+        self.coords
+            .iter()
+            .map(|c| c[5].hypot(c[6]))
+            .fold(0.0, f64::max)
+    }
+
+    /// The relative residual `‖A_zᵀP + PA_z + Q‖_F / ‖Q‖_F` of (36), in O(m).
+    pub fn residual(&self) -> f64 {
+        let (mut r2, mut q2) = (0.0, 0.0);
+        for c in &self.coords {
+            let [a, b, qa, qb, p11, p12, p22] = *c;
+            // AᵀP + PA + Q for A = [[0, 1], [−a, −b]]
+            let r11 = -2.0 * a * p12 + qa;
+            let r12 = p11 - b * p12 - a * p22;
+            let r22 = 2.0 * p12 - 2.0 * b * p22 + qb;
+            r2 += r11 * r11 + 2.0 * r12 * r12 + r22 * r22;
+            q2 += qa * qa + qb * qb;
+        }
+        r2.sqrt() / q2.sqrt().max(f64::MIN_POSITIVE)
+    }
 }
 
 /// Solves the Lyapunov equation `AᵀP + PA = −Q` (36) by Bartels–Stewart on the real Schur
@@ -429,7 +597,13 @@ impl Lyapunov {
             });
         }
         check_symmetric(&q, "Q")?;
-        let q_eigenvalues = symmetric_eigenvalues(&q)?;
+        let q_eigenvalues = if is_diagonal(&q) {
+            let mut d: Vec<f64> = q.diagonal().iter().copied().collect();
+            d.sort_by(f64::total_cmp);
+            d
+        } else {
+            symmetric_eigenvalues(&q)?
+        };
         if q_eigenvalues.first().is_none_or(|&l| l <= 0.0) {
             return Err(AnalysisError::Invalid {
                 what: "Q",
@@ -439,36 +613,60 @@ impl Lyapunov {
                 ),
             });
         }
-        let a_z_eigenvalues = eigenvalues(&a_z)?;
-        require_hurwitz(&a_z)?;
         let q_diag = is_diagonal(&q);
-        let (p, method, cross_check) = match (k1, k2, q_diag) {
-            (Gains::Diagonal(d1), Gains::Diagonal(d2), true) => {
-                let qd: Vec<f64> = q.diagonal().iter().copied().collect();
-                let closed = lyapunov_diagonal(d1, d2, &qd[..m], &qd[m..])?;
-                let bs = lyapunov_schur(&a_z, &q)?;
-                let diff = (&closed - &bs).norm() / closed.norm();
-                if diff > 1e-8 {
-                    return Err(AnalysisError::Numerical {
-                        step: "cross-check of the closed form against Bartels–Stewart",
-                    });
+        let (p, a_z_eigenvalues, p_eigenvalues, method, residual, cross_check, sigma_p_right) =
+            match (k1, k2, q_diag) {
+                (Gains::Diagonal(d1), Gains::Diagonal(d2), true) => {
+                    let qd: Vec<f64> = q.diagonal().iter().copied().collect();
+                    let cf = DiagonalLyapunov::new(d1, d2, &qd[..m], &qd[m..])?;
+                    let p = cf.dense();
+                    // the dense Bartels–Stewart check is O(m³): only for small formations
+                    let cross_check = if 2 * m <= CROSS_CHECK_MAX_DIM {
+                        let bs = lyapunov_schur(&a_z, &q)?;
+                        let diff = (&p - &bs).norm() / p.norm();
+                        if diff > 1e-8 {
+                            return Err(AnalysisError::Numerical {
+                                step: "cross-check of the closed form against Bartels–Stewart",
+                            });
+                        }
+                        Some(diff)
+                    } else {
+                        None
+                    };
+                    (
+                        p,
+                        cf.a_z_eigenvalues(),
+                        cf.p_eigenvalues(),
+                        LyapunovMethod::ClosedForm,
+                        cf.residual(),
+                        cross_check,
+                        cf.sigma_p_right(),
+                    )
                 }
-                (closed, LyapunovMethod::ClosedForm, Some(diff))
-            }
-            _ => (
-                lyapunov_schur(&a_z, &q)?,
-                LyapunovMethod::BartelsStewart,
-                None,
-            ),
-        };
-        let p_eigenvalues = symmetric_eigenvalues(&p)?;
+                _ => {
+                    let mut a_z_eigenvalues = eigenvalues(&a_z)?;
+                    sort_complex(&mut a_z_eigenvalues);
+                    require_hurwitz(&a_z)?;
+                    let p = lyapunov_schur(&a_z, &q)?;
+                    let p_eigenvalues = symmetric_eigenvalues(&p)?;
+                    let residual = lyapunov_residual(&a_z, &p, &q);
+                    let sigma_p_right = sigma_max(&p.columns(m, m).clone_owned())?;
+                    (
+                        p,
+                        a_z_eigenvalues,
+                        p_eigenvalues,
+                        LyapunovMethod::BartelsStewart,
+                        residual,
+                        None,
+                        sigma_p_right,
+                    )
+                }
+            };
         if p_eigenvalues.first().is_none_or(|&l| l <= 0.0) {
             return Err(AnalysisError::Numerical {
                 step: "P is not positive definite",
             });
         }
-        let residual = lyapunov_residual(&a_z, &p, &q);
-        let sigma_p_right = sigma_max(&p.columns(m, m).clone_owned())?;
         Ok(Self {
             m,
             a_z,

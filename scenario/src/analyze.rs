@@ -22,6 +22,7 @@
 use crate::scenario::{FormationSource, RobotSource, Scenario};
 use formation_core::analysis::{
     AnalysisError, Lyapunov, LyapunovMethod, UltimateBound, internal_dynamics_bound,
+    singular_value_extremes,
 };
 use formation_core::io::Num;
 use formation_core::nalgebra::{DMatrix, DVector};
@@ -73,6 +74,37 @@ pub struct RobotBounds {
     pub eta_bound: Option<f64>,
 }
 
+/// A value repeated `multiplicity` times in a list (e.g. an eigenvalue of P).
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Repeated {
+    /// The value (the first of its group).
+    pub value: f64,
+    /// How many entries of the list it stands for.
+    pub multiplicity: usize,
+}
+
+/// Relative tolerance under which consecutive sorted values form one group in
+/// [`group_repeated`].
+pub const GROUP_TOL: f64 = 1e-12;
+
+/// Groups a non-decreasing list into runs of equal values (to [`GROUP_TOL`] relative to
+/// the group's first value). O(len).
+pub fn group_repeated(sorted: &[f64]) -> Vec<Repeated> {
+    let mut out: Vec<Repeated> = Vec::new();
+    for &v in sorted {
+        match out.last_mut() {
+            Some(g) if (v - g.value).abs() <= GROUP_TOL * g.value.abs().max(f64::MIN_POSITIVE) => {
+                g.multiplicity += 1;
+            }
+            _ => out.push(Repeated {
+                value: v,
+                multiplicity: 1,
+            }),
+        }
+    }
+    out
+}
+
 /// The result of `formation analyze` (`--json` prints this object).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Analysis {
@@ -116,6 +148,13 @@ pub struct Analysis {
     pub sigma_min_jbar: f64,
     /// Largest σ of J̄(z¹_d).
     pub sigma_max_jbar: f64,
+    /// Points of z¹_d at which J̄ was evaluated (one per control period).
+    pub sigma_points: usize,
+    /// Of those, the points at which J̄ had changed and a dense SVD ran ([`JbarSigma`]).
+    pub sigma_svds: usize,
+    /// The eigenvalues of P grouped: distinct values (to [`GROUP_TOL`] relative) with
+    /// their multiplicities, ascending.
+    pub p_eigenvalue_groups: Vec<Repeated>,
     /// Velocity tracking error bound C_pe used in (16), (25) [m/s].
     pub c_pe: f64,
     /// C_hδ of (16) [m/s].
@@ -241,13 +280,11 @@ pub fn analyze<F: FormationSource, R: RobotSource>(
     let desired = scenario.desired_trajectory();
     let (mut z1, mut z2, mut z2dot) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
     let mut xi_dot = vec![0.0; 2 * n];
-    let mut col = vec![0.0; m];
-    let mut out = vec![0.0; 2 * n];
     let mut ws = Workspace::new(m);
     let mut c_xpd = vec![0.0f64; n];
     let mut c_ypd = vec![0.0f64; n];
     let mut speed = vec![0.0f64; n];
-    let (mut smin, mut smax) = (f64::INFINITY, 0.0f64);
+    let mut sigma = JbarSigma::new(m);
     let steps = (scenario.duration / scenario.control_period).round() as usize;
     for k in 0..=steps {
         let t = k as f64 * scenario.control_period;
@@ -260,20 +297,9 @@ pub fn analyze<F: FormationSource, R: RobotSource>(
             c_ypd[i] = c_ypd[i].max(vy.abs());
             speed[i] = speed[i].max(vx.hypot(vy));
         }
-        let mut jbar = DMatrix::zeros(2 * n, m);
-        for j in 0..m {
-            col.iter_mut().for_each(|c| *c = 0.0);
-            col[j] = 1.0;
-            map.jbar_mul(&z1, &col, &mut out, &mut ws)
-                .map_err(|source| AnalyzeError::Domain { t, source })?;
-            for r in 0..2 * n {
-                jbar[(r, j)] = out[r];
-            }
-        }
-        let sv = jbar.singular_values();
-        smin = smin.min(sv.min());
-        smax = smax.max(sv.max());
+        sigma.add(&map, t, &z1, &mut ws)?;
     }
+    let (smin, smax) = (sigma.min, sigma.max);
     let delta = scenario
         .uncertainty
         .as_ref()
@@ -352,6 +378,9 @@ pub fn analyze<F: FormationSource, R: RobotSource>(
         ultimate_bound: bound.map(|b| b.ultimate_bound),
         sigma_min_jbar: smin,
         sigma_max_jbar: smax,
+        sigma_points: sigma.points,
+        sigma_svds: sigma.svds,
+        p_eigenvalue_groups: group_repeated(&lyap.p_eigenvalues),
         c_pe,
         c_hd,
         w_max,
@@ -359,6 +388,110 @@ pub fn analyze<F: FormationSource, R: RobotSource>(
         a_min_nominal,
         robots,
     })
+}
+
+/// Relative tolerance under which two probe products `J̄(z¹) v` count as the same J̄.
+pub const SAME_JBAR_TOL: f64 = 4.0 * f64::EPSILON;
+
+/// The extreme singular values of `J̄(z¹)` (28) over the points of the desired trajectory.
+///
+/// # Math
+/// At each point one O(n) product `w = J̄(z¹) v` with a fixed probe `v` (entries drawn once,
+/// pseudo-randomly in [0.5, 1.5] with alternating sign) is compared with that of the last
+/// point whose spectrum was computed; when they agree to [`SAME_JBAR_TOL`] relative (max
+/// norm) the matrix is taken as unchanged and its singular values are reused. For a
+/// generic probe, `(J̄₁ − J̄₂) v = 0` only when `J̄₁ = J̄₂` (the probes for which it fails
+/// form a proper subspace). Only at points where J̄ changed is the dense `m × m` J̄
+/// assembled (m products) and its extreme singular values computed
+/// ([`singular_value_extremes`]: an SVD, or the Gram matrix's eigenvalues for large m). So the cost is
+/// O(n) per point for a formation whose J̄ does not change along z¹_d — a rigid chain,
+/// leader formation or the paper's pair moving at a fixed shape, where J̄ depends only on
+/// the shape components — and one dense SVD per change otherwise.
+#[derive(Debug, Clone)]
+pub struct JbarSigma {
+    probe: Vec<f64>,
+    product: Vec<f64>,
+    last: Vec<f64>,
+    have_last: bool,
+    unit: Vec<f64>,
+    col: Vec<f64>,
+    /// Smallest σ seen (+∞ before the first point).
+    pub min: f64,
+    /// Largest σ seen (0 before the first point).
+    pub max: f64,
+    /// Points added.
+    pub points: usize,
+    /// Points at which the dense SVD ran (J̄ differed from the last such point).
+    pub svds: usize,
+}
+
+impl JbarSigma {
+    /// For a formation of `m` components (`J̄` is `m × m`).
+    pub fn new(m: usize) -> Self {
+        // a fixed low-discrepancy probe: golden-ratio sequence in [0.5, 1.5), alternating sign
+        let probe = (0..m)
+            .map(|i| {
+                let f = ((i as f64 + 1.0) * 0.618_033_988_749_894_9).fract() + 0.5;
+                if i % 2 == 0 { f } else { -f }
+            })
+            .collect();
+        Self {
+            probe,
+            product: vec![0.0; m],
+            last: vec![0.0; m],
+            have_last: false,
+            unit: vec![0.0; m],
+            col: vec![0.0; m],
+            min: f64::INFINITY,
+            max: 0.0,
+            points: 0,
+            svds: 0,
+        }
+    }
+
+    /// Adds the point `z1` (length m) of the desired trajectory at time `t` \[s\].
+    ///
+    /// # Errors
+    /// The formation map failing at `z1` ([`AnalyzeError::Domain`]), or the SVD not
+    /// converging.
+    pub fn add<M: FormationMap + ?Sized>(
+        &mut self,
+        map: &M,
+        t: f64,
+        z1: &[f64],
+        ws: &mut Workspace,
+    ) -> Result<(), AnalyzeError> {
+        self.points += 1;
+        map.jbar_mul(z1, &self.probe, &mut self.product, ws)
+            .map_err(|source| AnalyzeError::Domain { t, source })?;
+        if self.have_last {
+            let scale = self.last.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let diff = self
+                .last
+                .iter()
+                .zip(&self.product)
+                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            if diff <= SAME_JBAR_TOL * scale {
+                return Ok(());
+            }
+        }
+        std::mem::swap(&mut self.last, &mut self.product);
+        self.have_last = true;
+        let m = self.probe.len();
+        let mut j = DMatrix::zeros(m, m);
+        for c in 0..m {
+            self.unit.iter_mut().for_each(|v| *v = 0.0);
+            self.unit[c] = 1.0;
+            map.jbar_mul(z1, &self.unit, &mut self.col, ws)
+                .map_err(|source| AnalyzeError::Domain { t, source })?;
+            j.column_mut(c).copy_from_slice(&self.col);
+        }
+        self.svds += 1;
+        let (lo, hi) = singular_value_extremes(&j)?;
+        self.min = self.min.min(lo);
+        self.max = self.max.max(hi);
+        Ok(())
+    }
 }
 
 fn slip_bound(d: &DeltaSpec) -> f64 {
@@ -426,8 +559,23 @@ pub fn format_analysis(a: &Analysis) -> String {
             "note: the scenario uses the kinematic baseline; its neglected dynamics are part of Π and not in π̄ below"
         );
     }
-    let ev: Vec<String> = a.p_eigenvalues.iter().map(|&v| fixed(v, 6)).collect();
-    let _ = writeln!(s, "eigenvalues of P: [{}]", ev.join(", "));
+    let ev: Vec<String> = a
+        .p_eigenvalue_groups
+        .iter()
+        .map(|g| {
+            if g.multiplicity == 1 {
+                fixed(g.value, 6)
+            } else {
+                format!("{} × {}", fixed(g.value, 6), g.multiplicity)
+            }
+        })
+        .collect();
+    let _ = writeln!(
+        s,
+        "eigenvalues of P ({} in all, value × multiplicity): [{}]",
+        a.p_eigenvalues.len(),
+        ev.join(", ")
+    );
     let _ = writeln!(s, "σmax(P[:, m..2m]) = {}", fixed(a.sigma_p_right, 6));
     let _ = writeln!(
         s,
