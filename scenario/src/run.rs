@@ -456,7 +456,7 @@ impl Observer for Recorder {
                 // The row is kept until the next one (it is the last if none comes).
                 self.pending.clear();
                 let r = write_row(&mut self.pending, s, m, self.desired.as_mut());
-                if (self.periods - 1) as u64 % self.stride == 0 {
+                if ((self.periods - 1) as u64).is_multiple_of(self.stride) {
                     let r = r.and_then(|()| w.write_all(&self.pending));
                     self.pending.clear();
                     r

@@ -45,7 +45,7 @@ fn record_every_k_thins_the_csv_and_keeps_the_summary() {
         let mut expected: Vec<String> = vec![full[0].clone()];
         expected.extend(
             (0..periods)
-                .filter(|i| *i as u64 % k == 0 || *i == periods - 1)
+                .filter(|i| (*i as u64).is_multiple_of(k) || *i == periods - 1)
                 .map(|i| full[i + 1].clone()),
         );
         assert_eq!(
