@@ -3,6 +3,8 @@
 //! first principles (finite differences of the motion, not the filter's algebra).
 #![allow(dead_code)]
 
+/// The workspace's one counting allocator (`tests/tests/common/alloc.rs`), shared, not copied.
+#[path = "../../../tests/tests/common/alloc.rs"]
 pub mod alloc;
 
 use formation_core::nalgebra::Vector2;
