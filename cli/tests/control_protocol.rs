@@ -249,32 +249,8 @@ fn lateral_velocity_in_and_out() {
 
 /// Runs `formation control` on raw bytes (which need not be UTF-8).
 fn session_bytes(input: &[u8], scenario: &std::path::Path) -> (Option<i32>, Vec<Value>, String) {
-    let mut child = bin()
-        .arg("control")
-        .arg(scenario)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdin = child.stdin.take().unwrap();
-    let input = input.to_vec();
-    // write from another thread: the replies must be read while the input is written
-    let writer = std::thread::spawn(move || {
-        let _ = stdin.write_all(&input);
-    });
-    let out = child.wait_with_output().unwrap();
-    writer.join().unwrap();
-    let stdout = String::from_utf8(out.stdout).unwrap();
-    let lines = stdout
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("reply {l:?}: {e}")))
-        .collect();
-    (
-        out.status.code(),
-        lines,
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
+    let s = common::control_session(input, scenario);
+    (s.code, s.replies, s.stderr)
 }
 
 fn commands_of(reply: &Value) -> Vec<(f64, f64)> {

@@ -11,13 +11,11 @@
 
 mod common;
 
-use common::{bin, scenario};
+use common::scenario;
 use formation_core::{Command, Observer, ObserverError, Snapshot, Telemetry};
 use formation_scenario::Scenario;
 use serde_json::{Value, json};
-use std::io::Write;
 use std::path::Path;
-use std::process::Stdio;
 
 /// One control period of a simulated run, as its control loop saw it.
 struct Period {
@@ -70,26 +68,10 @@ fn request(p: &Period) -> String {
 /// ready line, one per request.
 fn control(path: &Path, tape: &Tape) -> Vec<Value> {
     let input: String = tape.0.iter().map(|p| request(p) + "\n").collect();
-    let mut child = bin()
-        .arg("control")
-        .arg(path)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdin = child.stdin.take().unwrap();
-    // written from another thread: the replies are read while the requests are written
-    let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()));
-    let out = child.wait_with_output().unwrap();
-    writer.join().unwrap().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "{stderr}");
-    let mut replies: Vec<Value> = String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("reply {l:?}: {e}")))
-        .collect();
+    let session = common::control_session(input.as_bytes(), path);
+    session.written.unwrap();
+    assert_eq!(session.code, Some(0), "{}", session.stderr);
+    let mut replies = session.replies;
     assert_eq!(replies.remove(0)["ready"], true);
     assert_eq!(replies.len(), tape.0.len(), "one reply per request");
     replies

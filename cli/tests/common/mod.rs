@@ -48,3 +48,46 @@ pub fn assert_ok(out: &Output) {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// What one `formation control` session gave back.
+pub struct ControlSession {
+    /// The exit status.
+    pub code: Option<i32>,
+    /// Every line of standard output, parsed as JSON (the ready line first).
+    pub replies: Vec<serde_json::Value>,
+    /// Standard error.
+    pub stderr: String,
+    /// Whether all of the input was written (a session may end before reading it all).
+    pub written: std::io::Result<()>,
+}
+
+/// Runs `formation control scenario` on raw `input` bytes (which need not be UTF-8),
+/// writing them from another thread while the replies are read.
+pub fn control_session(input: &[u8], scenario: &std::path::Path) -> ControlSession {
+    use std::io::Write as _;
+    use std::process::Stdio;
+    let mut child = bin()
+        .arg("control")
+        .arg(scenario)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let input = input.to_vec();
+    let writer = std::thread::spawn(move || stdin.write_all(&input));
+    let out = child.wait_with_output().unwrap();
+    let written = writer.join().unwrap();
+    let replies = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("reply {l:?}: {e}")))
+        .collect();
+    ControlSession {
+        code: out.status.code(),
+        replies,
+        stderr: String::from_utf8_lossy(&out.stderr).into(),
+        written,
+    }
+}
