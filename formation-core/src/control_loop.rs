@@ -42,6 +42,15 @@
 //!
 //! No method allocates after construction.
 //!
+//! # Safety filter
+//! [`ControlLoop::with_safety`] puts a [`SafetyStage`] between (31) and (14): each
+//! period the nominal `υ_nom = μ` goes through a [`SafetyFilter`] (which keeps the robots'
+//! bodies apart and off the obstacles within the limits the loop applies) and the
+//! commands are (14) of the filtered `υ`. The simulator and `formation control` both use
+//! it this way. A filter failure is a [`ControlLoopError::Safety`] (no command); slack
+//! and deadlocks are recorded in the stage's [`SafetyMonitor`] with their times and
+//! robots.
+//!
 //! # Example
 //! ```
 //! use formation_core::control_loop::{ControlLoop, LoopConfig};
@@ -125,6 +134,11 @@ use crate::error::{FormationError, ParameterError, StepError, require_positive};
 use crate::formation_map::{Component, FormationMap};
 use crate::io::Num;
 use crate::robot_model::{Command, CommandLimits, RobotModel, Telemetry};
+use crate::safety::{
+    Body, DeadlockConfig, GeometryError, Obstacle, SafetyError, SafetyFilter, SafetyInput,
+    SafetyMonitor, SafetyReport, SafetyRobot,
+};
+use nalgebra::Vector2;
 use std::fmt;
 use thiserror::Error;
 
@@ -285,6 +299,26 @@ pub enum ControlLoopError {
         /// The value.
         value: f64,
     },
+    /// The safety filter found no safe command (its QP failed, or its input was
+    /// invalid): no command is sent for this period, never an unfiltered or zero one.
+    /// The period is dropped.
+    #[error("at t = {} s the safety filter failed: {source}", Num(*.t))]
+    Safety {
+        /// The period's time \[s\].
+        t: f64,
+        /// What the filter reported.
+        source: SafetyError,
+    },
+}
+
+impl ControlLoopError {
+    /// The safety filter's error, if this is one.
+    pub fn safety(&self) -> Option<&SafetyError> {
+        match self {
+            Self::Safety { source, .. } => Some(source),
+            _ => None,
+        }
+    }
 }
 
 /// `Err(NonFiniteCommand)` for the first non-finite component of robot `index`'s command.
@@ -321,6 +355,8 @@ pub struct ControlLoop<R, F> {
     unsaturated: Vec<Command>,
     z1: Vec<f64>,
     z1_desired: Vec<f64>,
+    /// The safety filter between (31) and (14), if any.
+    safety: Option<SafetyStage>,
 }
 
 impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
@@ -365,7 +401,37 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
             unsaturated: vec![Command::default(); n],
             z1: vec![0.0; m],
             z1_desired: vec![0.0; m],
+            safety: None,
         })
+    }
+
+    /// Puts `stage` between the formation law (31) and the linearizing input (14): every
+    /// period's `υ_nom` is filtered before the commands are computed ([`SafetyStage`]).
+    /// The loop is reset.
+    ///
+    /// # Errors
+    /// Not one body per robot.
+    pub fn with_safety(mut self, stage: SafetyStage) -> Result<Self, ParameterError> {
+        if stage.bodies.len() != self.robots() {
+            return Err(ParameterError::new(
+                "safety bodies",
+                format!("{} bodies", stage.bodies.len()),
+                format!("the formation has {} robots", self.robots()),
+            ));
+        }
+        self.safety = Some(stage);
+        self.reset();
+        Ok(self)
+    }
+
+    /// The safety stage, if any.
+    pub fn safety(&self) -> Option<&SafetyStage> {
+        self.safety.as_ref()
+    }
+
+    /// The safety stage, if any, to change its moving obstacles.
+    pub fn safety_mut(&mut self) -> Option<&mut SafetyStage> {
+        self.safety.as_mut()
     }
 
     /// Forgets the previous commands and times: the loop is as freshly built (no
@@ -383,6 +449,9 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
             .for_each(|c| *c = Command::default());
         self.z1.iter_mut().for_each(|z| *z = 0.0);
         self.z1_desired.iter_mut().for_each(|z| *z = 0.0);
+        if let Some(s) = self.safety.as_mut() {
+            s.reset();
+        }
     }
 
     /// Number of robots.
@@ -585,9 +654,22 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         })?;
         let f = self.controller.formation();
         FormationError::check_finite("z¹", f.z1()).map_err(formation)?;
-        let commands = self.controller.commands();
+        let mut commands = self.controller.commands();
         for (i, c) in commands.iter().enumerate() {
             check_command(i, t, c)?;
+        }
+        if let Some(stage) = self.safety.as_mut() {
+            stage.filter_period(
+                t,
+                &self.controller,
+                &self.states,
+                &self.actuator,
+                &self.config,
+            )?;
+            commands = &stage.commands;
+            for (i, c) in commands.iter().enumerate() {
+                check_command(i, t, c)?;
+            }
         }
         // the limits over the time since the last accepted period, not yet committed
         let proposal =
@@ -606,6 +688,13 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         self.unsaturated.copy_from_slice(commands);
         self.z1.copy_from_slice(f.z1());
         self.z1_desired.copy_from_slice(f.z1_desired());
+        if let Some(stage) = self.safety.as_mut() {
+            let error = (0..self.z1.len())
+                .map(|k| f.error_component(k, self.z1_desired[k], self.z1[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            stage.commit(t, self.config.control_period, error);
+        }
         Ok(self.actuator.commands())
     }
 
@@ -649,7 +738,8 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     pub fn saturated(&self) -> &[bool] {
         self.actuator.saturated()
     }
-    /// The unsaturated commands (14)+(31) of the last accepted period.
+    /// The unsaturated commands (14)+(31) of the last accepted period (with a safety
+    /// stage: (14) of the filtered `υ`, before the limits).
     pub fn unsaturated(&self) -> &[Command] {
         &self.unsaturated
     }
@@ -674,5 +764,216 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         self.controller
             .formation()
             .error_component(k, self.z1_desired[k], self.z1[k])
+    }
+}
+
+/// The safety stage of a [`ControlLoop`]: a [`SafetyFilter`] between the nominal `υ_nom`
+/// of (31) and the linearizing input (14), with the robots' bodies, the obstacles and a
+/// [`SafetyMonitor`] of what it did.
+///
+/// # Math
+/// Each period the loop computes `υ_nom = μ` of (31), hands it with every robot as a
+/// [`SafetyRobot`] (its `h`, `ḣ`, ψ, the affine map of (14), the limits the loop applies
+/// and the previous command for the rate limits) to the filter, and sends
+/// `(14)(υ)` of the filtered `υ` through the limits. When the filter leaves `υ_nom`
+/// unchanged ([`FilterStatus::Inactive`](crate::safety::FilterStatus)) the commands are
+/// bit for bit those of the loop without a filter. When it fails the period is a
+/// [`ControlLoopError::Safety`]: no command, never an unfiltered one.
+pub struct SafetyStage {
+    filter: Box<dyn SafetyFilter>,
+    bodies: Vec<Body>,
+    /// The fixed obstacles first, then this period's moving ones.
+    obstacles: Vec<Obstacle>,
+    /// The fixed obstacles as given (a moving disc at t = 0).
+    initial: Vec<Obstacle>,
+    fixed: usize,
+    robots: Vec<SafetyRobot>,
+    nominal: Vec<f64>,
+    upsilon: Vec<f64>,
+    commands: Vec<Command>,
+    /// The report of the period being computed (committed with it).
+    pending: SafetyReport,
+    report: SafetyReport,
+    monitor: SafetyMonitor,
+}
+
+/// Room reserved for moving obstacles ([`SafetyStage::set_moving_obstacles`]) so that a
+/// few of them per period allocate nothing.
+pub const MOVING_OBSTACLES_RESERVED: usize = 32;
+
+impl SafetyStage {
+    /// A stage filtering with `filter`, keeping the robots' `bodies` (one per robot, in
+    /// the formation's order) apart and off the fixed `obstacles`; deadlocks judged by
+    /// `deadlock`.
+    ///
+    /// # Errors
+    /// A body or obstacle that is invalid (negative radius, not finite).
+    pub fn new(
+        filter: Box<dyn SafetyFilter>,
+        bodies: Vec<Body>,
+        obstacles: Vec<Obstacle>,
+        deadlock: DeadlockConfig,
+    ) -> Result<Self, SafetyError> {
+        for (i, b) in bodies.iter().enumerate() {
+            b.validate(i + 1)?;
+        }
+        for (k, o) in obstacles.iter().enumerate() {
+            o.validate(k + 1)?;
+        }
+        deadlock.validate()?;
+        let n = bodies.len();
+        let fixed = obstacles.len();
+        let initial = obstacles.clone();
+        let mut all = obstacles;
+        all.reserve(MOVING_OBSTACLES_RESERVED);
+        let zero = SafetyRobot {
+            h: Vector2::zeros(),
+            h_dot: Vector2::zeros(),
+            psi: 0.0,
+            map: crate::safety::AffineCommandMap {
+                m: [[0.0; 2]; 3],
+                c: [0.0; 3],
+            },
+            limits: CommandLimits::unbounded(),
+            previous: None,
+            body: Body {
+                radius: 0.0,
+                offset: 0.0,
+            },
+        };
+        Ok(Self {
+            filter,
+            bodies,
+            obstacles: all,
+            initial,
+            fixed,
+            robots: vec![zero; n],
+            nominal: vec![0.0; 2 * n],
+            upsilon: vec![0.0; 2 * n],
+            commands: vec![Command::default(); n],
+            pending: SafetyReport::default(),
+            report: SafetyReport::default(),
+            monitor: SafetyMonitor::new(deadlock),
+        })
+    }
+
+    /// The filter's name.
+    pub fn filter_name(&self) -> &str {
+        self.filter.name()
+    }
+    /// The bodies, one per robot.
+    pub fn bodies(&self) -> &[Body] {
+        &self.bodies
+    }
+    /// The obstacles of the last period: the fixed ones, then the moving ones.
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+    /// The scenario's obstacles as given (a moving disc where it is at t = 0; the
+    /// filter sees it at [`Obstacle::at`] the period's time).
+    pub fn fixed_obstacles(&self) -> &[Obstacle] {
+        &self.initial
+    }
+    /// Replaces the moving obstacles (a request's people seen by a camera, at their
+    /// positions now) used from the next period on. Up to
+    /// [`MOVING_OBSTACLES_RESERVED`] allocate nothing.
+    ///
+    /// # Errors
+    /// An invalid obstacle (numbered after the fixed ones); the moving obstacles are then
+    /// none.
+    pub fn set_moving_obstacles(&mut self, moving: &[Obstacle]) -> Result<(), GeometryError> {
+        self.obstacles.truncate(self.fixed);
+        for (k, o) in moving.iter().enumerate() {
+            o.validate(self.fixed + k + 1)?;
+        }
+        self.obstacles.extend_from_slice(moving);
+        Ok(())
+    }
+    /// The report of the last accepted period.
+    pub fn report(&self) -> &SafetyReport {
+        &self.report
+    }
+    /// What the stage did since the loop was built or reset.
+    pub fn monitor(&self) -> &SafetyMonitor {
+        &self.monitor
+    }
+    /// The filtered `υ` of the last period computed (2n values).
+    pub fn upsilon(&self) -> &[f64] {
+        &self.upsilon
+    }
+    /// The robots as the filter saw them in the last period computed.
+    pub fn robots(&self) -> &[SafetyRobot] {
+        &self.robots
+    }
+
+    fn reset(&mut self) {
+        self.filter.reset();
+        self.monitor.clear();
+        self.report = SafetyReport::default();
+        self.pending = SafetyReport::default();
+    }
+
+    /// Filters one period: the robots from the controller's models at `states`, `υ_nom`
+    /// its μ, the limits the actuator applies (none without saturation) and its previous
+    /// commands; writes the filtered commands.
+    fn filter_period<R: RobotModel, F: FormationMap>(
+        &mut self,
+        t: f64,
+        controller: &CentralizedController<R, F>,
+        states: &[f64],
+        actuator: &Actuator,
+        config: &LoopConfig,
+    ) -> Result<(), ControlLoopError> {
+        let fleet = controller.fleet();
+        let previous = actuator.time().is_some();
+        for (i, model) in fleet.robots().iter().enumerate() {
+            let s = &states[fleet.range(i)];
+            let mut r = SafetyRobot::from_model(
+                model,
+                s,
+                self.bodies[i],
+                previous.then(|| actuator.commands()[i]),
+            );
+            r.limits = if config.saturate {
+                actuator.limits()[i]
+            } else {
+                CommandLimits::unbounded()
+            };
+            self.robots[i] = r;
+        }
+        self.nominal.copy_from_slice(controller.mu());
+        for (o, i) in self.obstacles.iter_mut().zip(&self.initial) {
+            *o = i.at(t);
+        }
+        let input = SafetyInput {
+            robots: &self.robots,
+            obstacles: &self.obstacles,
+            nominal: &self.nominal,
+            period: config.control_period,
+        };
+        self.pending = self
+            .filter
+            .filter(&input, &mut self.upsilon)
+            .map_err(|source| ControlLoopError::Safety { t, source })?;
+        for (i, model) in fleet.robots().iter().enumerate() {
+            let s = &states[fleet.range(i)];
+            let v = Vector2::new(self.upsilon[2 * i], self.upsilon[2 * i + 1]);
+            self.commands[i] = model.linearizing_input(s, v);
+        }
+        Ok(())
+    }
+
+    /// Commits the period computed last (its report and the monitor).
+    fn commit(&mut self, t: f64, period: f64, formation_error: f64) {
+        self.report = self.pending;
+        self.monitor.record(
+            t,
+            period,
+            &self.report,
+            &self.robots,
+            &self.nominal,
+            &self.upsilon,
+            formation_error,
+        );
     }
 }

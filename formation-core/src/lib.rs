@@ -45,7 +45,7 @@ pub mod uncertainty;
 
 pub use actuator::{Actuator, Elapsed, Proposal};
 pub use angle::{angle_on_branch, wrap_to_pi};
-pub use control_loop::{ControlLoop, ControlLoopError, LoopConfig};
+pub use control_loop::{ControlLoop, ControlLoopError, LoopConfig, SafetyStage};
 pub use controller::{CentralizedController, Fleet, FormationController, Gains};
 pub use error::{FormationError, LoadError, ObserverError, ParameterError, SimError, StepError};
 pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, derived};
@@ -55,8 +55,8 @@ pub use robot_model::{
     Telemetry, TelemetryMap,
 };
 pub use safety::{
-    AffineCommandMap, Body, GeometryError, Obstacle, SafetyError, SafetyFilter, SafetyInput,
-    SafetyReport, SafetyRobot,
+    AffineCommandMap, Body, DeadlockConfig, GeometryError, Obstacle, SafetyError, SafetyFilter,
+    SafetyInput, SafetyMonitor, SafetyReport, SafetyRobot,
 };
 pub use scalar::Real;
 pub use simulation::{

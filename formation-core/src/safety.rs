@@ -232,6 +232,23 @@ impl Obstacle {
         Ok(())
     }
 
+    /// The obstacle at time `t` \[s\]: a moving disc advanced by `velocity·t` from where
+    /// it is given (a fixed obstacle is unchanged).
+    pub fn at(&self, t: f64) -> Self {
+        match *self {
+            Self::Circle {
+                center,
+                radius,
+                velocity,
+            } if velocity != [0.0, 0.0] => Self::Circle {
+                center: [center[0] + velocity[0] * t, center[1] + velocity[1] * t],
+                radius,
+                velocity,
+            },
+            other => other,
+        }
+    }
+
     /// The obstacle's velocity [m/s] (zero for a segment).
     pub fn velocity(&self) -> Vector2<f64> {
         match *self {
@@ -748,6 +765,330 @@ pub fn check_robot(index: usize, robot: &SafetyRobot) -> Result<(), GeometryErro
         });
     }
     Ok(())
+}
+
+/// When the control loop calls a stall a *deadlock*: the filter active, robots nearly
+/// still and held back by it, and the formation still far from its goal, for longer
+/// than a set time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DeadlockConfig {
+    /// A robot is "nearly still" below this output-point speed `|ḣ|` [m/s]. Default 0.02.
+    pub speed: f64,
+    /// The formation is "far from its goal" while `‖z¹_d − z¹‖` (Euclidean over all
+    /// components, angles wrapped) exceeds this [m, rad]. Default 0.1.
+    pub error: f64,
+    /// How long \[s\] the stall must last. Default 3.
+    pub time: f64,
+}
+
+impl Default for DeadlockConfig {
+    fn default() -> Self {
+        Self {
+            speed: 0.02,
+            error: 0.1,
+            time: 3.0,
+        }
+    }
+}
+
+impl DeadlockConfig {
+    /// Checks every value finite and > 0; `prefix` names the field in the error.
+    ///
+    /// # Errors
+    /// The first invalid value.
+    pub fn validate(&self) -> Result<(), SafetyError> {
+        for (field, value) in [
+            ("deadlock.speed", self.speed),
+            ("deadlock.error", self.error),
+            ("deadlock.time", self.time),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(SafetyError::Config {
+                    field,
+                    value,
+                    reason: "must be finite and > 0",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Consecutive periods in which the barriers needed slack (the filter could not keep
+/// every pair safe as asked): the honest-failure record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlackEpisode {
+    /// First period's time \[s\].
+    pub start: f64,
+    /// Last period's time \[s\].
+    pub end: f64,
+    /// Largest slack σ [m/s²] in the episode.
+    pub max_slack: f64,
+    /// The barrier binding when the slack was largest (the robots not kept safe).
+    pub binding: Option<Constraint>,
+}
+
+/// A detected deadlock (see [`DeadlockConfig`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Deadlock {
+    /// When the stall began \[s\].
+    pub start: f64,
+    /// When it had lasted [`DeadlockConfig::time`] \[s\].
+    pub detected: f64,
+    /// The robots (0-based) nearly still and held back by the filter at detection.
+    pub robots: Vec<usize>,
+    /// `‖z¹_d − z¹‖` at detection.
+    pub error: f64,
+}
+
+/// The most slack episodes and deadlocks a monitor keeps (later ones are counted only);
+/// room for them is reserved at construction, so recording allocates nothing but a
+/// deadlock's robot list.
+pub const MAX_EPISODES: usize = 64;
+
+/// Log-spaced histogram of the filter's time per period: bins of 2 % from 100 ns to
+/// about 40 s; quantiles are exact to the bin (±1 %).
+#[derive(Debug, Clone)]
+struct TimeHistogram {
+    counts: Vec<u32>,
+    total: u64,
+    max: f64,
+}
+
+const HIST_START: f64 = 1e-7;
+const HIST_RATIO: f64 = 1.02;
+const HIST_BINS: usize = 1000;
+
+impl TimeHistogram {
+    fn new() -> Self {
+        Self {
+            counts: vec![0; HIST_BINS],
+            total: 0,
+            max: 0.0,
+        }
+    }
+    fn clear(&mut self) {
+        self.counts.iter_mut().for_each(|c| *c = 0);
+        self.total = 0;
+        self.max = 0.0;
+    }
+    fn add(&mut self, seconds: f64) {
+        let k = if seconds <= HIST_START {
+            0
+        } else {
+            ((seconds / HIST_START).ln() / HIST_RATIO.ln()).floor() as usize
+        };
+        self.counts[k.min(HIST_BINS - 1)] += 1;
+        self.total += 1;
+        self.max = self.max.max(seconds);
+    }
+    /// The `q`-quantile \[s\] (nearest rank; the bin's geometric centre, at most the
+    /// largest sample), `None` without samples.
+    fn quantile(&self, q: f64) -> Option<f64> {
+        if self.total == 0 {
+            return None;
+        }
+        let rank = ((q * self.total as f64).ceil() as u64).clamp(1, self.total);
+        let mut seen = 0u64;
+        for (k, &c) in self.counts.iter().enumerate() {
+            seen += u64::from(c);
+            if seen >= rank {
+                let centre = HIST_START * HIST_RATIO.powf(k as f64 + 0.5);
+                return Some(centre.min(self.max));
+            }
+        }
+        Some(self.max)
+    }
+}
+
+/// What a control loop's safety stage did over a run: filled once per accepted period
+/// by [`record`](Self::record), read by the run's summary and the control protocol.
+#[derive(Debug, Clone)]
+pub struct SafetyMonitor {
+    config: DeadlockConfig,
+    /// Periods filtered.
+    pub periods: usize,
+    /// Periods in which the filter changed `υ` ([`SafetyReport::active`]).
+    pub active_periods: usize,
+    /// Periods per [`FilterStatus`]: `[Inactive, Solved, AlmostSolved]`.
+    pub statuses: [usize; 3],
+    /// Periods whose slack was positive.
+    pub slack_periods: usize,
+    /// Largest slack σ [m/s²], its time \[s\] and binding barrier.
+    pub max_slack: f64,
+    /// When the slack was largest \[s\].
+    pub max_slack_time: Option<f64>,
+    /// The slack episodes (at most [`MAX_EPISODES`]).
+    pub slack_episodes: Vec<SlackEpisode>,
+    /// The deadlocks (at most [`MAX_EPISODES`]).
+    pub deadlocks: Vec<Deadlock>,
+    /// Episodes and deadlocks beyond [`MAX_EPISODES`], counted only.
+    pub dropped: usize,
+    /// `∫ ‖υ − υ_nom‖ dt` [m/s] (the correction held over each period): the cost of
+    /// safety.
+    pub correction_integral: f64,
+    /// Barriers whose start condition failed, summed over the periods.
+    pub start_condition_violations: usize,
+    /// Smallest body-to-body clearance \[m\] the filter saw (measured states, pairs in
+    /// range) and when.
+    pub min_pair_clearance: f64,
+    /// When \[s\].
+    pub min_pair_time: Option<f64>,
+    /// Smallest body-to-obstacle clearance \[m\] the filter saw, and when.
+    pub min_obstacle_clearance: f64,
+    /// When \[s\].
+    pub min_obstacle_time: Option<f64>,
+    times: TimeHistogram,
+    stall_start: Option<f64>,
+    stall_reported: bool,
+    slack_open: bool,
+}
+
+impl SafetyMonitor {
+    /// An empty monitor judging deadlocks by `config`.
+    pub fn new(config: DeadlockConfig) -> Self {
+        Self {
+            config,
+            periods: 0,
+            active_periods: 0,
+            statuses: [0; 3],
+            slack_periods: 0,
+            max_slack: 0.0,
+            max_slack_time: None,
+            slack_episodes: Vec::with_capacity(MAX_EPISODES),
+            deadlocks: Vec::with_capacity(MAX_EPISODES),
+            dropped: 0,
+            correction_integral: 0.0,
+            start_condition_violations: 0,
+            min_pair_clearance: f64::INFINITY,
+            min_pair_time: None,
+            min_obstacle_clearance: f64::INFINITY,
+            min_obstacle_time: None,
+            times: TimeHistogram::new(),
+            stall_start: None,
+            stall_reported: false,
+            slack_open: false,
+        }
+    }
+
+    /// The deadlock settings.
+    pub fn config(&self) -> &DeadlockConfig {
+        &self.config
+    }
+
+    /// Forgets everything recorded (keeps the settings and the reserved room).
+    pub fn clear(&mut self) {
+        let mut fresh = Self::new(self.config);
+        std::mem::swap(&mut fresh.slack_episodes, &mut self.slack_episodes);
+        std::mem::swap(&mut fresh.deadlocks, &mut self.deadlocks);
+        fresh.slack_episodes.clear();
+        fresh.deadlocks.clear();
+        std::mem::swap(&mut fresh.times, &mut self.times);
+        fresh.times.clear();
+        *self = fresh;
+    }
+
+    /// Median and 99th percentile (nearest rank, ±1 %) of the filter's time per period
+    /// \[s\]; `None` before the first period.
+    pub fn time_quantiles(&self) -> Option<(f64, f64)> {
+        Some((self.times.quantile(0.5)?, self.times.quantile(0.99)?))
+    }
+
+    /// Records one accepted period at `t` \[s\] held for `period` \[s\]: the filter's
+    /// `report`, the robots it saw, `υ_nom` and `υ` (2n values each), and the formation
+    /// error `‖z¹_d − z¹‖`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record(
+        &mut self,
+        t: f64,
+        period: f64,
+        report: &SafetyReport,
+        robots: &[SafetyRobot],
+        nominal: &[f64],
+        upsilon: &[f64],
+        formation_error: f64,
+    ) {
+        self.periods += 1;
+        self.active_periods += usize::from(report.active);
+        self.statuses[match report.status {
+            FilterStatus::Inactive => 0,
+            FilterStatus::Solved => 1,
+            FilterStatus::AlmostSolved => 2,
+        }] += 1;
+        self.correction_integral += report.correction * period;
+        self.start_condition_violations += report.start_condition_violations;
+        self.times.add(report.solve_time.as_secs_f64());
+        if report.min_pair_clearance < self.min_pair_clearance {
+            self.min_pair_clearance = report.min_pair_clearance;
+            self.min_pair_time = Some(t);
+        }
+        if report.min_obstacle_clearance < self.min_obstacle_clearance {
+            self.min_obstacle_clearance = report.min_obstacle_clearance;
+            self.min_obstacle_time = Some(t);
+        }
+        // slack: honest failure, recorded by episode
+        if report.slack > 0.0 {
+            self.slack_periods += 1;
+            if report.slack > self.max_slack {
+                self.max_slack = report.slack;
+                self.max_slack_time = Some(t);
+            }
+            match (self.slack_open, self.slack_episodes.last_mut()) {
+                (true, Some(e)) => {
+                    e.end = t;
+                    if report.slack > e.max_slack {
+                        e.max_slack = report.slack;
+                        e.binding = report.binding;
+                    }
+                }
+                _ => {
+                    if self.slack_episodes.len() < MAX_EPISODES {
+                        self.slack_episodes.push(SlackEpisode {
+                            start: t,
+                            end: t,
+                            max_slack: report.slack,
+                            binding: report.binding,
+                        });
+                        self.slack_open = true;
+                    } else {
+                        self.dropped += 1;
+                    }
+                }
+            }
+        } else {
+            self.slack_open = false;
+        }
+        // deadlock: active, far from the goal, some robot still and held back
+        let held = |i: usize| {
+            let (dx, dy) = (
+                upsilon[2 * i] - nominal[2 * i],
+                upsilon[2 * i + 1] - nominal[2 * i + 1],
+            );
+            robots[i].h_dot.norm() < self.config.speed && dx.hypot(dy) > 1e-6
+        };
+        let stalled =
+            report.active && formation_error > self.config.error && (0..robots.len()).any(held);
+        if !stalled {
+            self.stall_start = None;
+            self.stall_reported = false;
+            return;
+        }
+        let start = *self.stall_start.get_or_insert(t);
+        if !self.stall_reported && t - start >= self.config.time - 1e-9 {
+            self.stall_reported = true;
+            if self.deadlocks.len() < MAX_EPISODES {
+                self.deadlocks.push(Deadlock {
+                    start,
+                    detected: t,
+                    robots: (0..robots.len()).filter(|&i| held(i)).collect(),
+                    error: formation_error,
+                });
+            } else {
+                self.dropped += 1;
+            }
+        }
+    }
 }
 
 #[cfg(test)]

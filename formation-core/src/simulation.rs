@@ -377,6 +377,19 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         Ok(self)
     }
 
+    /// Puts a safety filter into the control stage
+    /// ([`ControlLoop::with_safety`](crate::ControlLoop::with_safety)).
+    ///
+    /// # Errors
+    /// Not one body per robot.
+    pub fn with_safety(
+        mut self,
+        stage: crate::control_loop::SafetyStage,
+    ) -> Result<Self, ParameterError> {
+        self.control = self.control.with_safety(stage)?;
+        Ok(self)
+    }
+
     /// Adds measurement noise (sampled mode only).
     pub fn with_noise(mut self, noise: Box<dyn SensorNoise>) -> Self {
         self.noise = Some(noise);

@@ -20,6 +20,7 @@
 
 pub mod disturbance;
 pub mod excitation;
+pub mod footprint;
 pub mod identification;
 pub mod kinematic;
 pub mod log;
@@ -30,6 +31,7 @@ pub mod unicycle;
 
 pub use disturbance::{DeltaSpec, UnicycleDelta};
 pub use excitation::{Excitation, simulate_log};
+pub use footprint::{Footprint, footprint};
 pub use identification::{Identification, IdentifyError, IdentifyOptions, identify};
 pub use kinematic::KinematicUnicycle;
 pub use log::{LogError, VelocityLog};

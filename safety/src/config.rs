@@ -43,6 +43,15 @@ pub struct CbfConfig {
     pub tolerance: f64,
     /// The interior-point iteration limit. Default 50.
     pub max_iterations: u32,
+    /// The right-hand bias β [m/s²] that resolves symmetric encounters: when `υ_nom`
+    /// violates a pair's barrier, the QP's target for each of the two robots becomes
+    /// `υ_nom,i + β·r_i`, where `r_i` is the unit vector to the right of the direction
+    /// to the other robot. Both veer to their own right, so a head-on pair passes
+    /// counter-clockwise about each other instead of braking to a stand-still on the line
+    /// of centres (the barrier does not resist motion across that line). Periods in which
+    /// no barrier is violated by `υ_nom` are unaffected (`υ_nom` passes unchanged).
+    /// Default 0 (off).
+    pub right_hand_bias: f64,
 }
 
 impl Default for CbfConfig {
@@ -56,6 +65,7 @@ impl Default for CbfConfig {
             slack_quadratic: 1e4,
             tolerance: 1e-6,
             max_iterations: 50,
+            right_hand_bias: 0.0,
         }
     }
 }
@@ -109,6 +119,13 @@ impl CbfConfig {
                 "accel_max",
                 self.accel_max,
                 "the sampled-data margin needs a finite acceleration bound",
+            ));
+        }
+        if !(self.right_hand_bias.is_finite() && self.right_hand_bias >= 0.0) {
+            return Err(invalid(
+                "right_hand_bias",
+                self.right_hand_bias,
+                "must be finite and ≥ 0",
             ));
         }
         if self.max_iterations == 0 {

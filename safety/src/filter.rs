@@ -527,6 +527,27 @@ impl SafetyFilter for CbfFilter {
         self.q.clear();
         self.q.extend(input.nominal.iter().map(|v| -v));
         self.q.push(self.config.slack_linear);
+        let beta = self.config.right_hand_bias;
+        if beta > 0.0 {
+            // every pair whose barrier υ_nom violates steers both robots to their right:
+            // the QP's target is υ_nom + β·(right of the direction to the other robot)
+            for r in &self.rows {
+                if let RowKind::Barrier {
+                    constraint: Constraint::Pair { first, second },
+                    end: false,
+                } = row_kind(r.key)
+                    && r.dot(x_nom) > r.rhs
+                {
+                    // coef = [−n, n, −1] with n = (h_i − h_j)/|h_i − h_j|
+                    let (nx, ny) = (-r.coef[0], -r.coef[1]);
+                    // right of −n (robot i looks at j) is (−n_y, n_x); j's is the opposite
+                    self.q[2 * first] -= beta * -ny;
+                    self.q[2 * first + 1] -= beta * nx;
+                    self.q[2 * second] -= beta * ny;
+                    self.q[2 * second + 1] -= beta * -nx;
+                }
+            }
+        }
         if self.p_diag.len() != vars {
             self.p_diag.clear();
             self.p_diag.resize(vars - 1, 1.0);

@@ -74,7 +74,8 @@
 use crate::scenario::{FormationSource, RobotSource, Scenario};
 use formation_core::io::Num;
 use formation_core::{
-    ControlLoop, ControlLoopError, FormationMap, LoopConfig, ParameterError, RobotModel, Telemetry,
+    ControlLoop, ControlLoopError, FormationMap, LoopConfig, ParameterError, RobotModel,
+    SafetyFilter, Telemetry,
 };
 use formations::AnyFormation;
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
@@ -97,13 +98,45 @@ pub type ScenarioLoop<M = AnyFormation> = ControlLoop<Box<dyn RobotModel>, M>;
 pub fn control_loop<F: FormationSource, R: RobotSource>(
     scenario: &Scenario<F, R>,
 ) -> Result<ScenarioLoop<F::Map>, ParameterError> {
-    ControlLoop::new(
+    build_loop(scenario, None)
+}
+
+/// As [`control_loop`] with `filter` (a program's own [`SafetyFilter`]) in place of the
+/// one the scenario's `safety` field names (which must be present: it gives the bodies
+/// and obstacles).
+///
+/// # Errors
+/// As [`control_loop`]; no `safety` field.
+pub fn control_loop_with_filter<F: FormationSource, R: RobotSource>(
+    scenario: &Scenario<F, R>,
+    filter: Box<dyn SafetyFilter>,
+) -> Result<ScenarioLoop<F::Map>, ParameterError> {
+    if scenario.safety.is_none() {
+        return Err(ParameterError::new(
+            "safety",
+            "None",
+            "a filter needs the scenario's `safety` field (bodies, obstacles)",
+        ));
+    }
+    build_loop(scenario, Some(filter))
+}
+
+/// The loop of `scenario`, with its safety stage (the scenario's filter or `filter`).
+fn build_loop<F: FormationSource, R: RobotSource>(
+    scenario: &Scenario<F, R>,
+    filter: Option<Box<dyn SafetyFilter>>,
+) -> Result<ScenarioLoop<F::Map>, ParameterError> {
+    let control = ControlLoop::new(
         scenario.centralized_controller()?,
         LoopConfig {
             control_period: scenario.control_period,
             saturate: scenario.saturate,
         },
-    )
+    )?;
+    match scenario.safety_stage(filter)? {
+        Some(stage) => control.with_safety(stage),
+        None => Ok(control),
+    }
 }
 
 /// The longest request line `formation control` reads \[bytes\], its line end (`\n` or

@@ -23,6 +23,7 @@ pub mod control;
 pub mod montecarlo;
 pub mod plugin;
 pub mod run;
+pub mod safety;
 pub mod scenario;
 pub mod setup;
 

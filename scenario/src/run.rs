@@ -110,6 +110,10 @@ pub struct Summary {
     /// Formation, limits and links of the run, for `formation plot DIR`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub setup: Option<crate::setup::RunSetup>,
+    /// Bodies, obstacles and the safety filter (present only with the scenario's
+    /// `safety` field: other summaries are unchanged).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub safety: Option<SafetySummary>,
 }
 
 /// φ₁⁻¹ (28) of a run's formation, `z¹ ↦ ξ`, for `f64`.
@@ -154,6 +158,8 @@ pub struct Recorder {
     /// The latest row not written (stride > 1), written by `finish_parts` if it is the
     /// last; reused for every row (one row's bytes, O(n)).
     pending: Vec<u8>,
+    /// Body and obstacle distances, with a scenario's `safety`.
+    geometry: Option<GeometryMeter>,
 }
 
 /// Columns appended after the [`csv_header`] contract: `sat{i}` (1 when a limit clipped
@@ -282,6 +288,7 @@ impl Recorder {
             max_norm_after: 0.0,
             stride: 1,
             pending: Vec::new(),
+            geometry: None,
         })
     }
 
@@ -292,6 +299,14 @@ impl Recorder {
     #[must_use]
     pub fn with_record(mut self, record: Record) -> Self {
         self.stride = record.stride().max(1);
+        self
+    }
+
+    /// Also measures the bodies' distances ([`GeometryMeter`]) into the summary's
+    /// `safety`.
+    #[must_use]
+    pub fn with_geometry(mut self, meter: GeometryMeter) -> Self {
+        self.geometry = Some(meter);
         self
     }
 
@@ -394,6 +409,7 @@ impl Recorder {
             final_error_norm: self.final_norm,
             max_error_norm_after_settle: self.max_norm_after,
             setup: None,
+            safety: self.geometry.as_ref().map(GeometryMeter::summary),
         };
         Ok((summary, self.csv))
     }
@@ -406,6 +422,9 @@ impl Observer for Recorder {
         }
         self.last_t = s.t;
         self.periods += 1;
+        if let Some(g) = self.geometry.as_mut() {
+            g.observe(s.t, s.telemetry);
+        }
         self.saturated += s.saturated.iter().filter(|&&b| b).count();
         let after = s.t >= self.settle - 1e-9;
         self.judged += usize::from(after);
@@ -566,9 +585,13 @@ pub fn run_scenario<F: FormationSource, R: RobotSource>(
     let map = sim.controller().formation().map();
     let mut rec =
         Recorder::for_formation(out_dir, map, scenario.settle_time)?.with_record(scenario.record);
+    if let Some(meter) = geometry_meter(scenario, &sim)? {
+        rec = rec.with_geometry(meter);
+    }
     let result = sim.run(&x0, &mut rec);
     let err = result.as_ref().err();
     let (mut summary, csv) = rec.finish_parts(&scenario.name, scenario.bounds, err)?;
+    add_filter_stats(&mut summary, &sim);
     if let Some(SimError::Observer {
         source: ObserverError::Interrupted,
         ..
@@ -595,6 +618,43 @@ pub fn run_scenario<F: FormationSource, R: RobotSource>(
             source,
             summary: Box::new(summary),
         }),
+    }
+}
+
+/// The [`GeometryMeter`] of a scenario with a `safety` field (None without), for its
+/// simulator `sim`.
+///
+/// # Errors
+/// A body that cannot be built (as [`Scenario::body`]).
+pub fn geometry_meter<F: FormationSource, R: RobotSource, M>(
+    scenario: &Scenario<F, R>,
+    sim: &formation_core::Simulator<Box<dyn formation_core::RobotModel>, M>,
+) -> Result<Option<GeometryMeter>, formation_core::ParameterError>
+where
+    M: FormationMap,
+{
+    let Some(spec) = &scenario.safety else {
+        return Ok(None);
+    };
+    let bodies = (0..scenario.robots.len())
+        .map(|i| scenario.body(i))
+        .collect::<Result<Vec<_>, _>>()?;
+    let filter = sim
+        .control_loop()
+        .safety()
+        .map_or("off", |s| s.filter_name())
+        .to_string();
+    Ok(Some(GeometryMeter::new(filter, bodies, spec.obstacles())))
+}
+
+/// Adds the filter's record of `sim`'s run (if it has a safety stage) to `summary`'s
+/// `safety`.
+pub fn add_filter_stats<M: FormationMap>(
+    summary: &mut Summary,
+    sim: &formation_core::Simulator<Box<dyn formation_core::RobotModel>, M>,
+) {
+    if let (Some(s), Some(stage)) = (summary.safety.as_mut(), sim.control_loop().safety()) {
+        s.add_filter(stage.monitor());
     }
 }
 
@@ -780,6 +840,9 @@ pub fn format_table(s: &Summary) -> String {
     if let Some(v) = verdict(s) {
         let _ = writeln!(out, "{v}");
     }
+    if let Some(safety) = &s.safety {
+        out.push_str(&safety.format());
+    }
     out
 }
 
@@ -791,4 +854,340 @@ pub fn verdict(s: &Summary) -> Option<String> {
         (false, None) => "Some post-settle errors exceed the bounds.".to_string(),
         (false, Some(why)) => format!("Not within the bounds: {why}."),
     })
+}
+
+/// Measures a run's geometry on the plant's true states: the smallest body-to-body
+/// clearance over all pairs and the smallest body-to-obstacle clearance, each period
+/// (`O(n² + n·obstacles)`, no allocation).
+#[derive(Debug, Clone)]
+pub struct GeometryMeter {
+    filter: String,
+    bodies: Vec<formation_core::safety::Body>,
+    obstacles: Vec<formation_core::safety::Obstacle>,
+    min_body: f64,
+    min_body_time: Option<f64>,
+    min_body_robots: Option<[usize; 2]>,
+    contact_periods: usize,
+    min_obstacle: f64,
+    min_obstacle_time: Option<f64>,
+    min_obstacle_pair: Option<[usize; 2]>,
+    obstacle_contact_periods: usize,
+}
+
+impl GeometryMeter {
+    /// A meter for robots with `bodies` (one per robot) among `obstacles` (moving discs
+    /// as at t = 0), for a run filtered by `filter` (its name, or "off").
+    pub fn new(
+        filter: impl Into<String>,
+        bodies: Vec<formation_core::safety::Body>,
+        obstacles: Vec<formation_core::safety::Obstacle>,
+    ) -> Self {
+        Self {
+            filter: filter.into(),
+            bodies,
+            obstacles,
+            min_body: f64::INFINITY,
+            min_body_time: None,
+            min_body_robots: None,
+            contact_periods: 0,
+            min_obstacle: f64::INFINITY,
+            min_obstacle_time: None,
+            min_obstacle_pair: None,
+            obstacle_contact_periods: 0,
+        }
+    }
+
+    /// Measures one period's true telemetry (output points `x, y`, headings `ψ`) at `t`.
+    pub fn observe(&mut self, t: f64, telemetry: &[formation_core::Telemetry]) {
+        use formation_core::nalgebra::Vector2;
+        use formation_core::safety::body_clearance;
+        let n = telemetry.len().min(self.bodies.len());
+        let mut contact = false;
+        for i in 0..n {
+            let (a, ba) = (&telemetry[i], &self.bodies[i]);
+            let ha = Vector2::new(a.x, a.y);
+            for j in i + 1..n {
+                let (b, bb) = (&telemetry[j], &self.bodies[j]);
+                let c = body_clearance(ha, a.psi, ba, Vector2::new(b.x, b.y), b.psi, bb);
+                contact |= c < 0.0;
+                if c < self.min_body {
+                    self.min_body = c;
+                    self.min_body_time = Some(t);
+                    self.min_body_robots = Some([i + 1, j + 1]);
+                }
+            }
+        }
+        self.contact_periods += usize::from(contact);
+        let mut touch = false;
+        for i in 0..n {
+            let a = &telemetry[i];
+            let ha = Vector2::new(a.x, a.y);
+            for (k, o) in self.obstacles.iter().enumerate() {
+                let c = o.at(t).body_clearance(ha, a.psi, &self.bodies[i]);
+                touch |= c < 0.0;
+                if c < self.min_obstacle {
+                    self.min_obstacle = c;
+                    self.min_obstacle_time = Some(t);
+                    self.min_obstacle_pair = Some([i + 1, k + 1]);
+                }
+            }
+        }
+        self.obstacle_contact_periods += usize::from(touch);
+    }
+
+    /// The summary of what was measured (the filter's part empty: see
+    /// [`SafetySummary::add_filter`]).
+    pub fn summary(&self) -> SafetySummary {
+        let finite = |v: f64| v.is_finite().then_some(v);
+        SafetySummary {
+            filter: self.filter.clone(),
+            body_radii: self.bodies.iter().map(|b| b.radius).collect(),
+            min_body_distance: finite(self.min_body),
+            min_body_distance_time: self.min_body_time,
+            min_body_distance_robots: self.min_body_robots,
+            collision: self.contact_periods > 0,
+            contact_periods: self.contact_periods,
+            min_obstacle_clearance: finite(self.min_obstacle),
+            min_obstacle_clearance_time: self.min_obstacle_time,
+            min_obstacle_clearance_robot_obstacle: self.min_obstacle_pair,
+            obstacle_contact: self.obstacle_contact_periods > 0,
+            obstacle_contact_periods: self.obstacle_contact_periods,
+            filter_stats: None,
+        }
+    }
+}
+
+/// `summary.json`'s `safety` (present when the scenario has a `safety` field).
+/// Distances are clearances between the body discs \[m\] (negative: overlap), measured
+/// on the plant's true states every control period; robots and obstacles 1-based.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SafetySummary {
+    /// The filter's name (`cbf`), or `off`.
+    pub filter: String,
+    /// Each robot's body radius \[m\].
+    pub body_radii: Vec<f64>,
+    /// Smallest body-to-body clearance over all pairs \[m\] (None for one robot).
+    pub min_body_distance: Option<f64>,
+    /// When \[s\].
+    pub min_body_distance_time: Option<f64>,
+    /// Which two robots.
+    pub min_body_distance_robots: Option<[usize; 2]>,
+    /// Whether two bodies ever overlapped (`min_body_distance < 0`).
+    pub collision: bool,
+    /// Periods in which some two bodies overlapped.
+    pub contact_periods: usize,
+    /// Smallest body-to-obstacle clearance \[m\] (None without obstacles).
+    pub min_obstacle_clearance: Option<f64>,
+    /// When \[s\].
+    pub min_obstacle_clearance_time: Option<f64>,
+    /// Which robot and obstacle.
+    pub min_obstacle_clearance_robot_obstacle: Option<[usize; 2]>,
+    /// Whether a body ever overlapped an obstacle.
+    pub obstacle_contact: bool,
+    /// Periods in which some body overlapped an obstacle.
+    pub obstacle_contact_periods: usize,
+    /// What the filter did (None with `filter: Off`).
+    #[serde(flatten)]
+    pub filter_stats: Option<FilterStats>,
+}
+
+/// Periods per QP status.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct QpStatuses {
+    /// `υ_nom` passed unchanged (no solve).
+    pub inactive: usize,
+    /// Solved to the tolerance.
+    pub solved: usize,
+    /// Solved to reduced accuracy.
+    pub almost_solved: usize,
+}
+
+/// A run of periods in which the barriers needed slack.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SlackRecord {
+    /// First period \[s\].
+    pub start: f64,
+    /// Last period \[s\].
+    pub end: f64,
+    /// Largest slack [m/s²].
+    pub max_slack: f64,
+    /// The robots (1-based) of the barrier binding then.
+    pub robots: Vec<usize>,
+    /// The obstacle (1-based) when that barrier was a robot's with an obstacle.
+    pub obstacle: Option<usize>,
+}
+
+/// A detected deadlock.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct DeadlockRecord {
+    /// When the stall began \[s\].
+    pub start: f64,
+    /// When it was reported \[s\].
+    pub detected: f64,
+    /// The robots (1-based) still and held back by the filter.
+    pub robots: Vec<usize>,
+    /// `‖z¹_d − z¹‖` then.
+    pub formation_error: f64,
+}
+
+/// The filter's part of [`SafetySummary`] (flattened into it).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FilterStats {
+    /// Periods filtered.
+    pub filter_periods: usize,
+    /// Periods in which the filter changed the commands.
+    pub active_periods: usize,
+    /// Periods per QP status.
+    pub qp_status: QpStatuses,
+    /// Largest slack σ [m/s²] (0: every barrier was met as asked).
+    pub max_slack: f64,
+    /// When \[s\].
+    pub max_slack_time: Option<f64>,
+    /// Periods with positive slack.
+    pub slack_periods: usize,
+    /// The slack episodes (the honest-failure record).
+    pub slack_episodes: Vec<SlackRecord>,
+    /// The deadlocks.
+    pub deadlocks: Vec<DeadlockRecord>,
+    /// Episodes and deadlocks beyond the first 64 of each, counted only.
+    pub dropped_records: usize,
+    /// `∫ ‖υ − υ_nom‖ dt` [m/s]: the cost of safety.
+    pub correction_integral: f64,
+    /// Barriers whose start condition failed, summed over the periods.
+    pub start_condition_violations: usize,
+    /// Median filter time per period \[s\] (±1 %).
+    pub filter_time_median: Option<f64>,
+    /// 99th percentile of the filter time per period \[s\] (±1 %).
+    pub filter_time_p99: Option<f64>,
+}
+
+fn constraint_robots(c: Option<formation_core::safety::Constraint>) -> (Vec<usize>, Option<usize>) {
+    use formation_core::safety::Constraint;
+    match c {
+        Some(Constraint::Pair { first, second }) => (vec![first + 1, second + 1], None),
+        Some(Constraint::Obstacle { robot, obstacle }) => (vec![robot + 1], Some(obstacle + 1)),
+        None => (Vec::new(), None),
+    }
+}
+
+impl SafetySummary {
+    /// Adds what the filter did over the run.
+    pub fn add_filter(&mut self, m: &formation_core::SafetyMonitor) {
+        let (median, p99) = m.time_quantiles().unzip();
+        self.filter_stats = Some(FilterStats {
+            filter_periods: m.periods,
+            active_periods: m.active_periods,
+            qp_status: QpStatuses {
+                inactive: m.statuses[0],
+                solved: m.statuses[1],
+                almost_solved: m.statuses[2],
+            },
+            max_slack: m.max_slack,
+            max_slack_time: m.max_slack_time,
+            slack_periods: m.slack_periods,
+            slack_episodes: m
+                .slack_episodes
+                .iter()
+                .map(|e| {
+                    let (robots, obstacle) = constraint_robots(e.binding);
+                    SlackRecord {
+                        start: e.start,
+                        end: e.end,
+                        max_slack: e.max_slack,
+                        robots,
+                        obstacle,
+                    }
+                })
+                .collect(),
+            deadlocks: m
+                .deadlocks
+                .iter()
+                .map(|d| DeadlockRecord {
+                    start: d.start,
+                    detected: d.detected,
+                    robots: d.robots.iter().map(|r| r + 1).collect(),
+                    formation_error: d.error,
+                })
+                .collect(),
+            dropped_records: m.dropped,
+            correction_integral: m.correction_integral,
+            start_condition_violations: m.start_condition_violations,
+            filter_time_median: median,
+            filter_time_p99: p99,
+        });
+    }
+
+    /// The lines printed after a run's table.
+    pub fn format(&self) -> String {
+        use std::fmt::Write as _;
+        let mut out = String::new();
+        let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:.3}"));
+        let _ = writeln!(out, "safety (filter: {}):", self.filter);
+        let _ = writeln!(
+            out,
+            "  min body-to-body distance {} m at t = {} s (robots {}){}",
+            opt(self.min_body_distance),
+            opt(self.min_body_distance_time),
+            self.min_body_distance_robots
+                .map_or_else(|| "-".into(), |[a, b]| format!("{a} and {b}")),
+            if self.collision {
+                format!(": COLLISION in {} periods", self.contact_periods)
+            } else {
+                String::new()
+            }
+        );
+        if let Some(c) = self.min_obstacle_clearance {
+            let _ = writeln!(
+                out,
+                "  min obstacle clearance {c:.3} m at t = {} s{}",
+                opt(self.min_obstacle_clearance_time),
+                if self.obstacle_contact {
+                    format!(": CONTACT in {} periods", self.obstacle_contact_periods)
+                } else {
+                    String::new()
+                }
+            );
+        }
+        if let Some(f) = &self.filter_stats {
+            let _ = writeln!(
+                out,
+                "  filter active in {} of {} periods (QP solved {}, almost {}), cost ∫|υ−υ_nom|dt = {:.3} m/s",
+                f.active_periods,
+                f.filter_periods,
+                f.qp_status.solved,
+                f.qp_status.almost_solved,
+                f.correction_integral
+            );
+            let _ = writeln!(
+                out,
+                "  largest slack {:.3e} m/s² ({} periods with slack), filter time median {} µs, p99 {} µs",
+                f.max_slack,
+                f.slack_periods,
+                f.filter_time_median
+                    .map_or_else(|| "-".into(), |v| format!("{:.0}", v * 1e6)),
+                f.filter_time_p99
+                    .map_or_else(|| "-".into(), |v| format!("{:.0}", v * 1e6)),
+            );
+            for e in &f.slack_episodes {
+                let _ = writeln!(
+                    out,
+                    "  SLACK {:.3e} m/s² from t = {:.2} to {:.2} s, robots {:?}{}",
+                    e.max_slack,
+                    e.start,
+                    e.end,
+                    e.robots,
+                    e.obstacle
+                        .map_or_else(String::new, |k| format!(", obstacle {k}"))
+                );
+            }
+            for d in &f.deadlocks {
+                let _ = writeln!(
+                    out,
+                    "  DEADLOCK from t = {:.2} s (detected {:.2} s), robots {:?}, formation error {:.3}",
+                    d.start, d.detected, d.robots, d.formation_error
+                );
+            }
+        }
+        out
+    }
 }

@@ -298,6 +298,10 @@ pub struct Scenario<F = FormationSpec, R = ModelSpec> {
     /// Thins the file only: the summary's metrics are computed on every period.
     #[serde(default)]
     pub record: Record,
+    /// The safety filter, the robots' bodies and the obstacles (default none: no filter,
+    /// nothing measured; see [`crate::safety`]).
+    #[serde(default)]
+    pub safety: Option<crate::safety::SafetySpec>,
 }
 
 /// Which control periods a run writes to `trajectory.csv` (scenario field `record`).
@@ -367,6 +371,12 @@ pub trait RobotSource:
     /// # Errors
     /// An invalid value, naming its field.
     fn build(&self, ctx: &RobotContext<'_>) -> Result<BuiltRobot, ParameterError>;
+
+    /// The radius \[m\] of the disc about the axle centre that covers the robot, when its
+    /// maker publishes one (the safety filter's default body). Default: none.
+    fn footprint(&self) -> Option<f64> {
+        None
+    }
 
     /// What `formation robots` prints after the presets about the models this type
     /// describes: how they are written in a scenario, whole lines each ending in a
@@ -632,6 +642,15 @@ impl RobotSource for ModelSpec {
                 };
                 Ok(BuiltRobot::Unicycle(r))
             }
+        }
+    }
+
+    fn footprint(&self) -> Option<f64> {
+        match self {
+            ModelSpec::Unicycle {
+                preset: Some(p), ..
+            } => robots::footprint(p).map(|f| f.radius),
+            _ => None,
         }
     }
 
@@ -1057,7 +1076,8 @@ impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
                     })?;
             }
         }
-        self.check_desired_in_domain(&map)
+        self.check_desired_in_domain(&map)?;
+        self.validate_safety(&map)
     }
 
     /// The desired trajectory and its first two derivatives must be finite, and the
@@ -1271,6 +1291,14 @@ impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
     /// (see [`ControllerKind::Kinematic`]) and the scenario's robots become the plant;
     /// `uncertainty` adds plant mismatch, disturbances, noise and delay.
     pub fn build(&self) -> Result<(BuiltSimulator<F::Map>, Vec<f64>), ParameterError> {
+        self.build_inner(None)
+    }
+
+    /// [`build`](Self::build) with `filter` (if given) in place of the `safety` field's.
+    pub(crate) fn build_inner(
+        &self,
+        filter: Option<Box<dyn formation_core::SafetyFilter>>,
+    ) -> Result<(BuiltSimulator<F::Map>, Vec<f64>), ParameterError> {
         let robots = (0..self.robots.len())
             .map(|i| self.robot(i))
             .collect::<Result<Vec<_>, _>>()?;
@@ -1284,6 +1312,10 @@ impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
         let sim = Simulator::new(self.centralized_controller()?, self.sim_config())?;
         let sim = match plant {
             Some(p) => sim.with_plant(p)?,
+            None => sim,
+        };
+        let sim = match self.safety_stage(filter)? {
+            Some(stage) => sim.with_safety(stage)?,
             None => sim,
         };
         let sim = match &self.uncertainty {
