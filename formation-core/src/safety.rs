@@ -842,6 +842,10 @@ pub struct Deadlock {
     pub error: f64,
 }
 
+/// Slack below this [m/s²] is the interior-point method's residue (its tolerance is of
+/// this order), not a relaxed barrier: the monitor counts and records only larger slack.
+pub const SLACK_REPORTED: f64 = 1e-6;
+
 /// The most slack episodes and deadlocks a monitor keeps (later ones are counted only);
 /// room for them is reserved at construction, so recording allocates nothing but a
 /// deadlock's robot list.
@@ -913,7 +917,7 @@ pub struct SafetyMonitor {
     pub active_periods: usize,
     /// Periods per [`FilterStatus`]: `[Inactive, Solved, AlmostSolved]`.
     pub statuses: [usize; 3],
-    /// Periods whose slack was positive.
+    /// Periods whose slack exceeded [`SLACK_REPORTED`].
     pub slack_periods: usize,
     /// Largest slack σ [m/s²], its time \[s\] and binding barrier.
     pub max_slack: f64,
@@ -1028,7 +1032,7 @@ impl SafetyMonitor {
             self.min_obstacle_time = Some(t);
         }
         // slack: honest failure, recorded by episode
-        if report.slack > 0.0 {
+        if report.slack > SLACK_REPORTED {
             self.slack_periods += 1;
             if report.slack > self.max_slack {
                 self.max_slack = report.slack;
