@@ -30,6 +30,25 @@
 //! {"t":0.0,"commands":[{"u_ref":0.1,"w_ref":-0.2},{"u_ref":0.75,"w_ref":1.745}],"saturated":[false,true],"z":[...],"z_des":[...]}
 //! ```
 //!
+//! ## Safety filter
+//! With a scenario's `safety` field (and a filter that is not `Off`) the commands are
+//! filtered ([`crate::safety`]) and the reply has one more key, `safety`:
+//!
+//! ```text
+//! "safety":{"changed":true,"status":"solved","slack":0.0,"min_distance":0.41,"min_distance_robots":[1,2],"min_obstacle_clearance":null,"deadlocks":0}
+//! ```
+//!
+//! `changed`: whether the filter changed the commands; `min_distance`: the smallest
+//! body-to-body clearance \[m\] of the measured states over all pairs (robots 1-based);
+//! `min_obstacle_clearance`: among the obstacles in the sensing range (null when none);
+//! `slack` [m/s²] > 0 when the barriers could not all be met. A request may carry moving
+//! obstacles (people seen by a camera) at their positions now, used for that request
+//! only, after the scenario's own:
+//! `"obstacles":[{"x":2.0,"y":0.5,"radius":0.3,"vx":-0.5,"vy":0.0}]` (m, m/s; `vx`, `vy`
+//! optional). A scenario without a filter refuses a request with obstacles. A filter
+//! failure (its QP without a usable solution) refuses the request: no command, never an
+//! unfiltered one.
+//!
 //! ## Errors
 //! A line that cannot be used gets `{"line":N,"t":T,"error":"..."}` instead and the loop
 //! goes on. `N` is the line's number (from 1, counting every line read, blank ones
@@ -72,10 +91,12 @@
 //! it quietly. A scenario that cannot be loaded is exit status 2 before the ready line.
 
 use crate::scenario::{FormationSource, RobotSource, Scenario};
+use formation_core::control_loop::MOVING_OBSTACLES_RESERVED;
 use formation_core::io::Num;
+use formation_core::safety::Obstacle;
 use formation_core::{
     ControlLoop, ControlLoopError, FormationMap, LoopConfig, ParameterError, RobotModel,
-    SafetyFilter, Telemetry,
+    SafetyFilter, SafetyStage, Telemetry,
 };
 use formations::AnyFormation;
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
@@ -205,6 +226,42 @@ struct Reply<'a> {
     saturated: &'a [bool],
     z: &'a [f64],
     z_des: &'a [f64],
+    /// Only with a safety filter (the scenario's `safety`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    safety: Option<SafetyOut>,
+}
+
+/// The safety filter's part of a reply.
+#[derive(Serialize)]
+struct SafetyOut {
+    /// Whether the filter changed the commands.
+    changed: bool,
+    /// `inactive`, `solved` or `almost_solved`.
+    status: &'static str,
+    /// The slack σ [m/s²] (0: every barrier met).
+    slack: f64,
+    /// Smallest body-to-body clearance \[m\] over all pairs, measured (null for one robot).
+    min_distance: Option<f64>,
+    /// The two robots (1-based).
+    min_distance_robots: Option<[usize; 2]>,
+    /// Smallest body-to-obstacle clearance \[m\] among the robot–obstacle pairs in the
+    /// sensing range (null when none).
+    min_obstacle_clearance: Option<f64>,
+    /// Deadlocks detected since the start or the last reset.
+    deadlocks: usize,
+}
+
+/// A moving obstacle in a request: a disc at its position now.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObstacleIn {
+    x: f64,
+    y: f64,
+    radius: f64,
+    #[serde(default)]
+    vx: f64,
+    #[serde(default)]
+    vy: f64,
 }
 
 #[derive(Serialize)]
@@ -276,6 +333,7 @@ enum Key {
     T,
     Robots,
     Reset,
+    Obstacles,
     Other(String),
 }
 
@@ -292,6 +350,7 @@ impl<'de> Deserialize<'de> for Key {
                     "t" => Key::T,
                     "robots" => Key::Robots,
                     "reset" => Key::Reset,
+                    "obstacles" => Key::Obstacles,
                     other => Key::Other(shorten(other)),
                 })
             }
@@ -442,6 +501,7 @@ impl<'de> Visitor<'de> for Robots<'_> {
 struct RequestVisitor<'a> {
     robots: usize,
     states: &'a mut Vec<Telemetry>,
+    obstacles: &'a mut Vec<Obstacle>,
     problem: &'a mut Option<LineError>,
 }
 
@@ -463,6 +523,8 @@ impl<'de> Visitor<'de> for RequestVisitor<'_> {
         let mut count = None;
         let mut reset = false;
         let mut unknown = None;
+        let mut obstacles = false;
+        self.obstacles.clear();
         while let Some(key) = map.next_key::<Key>()? {
             match key {
                 Key::T => {
@@ -517,6 +579,29 @@ impl<'de> Visitor<'de> for RequestVisitor<'_> {
                         }
                     }
                 }
+                Key::Obstacles => {
+                    if obstacles {
+                        return refuse(t, "duplicate field `obstacles`".into());
+                    }
+                    obstacles = true;
+                    let list: Vec<ObstacleIn> = match map.next_value() {
+                        Ok(l) => l,
+                        Err(e) => {
+                            return refuse(
+                                t,
+                                format!(
+                                    "`obstacles` must be an array of {{\"x\", \"y\", \"radius\", \"vx\", \"vy\"}}: {}",
+                                    shorten(without_position(&e.to_string()))
+                                ),
+                            );
+                        }
+                    };
+                    self.obstacles.extend(list.iter().map(|o| Obstacle::Circle {
+                        center: [o.x, o.y],
+                        radius: o.radius,
+                        velocity: [o.vx, o.vy],
+                    }));
+                }
                 Key::Other(name) => {
                     map.next_value::<IgnoredAny>()?;
                     unknown.get_or_insert(name);
@@ -530,7 +615,7 @@ impl<'de> Visitor<'de> for RequestVisitor<'_> {
             );
         }
         if reset {
-            if t.is_some() || count.is_some() {
+            if t.is_some() || count.is_some() || obstacles {
                 return refuse(
                     t,
                     "a reset request has only the field `reset`: {\"reset\":true}".into(),
@@ -563,12 +648,14 @@ fn parse_request(
     text: &str,
     robots: usize,
     states: &mut Vec<Telemetry>,
+    obstacles: &mut Vec<Obstacle>,
 ) -> Result<Request, LineError> {
     let mut problem = None;
     let mut de = serde_json::Deserializer::from_str(text);
     let visitor = RequestVisitor {
         robots,
         states,
+        obstacles,
         problem: &mut problem,
     };
     let result = de
@@ -675,6 +762,7 @@ pub fn serve<M: FormationMap>(
     let n = control.robots();
     let mut session = Session::default();
     let mut states = Vec::with_capacity(n);
+    let mut obstacles: Vec<Obstacle> = Vec::with_capacity(MOVING_OBSTACLES_RESERVED);
     let mut commands: Vec<CommandOut> = Vec::with_capacity(n);
     let mut buf = Vec::new();
     let mut number = 0;
@@ -699,7 +787,7 @@ pub fn serve<M: FormationMap>(
                     ),
                 )),
                 Ok(text) if text.trim().is_empty() => continue,
-                Ok(text) => parse_request(text, n, &mut states),
+                Ok(text) => parse_request(text, n, &mut states, &mut obstacles),
             }
         };
         let result = result.and_then(|request| match request {
@@ -707,10 +795,24 @@ pub fn serve<M: FormationMap>(
                 control.reset();
                 Ok(None)
             }
-            Request::Period(t) => control
-                .update(t, &states)
-                .map(|_| Some(t))
-                .map_err(|e| line_error(Some(t), describe(&e))),
+            Request::Period(t) => {
+                match control.safety_mut() {
+                    Some(stage) => stage
+                        .set_moving_obstacles(&obstacles)
+                        .map_err(|e| line_error(Some(t), format!("obstacles: {e}")))?,
+                    None if !obstacles.is_empty() => {
+                        return Err(line_error(
+                            Some(t),
+                            "`obstacles` need a safety filter: the scenario has no `safety` field (or `filter: Off`)",
+                        ));
+                    }
+                    None => {}
+                }
+                control
+                    .update(t, &states)
+                    .map(|_| Some(t))
+                    .map_err(|e| line_error(Some(t), describe(&e)))
+            }
         });
         match result {
             Ok(None) => {
@@ -747,6 +849,7 @@ pub fn serve<M: FormationMap>(
                         saturated: control.saturated(),
                         z: control.z1(),
                         z_des: control.z1_desired(),
+                        safety: control.safety().map(safety_out),
                     },
                 )?;
             }
@@ -764,6 +867,39 @@ pub fn serve<M: FormationMap>(
         }
     }
     Ok(session)
+}
+
+/// The safety part of a reply from the stage's last period.
+fn safety_out(stage: &SafetyStage) -> SafetyOut {
+    use formation_core::safety::{FilterStatus, body_clearance};
+    let r = stage.report();
+    let robots = stage.robots();
+    let mut min: Option<(f64, [usize; 2])> = None;
+    for i in 0..robots.len() {
+        for j in i + 1..robots.len() {
+            let (a, b) = (&robots[i], &robots[j]);
+            let c = body_clearance(a.h, a.psi, &a.body, b.h, b.psi, &b.body);
+            if min.is_none_or(|(m, _)| c < m) {
+                min = Some((c, [i + 1, j + 1]));
+            }
+        }
+    }
+    SafetyOut {
+        changed: r.active,
+        status: match r.status {
+            FilterStatus::Inactive => "inactive",
+            FilterStatus::Solved => "solved",
+            FilterStatus::AlmostSolved => "almost_solved",
+        },
+        slack: r.slack,
+        min_distance: min.map(|m| m.0),
+        min_distance_robots: min.map(|m| m.1),
+        min_obstacle_clearance: r
+            .min_obstacle_clearance
+            .is_finite()
+            .then_some(r.min_obstacle_clearance),
+        deadlocks: stage.monitor().deadlocks.len(),
+    }
 }
 
 /// The message of a loop error, in the protocol's terms: robots of the request are
