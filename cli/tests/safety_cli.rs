@@ -23,6 +23,10 @@ fn run_writes_the_safety_keys() {
     );
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        !dir.join("replay.gif").exists(),
+        "--no-plots writes no replay"
+    );
     let safety = &s["safety"];
     assert_eq!(safety["filter"], "cbf");
     assert_eq!(safety["collision"], false);
@@ -145,4 +149,35 @@ fn control_replies_with_the_filter_and_takes_moving_obstacles() {
         "{}",
         s.replies[2]
     );
+}
+
+/// With pictures, a run also writes `replay.gif`: a looping GIF of `REPLAY_SIZE` pixels,
+/// under a megabyte; the trajectory picture lists the obstacles in its legend.
+#[test]
+fn a_run_with_pictures_writes_a_small_replay() {
+    let dir = tmp("replay");
+    let out = bin()
+        .args(["run", "--out"])
+        .arg(&dir)
+        .arg(scenario("paper-obstacle.ron"))
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("replay.gif"));
+    let gif = std::fs::read(dir.join("replay.gif")).unwrap();
+    assert_eq!(&gif[..6], b"GIF89a");
+    let (w, h) = (
+        u16::from_le_bytes([gif[6], gif[7]]),
+        u16::from_le_bytes([gif[8], gif[9]]),
+    );
+    let (ew, eh) = formation_plot::replay::REPLAY_SIZE;
+    assert_eq!((u32::from(w), u32::from(h)), (ew, eh));
+    assert!(gif.len() < 1 << 20, "{} bytes", gif.len());
+    // the looping extension and more than one frame (image descriptors start with 0x2C
+    // after a graphic control extension 0x21 0xF9)
+    assert!(gif.windows(11).any(|w| w == b"NETSCAPE2.0"));
+    let frames = gif.windows(2).filter(|w| w == &[0x21, 0xF9]).count();
+    assert!(frames > 10, "{frames} frames");
+    let svg = std::fs::read_to_string(dir.join("trajectory.svg")).unwrap();
+    assert!(svg.contains("obstacle"));
 }

@@ -237,6 +237,32 @@ pub struct RunInfo {
     /// The run's setup (absent in summaries written before it existed).
     #[serde(default)]
     pub setup: Option<RunSetup>,
+    /// Bodies and obstacles (present with a scenario's `safety`).
+    #[serde(default)]
+    pub safety: Option<SafetyInfo>,
+}
+
+/// The fields of `summary.json`'s `safety` the pictures use.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct SafetyInfo {
+    /// Each robot's body radius \[m\].
+    pub body_radii: Vec<f64>,
+    /// Each robot's output-point offset `a` \[m\] (0 where absent).
+    #[serde(default)]
+    pub body_offsets: Vec<f64>,
+    /// The obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<formation_core::safety::Obstacle>,
+}
+
+impl SafetyInfo {
+    /// Robot `i`'s body disc at output point `(x, y)` and heading `psi`: its centre
+    /// `h − a (cos ψ, sin ψ)` and radius, if known.
+    pub fn body(&self, i: usize, x: f64, y: f64, psi: f64) -> Option<((f64, f64), f64)> {
+        let r = *self.body_radii.get(i)?;
+        let a = self.body_offsets.get(i).copied().unwrap_or(0.0);
+        Some(((x - a * psi.cos(), y - a * psi.sin()), r))
+    }
 }
 
 impl RunInfo {
@@ -276,6 +302,7 @@ impl RunInfo {
                 .collect(),
             error: None,
             setup: None,
+            safety: None,
         }
     }
 

@@ -381,10 +381,16 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
         .map(|r| r.x.iter().copied().zip(r.y.iter().copied()).collect())
         .collect();
     let desired = desired_paths(data);
+    let obstacle_points = info
+        .safety
+        .as_ref()
+        .map(|s| obstacle_extent(&s.obstacles))
+        .unwrap_or_default();
     let all: Vec<(f64, f64)> = paths
         .iter()
         .chain(desired.iter().flatten())
         .flatten()
+        .chain(&obstacle_points)
         .copied()
         .collect();
     let x = pad(
@@ -398,6 +404,9 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
     let (mut chart, scale) = equal_aspect_chart(&area, x, y)?;
 
     let mut series = Vec::new();
+    if let Some(s) = &info.safety {
+        draw_obstacles(&mut chart, &s.obstacles, 0.0)?;
+    }
     for (i, p) in paths.iter().enumerate() {
         let label = format!("robot {} path of h", i + 1);
         series.push(draw_line(&mut chart, label, color(i), 3, p)?);
@@ -432,6 +441,16 @@ pub(crate) fn trajectory<DB: DrawingBackend>(
         for (i, r) in data.robots.iter().enumerate() {
             let c = color(i);
             let (px, py, psi) = (r.x[row], r.y[row], r.psi[row]);
+            if let Some((centre, radius)) =
+                info.safety.as_ref().and_then(|s| s.body(i, px, py, psi))
+            {
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        disc(centre, radius),
+                        c.stroke_width(1),
+                    )))
+                    .map_err(de)?;
+            }
             chart
                 .draw_series([
                     Circle::new((px, py), 7, WHITE.filled()),
@@ -748,6 +767,73 @@ pub(super) fn draw_desired_paths<DB: DrawingBackend>(
         infos.push(series_info(label, c, p));
     }
     Ok(infos)
+}
+
+/// Fill of the obstacles.
+pub(super) const OBSTACLE: RGBColor = RGBColor(160, 160, 160);
+
+/// The outline of a disc of `radius` about `centre` (48 points, closed), in data units.
+pub(super) fn disc(centre: (f64, f64), radius: f64) -> Vec<(f64, f64)> {
+    (0..=48)
+        .map(|k| {
+            let a = std::f64::consts::TAU * f64::from(k) / 48.0;
+            (centre.0 + radius * a.cos(), centre.1 + radius * a.sin())
+        })
+        .collect()
+}
+
+/// Points that the obstacles' drawing covers (for the chart's extent).
+pub(super) fn obstacle_extent(obstacles: &[formation_core::safety::Obstacle]) -> Vec<(f64, f64)> {
+    use formation_core::safety::Obstacle;
+    let mut out = Vec::new();
+    for o in obstacles {
+        match *o {
+            Obstacle::Circle { center, radius, .. } => {
+                out.push((center[0] - radius, center[1] - radius));
+                out.push((center[0] + radius, center[1] + radius));
+            }
+            Obstacle::Segment { start, end } => {
+                out.push((start[0], start[1]));
+                out.push((end[0], end[1]));
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Draws the obstacles at time `t` \[s\] (a moving disc advanced to it): discs filled
+/// grey, walls as thick dark lines; one legend entry.
+pub(super) fn draw_obstacles<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    obstacles: &[formation_core::safety::Obstacle],
+    t: f64,
+) -> R<()> {
+    use formation_core::safety::Obstacle;
+    let mut legend = false;
+    for o in obstacles {
+        let s = match o.at(t) {
+            Obstacle::Circle { center, radius, .. } => chart
+                .draw_series(std::iter::once(Polygon::new(
+                    disc((center[0], center[1]), radius),
+                    OBSTACLE.filled(),
+                )))
+                .map_err(de)?,
+            Obstacle::Segment { start, end } => chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(start[0], start[1]), (end[0], end[1])],
+                    RGBColor(60, 60, 60).stroke_width(4),
+                )))
+                .map_err(de)?,
+            _ => continue,
+        };
+        if !legend {
+            s.label("obstacle")
+                .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], OBSTACLE.filled()));
+            legend = true;
+        }
+    }
+    Ok(())
 }
 
 /// A time-series panel over `x` (time [s]) and `y`, with its caption, axis descriptions

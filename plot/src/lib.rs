@@ -26,8 +26,11 @@
 mod data;
 mod figures;
 pub mod montecarlo;
+pub mod replay;
 
-pub use data::{RobotSetup, RobotTrace, RunData, RunInfo, RunSetup, StateInfo, StateTrace};
+pub use data::{
+    RobotSetup, RobotTrace, RunData, RunInfo, RunSetup, SafetyInfo, StateInfo, StateTrace,
+};
 pub use figures::{COMMANDS_SIZE, ERRORS_SIZE, TRAJECTORY_SIZE};
 
 use std::path::{Path, PathBuf};
@@ -182,12 +185,21 @@ pub fn plot(data: &RunData, info: &RunInfo, dir: &Path) -> Result<Vec<Figure>, P
 }
 
 /// Draws the figures of a run just written to `dir`; returns the line saying where they
-/// are (`Wrote trajectory.svg/.png, … in DIR`).
+/// are (`Wrote trajectory.svg/.png, …, replay.gif in DIR`), with the animated replay
+/// ([`replay::replay`]).
 ///
 /// # Errors
 /// As [`plot_dir`]: the caller fails the command (exit status 1).
 pub fn after_run(dir: &Path) -> Result<String, PlotError> {
     let figs = plot_dir(dir)?;
+    let data = RunData::read(&dir.join("trajectory.csv"))?;
+    let summary = dir.join("summary.json");
+    let info = if summary.exists() {
+        RunInfo::read(&summary)?
+    } else {
+        RunInfo::fallback(&data)
+    };
+    replay::replay(&data, &info, &dir.join("replay.gif"))?;
     let names: Vec<String> = figs
         .iter()
         .map(|f| {
@@ -195,5 +207,9 @@ pub fn after_run(dir: &Path) -> Result<String, PlotError> {
             format!("{stem}.svg/.png")
         })
         .collect();
-    Ok(format!("Wrote {} in {}\n", names.join(", "), dir.display()))
+    Ok(format!(
+        "Wrote {}, replay.gif in {}\n",
+        names.join(", "),
+        dir.display()
+    ))
 }

@@ -729,13 +729,14 @@ pub fn to_json_pretty<T: Serialize + ?Sized>(value: &T) -> String {
 
 /// The pictures of a run (`formation plot`), removed when a new trajectory replaces the
 /// one they show.
-pub const RUN_FIGURES: [&str; 6] = [
+pub const RUN_FIGURES: [&str; 7] = [
     "trajectory.svg",
     "trajectory.png",
     "errors.svg",
     "errors.png",
     "commands.svg",
     "commands.png",
+    "replay.gif",
 ];
 
 /// Puts `data` (complete, under its temporary name) and a summary of it into place, so
@@ -942,6 +943,8 @@ impl GeometryMeter {
         SafetySummary {
             filter: self.filter.clone(),
             body_radii: self.bodies.iter().map(|b| b.radius).collect(),
+            body_offsets: self.bodies.iter().map(|b| b.offset).collect(),
+            obstacles: self.obstacles.clone(),
             min_body_distance: finite(self.min_body),
             min_body_distance_time: self.min_body_time,
             min_body_distance_robots: self.min_body_robots,
@@ -966,6 +969,12 @@ pub struct SafetySummary {
     pub filter: String,
     /// Each robot's body radius \[m\].
     pub body_radii: Vec<f64>,
+    /// Each robot's output-point offset `a` \[m\] (the body disc is centred `a` behind
+    /// `h`).
+    pub body_offsets: Vec<f64>,
+    /// The scenario's obstacles (a polygon as its edges; a moving disc where it is at
+    /// t = 0), for the pictures.
+    pub obstacles: Vec<formation_core::safety::Obstacle>,
     /// Smallest body-to-body clearance over all pairs \[m\] (None for one robot).
     pub min_body_distance: Option<f64>,
     /// When \[s\].
