@@ -19,7 +19,7 @@
 //! robots, each a whole number of groups of [`LANES`]. It takes the library's [`Chain`]
 //! and [`Unicycle`] and uses the chain's per-link kernel [`LinkState`] for `z²` and `μ`
 //! (the same code as the chain's hand-written `FormationMap::acceleration`), the
-//! unicycle's θ and `a` in (7) and (14), and the branch-free trigonometry of [`lanes`].
+//! unicycle's θ and `a` in (7) and (14), and the branch-free trigonometry of [`formation_core::fastmath`].
 //! Every loop runs over whole groups (`[f64; LANES]`), which the compiler turns into
 //! one vector instruction per operation with no scalar remainder; the state is padded
 //! to a multiple of `LANES` with ghost robots after the last one (at the desired links,
@@ -36,7 +36,8 @@
 //! `fast_path_matches_library_simulator` checks the fast path against [`Simulator`]
 //! with the generic controller, on one and several threads.
 
-pub mod lanes;
+/// The branch-free trigonometry the fused kernel shares with the robot models and maps.
+pub use formation_core::fastmath as lanes;
 
 use crossbeam_utils::Backoff;
 use formation_core::{

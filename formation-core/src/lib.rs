@@ -31,6 +31,7 @@ pub mod angle;
 pub mod control_loop;
 pub mod controller;
 pub mod error;
+pub mod fastmath;
 pub mod formation_map;
 pub mod integrate;
 pub mod io;

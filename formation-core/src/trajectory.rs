@@ -97,6 +97,10 @@ impl Profile {
 
     /// Value, first and second time derivative at `t` (one hyper-dual evaluation).
     pub fn derivatives(&self, t: f64) -> [f64; 3] {
+        if let Profile::ConstantRate { value, rate } = self {
+            // the hyper-dual evaluation's parts in closed form (bit-identical, tested)
+            return [value + rate * t, *rate, 0.0];
+        }
         let v = self.eval(HyperDual64::new(t, 1.0, 1.0, 0.0));
         [v.re, v.eps1, v.eps1eps2]
     }
@@ -480,6 +484,22 @@ impl DesiredTrajectory for PathTrajectory {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn constant_rate_closed_form_is_the_hyper_dual_evaluation() {
+        for (value, rate) in [(0.3, -1.7), (1e-300, 3.0), (-2.5, 0.0), (7.0, 1e5)] {
+            let p = Profile::ConstantRate { value, rate };
+            for t in [0.0, 0.01, 1.234_567, 60.0, 1e6] {
+                let v = p.eval(HyperDual64::new(t, 1.0, 1.0, 0.0));
+                let d = p.derivatives(t);
+                assert_eq!(
+                    d.map(f64::to_bits),
+                    [v.re, v.eps1, v.eps1eps2].map(f64::to_bits),
+                    "{p:?} at {t}"
+                );
+            }
+        }
+    }
 
     fn fd_path(p: &PathEval, t: f64) -> [[f64; 2]; 2] {
         let h = 1e-4;

@@ -14,6 +14,7 @@
 //! `n ≥ 2` is guaranteed once, by the maps' constructors ([`validate`]).
 
 use crate::MIN_DISTANCE;
+use formation_core::fastmath::sin_cos_any;
 use formation_core::{FormationError, Real, angle_on_branch};
 
 /// How a robot's parent is chosen.
@@ -74,7 +75,7 @@ impl LinkState {
     /// rates `ḋ` [m/s], `θ̇` [rad/s] (the link's rows of z¹ and z²).
     #[inline(always)]
     pub fn polar(d: f64, theta: f64, d_dot: f64, theta_dot: f64) -> Self {
-        let (sin, cos) = theta.sin_cos();
+        let (sin, cos) = sin_cos_any(theta);
         Self {
             d,
             cos,
@@ -213,7 +214,7 @@ pub(crate) fn jbar_mul(
     out[1] = r[1];
     for j in 1..n {
         let p = top.parent(j);
-        let (d, (s, c)) = (z1[2 * j], z1[2 * j + 1].sin_cos());
+        let (d, (s, c)) = (z1[2 * j], sin_cos_any(z1[2 * j + 1]));
         let (rd, rt) = (r[2 * j], r[2 * j + 1]);
         out[2 * j] = out[2 * p] - (rd * c - d * s * rt);
         out[2 * j + 1] = out[2 * p + 1] - (rd * s + d * c * rt);

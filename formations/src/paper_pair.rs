@@ -16,6 +16,7 @@
 
 use crate::MIN_DISTANCE;
 use crate::links::LinkState;
+use formation_core::fastmath::sin_cos_any;
 use formation_core::{
     Component, ComponentKind, FormationError, FormationMap, ParameterError, Real, Workspace,
     angle_on_branch,
@@ -157,7 +158,7 @@ impl FormationMap for PaperPair {
         check_len("r", r.len())?;
         check_len("J̄ r", out.len())?;
         check_inverse_domain(z1[0])?;
-        let (d, (s, c)) = (z1[0], z1[3].sin_cos());
+        let (d, (s, c)) = (z1[0], sin_cos_any(z1[3]));
         out[0] = r[1];
         out[1] = r[2];
         out[2] = -c * r[0] + r[1] + d * s * r[3];

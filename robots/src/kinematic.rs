@@ -32,6 +32,7 @@
 
 use crate::unicycle::{body_to_world, point_accelerations, point_output, unicycle_telemetry};
 use formation_core::error::require_finite;
+use formation_core::fastmath::sin_cos_any;
 use formation_core::nalgebra::Vector2;
 use formation_core::{
     Command, CommandLimits, Dynamics, Output, OutputLinearization, ParameterError, StateSpace,
@@ -120,7 +121,7 @@ impl Dynamics for KinematicUnicycle {
     #[inline]
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
         let (psi, u, w) = (x[2], x[3], x[4]);
-        let (s, c) = psi.sin_cos();
+        let (s, c) = sin_cos_any(psi);
         let (hx, hy) = body_to_world(s, c, u, self.a * w);
         out[0] = hx + delta[0];
         out[1] = hy + delta[1];

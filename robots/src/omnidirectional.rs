@@ -41,6 +41,7 @@
 use crate::unicycle::body_to_world;
 use formation_core::angle::wrap_to_pi;
 use formation_core::error::{require_finite, require_positive};
+use formation_core::fastmath::sin_cos_any;
 use formation_core::nalgebra::Vector2;
 use formation_core::{
     Command, CommandLimits, Dynamics, Output, OutputLinearization, ParameterError, StateSpace,
@@ -139,7 +140,7 @@ impl Dynamics for Omnidirectional {
     #[inline]
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
         let (psi, u, v, w) = (x[2], x[3], x[4], x[5]);
-        let (s, c) = psi.sin_cos();
+        let (s, c) = sin_cos_any(psi);
         let (hx, hy) = body_to_world(s, c, u, v + self.a * w);
         out[0] = hx + delta[0];
         out[1] = hy + delta[1];
@@ -154,7 +155,7 @@ impl OutputLinearization for Omnidirectional {
     /// `h = (x, y)`, `ḣ = R(ψ)[u; v + aω]`.
     #[inline]
     fn output(&self, x: &[f64]) -> Output {
-        let (s, c) = x[2].sin_cos();
+        let (s, c) = sin_cos_any(x[2]);
         let (hx, hy) = body_to_world(s, c, x[3], x[4] + self.a * x[5]);
         Output {
             h: Vector2::new(x[0], x[1]),
@@ -166,7 +167,7 @@ impl OutputLinearization for Omnidirectional {
     #[inline]
     fn linearizing_input(&self, x: &[f64], upsilon: Vector2<f64>) -> Command {
         let (psi, u, v, w) = (x[2], x[3], x[4], x[5]);
-        let (s, c) = psi.sin_cos();
+        let (s, c) = sin_cos_any(psi);
         let w_ref = self.heading_gain * wrap_to_pi(self.heading - psi);
         let w_dot = (w_ref - w) / self.tau.w;
         let b1 = c * upsilon.x + s * upsilon.y;

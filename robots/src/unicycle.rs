@@ -19,6 +19,7 @@
 //! controllable through ω: `M(ψ)` of (13) is singular).
 
 use formation_core::error::{require_finite, require_positive};
+use formation_core::fastmath::sin_cos_any;
 use formation_core::nalgebra::Vector2;
 use formation_core::{
     Command, CommandLimits, Dynamics, Output, OutputLinearization, ParameterError, StateSpace,
@@ -123,7 +124,7 @@ pub fn body_to_world(s: f64, c: f64, forward: f64, lateral: f64) -> (f64, f64) {
 /// unicycle model.
 #[inline]
 pub fn point_output(x: &[f64], a: f64) -> Output {
-    let (s, c) = x[2].sin_cos();
+    let (s, c) = sin_cos_any(x[2]);
     let (hx, hy) = body_to_world(s, c, x[3], a * x[4]);
     Output {
         h: Vector2::new(x[0], x[1]),
@@ -137,7 +138,7 @@ pub fn point_output(x: &[f64], a: f64) -> Output {
 #[inline]
 pub fn point_accelerations(x: &[f64], a: f64, upsilon: Vector2<f64>) -> (f64, f64) {
     let (psi, u, w) = (x[2], x[3], x[4]);
-    let (s, c) = psi.sin_cos();
+    let (s, c) = sin_cos_any(psi);
     let aw2 = a * w * w;
     let rx = upsilon.x - (-u * w * s - aw2 * c);
     let ry = upsilon.y - (u * w * c - aw2 * s);
@@ -222,7 +223,7 @@ impl Dynamics for Unicycle {
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
         let [t1, t2, t3, t4, t5, t6] = self.theta.0;
         let (psi, u, w) = (x[2], x[3], x[4]);
-        let (s, c) = psi.sin_cos();
+        let (s, c) = sin_cos_any(psi);
         let (hx, hy) = body_to_world(s, c, u, self.a * w);
         out[0] = hx + delta[0];
         out[1] = hy + delta[1];

@@ -1,4 +1,6 @@
-//! Branch-free `sin_cos` and `atan2` for the benchmark's structure-of-arrays loops.
+//! Branch-free `sin_cos` and `atan2`: the trigonometry of every hand-written hot path
+//! (the robot models' (7), (12), (14), the link maps of the chain and leader formations,
+//! and the benchmark's fused kernel), one implementation for all of them.
 //!
 //! `f64::sin_cos` and `f64::atan2` call the C library one value at a time (about 15 ns
 //! and 19 ns here), and `wide`'s SIMD versions pick their instruction set when *they*
@@ -6,8 +8,9 @@
 //! `sin_cos`, measured). These are the same algorithms (Cephes coefficients, as in
 //! Agner Fog's vector class library and `wide`) written with plain `f64`/`u64`
 //! arithmetic and no branches, so that the compiler vectorizes the loops that call them
-//! for whatever instruction set the calling function enables (the fast path's
-//! `#[target_feature(enable = "avx2,fma")]` kernel in this crate).
+//! for whatever instruction set the calling function enables (the benchmark's
+//! `#[target_feature(enable = "avx2,fma")]` kernel), and are inlined into scalar code at
+//! half the C library's cost.
 //!
 //! Accuracy: within 2 ulp of the C library for `|x| < 1e8` (tested below); beyond that
 //! the three-part reduction by π/2 loses bits, so callers keep angles below that.
@@ -61,6 +64,18 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
         f64::from_bits(sin ^ sin_sign),
         f64::from_bits(cos ^ cos_sign),
     )
+}
+
+/// `(sin x, cos x)` for any `x` \[rad\]: [`sin_cos`] for `|x| < 1e8` (within 2 ulp of
+/// the C library), the C library's beyond (a heading that has wound up for a very long
+/// time). NaN and ±∞ give NaN. What the robot models and maps call.
+#[inline(always)]
+pub fn sin_cos_any(x: f64) -> (f64, f64) {
+    if x.abs() < 1e8 {
+        sin_cos(x)
+    } else {
+        x.sin_cos()
+    }
 }
 
 #[inline(always)]
