@@ -53,7 +53,7 @@ pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, deriv
 pub use integrate::{RK4_SCRATCH, rk4_step, try_rk4_step};
 pub use robot_model::{
     Command, CommandLimits, Dynamics, Output, OutputLinearization, RobotModel, StateSpace,
-    Telemetry, TelemetryMap,
+    Telemetry, TelemetryMap, fleet_derivative_loop,
 };
 pub use safety::{
     AffineCommandMap, Body, GeometryError, Obstacle, SafetyError, SafetyFilter, SafetyInput,

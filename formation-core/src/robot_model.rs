@@ -293,6 +293,54 @@ pub trait Dynamics: StateSpace {
     /// `state_dim()` entries (all zero for the nominal model); `out` receives
     /// `state_dim()` entries.
     fn derivative(&self, state: &[f64], command: Command, delta: &[f64], out: &mut [f64]);
+
+    /// Eq. (7) for a whole fleet of this model at once: robot `i`'s state is the `i`-th
+    /// run of [`state_dim`](StateSpace::state_dim) entries of `states` (the stacked state
+    /// (26)), its command `commands[i]`, its `δ` the same run of `delta` (zero for the
+    /// nominal model), its derivative the same run of `out`. The simulator's RK4 stages
+    /// call this once per stage, so a fleet costs one call, not one per robot.
+    ///
+    /// The default loops over [`derivative`](Self::derivative); a model overrides it to
+    /// evaluate many robots in one pass (the unicycle does, without per-robot offsets and
+    /// bounds checks). An override must equal the loop to the last bit (the conformance
+    /// suite checks it: `check_fleet_derivative`).
+    ///
+    /// `states`, `delta` and `out` have `Σ state_dim` entries and `commands` one per robot
+    /// (the simulator guarantees it); a shorter slice ends the loop early.
+    fn fleet_derivative(
+        robots: &[Self],
+        states: &[f64],
+        commands: &[Command],
+        delta: &[f64],
+        out: &mut [f64],
+    ) where
+        Self: Sized,
+    {
+        fleet_derivative_loop(robots, states, commands, delta, out);
+    }
+}
+
+/// The default of [`Dynamics::fleet_derivative`]: one [`Dynamics::derivative`] call per
+/// robot. Public so that an override can fall back on it and a test compare with it.
+pub fn fleet_derivative_loop<R: Dynamics>(
+    robots: &[R],
+    states: &[f64],
+    commands: &[Command],
+    delta: &[f64],
+    out: &mut [f64],
+) {
+    let mut at = 0;
+    for (r, &c) in robots.iter().zip(commands) {
+        let rg = at..at + r.state_dim();
+        let (Some(s), Some(d)) = (states.get(rg.clone()), delta.get(rg.clone())) else {
+            return;
+        };
+        let Some(o) = out.get_mut(rg.clone()) else {
+            return;
+        };
+        r.derivative(s, c, d, o);
+        at = rg.end;
+    }
 }
 
 /// What the controller needs: the output point `h`, the input that linearizes the model to

@@ -502,16 +502,13 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
                     .map_err(|e| SimError::from_control(t, e))?;
             }
             let fleet = plant.unwrap_or(control.controller().fleet());
-            let sent = control.commands();
-            for (i, r) in fleet.robots().iter().enumerate() {
-                let rg = fleet.range(i);
-                let s = &stage[rg.clone()];
-                let d = &mut delta[rg.clone()];
-                if let Some(dist) = disturbance.as_mut() {
-                    dist.delta(t, i, s, d);
+            if let Some(dist) = disturbance.as_mut() {
+                for i in 0..fleet.len() {
+                    let rg = fleet.range(i);
+                    dist.delta(t, i, &stage[rg.clone()], &mut delta[rg]);
                 }
-                r.derivative(s, sent[i], d, &mut out[rg]);
             }
+            R::fleet_derivative(fleet.robots(), stage, control.commands(), delta, out);
             Ok(())
         };
         try_rk4_step(derivative, t, dt, &mut self.state, &mut self.scratch)

@@ -231,6 +231,34 @@ impl Dynamics for Unicycle {
         out[3] = (t3 * w * w - t4 * u + cmd.u_ref) / t1 + delta[3];
         out[4] = (-t5 * u * w - t6 * w + cmd.w_ref) / t2 + delta[4];
     }
+
+    /// Eq. (7) for the whole fleet in one pass over the stacked state, five entries per
+    /// robot: the same arithmetic as [`derivative`](Dynamics::derivative), bit for bit
+    /// (tested), without per-robot offsets or bounds checks.
+    #[inline]
+    fn fleet_derivative(
+        robots: &[Self],
+        states: &[f64],
+        commands: &[Command],
+        delta: &[f64],
+        out: &mut [f64],
+    ) {
+        let rows = states
+            .chunks_exact(5)
+            .zip(delta.chunks_exact(5))
+            .zip(out.chunks_exact_mut(5));
+        for ((r, cmd), ((x, d), o)) in robots.iter().zip(commands).zip(rows) {
+            let [t1, t2, t3, t4, t5, t6] = r.theta.0;
+            let (psi, u, w) = (x[2], x[3], x[4]);
+            let (s, c) = sin_cos_any(psi);
+            let (hx, hy) = body_to_world(s, c, u, r.a * w);
+            o[0] = hx + d[0];
+            o[1] = hy + d[1];
+            o[2] = w + d[2];
+            o[3] = (t3 * w * w - t4 * u + cmd.u_ref) / t1 + d[3];
+            o[4] = (-t5 * u * w - t6 * w + cmd.w_ref) / t2 + d[4];
+        }
+    }
 }
 
 impl OutputLinearization for Unicycle {
@@ -287,6 +315,31 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn fleet_derivative_is_the_per_robot_loop_bit_for_bit(
+            states in proptest::collection::vec(-20.0..20.0f64, 15),
+            delta in proptest::collection::vec(-1.0..1.0f64, 15),
+            cmds in proptest::collection::vec(-2.0..2.0f64, 6),
+        ) {
+            let robots: Vec<Unicycle> = ["pioneer3dx-camera", "pioneer3dx-no-laser", "khepera3"]
+                .iter()
+                .map(|n| preset(n).unwrap().robot(0.12).unwrap())
+                .collect();
+            let commands: Vec<Command> =
+                cmds.chunks(2).map(|c| Command::new(c[0], c[1])).collect();
+            let (mut fleet, mut each) = (vec![0.0; 15], vec![0.0; 15]);
+            Unicycle::fleet_derivative(&robots, &states, &commands, &delta, &mut fleet);
+            formation_core::fleet_derivative_loop(&robots, &states, &commands, &delta, &mut each);
+            prop_assert_eq!(
+                fleet.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                each.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+            // and the loop is the per-robot derivative
+            let mut one = [0.0; 5];
+            robots[1].derivative(&states[5..10], commands[1], &delta[5..10], &mut one);
+            prop_assert_eq!(&each[5..10], &one[..]);
+        }
+
         #[test]
         fn linearization_is_exact(psi in -10.0..10.0f64, u in -1.0..1.0f64, w in -2.0..2.0f64,
                                   vx in -3.0..3.0f64, vy in -3.0..3.0f64) {

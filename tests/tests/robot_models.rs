@@ -4,7 +4,9 @@
 mod common;
 use common::mutants::{RobotDefect, RobotMutant};
 use formation_core::nalgebra::Vector2;
-use formation_core::testing::robot::{check_linearization, check_output_rate, check_robot};
+use formation_core::testing::robot::{
+    check_fleet_derivative, check_linearization, check_output_rate, check_robot,
+};
 use formation_core::testing::{CaseKind, ConformanceError, Method};
 use formation_core::{
     Command, CommandLimits, Dynamics, Observer, Output, OutputLinearization, RobotModel, Snapshot,
@@ -32,6 +34,72 @@ fn linearization_exact_and_limits_respected_for_every_preset() {
         checked >= presets().len() * 3 * CASES,
         "the suite ran {checked} cases"
     );
+}
+
+#[test]
+fn fleet_derivative_overrides_equal_the_per_robot_loop() {
+    for p in presets() {
+        let r = p.robot(0.12).unwrap();
+        assert_eq!(
+            check_fleet_derivative(&r, 7, 50, 3).unwrap(),
+            50,
+            "{}",
+            p.name
+        );
+    }
+    let k = KinematicUnicycle::new(0.12, PIONEER_LIMITS).unwrap();
+    assert_eq!(check_fleet_derivative(&k, 4, 20, 3).unwrap(), 20);
+    // an override that skips the disturbance of the last robot is caught
+    #[derive(Clone)]
+    struct Skips(Unicycle);
+    impl StateSpace for Skips {
+        fn name(&self) -> &str {
+            "skips"
+        }
+        fn state_dim(&self) -> usize {
+            5
+        }
+    }
+    impl Dynamics for Skips {
+        fn derivative(&self, x: &[f64], c: Command, d: &[f64], out: &mut [f64]) {
+            self.0.derivative(x, c, d, out)
+        }
+        fn fleet_derivative(
+            robots: &[Self],
+            states: &[f64],
+            commands: &[Command],
+            delta: &[f64],
+            out: &mut [f64],
+        ) {
+            formation_core::fleet_derivative_loop(robots, states, commands, delta, out);
+            let last = out.len() - 1;
+            out[last] -= delta[last];
+        }
+    }
+    impl OutputLinearization for Skips {
+        fn output(&self, x: &[f64]) -> Output {
+            self.0.output(x)
+        }
+        fn linearizing_input(&self, x: &[f64], v: Vector2<f64>) -> Command {
+            self.0.linearizing_input(x, v)
+        }
+        fn limits(&self) -> &CommandLimits {
+            self.0.limits()
+        }
+    }
+    impl TelemetryMap for Skips {
+        fn telemetry(&self, x: &[f64]) -> Telemetry {
+            self.0.telemetry(x)
+        }
+        fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {
+            self.0.state_from_telemetry(t, out)
+        }
+    }
+    let bad = Skips(presets()[0].robot(0.12).unwrap());
+    match check_fleet_derivative(&bad, 3, 10, 1) {
+        Err(ConformanceError::FleetDerivative { index, .. }) => assert_eq!(index, 14),
+        other => panic!("not caught: {other:?}"),
+    }
 }
 
 #[test]

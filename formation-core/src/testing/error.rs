@@ -459,6 +459,21 @@ pub enum ConformanceError {
         /// δ at it.
         want: f64,
     },
+    /// [`Dynamics::fleet_derivative`](crate::Dynamics::fleet_derivative) differs from the
+    /// per-robot loop [`fleet_derivative_loop`](crate::fleet_derivative_loop).
+    #[error(
+        "fleet_derivative differs from the per-robot derivative at entry {index} of the stacked state: {got} against {want} (stacked states {states:?})"
+    )]
+    FleetDerivative {
+        /// The stacked states of the fleet.
+        states: Vec<f64>,
+        /// The entry (0-based) of the stacked derivative.
+        index: usize,
+        /// `fleet_derivative`'s value.
+        got: f64,
+        /// The loop's value.
+        want: f64,
+    },
     /// The model's limits are invalid.
     #[error("limits: {0}")]
     InvalidLimits(ParameterError),

@@ -16,6 +16,9 @@
 //!   previous command, within the rate bounds.
 //! - *Telemetry round trip* ([`TelemetryMap`](crate::TelemetryMap)): [`state_from_telemetry`] then
 //!   [`telemetry`] returns the pose and velocities, and the telemetry's `x, y` are `h`.
+//! - *Fleet derivative* ([`check_fleet_derivative`]): a model's
+//!   [`fleet_derivative`](crate::Dynamics::fleet_derivative) equals the per-robot loop bit
+//!   for bit (an override must not change the simulation).
 //! - *Lateral channel*: a model whose [`lateral`] is false has `v_ref = 0` in every
 //!   linearizing input, `v = 0` in every telemetry, and a derivative that ignores `v_ref`.
 //!
@@ -432,6 +435,64 @@ pub fn check_robot<R: RobotModel + ?Sized>(
             check_lateral(robot, &x, ups)
         };
         checks().map_err(|e| in_case(case, e))?;
+    }
+    Ok(cases)
+}
+
+/// Checks that [`Dynamics::fleet_derivative`](crate::Dynamics::fleet_derivative) of a fleet
+/// of `copies` of `robot` equals the per-robot loop
+/// [`fleet_derivative_loop`](crate::fleet_derivative_loop) bit for bit, on `cases` seeded
+/// random stacked states, commands and disturbances. Returns the number of cases.
+///
+/// # Errors
+/// [`ConformanceError::FleetDerivative`] with the first entry that differs, a panic in
+/// either, or `cases == 0` ([`ConformanceError::NoCases`]).
+pub fn check_fleet_derivative<R: RobotModel + Clone>(
+    robot: &R,
+    copies: usize,
+    cases: usize,
+    seed: u64,
+) -> Result<usize, ConformanceError> {
+    if cases == 0 || copies == 0 {
+        return Err(ConformanceError::NoCases(CaseKind::RobotState));
+    }
+    let robots = vec![robot.clone(); copies];
+    let n = guard(&|| Call::new(Method::StateDim), || robot.state_dim())?;
+    let len = n * copies;
+    let (mut states, mut delta) = (vec![0.0; len], vec![0.0; len]);
+    let mut commands = vec![Command::default(); copies];
+    let (mut fleet, mut each) = (vec![0.0; len], vec![0.0; len]);
+    for case in 0..cases {
+        let draw = |k: usize, m: f64| m * uniform_pm1(seed, case as u64, k as u64, 1);
+        for (j, v) in states.iter_mut().enumerate() {
+            *v = draw(j, if j % n == 2 { 7.0 } else { 3.0 });
+        }
+        for (j, d) in delta.iter_mut().enumerate() {
+            *d = draw(len + j, 0.3);
+        }
+        for (i, c) in commands.iter_mut().enumerate() {
+            let k = 2 * len + 3 * i;
+            *c = Command {
+                u_ref: draw(k, 1.0),
+                w_ref: draw(k + 1, 2.0),
+                v_ref: draw(k + 2, 0.5),
+            };
+        }
+        let call = || Call::new(Method::Derivative);
+        guard(&call, || {
+            R::fleet_derivative(&robots, &states, &commands, &delta, &mut fleet)
+        })?;
+        guard(&call, || {
+            crate::fleet_derivative_loop(&robots, &states, &commands, &delta, &mut each)
+        })?;
+        if let Some(index) = (0..len).find(|&j| fleet[j].to_bits() != each[j].to_bits()) {
+            return Err(ConformanceError::FleetDerivative {
+                states: states.clone(),
+                index,
+                got: fleet[index],
+                want: each[index],
+            });
+        }
     }
     Ok(cases)
 }
