@@ -73,6 +73,187 @@ pub enum AnalysisError {
     },
 }
 
+/// A `2m × 2m` matrix of the analysis (A_z, Q, P), kept in the structure it has.
+///
+/// With diagonal K1, K2 and Q every one of them is `[[diag a, diag b], [diag c, diag d]]`:
+/// four diagonal `m × m` blocks, O(m) storage instead of 4m² (a 1000-robot chain's P is
+/// 32 KB instead of 128 MB). Anything else is dense. Entries are read with `matrix[(i, j)]`;
+/// [`to_dense`](Self::to_dense) builds the dense matrix when one is needed. It serializes
+/// as its rows (a list of `2m` lists of `2m` numbers, the same JSON for both forms),
+/// streamed row by row without building the dense matrix.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BlockMatrix {
+    /// `[[diag tl, diag tr], [diag bl, diag br]]`, each of length m.
+    DiagonalBlocks {
+        /// The top-left block's diagonal.
+        tl: Vec<f64>,
+        /// The top-right block's diagonal.
+        tr: Vec<f64>,
+        /// The bottom-left block's diagonal.
+        bl: Vec<f64>,
+        /// The bottom-right block's diagonal.
+        br: Vec<f64>,
+    },
+    /// Any `2m × 2m` matrix.
+    Dense(DMatrix<f64>),
+}
+
+static ZERO: f64 = 0.0;
+
+impl BlockMatrix {
+    /// The diagonal matrix `diag(d)` (length 2m) in block form.
+    pub fn diagonal(d: &[f64]) -> Self {
+        let m = d.len() / 2;
+        Self::DiagonalBlocks {
+            tl: d[..m].to_vec(),
+            tr: vec![0.0; m],
+            bl: vec![0.0; m],
+            br: d[m..2 * m].to_vec(),
+        }
+    }
+
+    /// The `2m × 2m` identity in block form.
+    pub fn identity(m: usize) -> Self {
+        Self::diagonal(&vec![1.0; 2 * m])
+    }
+
+    /// Number of rows (= columns), 2m.
+    pub fn dim(&self) -> usize {
+        match self {
+            Self::DiagonalBlocks { tl, .. } => 2 * tl.len(),
+            Self::Dense(a) => a.nrows(),
+        }
+    }
+
+    /// Whether the matrix is square (block form always is).
+    pub fn is_square(&self) -> bool {
+        match self {
+            Self::DiagonalBlocks { .. } => true,
+            Self::Dense(a) => a.is_square(),
+        }
+    }
+
+    /// The dense matrix (O(m²) memory).
+    pub fn to_dense(&self) -> DMatrix<f64> {
+        match self {
+            Self::Dense(a) => a.clone(),
+            Self::DiagonalBlocks { tl, tr, bl, br } => {
+                let m = tl.len();
+                let mut a = DMatrix::zeros(2 * m, 2 * m);
+                for i in 0..m {
+                    a[(i, i)] = tl[i];
+                    a[(i, m + i)] = tr[i];
+                    a[(m + i, i)] = bl[i];
+                    a[(m + i, m + i)] = br[i];
+                }
+                a
+            }
+        }
+    }
+
+    /// The diagonal entries, if the matrix is diagonal (every off-diagonal entry zero).
+    pub fn diagonal_entries(&self) -> Option<Vec<f64>> {
+        match self {
+            Self::DiagonalBlocks { tl, tr, bl, br } => (tr.iter().chain(bl).all(|&v| v == 0.0))
+                .then(|| tl.iter().chain(br).copied().collect()),
+            Self::Dense(q) => (0..q.nrows())
+                .all(|i| (0..q.ncols()).all(|j| i == j || q[(i, j)] == 0.0))
+                .then(|| q.diagonal().iter().copied().collect()),
+        }
+    }
+
+    /// Whether the matrix is the identity.
+    pub fn is_identity(&self) -> bool {
+        self.diagonal_entries()
+            .is_some_and(|d| d.iter().all(|&v| v == 1.0))
+    }
+
+    /// Row `i` (length 2m).
+    pub fn row(&self, i: usize) -> Vec<f64> {
+        (0..self.dim()).map(|j| self[(i, j)]).collect()
+    }
+
+    /// The quadratic form `zᵀ M z` for `z = [e1; e2]` (each of length m), O(m) in block
+    /// form.
+    pub fn quadratic_form(&self, e1: &[f64], e2: &[f64]) -> f64 {
+        match self {
+            Self::DiagonalBlocks { tl, tr, bl, br } => (0..tl.len())
+                .map(|i| {
+                    let (x, y) = (e1[i], e2[i]);
+                    x * tl[i] * x + x * tr[i] * y + y * bl[i] * x + y * br[i] * y
+                })
+                .sum(),
+            Self::Dense(p) => {
+                let m = e1.len();
+                let z = |i: usize| if i < m { e1[i] } else { e2[i - m] };
+                let mut v = 0.0;
+                for i in 0..2 * m {
+                    for j in 0..2 * m {
+                        v += z(i) * p[(i, j)] * z(j);
+                    }
+                }
+                v
+            }
+        }
+    }
+}
+
+impl From<DMatrix<f64>> for BlockMatrix {
+    fn from(a: DMatrix<f64>) -> Self {
+        Self::Dense(a)
+    }
+}
+
+impl std::ops::Index<(usize, usize)> for BlockMatrix {
+    type Output = f64;
+    /// Entry `(i, j)`.
+    ///
+    /// # Panics
+    /// An index out of range.
+    fn index(&self, (i, j): (usize, usize)) -> &f64 {
+        match self {
+            Self::Dense(a) => &a[(i, j)],
+            Self::DiagonalBlocks { tl, tr, bl, br } => {
+                let m = tl.len();
+                assert!(i < 2 * m && j < 2 * m, "({i}, {j}) outside {0}×{0}", 2 * m);
+                let (bi, bj, ii, jj) = (i / m, j / m, i % m, j % m);
+                if ii != jj {
+                    return &ZERO;
+                }
+                match (bi, bj) {
+                    (0, 0) => &tl[ii],
+                    (0, _) => &tr[ii],
+                    (_, 0) => &bl[ii],
+                    _ => &br[ii],
+                }
+            }
+        }
+    }
+}
+
+impl Serialize for BlockMatrix {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        struct Row<'a>(&'a BlockMatrix, usize);
+        impl Serialize for Row<'_> {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                let n = self.0.dim();
+                let mut seq = s.serialize_seq(Some(n))?;
+                for j in 0..n {
+                    seq.serialize_element(&self.0[(self.1, j)])?;
+                }
+                seq.end()
+            }
+        }
+        let n = self.dim();
+        let mut seq = s.serialize_seq(Some(n))?;
+        for i in 0..n {
+            seq.serialize_element(&Row(self, i))?;
+        }
+        seq.end()
+    }
+}
+
 /// A_z of (34): `[[0, I], [−K1, −K2]]`, size `2m × 2m` for `m × m` gains.
 ///
 /// # Errors
@@ -333,6 +514,16 @@ impl DiagonalLyapunov {
         self.coords.len()
     }
 
+    /// P in block form, in the order `z̃ = [z̃¹; z̃²]`: `[[diag p₁₁, diag p₁₂], [diag p₁₂, diag p₂₂]]`.
+    pub fn blocks(&self) -> BlockMatrix {
+        BlockMatrix::DiagonalBlocks {
+            tl: self.coords.iter().map(|c| c[4]).collect(),
+            tr: self.coords.iter().map(|c| c[5]).collect(),
+            bl: self.coords.iter().map(|c| c[5]).collect(),
+            br: self.coords.iter().map(|c| c[6]).collect(),
+        }
+    }
+
     /// The dense `2m × 2m` P in the order `z̃ = [z̃¹; z̃²]`.
     pub fn dense(&self) -> DMatrix<f64> {
         let m = self.m();
@@ -531,16 +722,19 @@ pub enum LyapunovMethod {
 }
 
 /// A_z, P and their spectra for given gains and Q.
+///
+/// With diagonal K1, K2 and Q every matrix is kept in block form ([`BlockMatrix`]) and
+/// every spectrum comes in closed form ([`DiagonalLyapunov`]): O(m) time and memory.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Lyapunov {
     /// Number of formation components m.
     pub m: usize,
     /// A_z (34), `2m × 2m`.
-    pub a_z: DMatrix<f64>,
+    pub a_z: BlockMatrix,
     /// Q of (36).
-    pub q: DMatrix<f64>,
+    pub q: BlockMatrix,
     /// P of (36), symmetric positive definite.
-    pub p: DMatrix<f64>,
+    pub p: BlockMatrix,
     /// Eigenvalues of A_z `(re, im)`.
     pub a_z_eigenvalues: Vec<(f64, f64)>,
     /// Eigenvalues of P, non-decreasing.
@@ -552,7 +746,7 @@ pub struct Lyapunov {
     /// Relative residual of (36) for P.
     pub residual: f64,
     /// Largest relative difference between the closed form and Bartels–Stewart, when
-    /// both apply (diagonal gains and Q).
+    /// both apply (diagonal gains and Q, `2m ≤` [`CROSS_CHECK_MAX_DIM`]).
     pub cross_check: Option<f64>,
     /// σmax of P's right block column `P[:, m..2m]` (the factor of Π̄ in (37)).
     pub sigma_p_right: f64,
@@ -573,113 +767,144 @@ pub struct UltimateBound {
     pub ultimate_bound: f64,
 }
 
+/// Q's eigenvalues, non-decreasing, checked positive.
+fn q_spectrum(q: &BlockMatrix, diagonal: Option<&[f64]>) -> Result<Vec<f64>, AnalysisError> {
+    let ev = match diagonal {
+        Some(d) => {
+            let mut d = d.to_vec();
+            d.sort_by(f64::total_cmp);
+            d
+        }
+        None => symmetric_eigenvalues(&q.to_dense())?,
+    };
+    if ev.first().is_none_or(|&l| l.is_nan() || l <= 0.0) {
+        return Err(AnalysisError::Invalid {
+            what: "Q",
+            reason: format!(
+                "must be positive definite (smallest eigenvalue {:?})",
+                ev.first()
+            ),
+        });
+    }
+    Ok(ev)
+}
+
 impl Lyapunov {
     /// Builds A_z from the gains and solves (36) for `q` (`None`: Q = I).
     ///
-    /// Diagonal K1, K2 and Q use the closed form, cross-checked against Bartels–Stewart;
-    /// anything else uses Bartels–Stewart alone.
+    /// Diagonal K1, K2 and Q use the closed form in O(m) (cross-checked against
+    /// Bartels–Stewart up to `2m =` [`CROSS_CHECK_MAX_DIM`]); anything else uses
+    /// Bartels–Stewart on dense matrices, O(m³).
     ///
     /// # Errors
-    /// Mismatched sizes, a non-Hurwitz A_z ([`AnalysisError::NotHurwitz`]), Q not
-    /// symmetric positive definite, a numerical failure, or the two solvers disagreeing
-    /// beyond 1e-8 relative.
-    pub fn new(k1: &Gains, k2: &Gains, q: Option<&DMatrix<f64>>) -> Result<Self, AnalysisError> {
-        let (k1m, k2m) = (k1.matrix(), k2.matrix());
-        let m = k1m.nrows();
-        let a_z = closed_loop_matrix(&k1m, &k2m)?;
-        let q = q
-            .cloned()
-            .unwrap_or_else(|| DMatrix::identity(2 * m, 2 * m));
-        if q.nrows() != 2 * m || q.ncols() != 2 * m {
-            return Err(AnalysisError::Invalid {
-                what: "Q",
-                reason: format!("is {}×{}, A_z is {}×{}", q.nrows(), q.ncols(), 2 * m, 2 * m),
-            });
+    /// Mismatched sizes, non-finite gains, a non-Hurwitz A_z
+    /// ([`AnalysisError::NotHurwitz`]), Q not symmetric positive definite, a numerical
+    /// failure, or the two solvers disagreeing beyond 1e-8 relative.
+    pub fn new(k1: &Gains, k2: &Gains, q: Option<&BlockMatrix>) -> Result<Self, AnalysisError> {
+        let m = k1.dim();
+        if let (Gains::Diagonal(d1), Gains::Diagonal(d2)) = (k1, k2) {
+            if d2.len() != m {
+                return Err(AnalysisError::Invalid {
+                    what: "gains",
+                    reason: format!("K1 is {m}×{m}, K2 is {0}×{0}: both must be m×m", d2.len()),
+                });
+            }
+            if d1.iter().chain(d2).any(|v| !v.is_finite()) {
+                return Err(AnalysisError::Invalid {
+                    what: "gains",
+                    reason: "non-finite entry".into(),
+                });
+            }
         }
-        check_symmetric(&q, "Q")?;
-        let q_eigenvalues = if is_diagonal(&q) {
-            let mut d: Vec<f64> = q.diagonal().iter().copied().collect();
-            d.sort_by(f64::total_cmp);
-            d
-        } else {
-            symmetric_eigenvalues(&q)?
-        };
-        if q_eigenvalues.first().is_none_or(|&l| l <= 0.0) {
-            return Err(AnalysisError::Invalid {
-                what: "Q",
-                reason: format!(
-                    "must be positive definite (smallest eigenvalue {:?})",
-                    q_eigenvalues.first()
-                ),
-            });
-        }
-        let q_diag = is_diagonal(&q);
-        let (p, a_z_eigenvalues, p_eigenvalues, method, residual, cross_check, sigma_p_right) =
-            match (k1, k2, q_diag) {
-                (Gains::Diagonal(d1), Gains::Diagonal(d2), true) => {
-                    let qd: Vec<f64> = q.diagonal().iter().copied().collect();
-                    let cf = DiagonalLyapunov::new(d1, d2, &qd[..m], &qd[m..])?;
-                    let p = cf.dense();
-                    // the dense Bartels–Stewart check is O(m³): only for small formations
-                    let cross_check = if 2 * m <= CROSS_CHECK_MAX_DIM {
-                        let bs = lyapunov_schur(&a_z, &q)?;
-                        let diff = (&p - &bs).norm() / p.norm();
-                        if diff > 1e-8 {
-                            return Err(AnalysisError::Numerical {
-                                step: "cross-check of the closed form against Bartels–Stewart",
-                            });
-                        }
-                        Some(diff)
-                    } else {
-                        None
-                    };
-                    (
-                        p,
-                        cf.a_z_eigenvalues(),
-                        cf.p_eigenvalues(),
-                        LyapunovMethod::ClosedForm,
-                        cf.residual(),
-                        cross_check,
-                        cf.sigma_p_right(),
-                    )
-                }
-                _ => {
-                    let mut a_z_eigenvalues = eigenvalues(&a_z)?;
-                    sort_complex(&mut a_z_eigenvalues);
-                    require_hurwitz(&a_z)?;
-                    let p = lyapunov_schur(&a_z, &q)?;
-                    let p_eigenvalues = symmetric_eigenvalues(&p)?;
-                    let residual = lyapunov_residual(&a_z, &p, &q);
-                    let sigma_p_right = sigma_max(&p.columns(m, m).clone_owned())?;
-                    (
-                        p,
-                        a_z_eigenvalues,
-                        p_eigenvalues,
-                        LyapunovMethod::BartelsStewart,
-                        residual,
-                        None,
-                        sigma_p_right,
-                    )
-                }
+        let q = q.cloned().unwrap_or_else(|| BlockMatrix::identity(m));
+        if !q.is_square() || q.dim() != 2 * m {
+            let (r, c) = match &q {
+                BlockMatrix::Dense(a) => (a.nrows(), a.ncols()),
+                b => (b.dim(), b.dim()),
             };
-        if p_eigenvalues.first().is_none_or(|&l| l <= 0.0) {
+            return Err(AnalysisError::Invalid {
+                what: "Q",
+                reason: format!("is {r}×{c}, A_z is {0}×{0}", 2 * m),
+            });
+        }
+        let q_diag = q.diagonal_entries();
+        let this = match (k1, k2, &q_diag) {
+            (Gains::Diagonal(d1), Gains::Diagonal(d2), Some(qd)) => {
+                if let Some(v) = qd.iter().find(|v| !v.is_finite()) {
+                    return Err(AnalysisError::Invalid {
+                        what: "Q",
+                        reason: format!("must be finite and symmetric: diagonal entry {v}"),
+                    });
+                }
+                let q_eigenvalues = q_spectrum(&q, Some(qd))?;
+                let cf = DiagonalLyapunov::new(d1, d2, &qd[..m], &qd[m..])?;
+                let a_z = BlockMatrix::DiagonalBlocks {
+                    tl: vec![0.0; m],
+                    tr: vec![1.0; m],
+                    bl: d1.iter().map(|k| -k).collect(),
+                    br: d2.iter().map(|k| -k).collect(),
+                };
+                // the dense Bartels–Stewart check is O(m³): only for small formations
+                let cross_check = if 2 * m <= CROSS_CHECK_MAX_DIM {
+                    let p = cf.dense();
+                    let bs = lyapunov_schur(&a_z.to_dense(), &q.to_dense())?;
+                    let diff = (&p - &bs).norm() / p.norm();
+                    if diff > 1e-8 {
+                        return Err(AnalysisError::Numerical {
+                            step: "cross-check of the closed form against Bartels–Stewart",
+                        });
+                    }
+                    Some(diff)
+                } else {
+                    None
+                };
+                Self {
+                    m,
+                    p: cf.blocks(),
+                    a_z_eigenvalues: cf.a_z_eigenvalues(),
+                    p_eigenvalues: cf.p_eigenvalues(),
+                    q_eigenvalues,
+                    method: LyapunovMethod::ClosedForm,
+                    residual: cf.residual(),
+                    cross_check,
+                    sigma_p_right: cf.sigma_p_right(),
+                    a_z,
+                    q,
+                }
+            }
+            _ => {
+                let a_z = closed_loop_matrix(&k1.matrix(), &k2.matrix())?;
+                let qm = q.to_dense();
+                check_symmetric(&qm, "Q")?;
+                let q_eigenvalues = q_spectrum(&q, q_diag.as_deref())?;
+                let mut a_z_eigenvalues = eigenvalues(&a_z)?;
+                sort_complex(&mut a_z_eigenvalues);
+                require_hurwitz(&a_z)?;
+                let p = lyapunov_schur(&a_z, &qm)?;
+                let p_eigenvalues = symmetric_eigenvalues(&p)?;
+                let residual = lyapunov_residual(&a_z, &p, &qm);
+                let sigma_p_right = sigma_max(&p.columns(m, m).clone_owned())?;
+                Self {
+                    m,
+                    a_z: a_z.into(),
+                    q,
+                    p: p.into(),
+                    a_z_eigenvalues,
+                    p_eigenvalues,
+                    q_eigenvalues,
+                    method: LyapunovMethod::BartelsStewart,
+                    residual,
+                    cross_check: None,
+                    sigma_p_right,
+                }
+            }
+        };
+        if this.p_eigenvalues.first().is_none_or(|&l| l <= 0.0) {
             return Err(AnalysisError::Numerical {
                 step: "P is not positive definite",
             });
         }
-        Ok(Self {
-            m,
-            a_z,
-            q,
-            p,
-            a_z_eigenvalues,
-            p_eigenvalues,
-            q_eigenvalues,
-            method,
-            residual,
-            cross_check,
-            sigma_p_right,
-        })
+        Ok(this)
     }
 
     /// λmin(P).
@@ -708,23 +933,10 @@ impl Lyapunov {
         }
     }
 
-    /// `V = z̃ᵀ P z̃` for `z̃ = [e1; e2]` (each of length m).
+    /// `V = z̃ᵀ P z̃` for `z̃ = [e1; e2]` (each of length m); O(m) for diagonal gains.
     pub fn v(&self, e1: &[f64], e2: &[f64]) -> f64 {
-        let m = self.m;
-        let mut v = 0.0;
-        for i in 0..2 * m {
-            let zi = if i < m { e1[i] } else { e2[i - m] };
-            for j in 0..2 * m {
-                let zj = if j < m { e1[j] } else { e2[j - m] };
-                v += zi * self.p[(i, j)] * zj;
-            }
-        }
-        v
+        self.p.quadratic_form(e1, e2)
     }
-}
-
-fn is_diagonal(q: &DMatrix<f64>) -> bool {
-    (0..q.nrows()).all(|i| (0..q.ncols()).all(|j| i == j || q[(i, j)] == 0.0))
 }
 
 /// The internal-dynamics bound (25): `|ψ̇| = |ω| ≤ (C_γ3 + C_γ4) / |a|` [rad/s], with

@@ -21,11 +21,11 @@
 
 use crate::scenario::{FormationSource, RobotSource, Scenario};
 use formation_core::analysis::{
-    AnalysisError, Lyapunov, LyapunovMethod, UltimateBound, internal_dynamics_bound,
+    AnalysisError, BlockMatrix, Lyapunov, LyapunovMethod, UltimateBound, internal_dynamics_bound,
     singular_value_extremes,
 };
 use formation_core::io::Num;
-use formation_core::nalgebra::{DMatrix, DVector};
+use formation_core::nalgebra::DMatrix;
 use formation_core::{FormationMap, Workspace};
 use robots::DeltaSpec;
 use serde::Serialize;
@@ -120,10 +120,10 @@ pub struct Analysis {
     pub a_z_eigenvalues: Vec<[f64; 2]>,
     /// How P was computed.
     pub method: LyapunovMethod,
-    /// Q of (36), row-major.
-    pub q: Vec<Vec<f64>>,
-    /// P of (36), row-major.
-    pub p: Vec<Vec<f64>>,
+    /// Q of (36); serialized row-major (a list of rows).
+    pub q: BlockMatrix,
+    /// P of (36); serialized row-major (a list of rows), streamed from its block form.
+    pub p: BlockMatrix,
     /// Eigenvalues of P, non-decreasing.
     pub p_eigenvalues: Vec<f64>,
     /// Relative residual `‖A_zᵀP + PA_z + Q‖_F / ‖Q‖_F`.
@@ -183,12 +183,6 @@ impl Analysis {
     }
 }
 
-fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows())
-        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
-        .collect()
-}
-
 /// The largest `--pibar` accepted: beyond it the bound (37) and its squares overflow.
 pub const MAX_PIBAR: f64 = 1e100;
 /// The smallest `--q` entry accepted.
@@ -201,7 +195,7 @@ pub const MAX_Q: f64 = 1e100;
 ///
 /// # Errors
 /// Not numbers, wrong count, not finite, or outside the range.
-pub fn parse_q(text: &str, m: usize) -> Result<DMatrix<f64>, formation_core::ParameterError> {
+pub fn parse_q(text: &str, m: usize) -> Result<BlockMatrix, formation_core::ParameterError> {
     let vals: Vec<f64> = text
         .split(',')
         .map(|v| v.trim().parse::<f64>())
@@ -240,7 +234,7 @@ pub fn parse_q(text: &str, m: usize) -> Result<DMatrix<f64>, formation_core::Par
             ));
         }
     }
-    Ok(DMatrix::from_diagonal(&DVector::from_vec(d)))
+    Ok(BlockMatrix::diagonal(&d))
 }
 
 /// Runs the analysis of `scenario` with optional `pibar` (≥ 0) and `q`.
@@ -251,7 +245,7 @@ pub fn parse_q(text: &str, m: usize) -> Result<DMatrix<f64>, formation_core::Par
 pub fn analyze<F: FormationSource, R: RobotSource>(
     scenario: &Scenario<F, R>,
     pibar: Option<f64>,
-    q: Option<&DMatrix<f64>>,
+    q: Option<&BlockMatrix>,
 ) -> Result<Analysis, AnalyzeError> {
     if let Some(p) = pibar
         && !(p.is_finite() && p >= 0.0)
@@ -364,8 +358,8 @@ pub fn analyze<F: FormationSource, R: RobotSource>(
         hurwitz: true,
         a_z_eigenvalues: lyap.a_z_eigenvalues.iter().map(|&(r, i)| [r, i]).collect(),
         method: lyap.method,
-        q: rows(&lyap.q),
-        p: rows(&lyap.p),
+        q: lyap.q.clone(),
+        p: lyap.p.clone(),
         p_eigenvalues: lyap.p_eigenvalues.clone(),
         lyapunov_residual: lyap.residual,
         cross_check: lyap.cross_check,
@@ -535,15 +529,7 @@ pub fn format_analysis(a: &Analysis) -> String {
     let _ = writeln!(
         s,
         "P (36), Q = {}: {} (residual {:.2e}{})",
-        if a.q.iter().enumerate().all(|(i, r)| r
-            .iter()
-            .enumerate()
-            .all(|(j, &v)| v == if i == j { 1.0 } else { 0.0 }))
-        {
-            "I"
-        } else {
-            "given"
-        },
+        if a.q.is_identity() { "I" } else { "given" },
         match a.method {
             LyapunovMethod::ClosedForm => "closed form per coordinate",
             LyapunovMethod::BartelsStewart => "Bartels–Stewart (Schur)",

@@ -200,3 +200,55 @@ fn chain_scenario_analysis_uses_one_svd_and_prints_multiplicities() {
     assert!(text.contains(" × "), "{text}");
     assert!(text.contains("20 in all"), "{text}");
 }
+
+proptest! {
+    /// The block form of A_z, Q and P is their dense matrix entry for entry, serializes
+    /// as the dense matrix's rows, and its quadratic form V is the dense one.
+    #[test]
+    fn block_form_is_its_dense_matrix(
+        k1 in proptest::collection::vec(0.05..5.0f64, 1..9),
+        k2s in proptest::collection::vec(0.05..5.0f64, 9),
+        qs in proptest::collection::vec(0.1..4.0f64, 18),
+        e in proptest::collection::vec(-2.0..2.0f64, 18),
+    ) {
+        use formation_core::analysis::BlockMatrix;
+        let m = k1.len();
+        let k2 = k2s[..m].to_vec();
+        let mut qd = qs[..m].to_vec();
+        qd.extend_from_slice(&qs[9..9 + m]);
+        let q = BlockMatrix::diagonal(&qd);
+        let l = Lyapunov::new(&Gains::Diagonal(k1.clone()), &Gains::Diagonal(k2.clone()), Some(&q))
+            .unwrap();
+        let blocks = matches!(l.p, BlockMatrix::DiagonalBlocks { .. });
+        prop_assert!(blocks, "P not in block form");
+        let a = closed_loop_matrix(
+            &DMatrix::from_diagonal(&k1.clone().into()),
+            &DMatrix::from_diagonal(&k2.clone().into()),
+        )
+        .unwrap();
+        prop_assert_eq!(l.a_z.to_dense(), a.clone());
+        prop_assert_eq!(l.q.to_dense(), DMatrix::from_diagonal(&qd.clone().into()));
+        let p = l.p.to_dense();
+        for i in 0..2 * m {
+            for j in 0..2 * m {
+                prop_assert_eq!(l.p[(i, j)], p[(i, j)]);
+            }
+        }
+        // the same JSON as the dense rows
+        let rows: Vec<Vec<f64>> = (0..2 * m).map(|i| p.row(i).iter().copied().collect()).collect();
+        prop_assert_eq!(serde_json::to_string(&l.p).unwrap(), serde_json::to_string(&rows).unwrap());
+        // V = z̃ᵀPz̃ against the dense product, and P solves (36) densely
+        let z = formation_core::nalgebra::DVector::from_vec(
+            e[..m].iter().chain(&e[9..9 + m]).copied().collect());
+        let v_dense = (z.transpose() * &p * &z)[(0, 0)];
+        let v = l.v(&e[..m], &e[9..9 + m]);
+        prop_assert!((v - v_dense).abs() <= 1e-12 * (1.0 + v_dense.abs()), "{v} vs {v_dense}");
+        prop_assert!(lyapunov_residual(&a, &p, &l.q.to_dense()) < 1e-12);
+        // the dense path gives the same P
+        let full = |d: &[f64]| Gains::Full((0..m).map(|i| (0..m).map(|j| if i == j { d[i] } else { 0.0 }).collect()).collect());
+        let dense = Lyapunov::new(&full(&k1), &full(&k2), Some(&l.q.to_dense().into())).unwrap();
+        let is_dense = matches!(dense.p, BlockMatrix::Dense(_));
+        prop_assert!(is_dense, "P not dense");
+        prop_assert!((&dense.p.to_dense() - &p).norm() / p.norm() < 1e-10);
+    }
+}

@@ -75,7 +75,8 @@ proptest! {
         let kr = kronecker_solve(&a, &q);
         prop_assert!((&kr - &p).norm() / p.norm() < 1e-8);
         // the library entry point picks the closed form and reports the cross-check
-        let l = Lyapunov::new(&Gains::Diagonal(k1), &Gains::Diagonal(k2), Some(&q)).unwrap();
+        let l = Lyapunov::new(&Gains::Diagonal(k1), &Gains::Diagonal(k2), Some(&q.clone().into()))
+            .unwrap();
         prop_assert_eq!(l.method, LyapunovMethod::ClosedForm);
         prop_assert!(l.cross_check.unwrap() < 1e-9);
     }
@@ -93,10 +94,11 @@ proptest! {
         let l = Lyapunov::new(&full(&k1), &full(&k2), None).unwrap();
         prop_assert_eq!(l.method, LyapunovMethod::BartelsStewart);
         prop_assert!(l.residual < 1e-10, "residual {}", l.residual);
-        prop_assert!(is_spd(&l.p));
+        let p = l.p.to_dense();
+        prop_assert!(is_spd(&p));
         prop_assert!(l.p_eigenvalues[0] > 0.0);
-        let kr = kronecker_solve(&l.a_z, &l.q);
-        let diff = (&kr - &l.p).norm() / l.p.norm();
+        let kr = kronecker_solve(&l.a_z.to_dense(), &l.q.to_dense());
+        let diff = (&kr - &p).norm() / p.norm();
         prop_assert!(diff < 1e-7, "Bartels–Stewart vs Kronecker: {diff}");
     }
 }
@@ -108,12 +110,12 @@ fn ultimate_bound_follows_its_definition() {
     let l = Lyapunov::new(&k1, &k2, None).unwrap();
     let b = l.bound(0.02);
     // σmax of P[:, 4..8] by an independent route: sqrt of λmax(P_Rᵀ P_R)
-    let pr = l.p.columns(4, 4).clone_owned();
+    let pr = l.p.to_dense().columns(4, 4).clone_owned();
     let g = pr.transpose() * &pr;
     let smax = g.symmetric_eigen().eigenvalues.max().sqrt();
     assert!((b.worst_case - 2.0 * 0.02 * smax).abs() < 1e-12);
     assert!((b.ball_radius - b.worst_case).abs() < 1e-15, "Q = I");
-    let ev = l.p.clone().symmetric_eigen().eigenvalues;
+    let ev = l.p.to_dense().symmetric_eigen().eigenvalues;
     let ratio = (ev.max() / ev.min()).sqrt();
     assert!((b.ultimate_bound - b.ball_radius * ratio).abs() < 1e-12);
     assert!((b.level - ev.max() * b.ball_radius.powi(2)).abs() < 1e-12);
@@ -156,7 +158,7 @@ fn non_hurwitz_requests_are_clear_errors() {
     let e = Lyapunov::new(
         &Gains::Diagonal(vec![1.0]),
         &Gains::Diagonal(vec![1.0]),
-        Some(&q),
+        Some(&q.into()),
     )
     .unwrap_err();
     assert!(e.to_string().contains("Q"), "{e}");
