@@ -386,6 +386,138 @@ pub fn singular_value_extremes(a: &DMatrix<f64>) -> Result<(f64, f64), AnalysisE
     Ok((lo.sqrt(), hi.sqrt()))
 }
 
+/// The widest half-bandwidth [`banded_gram_extremes`] accepts.
+pub const MAX_HALF_BANDWIDTH: usize = 16;
+
+/// `(λmin, λmax)` of the Gram matrix `JᵀJ` of a sparse square `m × m` matrix `J` given by
+/// its columns (`columns[c]` lists the nonzero entries `(row, value)` of column c), when
+/// `JᵀJ` is banded: O(m w²) per bisection step for half-bandwidth `w`, O(m w) memory.
+/// Returns `None` when `w` exceeds [`MAX_HALF_BANDWIDTH`] (the caller then uses a dense
+/// method), or for an empty or non-finite matrix.
+///
+/// # Math
+/// `(JᵀJ)_ab = Σ_r J_ra J_rb` is assembled from the rows' nonzeros in band storage. The
+/// number of eigenvalues below a shift s is the number of negative pivots of the
+/// `LDLᵀ` factorization of `JᵀJ − sI` (Sylvester's law of inertia; the band
+/// factorization without pivoting, a zero pivot replaced by `−ε‖JᵀJ‖`). Bisection on
+/// that count from the Gershgorin interval gives λmin and λmax to a relative width of
+/// 4ε (at most 200 steps). As for any method on `JᵀJ`, the absolute error of λmin is
+/// about `ε λmax`.
+///
+/// For a chain the rows of `J = ∂φ₁/∂ξ` (the link of robot j involves robots j and its
+/// parent only) make `JᵀJ` block tridiagonal: `w = 3`.
+pub fn banded_gram_extremes(m: usize, columns: &[Vec<(usize, f64)>]) -> Option<(f64, f64)> {
+    if m == 0 || columns.len() != m {
+        return None;
+    }
+    // rows' nonzeros
+    let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); m];
+    for (c, col) in columns.iter().enumerate() {
+        for &(r, v) in col {
+            if r >= m || !v.is_finite() {
+                return None;
+            }
+            if v != 0.0 {
+                rows[r].push((c, v));
+            }
+        }
+    }
+    let w = rows
+        .iter()
+        .filter_map(|r| {
+            let lo = r.iter().map(|e| e.0).min()?;
+            let hi = r.iter().map(|e| e.0).max()?;
+            Some(hi - lo)
+        })
+        .max()
+        .unwrap_or(0);
+    if w > MAX_HALF_BANDWIDTH {
+        return None;
+    }
+    // band[i * (w + 1) + k] = A(i, i − k), k = 0..=w
+    let stride = w + 1;
+    let mut band = vec![0.0; m * stride];
+    for r in &rows {
+        for &(a, va) in r {
+            for &(b, vb) in r {
+                if b <= a {
+                    band[a * stride + (a - b)] += va * vb;
+                }
+            }
+        }
+    }
+    // Gershgorin interval
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..m {
+        let mut radius = 0.0;
+        for k in 1..=w {
+            if i >= k {
+                radius += band[i * stride + k].abs();
+            }
+            if i + k < m {
+                radius += band[(i + k) * stride + k].abs();
+            }
+        }
+        let d = band[i * stride];
+        lo = lo.min(d - radius);
+        hi = hi.max(d + radius);
+    }
+    if !(lo.is_finite() && hi.is_finite()) {
+        return None;
+    }
+    let norm = hi.abs().max(lo.abs()).max(f64::MIN_POSITIVE);
+    let (lo, hi) = (lo.max(0.0) - 1e-3 * norm, hi + 1e-3 * norm);
+    // L stored like the band (unit diagonal implicit), pivots d
+    let mut l = vec![0.0; m * stride];
+    let mut d = vec![0.0; m];
+    let mut below = |s: f64| -> usize {
+        let mut negative = 0;
+        for i in 0..m {
+            let j0 = i.saturating_sub(w);
+            // L(i, j) for j in j0..i: (A(i, j) − Σ_k L(i,k) d_k L(j,k)) / d_j
+            for j in j0..i {
+                let mut v = band[i * stride + (i - j)];
+                let k0 = j0.max(j.saturating_sub(w));
+                for k in k0..j {
+                    v -= l[i * stride + (i - k)] * d[k] * l[j * stride + (j - k)];
+                }
+                l[i * stride + (i - j)] = v / d[j];
+            }
+            let mut v = band[i * stride] - s;
+            for k in j0..i {
+                let lik = l[i * stride + (i - k)];
+                v -= lik * lik * d[k];
+            }
+            if v == 0.0 {
+                v = -f64::EPSILON * norm;
+            }
+            d[i] = v;
+            if v < 0.0 {
+                negative += 1;
+            }
+        }
+        negative
+    };
+    // λmin = inf{s : below(s) ≥ 1}, λmax = inf{s : below(s) ≥ m}
+    let mut bisect = |count: usize| -> f64 {
+        let (mut a, mut b) = (lo, hi);
+        for _ in 0..200 {
+            let mid = 0.5 * (a + b);
+            if below(mid) >= count {
+                b = mid;
+            } else {
+                a = mid;
+            }
+            if b - a <= 4.0 * f64::EPSILON * b.abs().max(a.abs()) {
+                break;
+            }
+        }
+        0.5 * (a + b)
+    };
+    let (min, max) = (bisect(1), bisect(m));
+    (min.is_finite() && max.is_finite()).then_some((min.max(0.0), max))
+}
+
 /// Checks that `a` is Hurwitz: every eigenvalue has a negative real part. Returns the
 /// rightmost eigenvalue `(re, im)`.
 ///

@@ -21,8 +21,8 @@
 
 use crate::scenario::{FormationSource, RobotSource, Scenario};
 use formation_core::analysis::{
-    AnalysisError, BlockMatrix, Lyapunov, LyapunovMethod, UltimateBound, internal_dynamics_bound,
-    singular_value_extremes,
+    AnalysisError, BlockMatrix, GRAM_MIN_COLS, Lyapunov, LyapunovMethod, UltimateBound,
+    banded_gram_extremes, internal_dynamics_bound, singular_value_extremes,
 };
 use formation_core::io::Num;
 use formation_core::nalgebra::DMatrix;
@@ -471,7 +471,15 @@ impl JbarSigma {
         }
         std::mem::swap(&mut self.last, &mut self.product);
         self.have_last = true;
+        self.svds += 1;
         let m = self.probe.len();
+        if m > GRAM_MIN_COLS
+            && let Some((lo, hi)) = self.banded(map, t, z1, ws)?
+        {
+            self.min = self.min.min(lo);
+            self.max = self.max.max(hi);
+            return Ok(());
+        }
         let mut j = DMatrix::zeros(m, m);
         for c in 0..m {
             self.unit.iter_mut().for_each(|v| *v = 0.0);
@@ -480,11 +488,48 @@ impl JbarSigma {
                 .map_err(|source| AnalyzeError::Domain { t, source })?;
             j.column_mut(c).copy_from_slice(&self.col);
         }
-        self.svds += 1;
         let (lo, hi) = singular_value_extremes(&j)?;
         self.min = self.min.min(lo);
         self.max = self.max.max(hi);
         Ok(())
+    }
+}
+
+impl JbarSigma {
+    /// `(σmin, σmax)` of J̄(z¹) from the sparse `J = J̄⁻¹ = ∂φ₁/∂ξ` at `ξ = φ₁⁻¹(z¹)` when
+    /// `JᵀJ` is banded ([`banded_gram_extremes`]: `σ(J̄) = 1/σ(J)`), in O(m) memory and
+    /// O(m²) time (m products `J e_c`); `None` when it is not (the caller then uses the
+    /// dense J̄).
+    fn banded<M: FormationMap + ?Sized>(
+        &mut self,
+        map: &M,
+        t: f64,
+        z1: &[f64],
+        ws: &mut Workspace,
+    ) -> Result<Option<(f64, f64)>, AnalyzeError> {
+        let m = z1.len();
+        let domain = |source| AnalyzeError::Domain { t, source };
+        let mut xi = vec![0.0; m];
+        map.inverse(z1, &mut xi).map_err(domain)?;
+        let mut z = vec![0.0; m];
+        let mut columns = Vec::with_capacity(m);
+        for c in 0..m {
+            self.unit.iter_mut().for_each(|v| *v = 0.0);
+            self.unit[c] = 1.0;
+            map.state(&xi, &self.unit, &mut z, &mut self.col, ws)
+                .map_err(domain)?;
+            columns.push(
+                self.col
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| **v != 0.0)
+                    .map(|(r, &v)| (r, v))
+                    .collect::<Vec<_>>(),
+            );
+        }
+        Ok(banded_gram_extremes(m, &columns)
+            .filter(|&(lo, hi)| lo > 0.0 && hi > 0.0)
+            .map(|(lo, hi)| (1.0 / hi.sqrt(), 1.0 / lo.sqrt())))
     }
 }
 

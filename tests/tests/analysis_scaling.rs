@@ -252,3 +252,74 @@ proptest! {
         prop_assert!((&dense.p.to_dense() - &p).norm() / p.norm() < 1e-10);
     }
 }
+
+/// Columns of the dense `J` as sparse lists, as the σ scan builds them.
+fn sparse_columns(j: &DMatrix<f64>) -> Vec<Vec<(usize, f64)>> {
+    (0..j.ncols())
+        .map(|c| {
+            (0..j.nrows())
+                .filter(|&r| j[(r, c)] != 0.0)
+                .map(|r| (r, j[(r, c)]))
+                .collect()
+        })
+        .collect()
+}
+
+proptest! {
+    /// The banded bisection gives the extreme singular values of J̄ = J⁻¹ of chains, to
+    /// the accuracy of a method on JᵀJ (1e-9 relative for these shapes), against faer's
+    /// dense SVD of J̄; and the σ scan takes that path beyond 64 components.
+    #[test]
+    fn banded_gram_matches_the_dense_svd_on_chains(
+        n in 2usize..60,
+        d in proptest::collection::vec(0.3..3.0f64, 60),
+        th in proptest::collection::vec(-3.0..3.0f64, 60),
+    ) {
+        use formation_core::analysis::{banded_gram_extremes, singular_values};
+        let map = Chain::new(n, -std::f64::consts::PI).unwrap();
+        let m = map.dim();
+        let mut z1 = vec![0.0; m];
+        z1[0] = 0.4;
+        z1[1] = -1.0;
+        for j in 1..n {
+            z1[2 * j] = d[j];
+            z1[2 * j + 1] = th[j];
+        }
+        let mut xi = vec![0.0; m];
+        map.inverse(&z1, &mut xi).unwrap();
+        let jac = map.jacobian(&xi).unwrap();
+        let (lo, hi) = banded_gram_extremes(m, &sparse_columns(&jac)).unwrap();
+        let sv = singular_values(&map.jbar(&z1).unwrap()).unwrap();
+        let smin = sv.iter().copied().fold(f64::INFINITY, f64::min);
+        let smax = sv.iter().copied().fold(0.0, f64::max);
+        prop_assert!(rel(1.0 / hi.sqrt(), smin) < 1e-9, "σmin {} vs {smin}", 1.0 / hi.sqrt());
+        prop_assert!(rel(1.0 / lo.sqrt(), smax) < 1e-9, "σmax {} vs {smax}", 1.0 / lo.sqrt());
+        // through the scan (banded beyond 64 components, dense below)
+        let mut scan = JbarSigma::new(m);
+        let mut ws = Workspace::new(m);
+        scan.add(&map, 0.0, &z1, &mut ws).unwrap();
+        prop_assert!(rel(scan.min, smin) < 1e-9 && rel(scan.max, smax) < 1e-9,
+            "scan ({}, {}) vs ({smin}, {smax})", scan.min, scan.max);
+    }
+}
+
+#[test]
+fn a_gram_that_is_not_banded_is_left_to_the_dense_method() {
+    use formation_core::analysis::banded_gram_extremes;
+    // centroid and spread: every robot enters the centroid rows, so JᵀJ is full
+    let map = formations::CentroidAndSpread::new(40, 0.0).unwrap();
+    let m = map.dim();
+    let xi: Vec<f64> = (0..m).map(|i| (i as f64 * 0.37).sin() * 3.0).collect();
+    let jac = map.jacobian(&xi).unwrap();
+    assert_eq!(banded_gram_extremes(m, &sparse_columns(&jac)), None);
+    // a diagonal J: the Gram's eigenvalues are the squares
+    let cols: Vec<Vec<(usize, f64)>> = (0..100).map(|i| vec![(i, 1.0 + i as f64)]).collect();
+    let (lo, hi) = banded_gram_extremes(100, &cols).unwrap();
+    assert!(
+        rel(lo, 1.0) < 1e-14 && rel(hi, 10000.0) < 1e-14,
+        "{lo} {hi}"
+    );
+    // a non-finite entry or a wrong shape is refused
+    assert_eq!(banded_gram_extremes(1, &[vec![(0, f64::NAN)]]), None);
+    assert_eq!(banded_gram_extremes(2, &[vec![(0, 1.0)]]), None);
+}
