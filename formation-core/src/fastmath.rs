@@ -74,8 +74,17 @@ pub fn sin_cos_any(x: f64) -> (f64, f64) {
     if x.abs() < 1e8 {
         sin_cos(x)
     } else {
-        x.sin_cos()
+        libm_sin_cos(x)
     }
+}
+
+/// The C library's `sin_cos`, behind a call the optimizer may not hoist: `f64::sin_cos`
+/// inline is a speculatable intrinsic, which LLVM would evaluate on both sides of the
+/// branch above and then select (measured: every call paid for both).
+#[cold]
+#[inline(never)]
+fn libm_sin_cos(x: f64) -> (f64, f64) {
+    x.sin_cos()
 }
 
 #[inline(always)]
