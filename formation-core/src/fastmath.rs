@@ -170,6 +170,20 @@ mod tests {
     }
 
     #[test]
+    fn sin_cos_any_is_the_fast_path_below_1e8_and_the_c_library_beyond() {
+        for x in [0.0, -0.611, 3.0, 99_999_999.0, -1e7] {
+            assert_eq!(sin_cos_any(x), sin_cos(x), "{x}");
+        }
+        for x in [1e8, -2.5e9, 1e300] {
+            assert_eq!(sin_cos_any(x), x.sin_cos(), "{x}");
+        }
+        let (s, c) = sin_cos_any(f64::NAN);
+        assert!(s.is_nan() && c.is_nan());
+        let (s, c) = sin_cos_any(f64::INFINITY);
+        assert!(s.is_nan() && c.is_nan());
+    }
+
+    #[test]
     fn atan2_matches_std() {
         for i in 0..20000 {
             let a = i as f64 * 0.000_314_159_7 * 2.0 - std::f64::consts::PI;
