@@ -31,7 +31,7 @@ pub const KHEPERA3: Footprint = Footprint {
     source: "K-Team, Khepera III User Manual (2008): 130 mm diameter",
 };
 
-/// The footprint of the preset named `preset` ([`crate::presets`]), where a maker
+/// The footprint of the preset named `preset` ([`crate::presets()`]), where a maker
 /// publishes one: the four Pioneer 3-DX sets and the Khepera III. `None` for the others
 /// (the Pioneer 2 and the wheelchairs: give `radius` in the scenario's `safety`).
 pub fn footprint(preset: &str) -> Option<Footprint> {

@@ -88,7 +88,7 @@ pub struct SafetySpec {
     #[serde(default)]
     pub obstacles: Vec<ObstacleSpec>,
     /// Every robot's body radius \[m\] (a disc about the axle centre); default: each
-    /// robot's published footprint ([`robots::footprint`]).
+    /// robot's published footprint ([`robots::footprint()`]).
     #[serde(default)]
     pub radius: Option<f64>,
     /// One body radius \[m\] per robot (overrides `radius`).
