@@ -53,9 +53,10 @@ use std::time::Instant;
 
 /// Robots per block of the fast path (fits the block's scratch in L1).
 pub const BLOCK: usize = 256;
-/// Robots per group of the kernels (one AVX2 vector of `f64`); the state is padded
-/// with ghost robots to a multiple of it.
-pub const LANES: usize = 4;
+/// Robots per group of the kernels (one AVX-512 vector of `f64`, two AVX2 vectors); the
+/// state is padded with ghost robots to a multiple of it.
+pub const LANES: usize = 8;
+const _: () = assert!(LANES.is_power_of_two(), "lane_sum halves the group");
 /// The state returns to the initial layout every this many steps (60 s simulated).
 pub const RESET_EVERY: usize = 6000;
 /// Integration and control step \[s\].
@@ -658,8 +659,8 @@ fn links_block(
         }
         store(out.ax, g, &ax4);
         store(out.ay, g, &ay4);
-        sx += (ax4[0] + ax4[1]) + (ax4[2] + ax4[3]);
-        sy += (ay4[0] + ay4[1]) + (ay4[2] + ay4[3]);
+        sx += lane_sum(&ax4);
+        sy += lane_sum(&ay4);
     }
     (sx, sy)
 }
@@ -704,21 +705,63 @@ fn advance_block(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, st: ColsMut<
     (cx, cy)
 }
 
-/// Calls `$fast` (a wrapper compiled with AVX2 and FMA) when `$avx2`, else `$plain` (the
-/// same code for the baseline instruction set), with the same arguments.
-macro_rules! dispatch {
-    ($avx2:expr, $plain:ident, $fast:ident, ($($arg:expr),* $(,)?)) => {{
+/// The sum of a group's lanes, pairwise (a tree the compiler keeps in registers).
+#[inline(always)]
+fn lane_sum(v: &Lane) -> f64 {
+    let mut w = *v;
+    let mut width = LANES;
+    while width > 1 {
+        width /= 2;
+        for j in 0..width {
+            w[j] += w[j + width];
+        }
+    }
+    w[0]
+}
+
+/// The instruction set the kernels run with, detected once at construction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Isa {
+    /// The baseline of the target (SSE2 on x86-64).
+    Portable,
+    /// AVX2 and FMA: a group of [`LANES`] robots is two 4-wide vectors.
+    Avx2,
+    /// AVX-512 (F, DQ) with FMA: a group is one 8-wide vector.
+    Avx512,
+}
+
+impl Isa {
+    /// The widest set this CPU has.
+    pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
-        let out = if $avx2 {
-            // SAFETY: `$avx2` is true only where AVX2 and FMA were detected at run time
-            // (`FastChain::new`).
-            unsafe { $fast($($arg),*) }
-        } else {
-            $plain($($arg),*)
+        {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx512f") && has!("avx512dq") && has!("avx2") && has!("fma") {
+                return Isa::Avx512;
+            }
+            if has!("avx2") && has!("fma") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Portable
+    }
+}
+
+/// Calls `$avx512` or `$avx2` (wrappers of `$plain` compiled with those instruction sets)
+/// as `$isa` says, else `$plain` (the same code for the baseline), with the same arguments.
+macro_rules! dispatch {
+    ($isa:expr, $plain:ident, $avx2:ident, $avx512:ident, ($($arg:expr),* $(,)?)) => {{
+        #[cfg(target_arch = "x86_64")]
+        let out = match $isa {
+            // SAFETY: `Isa::Avx512` / `Isa::Avx2` come only from `Isa::detect`, which found
+            // those features at run time.
+            Isa::Avx512 => unsafe { $avx512($($arg),*) },
+            Isa::Avx2 => unsafe { $avx2($($arg),*) },
+            Isa::Portable => $plain($($arg),*),
         };
         #[cfg(not(target_arch = "x86_64"))]
         let out = {
-            let _ = $avx2;
+            let _ = $isa;
             $plain($($arg),*)
         };
         out
@@ -753,6 +796,12 @@ fn step_serial(ctx: &Ctx, t: f64, mut st: ColsMut<'_>, buf: &mut Buf) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn step_serial_avx2(ctx: &Ctx, t: f64, st: ColsMut<'_>, buf: &mut Buf) {
+    step_serial(ctx, t, st, buf)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+fn step_serial_avx512(ctx: &Ctx, t: f64, st: ColsMut<'_>, buf: &mut Buf) {
     step_serial(ctx, t, st, buf)
 }
 
@@ -807,6 +856,18 @@ fn pass1_avx2(
     pass1(ctx, st, next, out, buf)
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+fn pass1_avx512(
+    ctx: &Ctx,
+    st: Cols<'_>,
+    next: Option<Next>,
+    out: Terms<'_>,
+    buf: &mut Buf,
+) -> ((f64, f64), (f64, f64)) {
+    pass1(ctx, st, next, out, buf)
+}
+
 /// Pass 2 over one part: μ from the part's carry, (14), saturation, RK4.
 #[inline(always)]
 fn pass2(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, mut st: ColsMut<'_>) {
@@ -823,6 +884,12 @@ fn pass2(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, mut st: ColsMut<'_>)
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn pass2_avx2(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, st: ColsMut<'_>) {
+    pass2(ctx, carry, terms, st)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+fn pass2_avx512(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, st: ColsMut<'_>) {
     pass2(ctx, carry, terms, st)
 }
 
@@ -893,7 +960,7 @@ fn part_worker(
     mut scratch: Terms<'_>,
     buf: &mut Buf,
     steps: usize,
-    avx2: bool,
+    isa: Isa,
 ) {
     let k = ex.sums.len();
     let len = st.len();
@@ -907,7 +974,13 @@ fn part_worker(
         let next =
             (p + 1 < k).then(|| ctx.next_of(std::array::from_fn(|i| ex.edges[p + 1][i].get())));
         let terms = scratch.sub(0, len);
-        let (sum, h0) = dispatch!(avx2, pass1, pass1_avx2, (ctx, st.view(), next, terms, buf));
+        let (sum, h0) = dispatch!(
+            isa,
+            pass1,
+            pass1_avx2,
+            pass1_avx512,
+            (ctx, st.view(), next, terms, buf)
+        );
         let r1 = (p == 0).then(|| ctx.r1(t, st.x[0], st.y[0], h0.0, h0.1));
         let own = r1.map_or(sum, |r| (r.0 + sum.0, r.1 + sum.1));
         ex.sums[p][0].set(own.0);
@@ -919,7 +992,13 @@ fn part_worker(
                 .fold((0.0, 0.0), |(a, b), s| (a + s[0].get(), b + s[1].get()))
         });
         let tc = scratch.view();
-        dispatch!(avx2, pass2, pass2_avx2, (ctx, carry, tc, st.sub(0, len)));
+        dispatch!(
+            isa,
+            pass2,
+            pass2_avx2,
+            pass2_avx512,
+            (ctx, carry, tc, st.sub(0, len))
+        );
         if (step + 1) % RESET_EVERY == 0 && step + 1 < steps {
             st.copy_from(reset);
         }
@@ -939,7 +1018,8 @@ pub struct FastChain {
     reset: Soa,
     /// Part boundaries (multiples of [`LANES`]), one part per thread.
     parts: Vec<(usize, usize)>,
-    avx2: bool,
+    /// The instruction set the kernels run with.
+    isa: Isa,
     scratch: Scratch,
     /// Per part: block scratch.
     bufs: Vec<Buf>,
@@ -976,11 +1056,7 @@ impl FastChain {
             .map(|p| ((p * part).min(padded), ((p + 1) * part).min(padded)))
             .filter(|(a, b)| a < b)
             .collect();
-        #[cfg(target_arch = "x86_64")]
-        let avx2 = std::arch::is_x86_feature_detected!("avx2")
-            && std::arch::is_x86_feature_detected!("fma");
-        #[cfg(not(target_arch = "x86_64"))]
-        let avx2 = false;
+        let isa = Isa::detect();
         let ctx = Ctx::new(&robot, &work);
         let zeros = || vec![0.0; padded];
         let mut state = Soa {
@@ -1005,15 +1081,27 @@ impl FastChain {
                 Scratch::default()
             },
             parts,
-            avx2,
+            isa,
         })
     }
 
-    /// Uses the code compiled for the baseline instruction set even where AVX2 is
+    /// Uses the code compiled for the baseline instruction set even where AVX2 or AVX-512 is
     /// available (for testing both paths).
     pub fn portable(mut self) -> Self {
-        self.avx2 = false;
+        self.isa = Isa::Portable;
         self
+    }
+
+    /// Uses at most the instruction set `isa` (never more than the CPU has), e.g. AVX2
+    /// on an AVX-512 machine, for testing every path.
+    pub fn limited_to(mut self, isa: Isa) -> Self {
+        self.isa = self.isa.min(isa);
+        self
+    }
+
+    /// The instruction set the kernels run with.
+    pub fn isa(&self) -> Isa {
+        self.isa
     }
 
     /// Number of threads in use.
@@ -1051,7 +1139,13 @@ impl FastChain {
     pub fn step(&mut self, t: f64) {
         let (ctx, buf) = (&self.ctx, &mut self.bufs[0]);
         let st = ColsMut::of(&mut self.state);
-        dispatch!(self.avx2, step_serial, step_serial_avx2, (ctx, t, st, buf))
+        dispatch!(
+            self.isa,
+            step_serial,
+            step_serial_avx2,
+            step_serial_avx512,
+            (ctx, t, st, buf)
+        )
     }
 
     /// Runs `steps` steps from the current state, returning to `initial` (the n robots,
@@ -1083,7 +1177,7 @@ impl FastChain {
             sums: (0..k).map(|_| Default::default()).collect(),
             edges: (0..k).map(|_| Default::default()).collect(),
         };
-        let (ctx, avx2) = (&self.ctx, self.avx2);
+        let (ctx, isa) = (&self.ctx, self.isa);
         // split the state, the reset state and the scratch into the parts
         let mut rest = ColsMut::of(&mut self.state);
         let mut rest_terms = self.scratch.terms();
@@ -1119,9 +1213,9 @@ impl FastChain {
             let mut work = pieces.into_iter().zip(self.bufs.iter_mut()).enumerate();
             let (_, ((st0, r0, t0), b0)) = work.next().expect("at least two parts");
             for (p, ((st, r, t), b)) in work {
-                s.spawn(move || part_worker(ctx, p, ex, st, r, t, b, steps, avx2));
+                s.spawn(move || part_worker(ctx, p, ex, st, r, t, b, steps, isa));
             }
-            part_worker(ctx, 0, ex, st0, r0, t0, b0, steps, avx2);
+            part_worker(ctx, 0, ex, st0, r0, t0, b0, steps, isa);
         });
     }
 
@@ -1538,10 +1632,14 @@ mod tests {
             let steps = 400;
             let want = generic_run(n, &work, &init, steps).unwrap();
             let mut fast = fast_chain(n, &init, threads);
+            let mut avx2 = fast_chain(n, &init, threads).limited_to(Isa::Avx2);
             let mut portable = fast_chain(n, &init, threads).portable();
+            assert_eq!(portable.isa(), Isa::Portable);
+            assert!(avx2.isa() <= Isa::Avx2 && fast.isa() >= avx2.isa());
             fast.run(&Soa::from_stacked(&init), steps);
+            avx2.run(&Soa::from_stacked(&init), steps);
             portable.run(&Soa::from_stacked(&init), steps);
-            for (path, f) in [("vector", &fast), ("portable", &portable)] {
+            for (path, f) in [("widest", &fast), ("avx2", &avx2), ("portable", &portable)] {
                 let got = f.state().to_stacked();
                 let d = max_diff(&got, &want);
                 assert!(
