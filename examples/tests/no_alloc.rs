@@ -4,7 +4,9 @@
 //! warm-up, and a simulation's allocations do not grow with its length. A counting global
 //! allocator (per thread) proves it.
 
+/// The workspace's one counting allocator, shared, not copied.
 #[path = "../../tests/tests/common/alloc.rs"]
+#[allow(dead_code)]
 mod alloc;
 
 use alloc::{Counting, allocations};
