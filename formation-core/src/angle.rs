@@ -33,6 +33,16 @@ pub fn angle_on_branch<T: Real>(x: T, y: T, zeta: f64) -> T {
     y.atan2(x) + T::cst(shift)
 }
 
+/// [`angle_on_branch`] for `f64` with the branch-free [`atan2`](crate::fastmath::atan2)
+/// (within 2 ulp of the C library's): what the hand-written formation states of the
+/// chain and leader formations use on the controller's hot path. Same units, branch and
+/// singular set.
+#[inline]
+pub fn angle_on_branch_f64(x: f64, y: f64, zeta: f64) -> f64 {
+    let a = crate::fastmath::atan2(y, x);
+    a + branch_shift(a, zeta)
+}
+
 /// The multiple of 2π that moves `a ∈ (-π, π]` into `[ζ, ζ + 2π)`.
 #[inline]
 fn branch_shift(a: f64, zeta: f64) -> f64 {
@@ -62,6 +72,23 @@ mod tests {
         assert_relative_eq!(wrap_to_pi(-PI), PI);
         assert_relative_eq!(wrap_to_pi(3.0 * PI), PI, epsilon = 1e-12);
         assert!(wrap_to_pi(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn the_f64_branch_is_the_generic_one_within_2_ulp() {
+        for zeta in [0.0, -PI, 1.0, 5.0] {
+            for i in 0..720 {
+                let a = i as f64 * TAU / 720.0 + 1e-3;
+                let (x, y) = (a.cos() * 2.5, a.sin() * 2.5);
+                let (fast, generic) =
+                    (angle_on_branch_f64(x, y, zeta), angle_on_branch(x, y, zeta));
+                assert!(
+                    (fast - generic).abs() <= 2.0 * f64::EPSILON * generic.abs().max(1.0),
+                    "ζ = {zeta}, ({x}, {y}): {fast} vs {generic}"
+                );
+                assert!((zeta..zeta + TAU).contains(&fast));
+            }
+        }
     }
 
     #[test]

@@ -45,7 +45,7 @@ pub mod trajectory;
 pub mod uncertainty;
 
 pub use actuator::{Actuator, Elapsed, Proposal};
-pub use angle::{angle_on_branch, wrap_to_pi};
+pub use angle::{angle_on_branch, angle_on_branch_f64, wrap_to_pi};
 pub use control_loop::{ControlLoop, ControlLoopError, LoopConfig};
 pub use controller::{CentralizedController, Fleet, FormationController, Gains};
 pub use error::{FormationError, LoadError, ObserverError, ParameterError, SimError, StepError};

@@ -15,7 +15,7 @@
 
 use crate::MIN_DISTANCE;
 use formation_core::fastmath::sin_cos_any;
-use formation_core::{FormationError, Real, angle_on_branch};
+use formation_core::{FormationError, Real, angle_on_branch, angle_on_branch_f64};
 
 /// How a robot's parent is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -114,6 +114,19 @@ pub(crate) fn forward<T: Real>(
     xi: &[T],
     z: &mut [T],
 ) -> Result<(), FormationError> {
+    forward_with(top, n, zeta, xi, z, angle_on_branch)
+}
+
+/// [`forward`] with the bearing computed by `angle` (the f64 hot path passes
+/// [`angle_on_branch_f64`]).
+fn forward_with<T: Real>(
+    top: Topology,
+    n: usize,
+    zeta: f64,
+    xi: &[T],
+    z: &mut [T],
+    angle: impl Fn(T, T, f64) -> T,
+) -> Result<(), FormationError> {
     FormationError::check_len("ξ", 2 * n, xi.len())?;
     FormationError::check_len("z¹", 2 * n, z.len())?;
     FormationError::check_finite("ξ", xi)?;
@@ -126,7 +139,7 @@ pub(crate) fn forward<T: Real>(
         let d = (dx * dx + dy * dy).sqrt();
         FormationError::check_separated(p + 1, j + 1, d.re(), MIN_DISTANCE)?;
         z[2 * j] = d;
-        z[2 * j + 1] = angle_on_branch(dx, dy, zeta);
+        z[2 * j + 1] = angle(dx, dy, zeta);
     }
     Ok(())
 }
@@ -179,7 +192,7 @@ pub(crate) fn state(
     z1: &mut [f64],
     z2: &mut [f64],
 ) -> Result<(), FormationError> {
-    forward(top, n, zeta, xi, z1)?;
+    forward_with(top, n, zeta, xi, z1, angle_on_branch_f64)?;
     FormationError::check_len("ξ̇", 2 * n, xi_dot.len())?;
     FormationError::check_len("z²", 2 * n, z2.len())?;
     FormationError::check_finite("ξ̇", xi_dot)?;
