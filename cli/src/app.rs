@@ -92,12 +92,35 @@ enum Command {
     ///
     /// Rows are streamed to disk in run order as runs finish. On SIGINT/SIGTERM the runs
     /// done so far are kept (summary "interrupted": true) and the exit status is 130.
+    ///
+    /// With `--shard I/K` (or a scheduler's array variables, see `--shards`), does only
+    /// share I of K (0-based) of the runs and writes shard files
+    /// (shard-IIII-of-KKKK.csv/.json) into DIR instead; `formation montecarlo merge OUT
+    /// SHARD_DIR...` makes the study of them, byte for byte as one process would. A
+    /// scenario with `sweep` studies --runs runs at every grid point and also writes
+    /// DIR/sweep.csv and DIR/sweep.svg/.png.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
     Montecarlo {
-        /// Scenario file in RON (its `montecarlo` field gives the ranges).
-        file: PathBuf,
-        /// Number of runs (at most 1000000).
-        #[arg(long)]
-        runs: usize,
+        #[command(subcommand)]
+        action: Option<MontecarloAction>,
+        /// Scenario file in RON (its `montecarlo` field gives the ranges, its `sweep`
+        /// field a grid of parameters).
+        #[arg(required = true)]
+        file: Option<PathBuf>,
+        /// Number of runs, per grid point for a sweep (at most 1000000 in all).
+        #[arg(long, required = true)]
+        runs: Option<usize>,
+        /// Do share I of K (0 <= I < K) of the runs and write shard files into --out.
+        /// When absent, read from SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_MIN and
+        /// SLURM_ARRAY_TASK_COUNT (Slurm job arrays), or JOB_COMPLETION_INDEX
+        /// (Kubernetes Indexed Jobs) or AWS_BATCH_JOB_ARRAY_INDEX (AWS Batch) with
+        /// --shards K.
+        #[arg(long, value_name = "I/K")]
+        shard: Option<String>,
+        /// The shard count K, with the index from JOB_COMPLETION_INDEX or
+        /// AWS_BATCH_JOB_ARRAY_INDEX (must agree with SLURM_ARRAY_TASK_COUNT).
+        #[arg(long, value_name = "K")]
+        shards: Option<usize>,
         /// Worker threads (default: all cores; more than 4 × the cores, or 256, is
         /// lowered to that with a notice).
         #[arg(long)]
@@ -157,6 +180,24 @@ enum Command {
     },
 }
 
+/// `formation montecarlo merge`.
+#[derive(Subcommand, Debug)]
+enum MontecarloAction {
+    /// Merge the shard files found in the SHARD_DIRs into OUT: runs.csv, summary.json
+    /// (and sweep.csv), byte for byte as the study run in one process, and the pictures.
+    ///
+    /// Checks first that the shards are of one study (scenario, seed, runs) and that
+    /// every shard appears exactly once; otherwise names the shard, writes nothing and
+    /// exits with status 2.
+    Merge {
+        /// Output directory (created if missing).
+        out: PathBuf,
+        /// Folders holding shard files (one or several shards each).
+        #[arg(required = true)]
+        shard_dirs: Vec<PathBuf>,
+    },
+}
+
 /// The `formation` program for the built-in formations and robot models: parses the
 /// command line, runs the command, and returns its exit status (the `formation`
 /// binary's whole `main`).
@@ -211,12 +252,32 @@ pub fn main_for<F: FormationSource, R: RobotSource>() -> ExitCode {
             q,
         }) => commands::analyze::<F, R>(&file, json, pibar, q.as_deref()),
         Some(Command::Montecarlo {
+            action: Some(MontecarloAction::Merge { out, shard_dirs }),
+            ..
+        }) => commands::montecarlo_merge::<F, R>(&out, &shard_dirs, plots),
+        Some(Command::Montecarlo {
+            action: None,
             file,
             runs,
+            shard,
+            shards,
             threads,
             seed,
             out,
-        }) => commands::montecarlo::<F, R>(&file, runs, threads, seed, &out, plots),
+        }) => {
+            // clap makes FILE and --runs required without a subcommand
+            let (Some(file), Some(runs)) = (file, runs) else {
+                return crate::bad_input("montecarlo needs FILE and --runs N");
+            };
+            let options = commands::McOptions {
+                runs,
+                threads,
+                seed,
+                shard,
+                shards,
+            };
+            commands::montecarlo::<F, R>(&file, &options, &out, plots)
+        }
         Some(Command::Plot { dir }) => commands::plot(&dir),
         Some(Command::Control { file }) => commands::control::<F, R>(&file),
         Some(Command::Identify(args)) => crate::identify::run_identify(&args),

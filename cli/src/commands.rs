@@ -106,76 +106,77 @@ pub fn control<F: FormationSource, R: RobotSource>(file: &Path) -> ExitCode {
     }
 }
 
-/// `formation montecarlo FILE --runs N [--threads K] [--seed S] [--out DIR]`: exit status
-/// 2 on a bad scenario or option, 1 when the outputs (tables or pictures) cannot be
-/// written, 130 when interrupted (the runs done so far are written). `--threads` above
+/// The options of `formation montecarlo FILE`.
+#[derive(Debug, Clone)]
+pub struct McOptions {
+    /// `--runs` (per grid point).
+    pub runs: usize,
+    /// `--threads`.
+    pub threads: Option<usize>,
+    /// `--seed`.
+    pub seed: u64,
+    /// `--shard I/K`.
+    pub shard: Option<String>,
+    /// `--shards K`.
+    pub shards: Option<usize>,
+}
+
+/// `formation montecarlo FILE --runs N [--threads K] [--seed S] [--out DIR] [--shard I/K |
+/// --shards K]`: exit status 2 on a bad scenario, option or scheduler variable, 1 when
+/// the outputs (tables or pictures) cannot be written, 130 when interrupted (the runs
+/// done so far are written; a shard writes nothing then). `--threads` above
 /// `formation_scenario::montecarlo::thread_limit` is lowered to it with a notice on
 /// stderr. The progress bar is drawn only when stderr is a terminal.
 pub fn montecarlo<F: FormationSource, R: RobotSource>(
     file: &Path,
-    runs: usize,
-    threads: Option<usize>,
-    seed: u64,
+    o: &McOptions,
     out: &Path,
     plots: bool,
 ) -> std::process::ExitCode {
+    use formation_scenario::shard;
+    let chosen = match &o.shard {
+        Some(text) => shard::Shard::parse(text).map(|s| Some((s, "--shard".to_string()))),
+        None => shard::shard_from_env(o.shards, &|k| std::env::var(k).ok()),
+    };
+    let chosen = match chosen {
+        Ok(c) => c,
+        Err(e) => return bad_input(e),
+    };
+    if let (Some(_), Some(k)) = (&o.shard, o.shards) {
+        return bad_input(format_args!(
+            "--shards {k} goes with a scheduler's index variable, not with --shard"
+        ));
+    }
+    if let (_, Some(notice)) = mc::threads_for(o.threads) {
+        eprintln!("notice: {notice}");
+    }
+    if let Some((which, from)) = chosen {
+        return montecarlo_shard::<F, R>(file, o, which, &from, out);
+    }
     let sc = match Scenario::<F, R>::read(file) {
         Ok(sc) => sc,
         Err(e) => return bad_input(e),
     };
-    if let (_, Some(notice)) = mc::threads_for(threads) {
-        eprintln!("notice: {notice}");
-    }
     let bar = Bar::new();
-    match mc::study(&sc, runs, threads, seed, out, plots, &bar) {
+    match mc::study(&sc, o.runs, o.threads, o.seed, out, plots, &bar) {
         Ok(study) => {
-            let figs = (plots && !study.summary.interrupted).then(|| {
-                let refs: Vec<&mc::RunPath> = study.paths.iter().collect();
-                formation_plot::montecarlo::plot_study(
-                    out,
-                    &sc,
-                    &study.tally,
-                    &refs,
-                    &study.summary,
-                )
-            });
-            let s = study.summary;
-            let mut text = mc::format_summary(&s);
-            text += &format!(
-                "Wrote {}/runs.csv and {}/summary.json\n",
-                out.display(),
-                out.display()
-            );
-            let mut code = 0;
-            if s.interrupted {
-                eprintln!(
-                    "error: {}: the {} runs done (of {}) are in {}/runs.csv; summary.json says \"interrupted\": true",
-                    crate::interrupt::MESSAGE,
-                    s.runs,
-                    s.runs_requested,
-                    out.display()
-                );
-                code = EXIT_INTERRUPTED;
-            }
-            match figs {
-                Some(Ok(_)) => {
-                    text += &format!(
-                        "Wrote errors_histogram.svg/.png, paths.svg/.png in {}\n",
-                        out.display()
-                    )
-                }
-                Some(Err(e)) => {
-                    eprintln!("error: cannot draw the pictures: {e}");
-                    code = 1;
-                }
-                None => {}
-            }
-            match print_out(&text) {
-                Err(stdout) if code == 0 => stdout,
-                _ => ExitCode::from(code),
-            }
+            let first = match &sc.sweep {
+                None => sc.clone(),
+                // the study validated every grid point: point 0 names the pictures
+                Some(spec) => match spec.grid().and_then(|g| g.apply(&sc, 0)) {
+                    Ok(p) => p,
+                    Err(e) => return bad_input(e),
+                },
+            };
+            report_study(&first, study, out, plots, "")
         }
-        Err(e @ mc::MonteCarloError::Io { .. }) => {
+        Err(e) => study_failed(e, file, out),
+    }
+}
+
+fn study_failed(e: mc::MonteCarloError, file: &Path, out: &Path) -> ExitCode {
+    match e {
+        e @ mc::MonteCarloError::Io { .. } => {
             eprintln!("error: {e}");
             eprintln!(
                 "The previous outputs in {} were left as they were.",
@@ -183,11 +184,145 @@ pub fn montecarlo<F: FormationSource, R: RobotSource>(
             );
             ExitCode::from(1)
         }
-        Err(e @ mc::MonteCarloError::Threads { .. }) => {
+        e @ mc::MonteCarloError::Threads { .. } => {
             eprintln!("error: {e}");
             ExitCode::from(1)
         }
-        Err(e) => bad_input(format_args!("{}: {e}", file.display())),
+        e => bad_input(format_args!("{}: {e}", file.display())),
+    }
+}
+
+/// Draws a finished study's pictures (unless off or interrupted) and prints its summary;
+/// `intro` is printed first.
+fn report_study<F: FormationSource, R: RobotSource>(
+    first: &Scenario<F, R>,
+    study: mc::Study,
+    out: &Path,
+    plots: bool,
+    intro: &str,
+) -> ExitCode {
+    let figs = (plots && !study.summary.interrupted).then(|| {
+        let refs: Vec<&mc::RunPath> = study.paths.iter().collect();
+        formation_plot::montecarlo::plot_study(out, first, &study.tally, &refs, &study.summary)
+            .and_then(|_| match &study.summary.sweep {
+                Some(sw) => formation_plot::sweep::plot_sweep(out, sw, &study.summary).map(Some),
+                None => Ok(None),
+            })
+    });
+    let s = study.summary;
+    let mut text = intro.to_string();
+    text += &mc::format_summary(&s);
+    text += &format!(
+        "Wrote {}/runs.csv and {}/summary.json{}\n",
+        out.display(),
+        out.display(),
+        if s.sweep.is_some() {
+            format!(" and {}/sweep.csv", out.display())
+        } else {
+            String::new()
+        }
+    );
+    let mut code = 0;
+    if s.interrupted {
+        eprintln!(
+            "error: {}: the {} runs done (of {}) are in {}/runs.csv; summary.json says \"interrupted\": true",
+            crate::interrupt::MESSAGE,
+            s.runs,
+            s.runs_requested,
+            out.display()
+        );
+        code = EXIT_INTERRUPTED;
+    }
+    match figs {
+        Some(Ok(sweep)) => {
+            text += &format!(
+                "Wrote errors_histogram.svg/.png, paths.svg/.png{} in {}\n",
+                if sweep.is_some() {
+                    ", sweep.svg/.png"
+                } else {
+                    ""
+                },
+                out.display()
+            )
+        }
+        Some(Err(e)) => {
+            eprintln!("error: cannot draw the pictures: {e}");
+            code = 1;
+        }
+        None => {}
+    }
+    match print_out(&text) {
+        Err(stdout) if code == 0 => stdout,
+        _ => ExitCode::from(code),
+    }
+}
+
+/// One shard of a study: its files into `out`.
+fn montecarlo_shard<F: FormationSource, R: RobotSource>(
+    file: &Path,
+    o: &McOptions,
+    which: formation_scenario::shard::Shard,
+    from: &str,
+    out: &Path,
+) -> ExitCode {
+    use formation_scenario::shard;
+    let (source, sc) = match shard::Source::read::<F, R>(
+        file,
+        formation_scenario::scenario::LoadOptions::process_default(),
+    ) {
+        Ok(x) => x,
+        Err(e) => return bad_input(e),
+    };
+    eprintln!(
+        "shard {which} (from {from}): writing {}/{}.csv/.json; merge the shards with `formation montecarlo merge OUT SHARD_DIR...`",
+        out.display(),
+        which.stem()
+    );
+    let bar = Bar::new();
+    match shard::run_shard(&sc, &source, o.runs, o.threads, o.seed, which, out, &bar) {
+        Ok(m) => {
+            let text = format!(
+                "Shard {which} of the study of {:?} (seed {}, {} runs in all): runs {}..{}; wrote {}/{}.json\n",
+                m.scenario,
+                m.seed,
+                m.total,
+                m.first,
+                m.end,
+                out.display(),
+                which.stem()
+            );
+            match print_out(&text) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(code) => code,
+            }
+        }
+        Err(shard::ShardError::Interrupted) => {
+            eprintln!("error: {}", shard::ShardError::Interrupted);
+            ExitCode::from(EXIT_INTERRUPTED)
+        }
+        Err(shard::ShardError::Study(e)) => study_failed(e, file, out),
+        Err(e) => bad_input(e),
+    }
+}
+
+/// `formation montecarlo merge OUT SHARD_DIR...`: exit status 2 when the shards are not
+/// one whole study (nothing is written then), 1 when an output cannot be written.
+pub fn montecarlo_merge<F: FormationSource, R: RobotSource>(
+    out: &Path,
+    dirs: &[std::path::PathBuf],
+    plots: bool,
+) -> ExitCode {
+    use formation_scenario::shard;
+    match shard::merge::<F, R>(out, dirs) {
+        Ok(m) => {
+            let intro = format!("Merged {} shards.\n", m.shards);
+            report_study(m.plan.first(), m.study, out, plots, &intro)
+        }
+        Err(e) if e.is_bad_input() => bad_input(e),
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
     }
 }
 

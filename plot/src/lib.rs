@@ -26,6 +26,7 @@
 mod data;
 mod figures;
 pub mod montecarlo;
+pub mod sweep;
 
 pub use data::{RobotSetup, RobotTrace, RunData, RunInfo, RunSetup, StateInfo, StateTrace};
 pub use figures::{COMMANDS_SIZE, ERRORS_SIZE, TRAJECTORY_SIZE};

@@ -25,6 +25,8 @@ pub mod plugin;
 pub mod run;
 pub mod scenario;
 pub mod setup;
+pub mod shard;
+pub mod sweep;
 
 pub use run::{RunError, RunReport, Summary, run_scenario};
 pub use scenario::{Scenario, ScenarioError};

@@ -100,8 +100,10 @@ pub enum MonteCarloError {
 /// One run's result (one row of `runs.csv`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunResult {
-    /// Run index (0-based).
+    /// Run index (0-based; within its grid point for a sweep).
     pub run: usize,
+    /// The grid point of a sweep (None for a study without `sweep`).
+    pub point: Option<usize>,
     /// The run's seed `mix(seed, run)`.
     pub seed: u64,
     /// The summary (errors, indices, saturation).
@@ -120,7 +122,7 @@ pub const PATH_RUNS: usize = 200;
 pub const PATH_POINTS: usize = 500;
 
 /// One run's decimated path: every `stride`-th control period, plus the last one.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
 pub struct RunPath {
     /// Times \[s\].
     pub t: Vec<f64>,
@@ -348,6 +350,51 @@ pub struct MonteCarloSummary {
     /// Whether SIGINT/SIGTERM stopped the study: `runs.csv` then holds the first `runs`
     /// runs, and the statistics are over them.
     pub interrupted: bool,
+    /// For a sweep, one entry per grid point (absent for a study without `sweep`); `runs`
+    /// above then counts the runs of every grid point.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<SweepSummary>,
+}
+
+/// The `sweep` part of a sweep's `summary.json` (also written as `sweep.csv`).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SweepSummary {
+    /// The swept fields, in grid order (the last varies fastest).
+    pub parameters: Vec<String>,
+    /// Runs per grid point (`--runs`).
+    pub runs_per_point: usize,
+    /// One entry per grid point, in grid order.
+    pub points: Vec<SweepPoint>,
+}
+
+/// One grid point's results (one row of `sweep.csv`).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SweepPoint {
+    /// Grid point index g.
+    pub point: usize,
+    /// The swept parameters' values (gains as `{"Diagonal": [..]}`).
+    pub values: serde_json::Map<String, serde_json::Value>,
+    /// The values as written in `sweep.csv`, in the order of [`SweepSummary::parameters`].
+    #[serde(skip)]
+    pub texts: Vec<String>,
+    /// The values as drawn on a picture's axes (a gain's index in its list).
+    #[serde(skip)]
+    pub coordinates: Vec<f64>,
+    /// Runs done at this point.
+    pub runs: usize,
+    /// Runs that reached the duration.
+    pub completed: usize,
+    /// The ultimate bound (37) of this point's scenario (None if unknown).
+    pub ultimate_bound: Option<f64>,
+    /// Largest `‖z̃‖` after the settle time, over the completed runs.
+    pub max_error_norm_after_settle: Option<Stats>,
+    /// Fraction of the runs inside the bound (37) after settle (failed runs count as
+    /// outside; None when the bound is unknown).
+    pub fraction_inside_bound: Option<f64>,
+    /// Fraction of the runs that left the formation's domain.
+    pub fraction_left_domain: f64,
+    /// Fraction of the runs in which some command was clipped.
+    pub fraction_saturated: f64,
 }
 
 /// The seed of run `run`: `mix64(seed ^ mix64(run))`.
@@ -406,6 +453,79 @@ pub fn randomized<F: FormationSource, R: RobotSource>(
     Ok(sc)
 }
 
+/// What a study runs: its grid points (one, `base` itself, for a scenario without
+/// `sweep`), each with the ultimate bound (37) its runs are judged against, and `runs`
+/// seeded runs per point. The global index of run `r` of point `g` is `g · runs + r`.
+#[derive(Debug, Clone)]
+pub struct Plan<F: FormationSource, R: RobotSource> {
+    /// The scenario of each grid point.
+    pub points: Vec<Scenario<F, R>>,
+    /// The ultimate bound (37) of each grid point.
+    pub bounds: Vec<Option<f64>>,
+    /// The sweep (None for a plain study).
+    pub sweep: Option<crate::sweep::Sweep>,
+    /// Runs per grid point.
+    pub runs: usize,
+    /// Master seed.
+    pub seed: u64,
+}
+
+impl<F: FormationSource, R: RobotSource> Plan<F, R> {
+    /// The plan of `runs` runs per grid point of `base` (its `sweep`, if any), every grid
+    /// point's scenario built and validated.
+    ///
+    /// # Errors
+    /// A bad sweep or grid point (named), or `runs ×` grid points above [`MAX_RUNS`].
+    pub fn new(base: &Scenario<F, R>, runs: usize, seed: u64) -> Result<Self, MonteCarloError> {
+        let (points, sweep) = match &base.sweep {
+            None => (vec![base.clone()], None),
+            Some(spec) => {
+                let grid = spec.grid()?;
+                let points = (0..grid.len())
+                    .map(|g| grid.apply(base, g))
+                    .collect::<Result<Vec<_>, _>>()?;
+                (points, Some(grid))
+            }
+        };
+        if sweep.is_some() && points.len().saturating_mul(runs) > MAX_RUNS {
+            return Err(formation_core::ParameterError::new(
+                "--runs",
+                runs,
+                format!(
+                    "{runs} runs × {} grid points must be at most {MAX_RUNS} (MAX_RUNS)",
+                    points.len()
+                ),
+            )
+            .into());
+        }
+        let bounds = points.iter().map(ultimate_bound).collect();
+        Ok(Self {
+            points,
+            bounds,
+            sweep,
+            runs,
+            seed,
+        })
+    }
+
+    /// Runs of the whole study (grid points × runs).
+    pub fn total(&self) -> usize {
+        self.points.len() * self.runs
+    }
+
+    /// The scenario whose name, map and desired paths the study reports: grid point 0.
+    pub fn first(&self) -> &Scenario<F, R> {
+        &self.points[0]
+    }
+
+    /// The overall bound: the largest of the grid points' (None if any is unknown).
+    pub fn bound(&self) -> Option<f64> {
+        self.bounds
+            .iter()
+            .try_fold(f64::NEG_INFINITY, |m, b| b.map(|b| m.max(b)))
+    }
+}
+
 /// Runs `runs` randomized copies of `base` on `threads` threads (all cores if None),
 /// returning the results in run order and the ultimate bound used to judge them.
 /// No paths are recorded (see [`run_all_paths`]).
@@ -449,22 +569,21 @@ pub fn run_all_paths<F: FormationSource, R: RobotSource>(
 /// How a [`stream_runs`] ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Streamed {
-    /// Runs handed to the sink (runs `0..done`).
+    /// Runs handed to the sink (the first `done` of the range asked for).
     pub done: usize,
-    /// The ultimate bound (37) the runs were judged against.
+    /// The ultimate bound (37) the runs were judged against (the largest over the grid
+    /// points of a sweep).
     pub bound: Option<f64>,
     /// Whether an interrupt stopped the study before every run was done.
     pub interrupted: bool,
 }
 
-/// Runs `runs` randomized copies of `base` on `threads` threads (at least 1, at most
-/// `runs`) and hands each result to `sink` in run order, as soon as the runs before it
-/// are done. At most `2 × threads` results wait for an earlier run. On an interrupt
-/// ([`crate::interrupt`]) the runs in flight are dropped and the stream ends after the
-/// last run whose predecessors are all done.
+/// Runs `runs` randomized copies of `base` (per grid point, for a scenario with `sweep`)
+/// on `threads` threads and hands each result to `sink` in run order
+/// ([`stream_plan`] over the whole plan).
 ///
 /// # Errors
-/// Invalid draws, a thread failing to start, or the sink's error (the runs then stop).
+/// A bad sweep, invalid draws, a thread failing to start, or the sink's error.
 pub fn stream_runs<F: FormationSource, R: RobotSource>(
     base: &Scenario<F, R>,
     runs: usize,
@@ -474,18 +593,44 @@ pub fn stream_runs<F: FormationSource, R: RobotSource>(
     paths: bool,
     sink: &mut dyn FnMut(RunResult) -> Result<(), MonteCarloError>,
 ) -> Result<Streamed, MonteCarloError> {
-    let bound = ultimate_bound(base);
+    let plan = Plan::new(base, runs, seed)?;
+    stream_plan(&plan, 0..plan.total(), threads, progress, paths, sink)
+}
+
+/// Runs the plan's runs whose global index lies in `range` on `threads` threads (at
+/// least 1, at most the runs) and hands each result to `sink` in index order, as soon as
+/// the runs before it are done. At most `2 × threads` results wait for an earlier run,
+/// so the memory does not grow with the runs. Runs of global index below [`PATH_RUNS`]
+/// record their path when `paths` is set. On an interrupt ([`crate::interrupt`]) the
+/// runs in flight are dropped and the stream ends after the last run whose predecessors
+/// are all done.
+///
+/// # Errors
+/// Invalid draws, a thread failing to start, or the sink's error (the runs then stop).
+pub fn stream_plan<F: FormationSource, R: RobotSource>(
+    plan: &Plan<F, R>,
+    range: std::ops::Range<usize>,
+    threads: usize,
+    progress: &dyn Progress,
+    paths: bool,
+    sink: &mut dyn FnMut(RunResult) -> Result<(), MonteCarloError>,
+) -> Result<Streamed, MonteCarloError> {
+    let (first, end) = (range.start, range.end.max(range.start));
+    let runs = end - first;
+    let per = plan.runs.max(1);
+    let swept = plan.sweep.is_some();
+    let seed = plan.seed;
     let threads = threads.clamp(1, runs.max(1));
     let window = 2 * threads;
     progress.start(runs);
     let abort = AtomicBool::new(false);
     let stop = || abort.load(Ordering::SeqCst) || crate::interrupt::requested();
-    // (next run to hand out, rows written)
-    let window_state = Mutex::new((0usize, 0usize));
+    // (next global index to hand out, global index of the next row to write)
+    let window_state = Mutex::new((first, first));
     let moved = Condvar::new();
     type Msg = (usize, Result<RunResult, formation_core::ParameterError>);
     let mut failure: Option<MonteCarloError> = None;
-    let mut written = 0usize;
+    let mut written = first;
     std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::channel::<Msg>();
         for w in 0..threads {
@@ -493,10 +638,10 @@ pub fn stream_runs<F: FormationSource, R: RobotSource>(
             let (stop, window_state, moved) = (&stop, &window_state, &moved);
             let worker = move || {
                 loop {
-                    let r = {
+                    let i = {
                         let mut g = window_state.lock().unwrap_or_else(PoisonError::into_inner);
                         loop {
-                            if stop() || g.0 >= runs {
+                            if stop() || g.0 >= end {
                                 break None;
                             }
                             if g.0 < g.1 + window {
@@ -509,9 +654,11 @@ pub fn stream_runs<F: FormationSource, R: RobotSource>(
                                 .0;
                         }
                     };
-                    let Some(r) = r else { break };
-                    let out = randomized(base, seed, r)
-                        .and_then(|sc| run_one(&sc, paths && r < PATH_RUNS, stop));
+                    let Some(i) = i else { break };
+                    let (g, r) = (i / per, i % per);
+                    let bound = plan.bounds[g];
+                    let out = randomized(&plan.points[g], seed, r)
+                        .and_then(|sc| run_one(&sc, paths && i < PATH_RUNS, stop));
                     let msg = match out {
                         Ok(None) => break,
                         Ok(Some((summary, left_domain, path))) => {
@@ -520,6 +667,7 @@ pub fn stream_runs<F: FormationSource, R: RobotSource>(
                             });
                             Ok(RunResult {
                                 run: r,
+                                point: swept.then_some(g),
                                 seed: run_seed(seed, r),
                                 summary,
                                 left_domain,
@@ -529,7 +677,7 @@ pub fn stream_runs<F: FormationSource, R: RobotSource>(
                         }
                         Err(e) => Err(e),
                     };
-                    if tx.send((r, msg)).is_err() {
+                    if tx.send((i, msg)).is_err() {
                         break;
                     }
                 }
@@ -548,10 +696,10 @@ pub fn stream_runs<F: FormationSource, R: RobotSource>(
         }
         drop(tx);
         let mut pending: BTreeMap<usize, RunResult> = BTreeMap::new();
-        for (r, msg) in rx {
+        for (i, msg) in rx {
             match msg {
                 Ok(res) if failure.is_none() => {
-                    pending.insert(r, res);
+                    pending.insert(i, res);
                 }
                 Ok(_) => {}
                 Err(e) => {
@@ -565,7 +713,7 @@ pub fn stream_runs<F: FormationSource, R: RobotSource>(
                 match sink(res) {
                     Ok(()) => {
                         written += 1;
-                        progress.advance(written);
+                        progress.advance(written - first);
                     }
                     Err(e) => {
                         failure = Some(e);
@@ -585,9 +733,9 @@ pub fn stream_runs<F: FormationSource, R: RobotSource>(
         return Err(e);
     }
     Ok(Streamed {
-        done: written,
-        bound,
-        interrupted: written < runs,
+        done: written - first,
+        bound: plan.bound(),
+        interrupted: written < end,
     })
 }
 
@@ -627,29 +775,47 @@ impl Tally {
         t
     }
 
-    /// Counts one run (the components are named after the first run's states).
+    /// Counts one run (the components are named after the first run's states, unless
+    /// given by [`Tally::with_components`]).
     pub fn add(&mut self, r: &RunResult) {
         let s = &r.summary;
-        if self.runs == 0 {
+        if self.runs == 0 && self.components.is_empty() {
             self.components = s
                 .states
                 .iter()
                 .map(|st| (st.name.clone(), st.unit.clone()))
                 .collect();
-            self.state_final = vec![Vec::new(); self.components.len()];
-            self.state_after = vec![Vec::new(); self.components.len()];
+        }
+        self.add_row(&RowStats::of(r));
+    }
+
+    /// An empty tally whose components are `components` (`(name, unit)`).
+    pub fn with_components(components: Vec<(String, String)>) -> Self {
+        Self {
+            components,
+            ..Self::default()
+        }
+    }
+
+    /// Counts one run given by what the statistics use of it (a row of `runs.csv` read
+    /// back, [`RowStats::parse`]).
+    pub fn add_row(&mut self, r: &RowStats) {
+        let m = self.components.len();
+        if self.state_final.len() != m {
+            self.state_final = vec![Vec::new(); m];
+            self.state_after = vec![Vec::new(); m];
         }
         self.runs += 1;
         self.left_domain += usize::from(r.left_domain);
-        self.saturated += usize::from(s.saturated_commands > 0);
+        self.saturated += usize::from(r.saturated);
         self.inside += usize::from(r.inside_bound == Some(true));
-        if s.completed {
+        if r.completed {
             self.completed += 1;
-            self.norm_final.push(s.final_error_norm);
-            self.norm_after.push(s.max_error_norm_after_settle);
-            for (k, st) in s.states.iter().enumerate().take(self.components.len()) {
-                self.state_final[k].push(st.final_error.abs());
-                self.state_after[k].push(st.max_abs_error_after_settle);
+            self.norm_final.push(r.final_error_norm);
+            self.norm_after.push(r.max_error_norm_after_settle);
+            for (k, &(f, a)) in r.states.iter().enumerate().take(m) {
+                self.state_final[k].push(f);
+                self.state_after[k].push(a);
             }
         }
     }
@@ -709,8 +875,251 @@ impl Tally {
             states,
             runs_requested: requested,
             interrupted,
+            sweep: None,
         }
     }
+}
+
+/// What the statistics use of one run: the fixed-size part of its `runs.csv` row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RowStats {
+    /// The run reached the duration.
+    pub completed: bool,
+    /// The run left the formation's domain.
+    pub left_domain: bool,
+    /// Some command was clipped.
+    pub saturated: bool,
+    /// Inside the bound (37) after settle (None when the bound is unknown).
+    pub inside_bound: Option<bool>,
+    /// `‖z̃‖` at the final time.
+    pub final_error_norm: f64,
+    /// Largest `‖z̃‖` after the settle time.
+    pub max_error_norm_after_settle: f64,
+    /// Per component: `|final error|` and the largest `|error|` after settle.
+    pub states: Vec<(f64, f64)>,
+}
+
+impl RowStats {
+    /// What the statistics use of `r`.
+    pub fn of(r: &RunResult) -> Self {
+        let s = &r.summary;
+        Self {
+            completed: s.completed,
+            left_domain: r.left_domain,
+            saturated: s.saturated_commands > 0,
+            inside_bound: r.inside_bound,
+            final_error_norm: s.final_error_norm,
+            max_error_norm_after_settle: s.max_error_norm_after_settle,
+            states: s
+                .states
+                .iter()
+                .map(|st| (st.final_error.abs(), st.max_abs_error_after_settle))
+                .collect(),
+        }
+    }
+
+    /// Reads the statistics of a `runs.csv` row back (`header` its file's header; the
+    /// numbers are written as Rust prints them, so they read back exactly). Columns
+    /// other than those used are ignored.
+    ///
+    /// # Errors
+    /// A missing column or a value that does not parse, named.
+    pub fn parse(header: &csv::StringRecord, row: &csv::StringRecord) -> Result<Self, String> {
+        let col = |name: &str| -> Result<&str, String> {
+            let k = header
+                .iter()
+                .position(|h| h == name)
+                .ok_or_else(|| format!("no column {name:?}"))?;
+            row.get(k)
+                .ok_or_else(|| format!("column {name:?} is missing from the row"))
+        };
+        let flag = |name: &str| -> Result<bool, String> {
+            col(name)?.parse().map_err(|_| {
+                format!(
+                    "{name} = {:?} is not true or false",
+                    col(name).unwrap_or("")
+                )
+            })
+        };
+        let num = |name: &str| -> Result<f64, String> {
+            let t = col(name)?;
+            t.parse()
+                .map_err(|_| format!("{name} = {t:?} is not a number"))
+        };
+        let saturated: u64 = col("saturated_commands")?
+            .parse()
+            .map_err(|_| "saturated_commands is not a whole number".to_string())?;
+        let inside = col("inside_bound")?;
+        let inside_bound = match inside {
+            "" => None,
+            _ => Some(flag("inside_bound")?),
+        };
+        let mut states = Vec::new();
+        for k in 1.. {
+            let f = format!("z{k}_final_error");
+            if !header.iter().any(|h| h == f) {
+                break;
+            }
+            states.push((
+                num(&f)?.abs(),
+                num(&format!("z{k}_max_abs_error_after_settle"))?,
+            ));
+        }
+        Ok(Self {
+            completed: flag("completed")?,
+            left_domain: flag("left_domain")?,
+            saturated: saturated > 0,
+            inside_bound,
+            final_error_norm: num("final_error_norm")?,
+            max_error_norm_after_settle: num("max_error_norm_after_settle")?,
+            states,
+        })
+    }
+}
+
+/// The per-grid-point counts of a sweep, kept as the runs stream by.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SweepTally {
+    points: Vec<PointTally>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+struct PointTally {
+    runs: usize,
+    completed: usize,
+    left_domain: usize,
+    saturated: usize,
+    inside: usize,
+    after: Vec<f64>,
+}
+
+impl SweepTally {
+    /// Room for `points` grid points.
+    pub fn new(points: usize) -> Self {
+        Self {
+            points: vec![PointTally::default(); points],
+        }
+    }
+
+    /// Counts one run of grid point `g` (ignored when `g` is out of range).
+    pub fn add(&mut self, g: usize, r: &RowStats) {
+        let Some(p) = self.points.get_mut(g) else {
+            return;
+        };
+        p.runs += 1;
+        p.left_domain += usize::from(r.left_domain);
+        p.saturated += usize::from(r.saturated);
+        p.inside += usize::from(r.inside_bound == Some(true));
+        if r.completed {
+            p.completed += 1;
+            p.after.push(r.max_error_norm_after_settle);
+        }
+    }
+
+    /// The sweep's summary: `sweep`'s grid, the bound of each point, `runs` per point.
+    pub fn summary(
+        &self,
+        sweep: &crate::sweep::Sweep,
+        bounds: &[Option<f64>],
+        runs: usize,
+    ) -> SweepSummary {
+        let points = self
+            .points
+            .iter()
+            .enumerate()
+            .map(|(g, p)| {
+                let vals = sweep.point(g);
+                let bound = bounds.get(g).copied().flatten();
+                let frac = |k: usize| k as f64 / p.runs.max(1) as f64;
+                SweepPoint {
+                    point: g,
+                    values: sweep
+                        .axes
+                        .iter()
+                        .zip(&vals)
+                        .map(|(a, v)| (a.name.to_string(), v.json()))
+                        .collect(),
+                    texts: vals.iter().map(|v| v.text()).collect(),
+                    coordinates: vals.iter().map(|v| v.coordinate()).collect(),
+                    runs: p.runs,
+                    completed: p.completed,
+                    ultimate_bound: bound,
+                    max_error_norm_after_settle: Stats::of(&p.after),
+                    fraction_inside_bound: bound.map(|_| frac(p.inside)),
+                    fraction_left_domain: frac(p.left_domain),
+                    fraction_saturated: frac(p.saturated),
+                }
+            })
+            .collect();
+        SweepSummary {
+            parameters: sweep.axes.iter().map(|a| a.name.to_string()).collect(),
+            runs_per_point: runs,
+            points,
+        }
+    }
+}
+
+/// The header of `sweep.csv`: `point`, the swept fields, then the statistics.
+pub fn sweep_header(s: &SweepSummary) -> Vec<String> {
+    let mut h = vec!["point".to_string()];
+    h.extend(s.parameters.iter().cloned());
+    h.extend(
+        [
+            "runs",
+            "completed",
+            "ultimate_bound",
+            "median_max_error_norm_after_settle",
+            "p95_max_error_norm_after_settle",
+            "max_max_error_norm_after_settle",
+            "fraction_inside_bound",
+            "fraction_left_domain",
+            "fraction_saturated",
+        ]
+        .map(String::from),
+    );
+    h
+}
+
+/// The rows of `sweep.csv` ([`sweep_header`]); an unknown value is an empty field.
+pub fn sweep_records(s: &SweepSummary) -> Vec<Vec<String>> {
+    let opt = |v: Option<f64>| v.map(|v| v.to_string()).unwrap_or_default();
+    s.points
+        .iter()
+        .map(|p| {
+            let st = p.max_error_norm_after_settle;
+            let mut r = vec![p.point.to_string()];
+            r.extend(p.texts.iter().cloned());
+            r.extend([
+                p.runs.to_string(),
+                p.completed.to_string(),
+                opt(p.ultimate_bound),
+                opt(st.map(|s| s.median)),
+                opt(st.map(|s| s.p95)),
+                opt(st.map(|s| s.max)),
+                opt(p.fraction_inside_bound),
+                p.fraction_left_domain.to_string(),
+                p.fraction_saturated.to_string(),
+            ]);
+            r
+        })
+        .collect()
+}
+
+/// Writes `dir/sweep.csv` (renamed into place when complete).
+///
+/// # Errors
+/// The file cannot be written.
+pub fn write_sweep_csv(dir: &Path, s: &SweepSummary) -> Result<(), MonteCarloError> {
+    let path = dir.join("sweep.csv");
+    let file = AtomicFile::create(&path).map_err(|e| io_error(&path, &e))?;
+    let mut w = csv::Writer::from_writer(file);
+    w.write_record(sweep_header(s))
+        .map_err(|e| io_error(&path, &e))?;
+    for r in sweep_records(s) {
+        w.write_record(r).map_err(|e| io_error(&path, &e))?;
+    }
+    let file = w.into_inner().map_err(|e| io_error(&path, e.error()))?;
+    file.commit().map_err(|e| io_error(&path, &e))
 }
 
 /// Statistics of the runs (all of those asked for: not interrupted).
@@ -723,8 +1132,8 @@ pub fn summarize<F: FormationSource, R: RobotSource>(
     Tally::of(results).summary(base, seed, bound, results.len(), false)
 }
 
-/// The header of `runs.csv`.
-pub fn runs_header(components: &[(String, String)]) -> Vec<String> {
+/// The header of `runs.csv`; a sweep's has a last column `point` (the grid point).
+pub fn runs_header(components: &[(String, String)], sweep: bool) -> Vec<String> {
     let mut h: Vec<String> = [
         "run",
         "seed",
@@ -744,6 +1153,10 @@ pub fn runs_header(components: &[(String, String)]) -> Vec<String> {
         h.push(format!("z{k}_final_error"));
         h.push(format!("z{k}_max_abs_error_after_settle"));
         h.push(format!("z{k}_iae"));
+    }
+    // (columns appended to every study go here, before the sweep's)
+    if sweep {
+        h.push("point".into());
     }
     h
 }
@@ -767,15 +1180,23 @@ pub fn runs_record(r: &RunResult) -> Vec<String> {
         rec.push(st.max_abs_error_after_settle.to_string());
         rec.push(st.iae.to_string());
     }
+    // (columns appended to every study go here, before the sweep's)
+    if let Some(g) = r.point {
+        rec.push(g.to_string());
+    }
     rec
 }
 
-/// The pictures of a study, removed when a new `runs.csv` replaces the one they show.
-pub const STUDY_FIGURES: [&str; 4] = [
+/// The pictures of a study (and a sweep's table), removed when a new `runs.csv`
+/// replaces the one they show.
+pub const STUDY_FIGURES: [&str; 7] = [
     "errors_histogram.svg",
     "errors_histogram.png",
     "paths.svg",
     "paths.png",
+    "sweep.csv",
+    "sweep.svg",
+    "sweep.png",
 ];
 
 fn io_error(path: &Path, e: &dyn std::fmt::Display) -> MonteCarloError {
@@ -787,35 +1208,49 @@ fn io_error(path: &Path, e: &dyn std::fmt::Display) -> MonteCarloError {
 
 /// `runs.csv` being written: a CSV writer over its temporary file; the header is written
 /// with the first row (its components), or from the scenario when no run was done.
-struct RunsCsv {
+pub(crate) struct RunsCsv {
     path: PathBuf,
     writer: csv::Writer<AtomicFile>,
     header: bool,
+    sweep: bool,
 }
 
 impl RunsCsv {
-    fn create(dir: &Path) -> Result<Self, MonteCarloError> {
+    /// `dir/name` under its temporary name (`dir` created if missing).
+    pub(crate) fn create_named(
+        dir: &Path,
+        name: &str,
+        sweep: bool,
+    ) -> Result<Self, MonteCarloError> {
         std::fs::create_dir_all(dir).map_err(|e| io_error(dir, &e))?;
-        let path = dir.join("runs.csv");
+        let path = dir.join(name);
         let file = AtomicFile::create(&path).map_err(|e| io_error(&path, &e))?;
         Ok(Self {
             writer: csv::Writer::from_writer(file),
             path,
             header: false,
+            sweep,
         })
     }
 
-    fn header(&mut self, components: &[(String, String)]) -> Result<(), MonteCarloError> {
+    fn create(dir: &Path, sweep: bool) -> Result<Self, MonteCarloError> {
+        Self::create_named(dir, "runs.csv", sweep)
+    }
+
+    pub(crate) fn header(
+        &mut self,
+        components: &[(String, String)],
+    ) -> Result<(), MonteCarloError> {
         if !self.header {
             self.header = true;
             self.writer
-                .write_record(runs_header(components))
+                .write_record(runs_header(components, self.sweep))
                 .map_err(|e| io_error(&self.path, &e))?;
         }
         Ok(())
     }
 
-    fn row(&mut self, r: &RunResult) -> Result<(), MonteCarloError> {
+    pub(crate) fn row(&mut self, r: &RunResult) -> Result<(), MonteCarloError> {
         if !self.header {
             let c: Vec<(String, String)> = r
                 .summary
@@ -830,29 +1265,57 @@ impl RunsCsv {
             .map_err(|e| io_error(&self.path, &e))
     }
 
+    /// Writes a record read from another `runs.csv` (a shard's), header or row, as is.
+    pub(crate) fn raw(&mut self, record: &csv::StringRecord) -> Result<(), MonteCarloError> {
+        self.header = true;
+        self.writer
+            .write_record(record)
+            .map_err(|e| io_error(&self.path, &e))
+    }
+
+    /// The file, flushed, still under its temporary name.
+    pub(crate) fn finish(
+        mut self,
+        components: &[(String, String)],
+    ) -> Result<AtomicFile, MonteCarloError> {
+        self.header(components)?;
+        let path = self.path;
+        self.writer
+            .into_inner()
+            .map_err(|e| io_error(&path, e.error()))
+    }
+
     /// Puts `runs.csv` and `summary.json` into place together
     /// ([`crate::run::commit_with_summary`]); `components` name the header's columns when
     /// no row was written.
-    fn commit(
-        mut self,
+    pub(crate) fn commit(
+        self,
         components: &[(String, String)],
         dir: &Path,
         summary: &MonteCarloSummary,
     ) -> Result<(), MonteCarloError> {
-        self.header(components)?;
-        let path = self.path;
-        let file = self
-            .writer
-            .into_inner()
-            .map_err(|e| io_error(&path, e.error()))?;
-        let text = serde_json::to_string_pretty(summary).expect("summary serializes") + "\n";
-        crate::run::commit_with_summary(file, &dir.join("summary.json"), &text, &STUDY_FIGURES)
-            .map_err(|(path, e)| io_error(&path, &e))
+        let file = self.finish(components)?;
+        crate::run::commit_with_summary(
+            file,
+            &dir.join("summary.json"),
+            &summary_text(summary),
+            &STUDY_FIGURES,
+        )
+        .map_err(|(path, e)| io_error(&path, &e))?;
+        if let Some(sw) = &summary.sweep {
+            write_sweep_csv(dir, sw)?;
+        }
+        Ok(())
     }
 }
 
+/// The text of `summary.json`.
+pub fn summary_text(summary: &MonteCarloSummary) -> String {
+    serde_json::to_string_pretty(summary).expect("summary serializes") + "\n"
+}
+
 /// The components of `base`'s formation map, as `(name, unit)`.
-fn components_of<F: FormationSource, R: RobotSource>(
+pub fn components_of<F: FormationSource, R: RobotSource>(
     base: &Scenario<F, R>,
 ) -> Vec<(String, String)> {
     base.formation_map()
@@ -872,7 +1335,7 @@ pub fn write_outputs(
     results: &[RunResult],
     summary: &MonteCarloSummary,
 ) -> Result<(), MonteCarloError> {
-    let mut csv = RunsCsv::create(dir)?;
+    let mut csv = RunsCsv::create(dir, results.iter().any(|r| r.point.is_some()))?;
     for r in results {
         csv.row(r)?;
     }
@@ -991,23 +1454,11 @@ pub fn montecarlo<F: FormationSource, R: RobotSource>(
     study(base, runs, threads, seed, out, false, &NoProgress).map(|s| s.summary)
 }
 
-/// Runs `runs` randomized copies of `base`, streaming each row into `out/runs.csv`, then
-/// writes `out/summary.json`; with `paths`, keeps the decimated paths of the first
-/// [`PATH_RUNS`] runs for the pictures. After an interrupt the runs done so far are
-/// written and the summary says `"interrupted": true`.
+/// Checks `--runs` and `--threads`.
 ///
 /// # Errors
-/// `runs` of 0 or above [`MAX_RUNS`], `threads` of 0, invalid draws, the threads failing
-/// to start, or the outputs not being written (the previous outputs then stay).
-pub fn study<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
-    runs: usize,
-    threads: Option<usize>,
-    seed: u64,
-    out: &Path,
-    paths: bool,
-    progress: &dyn Progress,
-) -> Result<Study, MonteCarloError> {
+/// `runs` of 0 or above [`MAX_RUNS`], `threads` of 0.
+pub fn check_options(runs: usize, threads: Option<usize>) -> Result<(), MonteCarloError> {
     if runs == 0 {
         return Err(formation_core::ParameterError::new("--runs", 0, "must be >= 1").into());
     }
@@ -1024,20 +1475,77 @@ pub fn study<F: FormationSource, R: RobotSource>(
     if threads == Some(0) {
         return Err(formation_core::ParameterError::new("--threads", 0, "must be >= 1").into());
     }
+    Ok(())
+}
+
+/// The summary of a whole study from its tallies (one process or merged shards: the
+/// same numbers give the same bytes).
+pub fn study_summary<F: FormationSource, R: RobotSource>(
+    plan: &Plan<F, R>,
+    tally: &Tally,
+    points: &SweepTally,
+    interrupted: bool,
+) -> MonteCarloSummary {
+    let mut summary = tally.summary(
+        plan.first(),
+        plan.seed,
+        plan.bound(),
+        plan.total(),
+        interrupted,
+    );
+    summary.sweep = plan
+        .sweep
+        .as_ref()
+        .map(|sw| points.summary(sw, &plan.bounds, plan.runs));
+    summary
+}
+
+/// Runs `runs` randomized copies of `base` (per grid point of its `sweep`, if any),
+/// streaming each row into `out/runs.csv`, then writes `out/summary.json` (and, for a
+/// sweep, `out/sweep.csv`); with `paths`, keeps the decimated paths of the first
+/// [`PATH_RUNS`] runs for the pictures. After an interrupt the runs done so far are
+/// written and the summary says `"interrupted": true`.
+///
+/// # Errors
+/// `runs` of 0 or above [`MAX_RUNS`], `threads` of 0, a bad sweep, invalid draws, the
+/// threads failing to start, or the outputs not being written (the previous outputs then
+/// stay).
+pub fn study<F: FormationSource, R: RobotSource>(
+    base: &Scenario<F, R>,
+    runs: usize,
+    threads: Option<usize>,
+    seed: u64,
+    out: &Path,
+    paths: bool,
+    progress: &dyn Progress,
+) -> Result<Study, MonteCarloError> {
+    check_options(runs, threads)?;
+    let plan = Plan::new(base, runs, seed)?;
     let (threads, _) = threads_for(threads);
-    let mut csv = RunsCsv::create(out)?;
+    let mut csv = RunsCsv::create(out, plan.sweep.is_some())?;
     let mut tally = Tally::default();
+    let mut points = SweepTally::new(plan.points.len());
     let mut kept: Vec<RunPath> = Vec::new();
-    let done = stream_runs(base, runs, threads, seed, progress, paths, &mut |mut r| {
-        csv.row(&r)?;
-        tally.add(&r);
-        if let Some(p) = r.path.take().filter(|_| r.run < PATH_RUNS) {
-            kept.push(p);
-        }
-        Ok(())
-    })?;
-    let summary = tally.summary(base, seed, done.bound, runs, done.interrupted);
-    csv.commit(&components_of(base), out, &summary)?;
+    let done = stream_plan(
+        &plan,
+        0..plan.total(),
+        threads,
+        progress,
+        paths,
+        &mut |mut r| {
+            csv.row(&r)?;
+            tally.add(&r);
+            if let Some(g) = r.point {
+                points.add(g, &RowStats::of(&r));
+            }
+            if let Some(p) = r.path.take().filter(|_| kept.len() < PATH_RUNS) {
+                kept.push(p);
+            }
+            Ok(())
+        },
+    )?;
+    let summary = study_summary(&plan, &tally, &points, done.interrupted);
+    csv.commit(&components_of(plan.first()), out, &summary)?;
     Ok(Study {
         summary,
         tally,

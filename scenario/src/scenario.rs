@@ -298,6 +298,10 @@ pub struct Scenario<F = FormationSpec, R = ModelSpec> {
     /// Thins the file only: the summary's metrics are computed on every period.
     #[serde(default)]
     pub record: Record,
+    /// A grid of parameters for `formation montecarlo` to study (default: none; see
+    /// [`crate::sweep`]). `formation run` ignores it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<crate::sweep::SweepSpec>,
 }
 
 /// Which control periods a run writes to `trajectory.csv` (scenario field `record`).
@@ -1056,6 +1060,9 @@ impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
                         )
                     })?;
             }
+        }
+        if let Some(s) = &self.sweep {
+            s.grid()?;
         }
         self.check_desired_in_domain(&map)
     }
