@@ -314,12 +314,12 @@ fn heat_map<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, s: &SweepSummary)
     // the colour bar
     let (bw, bh) = bar.dim_in_pixel();
     let (top, bottom) = (40i32, bh as i32 - 70);
-    for k in 0..=100 {
-        let t = f64::from(k) / 100.0;
-        let yy = bottom - ((bottom - top) as f64 * t) as i32;
+    let at = |t: f64| bottom - ((bottom - top) as f64 * t).round() as i32;
+    for k in 0..100 {
+        let (t0, t1) = (f64::from(k) / 100.0, f64::from(k + 1) / 100.0);
         bar.draw(&Rectangle::new(
-            [(20, yy - 2), (45, yy + 2)],
-            ramp(t).filled(),
+            [(20, at(t1)), (45, at(t0))],
+            ramp(0.5 * (t0 + t1)).filled(),
         ))
         .map_err(de)?;
     }
