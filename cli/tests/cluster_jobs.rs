@@ -51,7 +51,10 @@ fn same_study(one: &Path, merged: &Path) {
             std::fs::read(one.join(f)).unwrap(),
             std::fs::read(merged.join(f)).unwrap(),
         );
-        assert!(a == b, "{f} of the merge differs from the one-process study's");
+        assert!(
+            a == b,
+            "{f} of the merge differs from the one-process study's"
+        );
     }
     for f in ["sweep.svg", "errors_histogram.svg", "paths.svg"] {
         assert!(merged.join(f).exists(), "the merge drew no {f}");
@@ -180,7 +183,11 @@ fn the_kubernetes_indexed_job_run_per_index_merges_to_the_one_process_study() {
     let data = d.join("data");
     let cmd = command(&shards, &data);
     let at = cmd.iter().position(|a| a == "--shards").unwrap();
-    assert_eq!(cmd[at + 1], k.to_string(), "--shards must equal completions");
+    assert_eq!(
+        cmd[at + 1],
+        k.to_string(),
+        "--shards must equal completions"
+    );
     assert_eq!(
         cmd[cmd.iter().position(|a| a == "--seed").unwrap() + 1],
         "0"

@@ -246,6 +246,13 @@ fn bad(out: &Output, names: &[&str]) -> String {
     err
 }
 
+/// Variables set, extra arguments, and what the error must name.
+type Case = (
+    &'static [(&'static str, &'static str)],
+    &'static [&'static str],
+    &'static [&'static str],
+);
+
 #[test]
 fn bad_shards_and_scheduler_variables_exit_2_and_write_nothing() {
     let d = tmp("bad-shard");
@@ -262,7 +269,7 @@ fn bad_shards_and_scheduler_variables_exit_2_and_write_nothing() {
         c.args(study_args(&file, &out)).args(["--shard", flag]);
         bad(&run(c), &["--shard", named]);
     }
-    let cases: [(&[(&str, &str)], &[&str], &[&str]); 6] = [
+    let cases: [Case; 6] = [
         (
             &[("JOB_COMPLETION_INDEX", "abc")],
             &["--shards", "2"],

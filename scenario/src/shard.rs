@@ -68,13 +68,11 @@ pub enum ShardError {
 impl ShardError {
     /// Whether the error is bad input (exit status 2), rather than a failed write.
     pub fn is_bad_input(&self) -> bool {
-        match self {
-            ShardError::Study(MonteCarloError::Io { .. } | MonteCarloError::Threads { .. }) => {
-                false
-            }
-            ShardError::Interrupted => false,
-            _ => true,
-        }
+        !matches!(
+            self,
+            ShardError::Study(MonteCarloError::Io { .. } | MonteCarloError::Threads { .. })
+                | ShardError::Interrupted
+        )
     }
 }
 
