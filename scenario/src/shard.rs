@@ -288,6 +288,26 @@ pub fn hash(bytes: &[u8]) -> String {
     format!("fnv1a64:{:016x}", h.finish())
 }
 
+/// [`hash`] of a file's content, read in pieces (the memory does not grow with the file).
+///
+/// # Errors
+/// The file cannot be read.
+pub fn hash_file(path: &Path) -> std::io::Result<String> {
+    struct Sink(fnv::FnvHasher);
+    impl std::io::Write for Sink {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            self.0.write(b);
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+    let mut sink = Sink(fnv::FnvHasher::default());
+    std::io::copy(&mut std::fs::File::open(path)?, &mut sink)?;
+    Ok(format!("fnv1a64:{:016x}", sink.0.finish()))
+}
+
 /// The scenario as a shard got it: its text and where it came from.
 #[derive(Debug, Clone)]
 pub struct Source {
@@ -380,9 +400,7 @@ pub fn run_shard<F: FormationSource, R: RobotSource>(
     let rows = csv.finish(&components)?;
     let rows_path = out.join(&rows_file);
     rows.commit().map_err(|e| io(&rows_path, &e))?;
-    let bytes = std::fs::read(&rows_path).map_err(|e| io(&rows_path, &e))?;
-    let rows_hash = hash(&bytes);
-    drop(bytes);
+    let rows_hash = hash_file(&rows_path).map_err(|e| io(&rows_path, &e))?;
     let (paths_file, paths_hash) = if range.start < PATH_RUNS && !range.is_empty() {
         let name = format!("{stem}.paths.json");
         let text = serde_json::to_string(&paths).expect("paths serialize") + "\n";
@@ -572,19 +590,18 @@ fn check(mut found: Vec<Found>) -> Result<Vec<Found>, ShardError> {
             )));
         }
         let rows = f.dir.join(&m.rows_file);
-        let bytes = std::fs::read(&rows).map_err(|e| {
+        let h = hash_file(&rows).map_err(|e| {
             bad(format!(
                 "{}: {e} (named by {})",
                 rows.display(),
                 f.file.display()
             ))
         })?;
-        if hash(&bytes) != m.rows_hash {
+        if h != m.rows_hash {
             return Err(bad(format!(
-                "{}: its content is not the one {} was written with (hash {} ≠ {})",
+                "{}: its content is not the one {} was written with (hash {h} ≠ {})",
                 rows.display(),
                 f.file.display(),
-                hash(&bytes),
                 m.rows_hash
             )));
         }
