@@ -384,3 +384,93 @@ fn merge_refuses_incomplete_duplicated_or_mixed_shards() {
     bad(&merge(&out, &[d.join("nowhere")], false), &["nowhere"]);
     assert!(!out.exists(), "a refused merge left {}", out.display());
 }
+
+#[test]
+fn a_preempted_shard_leaves_no_half_file_and_keeps_the_previous_ones() {
+    use std::os::unix::process::CommandExt as _;
+    use std::time::{Duration, Instant};
+    let d = tmp("preempt");
+    let file = scenario("paper-uncertain.ron");
+    let out = d.join("shards");
+    // a finished shard (a short study), then the same shard of a long one, pre-empted
+    let mut c = clean();
+    c.args(["--no-plots", "montecarlo"])
+        .arg(&file)
+        .args(["--runs", "4", "--shard", "0/2", "--out"])
+        .arg(&out);
+    assert_ok(&run(c));
+    let names = [
+        "shard-0000-of-0002.csv",
+        "shard-0000-of-0002.json",
+        "shard-0000-of-0002.paths.json",
+    ];
+    let before: Vec<Vec<u8>> = names
+        .iter()
+        .map(|n| std::fs::read(out.join(n)).unwrap())
+        .collect();
+    let mut c = clean();
+    c.args(["--no-plots", "montecarlo"])
+        .arg(&file)
+        .args([
+            "--runs",
+            "4000",
+            "--threads",
+            "1",
+            "--shard",
+            "0/2",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    // SAFETY: only async-signal-safe calls (signal) between fork and exec.
+    unsafe {
+        c.pre_exec(|| {
+            libc::signal(libc::SIGTERM, libc::SIG_DFL);
+            Ok(())
+        });
+    }
+    let child = c.spawn().unwrap();
+    // wait until it is writing its rows (a temporary file beside the old ones)
+    let writing = || {
+        std::fs::read_dir(&out).unwrap().any(|e| {
+            let n = e.unwrap().file_name();
+            n.to_string_lossy()
+                .starts_with(".shard-0000-of-0002.csv.tmp-")
+        })
+    };
+    let start = Instant::now();
+    while !writing() {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the shard never started"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let r = child.wait_with_output().unwrap();
+    assert_eq!(
+        r.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(String::from_utf8_lossy(&r.stderr).contains("no shard file was written"));
+    let mut left: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, names, "a pre-empted shard left files behind");
+    for (n, b) in names.iter().zip(&before) {
+        assert!(
+            std::fs::read(out.join(n)).unwrap() == *b,
+            "{n} was changed by the pre-empted shard"
+        );
+    }
+}
