@@ -1,0 +1,216 @@
+"""Type stubs of the `formation` package (the native module `formation._formation`)."""
+
+import os
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+PAPER_SCENARIO: str
+"""The text of the embedded paper scenario (``scenarios/paper.ron``)."""
+
+_Path = Union[str, "os.PathLike[str]"]
+_Floats = npt.ArrayLike
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used: ``FILE:line:column: message`` for malformed text,
+    ``FILE: invalid FIELD = VALUE: requirement`` for a bad value."""
+
+class ControlError(ValueError):
+    """A period refused by :meth:`ControlLoop.update`; the loop is unchanged."""
+
+class SimulationError(RuntimeError):
+    """A run that stopped before its duration; ``result`` holds the run up to then."""
+
+    result: "RunResult"
+
+class DomainError(ValueError):
+    """A configuration outside a formation map's domain, or an array of the wrong shape."""
+
+class Scenario:
+    """A scenario (the format of ``formation run FILE``), validated as the CLI does."""
+
+    @staticmethod
+    def load(path: _Path, *, allow_outside_files: bool = False) -> "Scenario":
+        """Reads a scenario file (RON). Raises ``FileNotFoundError``/``OSError`` when it
+        cannot be read and :class:`ScenarioError` when it is malformed or a value is bad."""
+    @staticmethod
+    def from_str(
+        text: str,
+        name: str = "<string>",
+        *,
+        base_dir: Optional[_Path] = None,
+        allow_outside_files: bool = False,
+    ) -> "Scenario":
+        """Parses a scenario's text; ``name`` names it in messages, relative robot files
+        are read from ``base_dir``. Raises :class:`ScenarioError`."""
+    @staticmethod
+    def paper() -> "Scenario":
+        """The paper's Section V experiment (embedded ``scenarios/paper.ron``)."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def description(self) -> str: ...
+    @property
+    def source(self) -> str:
+        """Where the scenario was read from (the name in messages)."""
+    @property
+    def robots(self) -> int:
+        """Number of robots n."""
+    @property
+    def control_period(self) -> float:
+        """Control period T [s]."""
+    @property
+    def duration(self) -> float:
+        """Simulated duration [s]."""
+    @property
+    def settle_time(self) -> float:
+        """Settle time [s]."""
+    @property
+    def formation(self) -> "Formation":
+        """The scenario's formation map."""
+    @property
+    def states(self) -> List[str]:
+        """Names of the m formation-state components (``d12``, ``x1``, ...)."""
+    @property
+    def units(self) -> List[str]:
+        """Units of the components (``m``, ``rad``, ``-``)."""
+    def run(self) -> "RunResult":
+        """Simulates the scenario (no files). Releases the GIL; Ctrl-C raises
+        ``KeyboardInterrupt``; a run that leaves the formation's domain raises
+        :class:`SimulationError` (with ``result``)."""
+
+class RunResult:
+    """A run: the rows of ``trajectory.csv`` (T rows) and ``summary.json``."""
+
+    t: npt.NDArray[np.float64]
+    """Times [s], shape (T,)."""
+    states: npt.NDArray[np.float64]
+    """x, y of the point h [m], psi [rad], u [m/s], w [rad/s] per robot, shape (T, n, 5)."""
+    commands: npt.NDArray[np.float64]
+    """u_ref [m/s], w_ref [rad/s] sent (after the limits), shape (T, n, 2)."""
+    z: npt.NDArray[np.float64]
+    """Formation state z1, shape (T, m)."""
+    z_des: npt.NDArray[np.float64]
+    """Desired z1_d, shape (T, m)."""
+    saturated: npt.NDArray[np.bool_]
+    """Whether a limit clipped robot i's command, shape (T, n)."""
+    desired_points: npt.NDArray[np.float64]
+    """Desired points phi1^-1(z1_d) (28) [m], shape (T, n, 2)."""
+    summary: Dict[str, Any]
+    """``summary.json`` as a dict."""
+    completed: bool
+    """Whether the run reached its duration."""
+
+class ControlLoop:
+    """The scenario's controller for real robots (what ``formation control`` serves)."""
+
+    def __init__(self, scenario: Scenario) -> None: ...
+    def update(
+        self,
+        t: float,
+        states: _Floats,
+        out: Optional[npt.NDArray[np.float64]] = None,
+    ) -> npt.NDArray[np.float64]:
+        """One control period at time ``t`` [s] (increasing): ``states`` has shape (n, 5),
+        x, y [m], psi [rad], u [m/s], w [rad/s] per robot (or (n, 6) with v [m/s]);
+        returns u_ref [m/s], w_ref [rad/s] per robot, shape (n, 2) ((n, 3) with v_ref
+        when a robot is omnidirectional), written into ``out`` when given. Raises
+        :class:`ControlError` for a refused period (the loop is unchanged)."""
+    def reset(self) -> None:
+        """Forgets the previous commands and time."""
+    @property
+    def robots(self) -> int: ...
+    @property
+    def scenario(self) -> str: ...
+    @property
+    def control_period(self) -> float: ...
+    @property
+    def states(self) -> List[str]: ...
+    @property
+    def units(self) -> List[str]: ...
+    @property
+    def time(self) -> float:
+        """Time of the last accepted period [s]."""
+    @property
+    def saturated(self) -> npt.NDArray[np.bool_]:
+        """Shape (n,)."""
+    @property
+    def z(self) -> npt.NDArray[np.float64]:
+        """z1 of the last accepted period, shape (m,)."""
+    @property
+    def z_des(self) -> npt.NDArray[np.float64]:
+        """z1_d of the last accepted period, shape (m,)."""
+    @property
+    def commands(self) -> npt.NDArray[np.float64]:
+        """The last commands, shape (n, 2) (or (n, 3))."""
+
+class Formation:
+    """A built-in formation map phi1 (27), its inverse (28) and Jacobians."""
+
+    def __init__(self, kind: str, robots: Optional[int] = None, zeta: float = 0.0) -> None:
+        """``kind``: ``"PaperPair"``, ``"LeaderDistanceAngle"``, ``"Chain"`` or
+        ``"CentroidAndSpread"``; ``robots`` n >= 2 (not for PaperPair); ``zeta`` the
+        branch start of the angles [rad]."""
+    @property
+    def robots(self) -> int: ...
+    @property
+    def dim(self) -> int:
+        """m = 2n."""
+    @property
+    def states(self) -> List[str]: ...
+    @property
+    def units(self) -> List[str]: ...
+    @property
+    def links(self) -> List[Tuple[int, int]]: ...
+    def forward(self, xi: _Floats) -> npt.NDArray[np.float64]:
+        """phi1 (27): points, shape (..., n, 2) or (..., 2n) [m] -> z1, shape (..., m)."""
+    def inverse(self, z: _Floats) -> npt.NDArray[np.float64]:
+        """phi1^-1 (28): z1, shape (..., m) -> points, shape (..., n, 2) [m]."""
+    def jacobian(self, xi: _Floats) -> npt.NDArray[np.float64]:
+        """J = d phi1 / d xi (38) at one configuration: shape (m, 2n)."""
+    def jbar(self, z: _Floats) -> npt.NDArray[np.float64]:
+        """Jbar = d phi1^-1 / d z1 (28) at one z1: shape (2n, m)."""
+
+def analyze(
+    scenario: Scenario,
+    pibar: Optional[float] = None,
+    q: Optional[Sequence[float]] = None,
+) -> Dict[str, Any]:
+    """The stability analysis (34)-(37), (16), (25): ``formation analyze --json`` as a
+    dict. ``q``: 1 value or 2m diagonal entries of Q."""
+
+def identify(
+    t: _Floats,
+    u_ref: _Floats,
+    w_ref: _Floats,
+    u: _Floats,
+    w: _Floats,
+    *,
+    lambda_: Optional[float] = None,
+    holdout: Optional[float] = None,
+) -> Dict[str, Any]:
+    """theta1..theta6 of (7) from a velocity log (1-D arrays of one length, constant
+    period): ``formation identify --json`` as a dict."""
+
+def montecarlo(
+    scenario: Scenario,
+    runs: int,
+    seed: int = 0,
+    threads: Optional[int] = None,
+    progress: Optional[Callable[[int, int], Any]] = None,
+) -> Dict[str, npt.NDArray[Any]]:
+    """A Monte Carlo study: ``runs.csv``'s columns (in its order) as arrays. Releases the
+    GIL; Ctrl-C raises ``KeyboardInterrupt``; ``progress(done, runs)`` is called as runs
+    finish."""
+
+def robot_presets() -> List[Dict[str, Any]]:
+    """The robot presets (``formation robots``)."""
+
+def robot_preset(name: str) -> Dict[str, Any]:
+    """One preset by name; ``KeyError`` when unknown."""
+
+def read_text(path: _Path) -> str:
+    """A text file, at most the scenario size limit."""
