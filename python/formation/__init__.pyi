@@ -121,6 +121,9 @@ class ControlLoop:
         :class:`ControlError` for a refused period (the loop is unchanged)."""
     def reset(self) -> None:
         """Forgets the previous commands and time."""
+    def time_updates(self, states: _Floats, periods: int, t0: float = 0.0) -> float:
+        """Benchmark helper: mean seconds of one update in Rust alone (``periods``
+        updates with the same ``states``, shape (n, 5), at t0, t0 + T, ...)."""
     @property
     def robots(self) -> int: ...
     @property

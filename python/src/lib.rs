@@ -640,6 +640,34 @@ impl PyControlLoop {
         Ok(target)
     }
 
+    /// Benchmark helper: `periods` updates in Rust alone with the same measured `states`
+    /// (shape (n, 5)) at `t0, t0 + T, …`; returns the mean seconds per update (the cost
+    /// of `update` without Python). The loop keeps the last period's state.
+    #[pyo3(signature = (states, periods, t0 = 0.0))]
+    fn time_updates(
+        &mut self,
+        py: Python<'_>,
+        states: &Bound<'_, PyAny>,
+        periods: usize,
+        t0: f64,
+    ) -> PyResult<f64> {
+        if periods == 0 {
+            return Err(PyValueError::new_err("invalid periods = 0: must be >= 1"));
+        }
+        let out = self.update(py, t0, states, None)?;
+        drop(out);
+        let period = self.inner.config().control_period;
+        let (inner, buf) = (&mut self.inner, &self.buf);
+        let result = py.detach(|| {
+            let start = std::time::Instant::now();
+            for k in 1..=periods {
+                inner.update(t0 + k as f64 * period, buf)?;
+            }
+            Ok::<_, ControlLoopError>(start.elapsed().as_secs_f64() / periods as f64)
+        });
+        result.map_err(|e| control_error(&e))
+    }
+
     /// Forgets the past: no previous commands, no previous time.
     fn reset(&mut self) {
         self.inner.reset();
