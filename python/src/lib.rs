@@ -75,6 +75,9 @@ const SIGNAL_POLL: Duration = Duration::from_millis(20);
 /// allocate): the bench's limit.
 const MAX_FORMATION_ROBOTS: usize = 1_000_000;
 
+/// The largest `m` of a dense Jacobian (`m × m` floats: 128 MiB at 4096).
+const MAX_DENSE_DIM: usize = 4096;
+
 /// A [`LoadError`] as a Python exception: the file's I/O errors as `OSError`
 /// (`FileNotFoundError`, `PermissionError`), everything else as [`ScenarioError`].
 fn load_error(e: LoadError) -> PyErr {
@@ -1024,6 +1027,18 @@ impl PyFormation {
         Ok(Self { map })
     }
 
+    /// Refuses a dense Jacobian larger than [`MAX_DENSE_DIM`].
+    fn check_dense(&self) -> PyResult<()> {
+        let m = self.map.dim();
+        if m > MAX_DENSE_DIM {
+            return Err(PyValueError::new_err(format!(
+                "a dense Jacobian of a formation of {} robots would be {m} × {m}; at most {MAX_DENSE_DIM} × {MAX_DENSE_DIM} (use forward/inverse differences on a smaller formation)",
+                self.map.robot_count()
+            )));
+        }
+        Ok(())
+    }
+
     /// `values` (shape `(..., n, 2)` or `(..., 2n)` when `points`, else `(..., m)`) as
     /// rows of `width` values, with the batch shape.
     fn rows(
@@ -1171,6 +1186,7 @@ impl PyFormation {
         py: Python<'py>,
         xi: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        self.check_dense()?;
         let a = f64_array(xi)?;
         let (batch, data) = self.rows(&a, true)?;
         if !batch.is_empty() {
@@ -1189,6 +1205,7 @@ impl PyFormation {
 
     /// J̄(z¹) = ∂φ₁⁻¹/∂z¹ (28) at one z¹, shape (m,) → (2n, m) (exact, by dual numbers).
     fn jbar<'py>(&self, py: Python<'py>, z: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        self.check_dense()?;
         let a = f64_array(z)?;
         let (batch, data) = self.rows(&a, false)?;
         if !batch.is_empty() {

@@ -65,6 +65,12 @@ def test_formation_errors():
         formation.Formation("Star", 3)
     with pytest.raises(ValueError, match="at most"):
         formation.Formation("Chain", 10**12)
+    big = formation.Formation("Chain", 5000)
+    with pytest.raises(ValueError, match="dense Jacobian"):
+        big.jacobian(np.zeros((5000, 2)))
+    # forward works at that size (one point per robot along x)
+    pts = np.stack([np.arange(5000.0), np.zeros(5000)], axis=1)
+    assert big.forward(pts).shape == (10000,)
 
 
 def test_scenario_formation_is_the_scenarios():

@@ -1,7 +1,8 @@
 """The GIL is released during long calls, and Ctrl-C stops them quickly."""
 
+import faulthandler
 import os
-import signal
+import subprocess
 import threading
 import time
 
@@ -55,36 +56,53 @@ def test_a_second_thread_progresses_during_run():
 
 
 def interrupt_after(seconds):
-    main = threading.main_thread().ident
+    """SIGINT to the process after `seconds`, as a terminal's Ctrl-C sends it (from a
+    child process, so that nothing in this interpreter has to run for it to arrive)."""
+    return subprocess.Popen(
+        ["sh", "-c", f"sleep {seconds}; date +%s.%N; kill -INT {os.getpid()}"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
 
-    def fire():
-        time.sleep(seconds)
-        signal.pthread_kill(main, signal.SIGINT)
 
-    threading.Thread(target=fire, daemon=True).start()
+def latency(killer):
+    """Seconds from the signal's sending (the child prints the time just before) to now."""
+    now = time.time()
+    sent = float(killer.communicate()[0])
+    return now - sent
 
 
-@pytest.mark.skipif(not hasattr(signal, "pthread_kill"), reason="POSIX signals")
-def test_ctrl_c_stops_montecarlo_quickly():
+@pytest.fixture
+def watchdog():
+    """A call that ignored the signal would run for minutes: dump the stacks and end
+    the session after 60 s instead of hanging CI."""
+    faulthandler.dump_traceback_later(60, exit=True)
+    yield
+    faulthandler.cancel_dump_traceback_later()
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_ctrl_c_stops_montecarlo_quickly(watchdog):
     sc = formation.Scenario.load(SCENARIOS / "paper-uncertain.ron")
-    interrupt_after(0.3)
+    killer = interrupt_after(0.3)
     t0 = time.perf_counter()
     with pytest.raises(KeyboardInterrupt):
         formation.montecarlo(sc, runs=100_000, threads=2)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 0.3 + 0.5, elapsed
+    assert latency(killer) < 0.5
+    assert time.perf_counter() - t0 < 30
     # the flag is cleared: the next calls run to the end
     assert len(formation.montecarlo(sc, runs=2)["run"]) == 2
     assert formation.Scenario.paper().run().completed
 
 
-@pytest.mark.skipif(not hasattr(signal, "pthread_kill"), reason="POSIX signals")
-def test_ctrl_c_stops_a_long_run_quickly():
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_ctrl_c_stops_a_long_run_quickly(watchdog):
     text = (SCENARIOS / "paper.ron").read_text().replace("duration: 30.0,", "duration: 100000.0,")
     sc = formation.Scenario.from_str(text, "long")
-    interrupt_after(0.3)
+    killer = interrupt_after(0.3)
     t0 = time.perf_counter()
     with pytest.raises(KeyboardInterrupt):
         sc.run()
-    assert time.perf_counter() - t0 < 0.3 + 0.5
+    assert latency(killer) < 0.5
+    assert time.perf_counter() - t0 < 30
     assert formation.Scenario.paper().run().completed
