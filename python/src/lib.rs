@@ -202,7 +202,12 @@ struct PyScenario {
 
 #[pymethods]
 impl PyScenario {
-    /// Reads and validates a scenario file (RON).
+    /// Reads and validates a scenario file (RON), as `formation run FILE` does.
+    ///
+    /// Raises `FileNotFoundError`/`OSError` when the file cannot be read, and
+    /// `ScenarioError` (a `ValueError`) for malformed text (`FILE:line:column: message`) or
+    /// a bad value (`FILE: invalid FIELD = VALUE: requirement`). Robot `file:` paths
+    /// outside the scenario's folder need `allow_outside_files=True`.
     #[staticmethod]
     #[pyo3(signature = (path, *, allow_outside_files = false))]
     fn load(py: Python<'_>, path: PathBuf, allow_outside_files: bool) -> PyResult<Self> {
@@ -215,7 +220,8 @@ impl PyScenario {
             .map_err(load_error)
     }
 
-    /// Parses and validates a scenario from its text.
+    /// Parses and validates a scenario from its text; `name` names it in messages and
+    /// relative robot `file:` paths are read from `base_dir`. Raises `ScenarioError`.
     #[staticmethod]
     #[pyo3(signature = (text, name = "<string>", *, base_dir = None, allow_outside_files = false))]
     fn from_str(
@@ -308,7 +314,12 @@ impl PyScenario {
             .collect()
     }
 
-    /// Runs the scenario (no files written). Releases the GIL; Ctrl-C stops it.
+    /// Simulates the scenario (no files written) and returns a `RunResult`: `t` (T,),
+    /// `states` (T, n, 5), `commands` (T, n, 2), `z`, `z_des` (T, m), `saturated` (T, n),
+    /// `desired_points` (T, n, 2) and `summary` (the dict of `summary.json`), the rows of
+    /// `trajectory.csv`. Releases the GIL; Ctrl-C raises `KeyboardInterrupt`; a run that
+    /// leaves the formation's domain raises `SimulationError` whose `result` is the run up
+    /// to then.
     fn run(&self, py: Python<'_>) -> PyResult<RunResult> {
         let sc = &self.inner;
         let out = interruptible(py, || simulate(sc))?;
@@ -567,7 +578,13 @@ impl PyControlLoop {
         })
     }
 
-    /// One control period: the commands for the measured `states` at time `t`.
+    /// One control period: the commands for the measured `states` at time `t` [s] (later
+    /// than the last accepted period's). `states` has shape (n, 5): x, y of the point h
+    /// [m], psi [rad], u [m/s], w [rad/s] per robot, in the formation's order (or (n, 6)
+    /// with the lateral velocity v [m/s]). Returns u_ref [m/s], w_ref [rad/s] per robot,
+    /// shape (n, 2) ((n, 3) with v_ref when a robot is omnidirectional), written into
+    /// `out` when given: the commands `formation control` replies, to the last bit.
+    /// Raises `ControlError` for a refused period (the loop is then unchanged).
     #[pyo3(signature = (t, states, out = None))]
     fn update<'py>(
         &mut self,
@@ -756,7 +773,10 @@ impl PyControlLoop {
 // Analysis, identification, Monte Carlo
 // ---------------------------------------------------------------------------------------
 
-/// The analysis of `formation analyze FILE --json`, as a dict.
+/// The stability analysis (34)-(37), (16), (25) of a scenario: the dict of
+/// `formation analyze FILE --json [--pibar X] [--q Q]`. `pibar` ≥ 0 bounds the
+/// disturbance Π; `q` is 1 value or the 2m diagonal entries of Q (36). Raises
+/// `ValueError` for a bad option or a failed analysis.
 #[pyfunction]
 #[pyo3(signature = (scenario, pibar = None, q = None))]
 fn analyze<'py>(
@@ -783,7 +803,10 @@ fn analyze<'py>(
     json_loads(py, &text)
 }
 
-/// θ₁..θ₆ identified from a velocity log (`formation identify LOG --json`), as a dict.
+/// θ₁..θ₆ of the model (7) identified from a velocity log: the dict of
+/// `formation identify LOG --json [--lambda L] [--holdout F]`. The five arrays are 1-D
+/// of one length, sampled at a constant period (t [s], u_ref, u [m/s], w_ref, w
+/// [rad/s]), commands held between samples. Raises `ValueError` for a bad log or option.
 #[pyfunction]
 #[pyo3(signature = (t, u_ref, w_ref, u, w, *, lambda_ = None, holdout = None))]
 #[allow(clippy::too_many_arguments)]
@@ -898,8 +921,12 @@ impl Columns {
     }
 }
 
-/// A Monte Carlo study (`formation montecarlo`): a dict of numpy columns equal to
-/// `runs.csv`'s.
+/// A Monte Carlo study (`formation montecarlo FILE --runs N --seed S --threads K`): a
+/// dict of numpy columns equal to `runs.csv`'s, in its order (integers as int64/uint64,
+/// booleans as bool; `inside_bound` is float NaN when the study has no ultimate bound).
+/// The results do not depend on `threads`. `progress(done, runs)` is called as runs
+/// finish; an exception it raises stops the study and is raised. Releases the GIL;
+/// Ctrl-C raises `KeyboardInterrupt`.
 #[pyfunction]
 #[pyo3(signature = (scenario, runs, seed = 0, threads = None, progress = None))]
 fn montecarlo<'py>(
