@@ -74,8 +74,17 @@ pub fn sin_cos_any(x: f64) -> (f64, f64) {
     if x.abs() < 1e8 {
         sin_cos(x)
     } else {
-        x.sin_cos()
+        libm_sin_cos(x)
     }
+}
+
+/// The C library's `sin_cos`, behind a call the optimizer may not hoist: `f64::sin_cos`
+/// inline is a speculatable intrinsic, which LLVM would evaluate on both sides of the
+/// branch above and then select (measured: every call paid for both).
+#[cold]
+#[inline(never)]
+fn libm_sin_cos(x: f64) -> (f64, f64) {
+    x.sin_cos()
 }
 
 #[inline(always)]
@@ -158,6 +167,20 @@ mod tests {
             assert!((s - s0).abs() <= 4.0 * f64::EPSILON && (c - c0).abs() <= 4.0 * f64::EPSILON);
         }
         assert!(worst < 2.5 * f64::EPSILON);
+    }
+
+    #[test]
+    fn sin_cos_any_is_the_fast_path_below_1e8_and_the_c_library_beyond() {
+        for x in [0.0, -0.611, 3.0, 99_999_999.0, -1e7] {
+            assert_eq!(sin_cos_any(x), sin_cos(x), "{x}");
+        }
+        for x in [1e8, -2.5e9, 1e300] {
+            assert_eq!(sin_cos_any(x), x.sin_cos(), "{x}");
+        }
+        let (s, c) = sin_cos_any(f64::NAN);
+        assert!(s.is_nan() && c.is_nan());
+        let (s, c) = sin_cos_any(f64::INFINITY);
+        assert!(s.is_nan() && c.is_nan());
     }
 
     #[test]

@@ -200,3 +200,126 @@ fn chain_scenario_analysis_uses_one_svd_and_prints_multiplicities() {
     assert!(text.contains(" × "), "{text}");
     assert!(text.contains("20 in all"), "{text}");
 }
+
+proptest! {
+    /// The block form of A_z, Q and P is their dense matrix entry for entry, serializes
+    /// as the dense matrix's rows, and its quadratic form V is the dense one.
+    #[test]
+    fn block_form_is_its_dense_matrix(
+        k1 in proptest::collection::vec(0.05..5.0f64, 1..9),
+        k2s in proptest::collection::vec(0.05..5.0f64, 9),
+        qs in proptest::collection::vec(0.1..4.0f64, 18),
+        e in proptest::collection::vec(-2.0..2.0f64, 18),
+    ) {
+        use formation_core::analysis::BlockMatrix;
+        let m = k1.len();
+        let k2 = k2s[..m].to_vec();
+        let mut qd = qs[..m].to_vec();
+        qd.extend_from_slice(&qs[9..9 + m]);
+        let q = BlockMatrix::diagonal(&qd);
+        let l = Lyapunov::new(&Gains::Diagonal(k1.clone()), &Gains::Diagonal(k2.clone()), Some(&q))
+            .unwrap();
+        let blocks = matches!(l.p, BlockMatrix::DiagonalBlocks { .. });
+        prop_assert!(blocks, "P not in block form");
+        let a = closed_loop_matrix(
+            &DMatrix::from_diagonal(&k1.clone().into()),
+            &DMatrix::from_diagonal(&k2.clone().into()),
+        )
+        .unwrap();
+        prop_assert_eq!(l.a_z.to_dense(), a.clone());
+        prop_assert_eq!(l.q.to_dense(), DMatrix::from_diagonal(&qd.clone().into()));
+        let p = l.p.to_dense();
+        for i in 0..2 * m {
+            for j in 0..2 * m {
+                prop_assert_eq!(l.p[(i, j)], p[(i, j)]);
+            }
+        }
+        // the same JSON as the dense rows
+        let rows: Vec<Vec<f64>> = (0..2 * m).map(|i| p.row(i).iter().copied().collect()).collect();
+        prop_assert_eq!(serde_json::to_string(&l.p).unwrap(), serde_json::to_string(&rows).unwrap());
+        // V = z̃ᵀPz̃ against the dense product, and P solves (36) densely
+        let z = formation_core::nalgebra::DVector::from_vec(
+            e[..m].iter().chain(&e[9..9 + m]).copied().collect());
+        let v_dense = (z.transpose() * &p * &z)[(0, 0)];
+        let v = l.v(&e[..m], &e[9..9 + m]);
+        prop_assert!((v - v_dense).abs() <= 1e-12 * (1.0 + v_dense.abs()), "{v} vs {v_dense}");
+        prop_assert!(lyapunov_residual(&a, &p, &l.q.to_dense()) < 1e-12);
+        // the dense path gives the same P
+        let full = |d: &[f64]| Gains::Full((0..m).map(|i| (0..m).map(|j| if i == j { d[i] } else { 0.0 }).collect()).collect());
+        let dense = Lyapunov::new(&full(&k1), &full(&k2), Some(&l.q.to_dense().into())).unwrap();
+        let is_dense = matches!(dense.p, BlockMatrix::Dense(_));
+        prop_assert!(is_dense, "P not dense");
+        prop_assert!((&dense.p.to_dense() - &p).norm() / p.norm() < 1e-10);
+    }
+}
+
+/// Columns of the dense `J` as sparse lists, as the σ scan builds them.
+fn sparse_columns(j: &DMatrix<f64>) -> Vec<Vec<(usize, f64)>> {
+    (0..j.ncols())
+        .map(|c| {
+            (0..j.nrows())
+                .filter(|&r| j[(r, c)] != 0.0)
+                .map(|r| (r, j[(r, c)]))
+                .collect()
+        })
+        .collect()
+}
+
+proptest! {
+    /// The banded bisection gives the extreme singular values of J̄ = J⁻¹ of chains, to
+    /// the accuracy of a method on JᵀJ (1e-9 relative for these shapes), against faer's
+    /// dense SVD of J̄; and the σ scan takes that path beyond 64 components.
+    #[test]
+    fn banded_gram_matches_the_dense_svd_on_chains(
+        n in 2usize..60,
+        d in proptest::collection::vec(0.3..3.0f64, 60),
+        th in proptest::collection::vec(-3.0..3.0f64, 60),
+    ) {
+        use formation_core::analysis::{banded_gram_extremes, singular_values};
+        let map = Chain::new(n, -std::f64::consts::PI).unwrap();
+        let m = map.dim();
+        let mut z1 = vec![0.0; m];
+        z1[0] = 0.4;
+        z1[1] = -1.0;
+        for j in 1..n {
+            z1[2 * j] = d[j];
+            z1[2 * j + 1] = th[j];
+        }
+        let mut xi = vec![0.0; m];
+        map.inverse(&z1, &mut xi).unwrap();
+        let jac = map.jacobian(&xi).unwrap();
+        let (lo, hi) = banded_gram_extremes(m, &sparse_columns(&jac)).unwrap();
+        let sv = singular_values(&map.jbar(&z1).unwrap()).unwrap();
+        let smin = sv.iter().copied().fold(f64::INFINITY, f64::min);
+        let smax = sv.iter().copied().fold(0.0, f64::max);
+        prop_assert!(rel(1.0 / hi.sqrt(), smin) < 1e-9, "σmin {} vs {smin}", 1.0 / hi.sqrt());
+        prop_assert!(rel(1.0 / lo.sqrt(), smax) < 1e-9, "σmax {} vs {smax}", 1.0 / lo.sqrt());
+        // through the scan (banded beyond 64 components, dense below)
+        let mut scan = JbarSigma::new(m);
+        let mut ws = Workspace::new(m);
+        scan.add(&map, 0.0, &z1, &mut ws).unwrap();
+        prop_assert!(rel(scan.min, smin) < 1e-9 && rel(scan.max, smax) < 1e-9,
+            "scan ({}, {}) vs ({smin}, {smax})", scan.min, scan.max);
+    }
+}
+
+#[test]
+fn a_gram_that_is_not_banded_is_left_to_the_dense_method() {
+    use formation_core::analysis::banded_gram_extremes;
+    // centroid and spread: every robot enters the centroid rows, so JᵀJ is full
+    let map = formations::CentroidAndSpread::new(40, 0.0).unwrap();
+    let m = map.dim();
+    let xi: Vec<f64> = (0..m).map(|i| (i as f64 * 0.37).sin() * 3.0).collect();
+    let jac = map.jacobian(&xi).unwrap();
+    assert_eq!(banded_gram_extremes(m, &sparse_columns(&jac)), None);
+    // a diagonal J: the Gram's eigenvalues are the squares
+    let cols: Vec<Vec<(usize, f64)>> = (0..100).map(|i| vec![(i, 1.0 + i as f64)]).collect();
+    let (lo, hi) = banded_gram_extremes(100, &cols).unwrap();
+    assert!(
+        rel(lo, 1.0) < 1e-14 && rel(hi, 10000.0) < 1e-14,
+        "{lo} {hi}"
+    );
+    // a non-finite entry or a wrong shape is refused
+    assert_eq!(banded_gram_extremes(1, &[vec![(0, f64::NAN)]]), None);
+    assert_eq!(banded_gram_extremes(2, &[vec![(0, 1.0)]]), None);
+}
