@@ -20,6 +20,8 @@ pub mod guide {
     pub mod control {}
     #[doc = include_str!("../../docs/guide/src/safety.md")]
     pub mod safety {}
+    #[doc = include_str!("../../docs/guide/src/python.md")]
+    pub mod python {}
     #[doc = include_str!("../../docs/guide/src/analysis.md")]
     pub mod analysis {}
     #[doc = include_str!("../../docs/guide/src/robots.md")]
