@@ -895,6 +895,8 @@ struct Columns {
     control_energy: Vec<f64>,
     /// Per component: final error, max |error| after settle, IAE.
     states: Vec<[Vec<f64>; 3]>,
+    /// The grid point of each run (a sweep's last column).
+    point: Vec<u64>,
 }
 
 impl Columns {
@@ -918,6 +920,7 @@ impl Columns {
             c[1].push(st.max_abs_error_after_settle);
             c[2].push(st.iae);
         }
+        self.point.push(r.point.unwrap_or(0) as u64);
     }
 }
 
@@ -977,6 +980,7 @@ fn montecarlo<'py>(
                 inside_bound: Vec::with_capacity(runs),
                 control_energy: Vec::with_capacity(runs),
                 states: (0..m).map(|_| Default::default()).collect(),
+                point: Vec::with_capacity(runs),
             };
             let r = mc::stream_runs(sc, runs, threads, seed, bar, false, &mut |r| {
                 cols.push(&r);
@@ -998,7 +1002,8 @@ fn montecarlo<'py>(
             streamed.done
         )));
     }
-    let header = mc::runs_header(&components);
+    let sweep = sc.sweep.is_some();
+    let header = mc::runs_header(&components, sweep);
     let d = PyDict::new(py);
     let k = cols.run.len();
     let mut h = header.into_iter();
@@ -1030,6 +1035,9 @@ fn montecarlo<'py>(
         put(array(py, a, &[k])?)?;
         put(array(py, b, &[k])?)?;
         put(array(py, c, &[k])?)?;
+    }
+    if sweep {
+        put(array(py, cols.point, &[k])?)?;
     }
     Ok(d)
 }
