@@ -27,6 +27,7 @@ mod data;
 mod figures;
 pub mod montecarlo;
 pub mod replay;
+pub mod sweep;
 
 pub use data::{
     RobotSetup, RobotTrace, RunData, RunInfo, RunSetup, SafetyInfo, StateInfo, StateTrace,

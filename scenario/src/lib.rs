@@ -26,6 +26,8 @@ pub mod run;
 pub mod safety;
 pub mod scenario;
 pub mod setup;
+pub mod shard;
+pub mod sweep;
 
 pub use run::{RunError, RunReport, Summary, run_scenario};
 pub use scenario::{Scenario, ScenarioError};

@@ -298,9 +298,13 @@ pub struct Scenario<F = FormationSpec, R = ModelSpec> {
     /// Thins the file only: the summary's metrics are computed on every period.
     #[serde(default)]
     pub record: Record,
+    /// A grid of parameters for `formation montecarlo` to study (default: none; see
+    /// [`crate::sweep`]). `formation run` ignores it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<crate::sweep::SweepSpec>,
     /// The safety filter, the robots' bodies and the obstacles (default none: no filter,
     /// nothing measured; see [`crate::safety`]).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub safety: Option<crate::safety::SafetySpec>,
 }
 
@@ -1075,6 +1079,9 @@ impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
                         )
                     })?;
             }
+        }
+        if let Some(s) = &self.sweep {
+            s.grid()?;
         }
         self.check_desired_in_domain(&map)?;
         self.validate_safety(&map)
