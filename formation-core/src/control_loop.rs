@@ -780,7 +780,10 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
 /// bit for bit those of the loop without a filter. When it fails the period is a
 /// [`ControlLoopError::Safety`]: no command, never an unfiltered one.
 pub struct SafetyStage {
-    filter: Box<dyn SafetyFilter>,
+    /// The filter, behind a mutex only so that the stage (and the loop) is `Sync`; it is
+    /// reached through `get_mut` (no locking: the stage is borrowed mutably).
+    filter: std::sync::Mutex<Box<dyn SafetyFilter>>,
+    name: String,
     bodies: Vec<Body>,
     /// The fixed obstacles first, then this period's moving ones.
     obstacles: Vec<Obstacle>,
@@ -842,7 +845,8 @@ impl SafetyStage {
             },
         };
         Ok(Self {
-            filter,
+            name: filter.name().to_string(),
+            filter: std::sync::Mutex::new(filter),
             bodies,
             obstacles: all,
             initial,
@@ -859,7 +863,13 @@ impl SafetyStage {
 
     /// The filter's name.
     pub fn filter_name(&self) -> &str {
-        self.filter.name()
+        &self.name
+    }
+
+    fn filter_mut(&mut self) -> &mut Box<dyn SafetyFilter> {
+        self.filter
+            .get_mut()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
     /// The bodies, one per robot.
     pub fn bodies(&self) -> &[Body] {
@@ -907,7 +917,7 @@ impl SafetyStage {
     }
 
     fn reset(&mut self) {
-        self.filter.reset();
+        self.filter_mut().reset();
         self.monitor.clear();
         self.report = SafetyReport::default();
         self.pending = SafetyReport::default();
@@ -951,8 +961,11 @@ impl SafetyStage {
             nominal: &self.nominal,
             period: config.control_period,
         };
-        self.pending = self
+        let filter = self
             .filter
+            .get_mut()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        self.pending = filter
             .filter(&input, &mut self.upsilon)
             .map_err(|source| ControlLoopError::Safety { t, source })?;
         for (i, model) in fleet.robots().iter().enumerate() {
