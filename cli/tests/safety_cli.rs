@@ -181,3 +181,75 @@ fn a_run_with_pictures_writes_a_small_replay() {
     let svg = std::fs::read_to_string(dir.join("trajectory.svg")).unwrap();
     assert!(svg.contains("obstacle"));
 }
+
+/// `runs.csv` of a study with `safety` gains the safety columns, which equal each run's
+/// own measures: run 0 of a study without draws is `formation run` itself, so its
+/// minimum distance is the run's `summary.json`'s; with the filter `Off` the bodies
+/// collide and the flag says so. A study without `safety` has none of the columns.
+#[test]
+fn montecarlo_runs_carry_the_minimum_distance_and_the_collision_flag() {
+    let read = |dir: &std::path::Path| -> Vec<std::collections::HashMap<String, String>> {
+        // runs.csv has no quoted fields: plain comma-separated numbers and names
+        let text = std::fs::read_to_string(dir.join("runs.csv")).unwrap();
+        let mut lines = text.lines();
+        let h: Vec<&str> = lines.next().unwrap().split(',').collect();
+        lines
+            .map(|l| {
+                h.iter()
+                    .zip(l.split(','))
+                    .map(|(k, v)| (k.to_string(), v.to_string()))
+                    .collect()
+            })
+            .collect()
+    };
+    let study = |file: &std::path::Path, name: &str| {
+        let dir = tmp(name);
+        let out = bin()
+            .args(["montecarlo", "--no-plots", "--runs", "2", "--out"])
+            .arg(&dir)
+            .arg(file)
+            .output()
+            .unwrap();
+        assert_ok(&out);
+        dir
+    };
+    // filter on: no collision, the distance of `formation run`
+    let on = read(&study(&scenario("swap.ron"), "mc-swap-on"));
+    let run_dir = tmp("mc-swap-run");
+    assert_ok(
+        &bin()
+            .args(["run", "--no-plots", "--out"])
+            .arg(&run_dir)
+            .arg(scenario("swap.ron"))
+            .output()
+            .unwrap(),
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_dir.join("summary.json")).unwrap())
+            .unwrap();
+    let want = s["safety"]["min_body_distance"].as_f64().unwrap();
+    for r in &on {
+        assert_eq!(r["collision"], "false");
+        assert_eq!(r["deadlocks"], "0");
+        let got: f64 = r["min_body_distance"].parse().unwrap();
+        assert_eq!(got, want, "runs.csv against summary.json");
+        assert!(got > 0.0);
+    }
+    // filter off: the bodies collide, and no filter means no deadlock or slack column value
+    let text = std::fs::read_to_string(scenario("swap.ron"))
+        .unwrap()
+        .replace("filter: Cbf((right_hand_bias: 0.3))", "filter: Off");
+    let off_file = tmp("mc-swap-off-file").join("swap-off.ron");
+    std::fs::create_dir_all(off_file.parent().unwrap()).unwrap();
+    std::fs::write(&off_file, text).unwrap();
+    let off = read(&study(&off_file, "mc-swap-off"));
+    for r in &off {
+        assert_eq!(r["collision"], "true");
+        assert!(r["min_body_distance"].parse::<f64>().unwrap() < 0.0);
+        assert_eq!(r["deadlocks"], "");
+        assert_eq!(r["max_slack"], "");
+    }
+    // no `safety`: no safety columns
+    let plain = read(&study(&scenario("paper.ron"), "mc-paper-plain"));
+    assert!(!plain[0].contains_key("min_body_distance") && !plain[0].contains_key("collision"));
+}

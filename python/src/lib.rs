@@ -897,6 +897,12 @@ struct Columns {
     states: Vec<[Vec<f64>; 3]>,
     /// The grid point of each run (a sweep's last column).
     point: Vec<u64>,
+    /// The safety columns (a scenario with `safety`): NaN where runs.csv is empty.
+    min_body_distance: Vec<f64>,
+    collision: Vec<bool>,
+    min_obstacle_clearance: Vec<f64>,
+    deadlocks: Vec<f64>,
+    max_slack: Vec<f64>,
 }
 
 impl Columns {
@@ -921,6 +927,16 @@ impl Columns {
             c[2].push(st.iae);
         }
         self.point.push(r.point.unwrap_or(0) as u64);
+        let g = s.safety.as_ref();
+        let f = g.and_then(|g| g.filter_stats.as_ref());
+        self.min_body_distance
+            .push(g.and_then(|g| g.min_body_distance).unwrap_or(f64::NAN));
+        self.collision.push(g.is_some_and(|g| g.collision));
+        self.min_obstacle_clearance
+            .push(g.and_then(|g| g.min_obstacle_clearance).unwrap_or(f64::NAN));
+        self.deadlocks
+            .push(f.map_or(f64::NAN, |f| f.deadlocks.len() as f64));
+        self.max_slack.push(f.map_or(f64::NAN, |f| f.max_slack));
     }
 }
 
@@ -981,6 +997,11 @@ fn montecarlo<'py>(
                 control_energy: Vec::with_capacity(runs),
                 states: (0..m).map(|_| Default::default()).collect(),
                 point: Vec::with_capacity(runs),
+                min_body_distance: Vec::with_capacity(runs),
+                collision: Vec::with_capacity(runs),
+                min_obstacle_clearance: Vec::with_capacity(runs),
+                deadlocks: Vec::with_capacity(runs),
+                max_slack: Vec::with_capacity(runs),
             };
             let r = mc::stream_runs(sc, runs, threads, seed, bar, false, &mut |r| {
                 cols.push(&r);
@@ -1003,7 +1024,8 @@ fn montecarlo<'py>(
         )));
     }
     let sweep = sc.sweep.is_some();
-    let header = mc::runs_header(&components, sweep);
+    let safety = sc.safety.is_some();
+    let header = mc::runs_header(&components, mc::RunColumns { sweep, safety });
     let d = PyDict::new(py);
     let k = cols.run.len();
     let mut h = header.into_iter();
@@ -1035,6 +1057,13 @@ fn montecarlo<'py>(
         put(array(py, a, &[k])?)?;
         put(array(py, b, &[k])?)?;
         put(array(py, c, &[k])?)?;
+    }
+    if safety {
+        put(array(py, cols.min_body_distance, &[k])?)?;
+        put(array(py, cols.collision, &[k])?)?;
+        put(array(py, cols.min_obstacle_clearance, &[k])?)?;
+        put(array(py, cols.deadlocks, &[k])?)?;
+        put(array(py, cols.max_slack, &[k])?)?;
     }
     if sweep {
         put(array(py, cols.point, &[k])?)?;

@@ -248,6 +248,9 @@ fn run_one<F: FormationSource, R: RobotSource>(
     let (n, m) = (sim.controller().fleet().len(), components.len());
     let io = |e: RunError| formation_core::ParameterError::new("run", &sc.name, e.to_string());
     let mut rec = Recorder::new(None, n, components, sc.settle_time).map_err(io)?;
+    if let Some(meter) = crate::run::geometry_meter(sc, &sim)? {
+        rec = rec.with_geometry(meter);
+    }
     let mut path = record.then(|| {
         let periods = (sc.duration / sc.control_period).ceil().max(0.0) as usize + 1;
         PathRecorder::new(periods, n, m, PATH_POINTS)
@@ -266,6 +269,7 @@ fn run_one<F: FormationSource, R: RobotSource>(
     let err = result.as_ref().err();
     let mut summary = rec.finish(&sc.name, sc.bounds, err).map_err(io)?;
     summary.setup = crate::setup::RunSetup::from_scenario(sc).ok();
+    crate::run::add_filter_stats(&mut summary, &sim);
     let left = matches!(err, Some(formation_core::SimError::LeftDomain { .. }));
     Ok(Some((summary, left, path.map(PathRecorder::finish))))
 }
@@ -1132,8 +1136,41 @@ pub fn summarize<F: FormationSource, R: RobotSource>(
     Tally::of(results).summary(base, seed, bound, results.len(), false)
 }
 
-/// The header of `runs.csv`; a sweep's has a last column `point` (the grid point).
-pub fn runs_header(components: &[(String, String)], sweep: bool) -> Vec<String> {
+/// Which optional columns a study's `runs.csv` has.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RunColumns {
+    /// The sweep's grid point (last column `point`).
+    pub sweep: bool,
+    /// The safety measures of a scenario with a `safety` field ([`SAFETY_COLUMNS`]).
+    pub safety: bool,
+}
+
+impl RunColumns {
+    /// The columns of a study of the plan's grid points.
+    pub fn of<F: FormationSource, R: RobotSource>(plan: &Plan<F, R>) -> Self {
+        Self {
+            sweep: plan.sweep.is_some(),
+            safety: plan.points.iter().any(|p| p.safety.is_some()),
+        }
+    }
+}
+
+/// The safety columns of `runs.csv` (a scenario with a `safety` field), after the
+/// components' and before the sweep's `point`: the smallest body-to-body clearance over
+/// the run [m] (empty for one robot), whether two bodies ever overlapped, the smallest
+/// body-to-obstacle clearance [m] (empty without obstacles), the deadlocks detected and
+/// the largest slack of the filter [m/s²] (empty with `filter: Off`).
+pub const SAFETY_COLUMNS: [&str; 5] = [
+    "min_body_distance",
+    "collision",
+    "min_obstacle_clearance",
+    "deadlocks",
+    "max_slack",
+];
+
+/// The header of `runs.csv`: the fixed columns, three per formation component, then the
+/// optional ones of `columns` ([`SAFETY_COLUMNS`], and `point` for a sweep).
+pub fn runs_header(components: &[(String, String)], columns: RunColumns) -> Vec<String> {
     let mut h: Vec<String> = [
         "run",
         "seed",
@@ -1154,15 +1191,17 @@ pub fn runs_header(components: &[(String, String)], sweep: bool) -> Vec<String> 
         h.push(format!("z{k}_max_abs_error_after_settle"));
         h.push(format!("z{k}_iae"));
     }
-    // (columns appended to every study go here, before the sweep's)
-    if sweep {
+    if columns.safety {
+        h.extend(SAFETY_COLUMNS.iter().map(|c| c.to_string()));
+    }
+    if columns.sweep {
         h.push("point".into());
     }
     h
 }
 
-/// One row of `runs.csv` ([`runs_header`]).
-pub fn runs_record(r: &RunResult) -> Vec<String> {
+/// One row of `runs.csv` ([`runs_header`] with the same `columns`).
+pub fn runs_record(r: &RunResult, columns: RunColumns) -> Vec<String> {
     let s = &r.summary;
     let mut rec = vec![
         r.run.to_string(),
@@ -1180,9 +1219,27 @@ pub fn runs_record(r: &RunResult) -> Vec<String> {
         rec.push(st.max_abs_error_after_settle.to_string());
         rec.push(st.iae.to_string());
     }
-    // (columns appended to every study go here, before the sweep's)
-    if let Some(g) = r.point {
-        rec.push(g.to_string());
+    if columns.safety {
+        let opt = |v: Option<f64>| v.map(|v| v.to_string()).unwrap_or_default();
+        match &s.safety {
+            Some(g) => {
+                let filter = g.filter_stats.as_ref();
+                rec.push(opt(g.min_body_distance));
+                rec.push(g.collision.to_string());
+                rec.push(opt(g.min_obstacle_clearance));
+                rec.push(
+                    filter
+                        .map(|f| f.deadlocks.len().to_string())
+                        .unwrap_or_default(),
+                );
+                rec.push(opt(filter.map(|f| f.max_slack)));
+            }
+            // a run that could not start measured nothing
+            None => rec.extend(std::iter::repeat_n(String::new(), SAFETY_COLUMNS.len())),
+        }
+    }
+    if columns.sweep {
+        rec.push(r.point.map(|g| g.to_string()).unwrap_or_default());
     }
     rec
 }
@@ -1212,7 +1269,7 @@ pub(crate) struct RunsCsv {
     path: PathBuf,
     writer: csv::Writer<AtomicFile>,
     header: bool,
-    sweep: bool,
+    columns: RunColumns,
 }
 
 impl RunsCsv {
@@ -1220,7 +1277,7 @@ impl RunsCsv {
     pub(crate) fn create_named(
         dir: &Path,
         name: &str,
-        sweep: bool,
+        columns: RunColumns,
     ) -> Result<Self, MonteCarloError> {
         std::fs::create_dir_all(dir).map_err(|e| io_error(dir, &e))?;
         let path = dir.join(name);
@@ -1229,12 +1286,12 @@ impl RunsCsv {
             writer: csv::Writer::from_writer(file),
             path,
             header: false,
-            sweep,
+            columns,
         })
     }
 
-    fn create(dir: &Path, sweep: bool) -> Result<Self, MonteCarloError> {
-        Self::create_named(dir, "runs.csv", sweep)
+    fn create(dir: &Path, columns: RunColumns) -> Result<Self, MonteCarloError> {
+        Self::create_named(dir, "runs.csv", columns)
     }
 
     pub(crate) fn header(
@@ -1244,7 +1301,7 @@ impl RunsCsv {
         if !self.header {
             self.header = true;
             self.writer
-                .write_record(runs_header(components, self.sweep))
+                .write_record(runs_header(components, self.columns))
                 .map_err(|e| io_error(&self.path, &e))?;
         }
         Ok(())
@@ -1261,7 +1318,7 @@ impl RunsCsv {
             self.header(&c)?;
         }
         self.writer
-            .write_record(runs_record(r))
+            .write_record(runs_record(r, self.columns))
             .map_err(|e| io_error(&self.path, &e))
     }
 
@@ -1335,7 +1392,11 @@ pub fn write_outputs(
     results: &[RunResult],
     summary: &MonteCarloSummary,
 ) -> Result<(), MonteCarloError> {
-    let mut csv = RunsCsv::create(dir, results.iter().any(|r| r.point.is_some()))?;
+    let columns = RunColumns {
+        sweep: results.iter().any(|r| r.point.is_some()),
+        safety: results.iter().any(|r| r.summary.safety.is_some()),
+    };
+    let mut csv = RunsCsv::create(dir, columns)?;
     for r in results {
         csv.row(r)?;
     }
@@ -1522,7 +1583,7 @@ pub fn study<F: FormationSource, R: RobotSource>(
     check_options(runs, threads)?;
     let plan = Plan::new(base, runs, seed)?;
     let (threads, _) = threads_for(threads);
-    let mut csv = RunsCsv::create(out, plan.sweep.is_some())?;
+    let mut csv = RunsCsv::create(out, RunColumns::of(&plan))?;
     let mut tally = Tally::default();
     let mut points = SweepTally::new(plan.points.len());
     let mut kept: Vec<RunPath> = Vec::new();

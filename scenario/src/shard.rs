@@ -26,8 +26,8 @@
 //! bytes as the one-process study, for any `K` and any order of the folders.
 
 use crate::montecarlo::{
-    self as mc, MonteCarloError, PATH_RUNS, Plan, Progress, RowStats, RunPath, RunsCsv, Study,
-    SweepTally, Tally,
+    self as mc, MonteCarloError, PATH_RUNS, Plan, Progress, RowStats, RunColumns, RunPath, RunsCsv,
+    Study, SweepTally, Tally,
 };
 use crate::scenario::{FormationSource, LoadOptions, RobotSource, Scenario};
 use formation_core::io::AtomicFile;
@@ -378,7 +378,7 @@ pub fn run_shard<F: FormationSource, R: RobotSource>(
     let stem = shard.stem();
     let rows_file = format!("{stem}.csv");
     let components = mc::components_of(plan.first());
-    let mut csv = RunsCsv::create_named(out, &rows_file, plan.sweep.is_some())?;
+    let mut csv = RunsCsv::create_named(out, &rows_file, RunColumns::of(&plan))?;
     let mut paths: Vec<RunPath> = Vec::new();
     let done = mc::stream_plan(
         &plan,
@@ -683,7 +683,7 @@ pub fn merge<F: FormationSource, R: RobotSource>(
     let mut paths: Vec<RunPath> = Vec::new();
     let created = !out.exists();
     let result = (|| -> Result<(), ShardError> {
-        let mut csv = RunsCsv::create_named(out, "runs.csv", swept)?;
+        let mut csv = RunsCsv::create_named(out, "runs.csv", RunColumns::of(&plan))?;
         let mut header: Option<csv::StringRecord> = None;
         for f in &found {
             let m = &f.manifest;
