@@ -233,8 +233,8 @@ impl Dynamics for Unicycle {
     }
 
     /// Eq. (7) for the whole fleet in one pass over the stacked state, five entries per
-    /// robot: the same arithmetic as [`derivative`](Dynamics::derivative), bit for bit
-    /// (tested), without per-robot offsets or bounds checks.
+    /// robot: [`derivative`](Dynamics::derivative) inlined into one loop, bit for bit the
+    /// per-robot loop (tested), without per-robot offsets.
     #[inline]
     fn fleet_derivative(
         robots: &[Self],
@@ -247,16 +247,9 @@ impl Dynamics for Unicycle {
             .chunks_exact(5)
             .zip(delta.chunks_exact(5))
             .zip(out.chunks_exact_mut(5));
-        for ((r, cmd), ((x, d), o)) in robots.iter().zip(commands).zip(rows) {
-            let [t1, t2, t3, t4, t5, t6] = r.theta.0;
-            let (psi, u, w) = (x[2], x[3], x[4]);
-            let (s, c) = sin_cos_any(psi);
-            let (hx, hy) = body_to_world(s, c, u, r.a * w);
-            o[0] = hx + d[0];
-            o[1] = hy + d[1];
-            o[2] = w + d[2];
-            o[3] = (t3 * w * w - t4 * u + cmd.u_ref) / t1 + d[3];
-            o[4] = (-t5 * u * w - t6 * w + cmd.w_ref) / t2 + d[4];
+        for ((r, &cmd), ((x, d), o)) in robots.iter().zip(commands).zip(rows) {
+            // inlined: the loop sees fixed-size rows, no offsets and no bounds checks
+            r.derivative(x, cmd, d, o);
         }
     }
 }
