@@ -1157,8 +1157,8 @@ impl RunColumns {
 
 /// The safety columns of `runs.csv` (a scenario with a `safety` field), after the
 /// components' and before the sweep's `point`: the smallest body-to-body clearance over
-/// the run [m] (empty for one robot), whether two bodies ever overlapped, the smallest
-/// body-to-obstacle clearance [m] (empty without obstacles), the deadlocks detected and
+/// the run \[m\] (empty for one robot), whether two bodies ever overlapped, the smallest
+/// body-to-obstacle clearance \[m\] (empty without obstacles), the deadlocks detected and
 /// the largest slack of the filter [m/s²] (empty with `filter: Off`).
 pub const SAFETY_COLUMNS: [&str; 5] = [
     "min_body_distance",
