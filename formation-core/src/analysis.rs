@@ -263,24 +263,7 @@ pub fn closed_loop_matrix(
     k2: &DMatrix<f64>,
 ) -> Result<DMatrix<f64>, AnalysisError> {
     let m = k1.nrows();
-    if k1.ncols() != m || k2.nrows() != m || k2.ncols() != m {
-        return Err(AnalysisError::Invalid {
-            what: "gains",
-            reason: format!(
-                "K1 is {}×{}, K2 is {}×{}: both must be m×m",
-                k1.nrows(),
-                k1.ncols(),
-                k2.nrows(),
-                k2.ncols()
-            ),
-        });
-    }
-    if k1.iter().chain(k2.iter()).any(|v| !v.is_finite()) {
-        return Err(AnalysisError::Invalid {
-            what: "gains",
-            reason: "non-finite entry".into(),
-        });
-    }
+    check_gains(k1.shape(), k2.shape(), k1.iter().chain(k2.iter()))?;
     let mut a = DMatrix::zeros(2 * m, 2 * m);
     for i in 0..m {
         a[(i, m + i)] = 1.0;
@@ -290,6 +273,30 @@ pub fn closed_loop_matrix(
         }
     }
     Ok(a)
+}
+
+/// K1 and K2 of shapes `s1`, `s2` are both m × m with finite `entries`.
+fn check_gains<'a>(
+    s1: (usize, usize),
+    s2: (usize, usize),
+    mut entries: impl Iterator<Item = &'a f64>,
+) -> Result<(), AnalysisError> {
+    if s1.0 != s1.1 || s2 != s1 {
+        return Err(AnalysisError::Invalid {
+            what: "gains",
+            reason: format!(
+                "K1 is {}×{}, K2 is {}×{}: both must be m×m",
+                s1.0, s1.1, s2.0, s2.1
+            ),
+        });
+    }
+    if entries.any(|v| !v.is_finite()) {
+        return Err(AnalysisError::Invalid {
+            what: "gains",
+            reason: "non-finite entry".into(),
+        });
+    }
+    Ok(())
 }
 
 fn to_faer(a: &DMatrix<f64>) -> faer::Mat<f64> {
@@ -899,16 +906,9 @@ pub struct UltimateBound {
     pub ultimate_bound: f64,
 }
 
-/// Q's eigenvalues, non-decreasing, checked positive.
-fn q_spectrum(q: &BlockMatrix, diagonal: Option<&[f64]>) -> Result<Vec<f64>, AnalysisError> {
-    let ev = match diagonal {
-        Some(d) => {
-            let mut d = d.to_vec();
-            d.sort_by(f64::total_cmp);
-            d
-        }
-        None => symmetric_eigenvalues(&q.to_dense())?,
-    };
+/// Q's eigenvalues `ev`, sorted and checked positive.
+fn q_spectrum(mut ev: Vec<f64>) -> Result<Vec<f64>, AnalysisError> {
+    ev.sort_by(f64::total_cmp);
     if ev.first().is_none_or(|&l| l.is_nan() || l <= 0.0) {
         return Err(AnalysisError::Invalid {
             what: "Q",
@@ -935,18 +935,7 @@ impl Lyapunov {
     pub fn new(k1: &Gains, k2: &Gains, q: Option<&BlockMatrix>) -> Result<Self, AnalysisError> {
         let m = k1.dim();
         if let (Gains::Diagonal(d1), Gains::Diagonal(d2)) = (k1, k2) {
-            if d2.len() != m {
-                return Err(AnalysisError::Invalid {
-                    what: "gains",
-                    reason: format!("K1 is {m}×{m}, K2 is {0}×{0}: both must be m×m", d2.len()),
-                });
-            }
-            if d1.iter().chain(d2).any(|v| !v.is_finite()) {
-                return Err(AnalysisError::Invalid {
-                    what: "gains",
-                    reason: "non-finite entry".into(),
-                });
-            }
+            check_gains((m, m), (d2.len(), d2.len()), d1.iter().chain(d2))?;
         }
         let q = q.cloned().unwrap_or_else(|| BlockMatrix::identity(m));
         if !q.is_square() || q.dim() != 2 * m {
@@ -968,7 +957,7 @@ impl Lyapunov {
                         reason: format!("must be finite and symmetric: diagonal entry {v}"),
                     });
                 }
-                let q_eigenvalues = q_spectrum(&q, Some(qd))?;
+                let q_eigenvalues = q_spectrum(qd.clone())?;
                 let cf = DiagonalLyapunov::new(d1, d2, &qd[..m], &qd[m..])?;
                 let a_z = BlockMatrix::DiagonalBlocks {
                     tl: vec![0.0; m],
@@ -1008,7 +997,10 @@ impl Lyapunov {
                 let a_z = closed_loop_matrix(&k1.matrix(), &k2.matrix())?;
                 let qm = q.to_dense();
                 check_symmetric(&qm, "Q")?;
-                let q_eigenvalues = q_spectrum(&q, q_diag.as_deref())?;
+                let q_eigenvalues = q_spectrum(match q_diag {
+                    Some(d) => d,
+                    None => symmetric_eigenvalues(&qm)?,
+                })?;
                 let mut a_z_eigenvalues = eigenvalues(&a_z)?;
                 sort_complex(&mut a_z_eigenvalues);
                 require_hurwitz(&a_z)?;
