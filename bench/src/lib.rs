@@ -768,6 +768,24 @@ macro_rules! dispatch {
     }};
 }
 
+/// The two wrappers of `$plain` that [`dispatch!`] calls: the same body compiled with
+/// AVX2 and FMA (`$avx2`) and with AVX-512 (`$avx512`).
+macro_rules! isa_variants {
+    ($plain:ident, $avx2:ident, $avx512:ident, ($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma")]
+        fn $avx2($($arg: $ty),*) $(-> $ret)? {
+            $plain($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+        fn $avx512($($arg: $ty),*) $(-> $ret)? {
+            $plain($($arg),*)
+        }
+    };
+}
+
 /// One step, one thread, at time `t`: each block in one pass (phase A, phase C), so
 /// that its scratch stays in L1.
 #[inline(always)]
@@ -793,17 +811,8 @@ fn step_serial(ctx: &Ctx, t: f64, mut st: ColsMut<'_>, buf: &mut Buf) {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn step_serial_avx2(ctx: &Ctx, t: f64, st: ColsMut<'_>, buf: &mut Buf) {
-    step_serial(ctx, t, st, buf)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
-fn step_serial_avx512(ctx: &Ctx, t: f64, st: ColsMut<'_>, buf: &mut Buf) {
-    step_serial(ctx, t, st, buf)
-}
+isa_variants!(step_serial, step_serial_avx2, step_serial_avx512,
+    (ctx: &Ctx, t: f64, st: ColsMut<'_>, buf: &mut Buf));
 
 /// Pass 1 over one part (block by block): the terms of its robots, the sum of its link
 /// terms, and its first robot's `ḣ`.
@@ -844,29 +853,9 @@ fn pass1(
     ((sx, sy), h0)
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn pass1_avx2(
-    ctx: &Ctx,
-    st: Cols<'_>,
-    next: Option<Next>,
-    out: Terms<'_>,
-    buf: &mut Buf,
-) -> ((f64, f64), (f64, f64)) {
-    pass1(ctx, st, next, out, buf)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
-fn pass1_avx512(
-    ctx: &Ctx,
-    st: Cols<'_>,
-    next: Option<Next>,
-    out: Terms<'_>,
-    buf: &mut Buf,
-) -> ((f64, f64), (f64, f64)) {
-    pass1(ctx, st, next, out, buf)
-}
+isa_variants!(pass1, pass1_avx2, pass1_avx512,
+    (ctx: &Ctx, st: Cols<'_>, next: Option<Next>, out: Terms<'_>, buf: &mut Buf)
+    -> ((f64, f64), (f64, f64)));
 
 /// Pass 2 over one part: μ from the part's carry, (14), saturation, RK4.
 #[inline(always)]
@@ -881,17 +870,8 @@ fn pass2(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, mut st: ColsMut<'_>)
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn pass2_avx2(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, st: ColsMut<'_>) {
-    pass2(ctx, carry, terms, st)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
-fn pass2_avx512(ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, st: ColsMut<'_>) {
-    pass2(ctx, carry, terms, st)
-}
+isa_variants!(pass2, pass2_avx2, pass2_avx512,
+    (ctx: &Ctx, carry: (f64, f64), terms: TermsRef<'_>, st: ColsMut<'_>));
 
 /// A sense-counting barrier that spins (then yields, `crossbeam_utils::Backoff`)
 /// instead of sleeping: a step of a part takes tens of microseconds, and waking a
