@@ -927,16 +927,16 @@ impl Columns {
             c[2].push(st.iae);
         }
         self.point.push(r.point.unwrap_or(0) as u64);
-        let g = s.safety.as_ref();
-        let f = g.and_then(|g| g.filter_stats.as_ref());
+        let c = mc::SafetyCells::of(r);
+        let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
         self.min_body_distance
-            .push(g.and_then(|g| g.min_body_distance).unwrap_or(f64::NAN));
-        self.collision.push(g.is_some_and(|g| g.collision));
+            .push(nan(c.and_then(|c| c.min_body_distance)));
+        self.collision.push(c.is_some_and(|c| c.collision));
         self.min_obstacle_clearance
-            .push(g.and_then(|g| g.min_obstacle_clearance).unwrap_or(f64::NAN));
+            .push(nan(c.and_then(|c| c.min_obstacle_clearance)));
         self.deadlocks
-            .push(f.map_or(f64::NAN, |f| f.deadlocks.len() as f64));
-        self.max_slack.push(f.map_or(f64::NAN, |f| f.max_slack));
+            .push(nan(c.and_then(|c| c.deadlocks).map(|d| d as f64)));
+        self.max_slack.push(nan(c.and_then(|c| c.max_slack)));
     }
 }
 

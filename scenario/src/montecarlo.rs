@@ -1168,6 +1168,38 @@ pub const SAFETY_COLUMNS: [&str; 5] = [
     "max_slack",
 ];
 
+/// A run's values of [`SAFETY_COLUMNS`], in that order (`None` where `runs.csv` leaves the
+/// cell empty).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyCells {
+    /// Smallest body-to-body clearance \[m\] (None for one robot).
+    pub min_body_distance: Option<f64>,
+    /// Whether two bodies ever overlapped.
+    pub collision: bool,
+    /// Smallest body-to-obstacle clearance \[m\] (None without obstacles).
+    pub min_obstacle_clearance: Option<f64>,
+    /// Deadlocks detected (None with `filter: Off`).
+    pub deadlocks: Option<usize>,
+    /// The filter's largest slack [m/s²] (None with `filter: Off`).
+    pub max_slack: Option<f64>,
+}
+
+impl SafetyCells {
+    /// The run's safety measures (None for a run without them: no `safety` field, or a
+    /// run that could not start).
+    pub fn of(r: &RunResult) -> Option<Self> {
+        let g = r.summary.safety.as_ref()?;
+        let filter = g.filter_stats.as_ref();
+        Some(Self {
+            min_body_distance: g.min_body_distance,
+            collision: g.collision,
+            min_obstacle_clearance: g.min_obstacle_clearance,
+            deadlocks: filter.map(|f| f.deadlocks.len()),
+            max_slack: filter.map(|f| f.max_slack),
+        })
+    }
+}
+
 /// The header of `runs.csv`: the fixed columns, three per formation component, then the
 /// optional ones of `columns` ([`SAFETY_COLUMNS`], and `point` for a sweep).
 pub fn runs_header(components: &[(String, String)], columns: RunColumns) -> Vec<String> {
@@ -1221,18 +1253,13 @@ pub fn runs_record(r: &RunResult, columns: RunColumns) -> Vec<String> {
     }
     if columns.safety {
         let opt = |v: Option<f64>| v.map(|v| v.to_string()).unwrap_or_default();
-        match &s.safety {
-            Some(g) => {
-                let filter = g.filter_stats.as_ref();
-                rec.push(opt(g.min_body_distance));
-                rec.push(g.collision.to_string());
-                rec.push(opt(g.min_obstacle_clearance));
-                rec.push(
-                    filter
-                        .map(|f| f.deadlocks.len().to_string())
-                        .unwrap_or_default(),
-                );
-                rec.push(opt(filter.map(|f| f.max_slack)));
+        match SafetyCells::of(r) {
+            Some(c) => {
+                rec.push(opt(c.min_body_distance));
+                rec.push(c.collision.to_string());
+                rec.push(opt(c.min_obstacle_clearance));
+                rec.push(c.deadlocks.map(|d| d.to_string()).unwrap_or_default());
+                rec.push(opt(c.max_slack));
             }
             // a run that could not start measured nothing
             None => rec.extend(std::iter::repeat_n(String::new(), SAFETY_COLUMNS.len())),
