@@ -55,8 +55,9 @@ use std::time::Instant;
 pub const BLOCK: usize = 256;
 /// Robots per group of the kernels (one AVX-512 vector of `f64`, two AVX2 vectors); the
 /// state is padded with ghost robots to a multiple of it.
-pub const LANES: usize = 8;
-const _: () = assert!(LANES.is_power_of_two(), "lane_sum halves the group");
+pub use formation_core::simd::{Isa, LANES};
+use formation_core::simd::{Lane, load, store};
+use formation_core::{dispatch, isa_variants};
 /// The state returns to the initial layout every this many steps (60 s simulated).
 pub const RESET_EVERY: usize = 6000;
 /// Integration and control step \[s\].
@@ -245,21 +246,6 @@ struct Ctx {
     u_max: f64,
     w_max: f64,
     dt: f64,
-}
-
-/// A group of [`LANES`] robots' values: the kernels' loops run over whole groups (the
-/// state is padded with ghost robots), so the compiler turns each group into vector
-/// instructions with no scalar remainder, whatever n is.
-type Lane = [f64; LANES];
-
-#[inline(always)]
-fn load(s: &[f64], g: usize) -> Lane {
-    s[g..g + LANES].try_into().expect("a whole group")
-}
-
-#[inline(always)]
-fn store(s: &mut [f64], g: usize, v: &Lane) {
-    s[g..g + LANES].copy_from_slice(v)
 }
 
 /// The robot after a block: its point `h` \[m\] and `ḣ` [m/s].
@@ -717,73 +703,6 @@ fn lane_sum(v: &Lane) -> f64 {
         }
     }
     w[0]
-}
-
-/// The instruction set the kernels run with, detected once at construction.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Isa {
-    /// The baseline of the target (SSE2 on x86-64).
-    Portable,
-    /// AVX2 and FMA: a group of [`LANES`] robots is two 4-wide vectors.
-    Avx2,
-    /// AVX-512 (F, DQ) with FMA: a group is one 8-wide vector.
-    Avx512,
-}
-
-impl Isa {
-    /// The widest set this CPU has.
-    pub fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::is_x86_feature_detected as has;
-            if has!("avx512f") && has!("avx512dq") && has!("avx2") && has!("fma") {
-                return Isa::Avx512;
-            }
-            if has!("avx2") && has!("fma") {
-                return Isa::Avx2;
-            }
-        }
-        Isa::Portable
-    }
-}
-
-/// Calls `$avx512` or `$avx2` (wrappers of `$plain` compiled with those instruction sets)
-/// as `$isa` says, else `$plain` (the same code for the baseline), with the same arguments.
-macro_rules! dispatch {
-    ($isa:expr, $plain:ident, $avx2:ident, $avx512:ident, ($($arg:expr),* $(,)?)) => {{
-        #[cfg(target_arch = "x86_64")]
-        let out = match $isa {
-            // SAFETY: `Isa::Avx512` / `Isa::Avx2` come only from `Isa::detect`, which found
-            // those features at run time.
-            Isa::Avx512 => unsafe { $avx512($($arg),*) },
-            Isa::Avx2 => unsafe { $avx2($($arg),*) },
-            Isa::Portable => $plain($($arg),*),
-        };
-        #[cfg(not(target_arch = "x86_64"))]
-        let out = {
-            let _ = $isa;
-            $plain($($arg),*)
-        };
-        out
-    }};
-}
-
-/// The two wrappers of `$plain` that [`dispatch!`] calls: the same body compiled with
-/// AVX2 and FMA (`$avx2`) and with AVX-512 (`$avx512`).
-macro_rules! isa_variants {
-    ($plain:ident, $avx2:ident, $avx512:ident, ($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2,fma")]
-        fn $avx2($($arg: $ty),*) $(-> $ret)? {
-            $plain($($arg),*)
-        }
-
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
-        fn $avx512($($arg: $ty),*) $(-> $ret)? {
-            $plain($($arg),*)
-        }
-    };
 }
 
 /// One step, one thread, at time `t`: each block in one pass (phase A, phase C), so

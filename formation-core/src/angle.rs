@@ -46,7 +46,7 @@ pub fn angle_on_branch_f64(x: f64, y: f64, zeta: f64) -> f64 {
 /// The multiple of 2π that moves `a ∈ (-π, π]` into `[ζ, ζ + 2π)`.
 #[inline]
 fn branch_shift(a: f64, zeta: f64) -> f64 {
-    let k = ((a - zeta) / TAU).floor();
+    let k = crate::fastmath::floor((a - zeta) / TAU);
     let mut s = -k * TAU;
     // Guard against rounding at the cut.
     if a + s < zeta {

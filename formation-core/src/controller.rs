@@ -21,7 +21,7 @@ use crate::error::{FormationError, ParameterError, StepError};
 use crate::formation_map::{Component, FormationMap, Workspace};
 use crate::robot_model::{Command, RobotModel};
 use crate::trajectory::DesiredTrajectory;
-use nalgebra::{DMatrix, Vector2};
+use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 /// A gain matrix K1 or K2 of (31): diagonal (one gain per formation component, the
@@ -330,15 +330,10 @@ impl<R: RobotModel> Fleet<R> {
         self.offsets[i]..self.offsets[i + 1]
     }
 
-    /// Stacks the outputs: `ξ = [h¹; …; hⁿ]`, `ξ̇ = [ḣ¹; …; ḣⁿ]` (26).
+    /// Stacks the outputs: `ξ = [h¹; …; hⁿ]`, `ξ̇ = [ḣ¹; …; ḣⁿ]` (26), by one
+    /// [`OutputLinearization::fleet_outputs`] call.
     pub fn outputs(&self, states: &[f64], xi: &mut [f64], xi_dot: &mut [f64]) {
-        for (i, r) in self.robots.iter().enumerate() {
-            let o = r.output(&states[self.range(i)]);
-            xi[2 * i] = o.h.x;
-            xi[2 * i + 1] = o.h.y;
-            xi_dot[2 * i] = o.h_dot.x;
-            xi_dot[2 * i + 1] = o.h_dot.y;
-        }
+        R::fleet_outputs(&self.robots, states, xi, xi_dot);
     }
 }
 
@@ -418,10 +413,7 @@ impl<R: RobotModel, F: FormationMap> CentralizedController<R, F> {
         self.formation.check_desired()?;
         self.fleet.outputs(states, &mut self.xi, &mut self.xi_dot);
         let mu = self.formation.compute(&self.xi, &self.xi_dot)?;
-        for (i, r) in self.fleet.robots.iter().enumerate() {
-            let s = &states[self.fleet.offsets[i]..self.fleet.offsets[i + 1]];
-            self.commands[i] = r.linearizing_input(s, Vector2::new(mu[2 * i], mu[2 * i + 1]));
-        }
+        R::fleet_linearizing_input(&self.fleet.robots, states, mu, &mut self.commands);
         Ok(&self.commands)
     }
 

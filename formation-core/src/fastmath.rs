@@ -87,6 +87,29 @@ fn libm_sin_cos(x: f64) -> (f64, f64) {
     x.sin_cos()
 }
 
+/// `⌊x⌋`, bit for bit [`f64::floor`] for every `x` (signed zeros, NaN and ±∞ included),
+/// without the C library call that `f64::floor` is on the x86-64 baseline (which has no
+/// rounding instruction before SSE4.1): `|x| < 2⁵¹` is rounded by adding and subtracting
+/// 1.5 · 2⁵² and stepped down when that rounded up; larger values (already integers) and
+/// non-finite ones go to `f64::floor`.
+#[inline(always)]
+pub fn floor(x: f64) -> f64 {
+    if x.abs() < 2_251_799_813_685_248.0 {
+        let r = (x + MAGIC) - MAGIC;
+        let r = if r > x { r - 1.0 } else { r };
+        r.copysign(x)
+    } else {
+        libm_floor(x)
+    }
+}
+
+/// [`f64::floor`] behind a call the optimizer may not hoist (see [`libm_sin_cos`]).
+#[cold]
+#[inline(never)]
+fn libm_floor(x: f64) -> f64 {
+    x.floor()
+}
+
 #[inline(always)]
 fn select(m: bool, a: f64, b: f64) -> f64 {
     if m { a } else { b }
@@ -131,6 +154,55 @@ pub fn atan2(y: f64, x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_is_std_floor_bit_for_bit() {
+        let mut cases = vec![
+            0.0,
+            -0.0,
+            0.3,
+            -0.3,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.5,
+            -2.5,
+            1e-300,
+            -1e-300,
+            f64::MIN_POSITIVE,
+            4503599627370495.5,
+            -4503599627370495.5,
+            2251799813685247.5,
+            -2251799813685247.5,
+            2251799813685248.0,
+            -2251799813685249.0,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let mut x = -1e3;
+        while x < 1e3 {
+            cases.push(x);
+            x += 0.0173;
+        }
+        for k in -60..60 {
+            let p = 2f64.powi(k);
+            cases.extend([
+                p,
+                -p,
+                p.next_up(),
+                -p.next_up(),
+                p.next_down(),
+                -p.next_down(),
+            ]);
+        }
+        for x in cases {
+            assert_eq!(floor(x).to_bits(), x.floor().to_bits(), "floor({x:e})");
+        }
+        assert!(floor(f64::NAN).is_nan());
+    }
 
     fn ulps(a: f64, b: f64) -> f64 {
         (a - b).abs() / (f64::EPSILON * b.abs().max(1e-300))

@@ -38,6 +38,7 @@ pub mod io;
 pub mod robot_model;
 pub mod safety;
 pub mod scalar;
+pub mod simd;
 pub mod simulation;
 #[cfg(feature = "testing")]
 pub mod testing;
@@ -53,7 +54,8 @@ pub use formation_map::{Component, ComponentKind, FormationMap, Workspace, deriv
 pub use integrate::{RK4_SCRATCH, rk4_step, try_rk4_step};
 pub use robot_model::{
     Command, CommandLimits, Dynamics, Output, OutputLinearization, RobotModel, StateSpace,
-    Telemetry, TelemetryMap, fleet_derivative_loop,
+    Telemetry, TelemetryMap, fleet_derivative_loop, fleet_linearizing_input_loop,
+    fleet_outputs_loop,
 };
 pub use safety::{
     AffineCommandMap, Body, DeadlockConfig, GeometryError, Obstacle, SafetyError, SafetyFilter,

@@ -371,6 +371,79 @@ pub trait OutputLinearization: StateSpace {
     /// The robot's command limits (applied by the [`Actuator`](crate::Actuator) to every
     /// command sent).
     fn limits(&self) -> &CommandLimits;
+
+    /// The stacked outputs (26) of a whole fleet of this model: `ξ = [h¹; …; hⁿ]` \[m\]
+    /// into `xi` and `ξ̇ = [ḣ¹; …; ḣⁿ]` [m/s] into `xi_dot` (two entries per robot), robot
+    /// `i`'s state being the `i`-th run of [`state_dim`](StateSpace::state_dim) entries
+    /// of `states`. The controller calls it once per period.
+    ///
+    /// The default loops over [`output`](Self::output) ([`fleet_outputs_loop`]); a model
+    /// overrides it to evaluate many robots in one pass (the unicycle does, in vector
+    /// groups). An override must equal the loop to the last bit (the conformance suite's
+    /// `check_fleet_derivative` checks it). A shorter slice ends the loop early.
+    fn fleet_outputs(robots: &[Self], states: &[f64], xi: &mut [f64], xi_dot: &mut [f64])
+    where
+        Self: Sized,
+    {
+        fleet_outputs_loop(robots, states, xi, xi_dot);
+    }
+
+    /// Eq. (14) for a whole fleet of this model: robot `i`'s command for
+    /// `υ_i = (mu[2i], mu[2i+1])` [m/s²] at its state (the `i`-th run of
+    /// [`state_dim`](StateSpace::state_dim) entries of `states`) into `out[i]`. The
+    /// controller calls it once per period.
+    ///
+    /// The default loops over [`linearizing_input`](Self::linearizing_input)
+    /// ([`fleet_linearizing_input_loop`]); an override must equal the loop to the last bit
+    /// (checked by the conformance suite's `check_fleet_derivative`). A shorter slice ends
+    /// the loop early.
+    fn fleet_linearizing_input(robots: &[Self], states: &[f64], mu: &[f64], out: &mut [Command])
+    where
+        Self: Sized,
+    {
+        fleet_linearizing_input_loop(robots, states, mu, out);
+    }
+}
+
+/// The default of [`OutputLinearization::fleet_outputs`]: one
+/// [`output`](OutputLinearization::output) call per robot. Public so that an override can
+/// fall back on it and a test compare with it.
+pub fn fleet_outputs_loop<R: OutputLinearization>(
+    robots: &[R],
+    states: &[f64],
+    xi: &mut [f64],
+    xi_dot: &mut [f64],
+) {
+    let mut at = 0;
+    let rows = xi.chunks_exact_mut(2).zip(xi_dot.chunks_exact_mut(2));
+    for (r, (h, h_dot)) in robots.iter().zip(rows) {
+        let Some(s) = states.get(at..at + r.state_dim()) else {
+            return;
+        };
+        let o = r.output(s);
+        h.copy_from_slice(&[o.h.x, o.h.y]);
+        h_dot.copy_from_slice(&[o.h_dot.x, o.h_dot.y]);
+        at += r.state_dim();
+    }
+}
+
+/// The default of [`OutputLinearization::fleet_linearizing_input`]: one
+/// [`linearizing_input`](OutputLinearization::linearizing_input) call per robot. Public so
+/// that an override can fall back on it and a test compare with it.
+pub fn fleet_linearizing_input_loop<R: OutputLinearization>(
+    robots: &[R],
+    states: &[f64],
+    mu: &[f64],
+    out: &mut [Command],
+) {
+    let mut at = 0;
+    for ((r, ups), c) in robots.iter().zip(mu.chunks_exact(2)).zip(out.iter_mut()) {
+        let Some(s) = states.get(at..at + r.state_dim()) else {
+            return;
+        };
+        *c = r.linearizing_input(s, Vector2::new(ups[0], ups[1]));
+        at += r.state_dim();
+    }
 }
 
 /// What the [`ControlLoop`](crate::ControlLoop), sensors and logs need: the map between

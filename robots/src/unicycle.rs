@@ -19,12 +19,14 @@
 //! controllable through ω: `M(ψ)` of (13) is singular).
 
 use formation_core::error::{require_finite, require_positive};
-use formation_core::fastmath::sin_cos_any;
+use formation_core::fastmath::{sin_cos, sin_cos_any};
 use formation_core::nalgebra::Vector2;
+use formation_core::simd::{Isa, LANES, Lane};
 use formation_core::{
     Command, CommandLimits, Dynamics, Output, OutputLinearization, ParameterError, StateSpace,
     Telemetry, TelemetryMap,
 };
+use formation_core::{dispatch, isa_variants};
 use serde::{Deserialize, Serialize};
 
 /// The six parameters θ₁..θ₆ of model (7).
@@ -233,8 +235,11 @@ impl Dynamics for Unicycle {
     }
 
     /// Eq. (7) for the whole fleet in one pass over the stacked state, five entries per
-    /// robot: [`derivative`](Dynamics::derivative) inlined into one loop, bit for bit the
-    /// per-robot loop (tested), without per-robot offsets.
+    /// robot, bit for bit the per-robot loop (tested): groups of [`LANES`] robots are
+    /// evaluated lane-wise ([`fleet_derivative_groups`]) with the widest instruction set
+    /// this CPU has ([`Isa::detect`]); the last `n mod LANES` robots, and a group with a
+    /// heading beyond the fast `sin_cos`'s range (`|ψ| ≥ 1e8` rad, or not finite), one at
+    /// a time through [`derivative`](Dynamics::derivative).
     #[inline]
     fn fleet_derivative(
         robots: &[Self],
@@ -243,14 +248,85 @@ impl Dynamics for Unicycle {
         delta: &[f64],
         out: &mut [f64],
     ) {
-        let rows = states
-            .chunks_exact(5)
-            .zip(delta.chunks_exact(5))
-            .zip(out.chunks_exact_mut(5));
-        for ((r, &cmd), ((x, d), o)) in robots.iter().zip(commands).zip(rows) {
-            // inlined: the loop sees fixed-size rows, no offsets and no bounds checks
-            r.derivative(x, cmd, d, o);
+        dispatch!(
+            Isa::detect(),
+            fleet_derivative_groups,
+            fleet_derivative_avx2,
+            fleet_derivative_avx512,
+            (robots, states, commands, delta, out)
+        )
+    }
+}
+
+isa_variants!(fleet_derivative_groups, fleet_derivative_avx2, fleet_derivative_avx512,
+    (robots: &[Unicycle], states: &[f64], commands: &[Command], delta: &[f64], out: &mut [f64]));
+
+/// Eq. (7) for a fleet of unicycles, stacked `[x, y, ψ, u, ω]` per robot in `states`,
+/// `delta` and `out`: whole groups of [`LANES`] robots lane by lane (gathered into
+/// `[f64; LANES]` columns, which the compiler evaluates with vector instructions), the
+/// rest robot by robot. The same operations in the same order as
+/// [`Dynamics::derivative`], so the same bits.
+///
+/// # Panics
+/// If `states`, `delta` or `out` hold fewer than five values per robot or `commands`
+/// fewer than one per robot.
+#[inline(always)]
+pub fn fleet_derivative_groups(
+    robots: &[Unicycle],
+    states: &[f64],
+    commands: &[Command],
+    delta: &[f64],
+    out: &mut [f64],
+) {
+    let n = robots.len();
+    assert!(
+        states.len() >= 5 * n && delta.len() >= 5 * n && out.len() >= 5 * n && commands.len() >= n,
+        "fleet_derivative: {n} robots need 5n states, deltas and outputs and n commands"
+    );
+    let whole = n - n % LANES;
+    for g in (0..whole).step_by(LANES) {
+        let Some(psi) = group_headings(states, g) else {
+            for i in g..g + LANES {
+                let rg = 5 * i..5 * i + 5;
+                robots[i].derivative(
+                    &states[rg.clone()],
+                    commands[i],
+                    &delta[rg.clone()],
+                    &mut out[rg],
+                );
+            }
+            continue;
+        };
+        let x = &states[5 * g..5 * (g + LANES)];
+        let d = &delta[5 * g..5 * (g + LANES)];
+        let (r, c) = (&robots[g..g + LANES], &commands[g..g + LANES]);
+        let mut o: [Lane; 5] = [[0.0; LANES]; 5];
+        for j in 0..LANES {
+            let [t1, t2, t3, t4, t5, t6] = r[j].theta.0;
+            let (u, w) = (x[5 * j + 3], x[5 * j + 4]);
+            let (s, co) = sin_cos(psi[j]);
+            let (hx, hy) = body_to_world(s, co, u, r[j].a * w);
+            o[0][j] = hx + d[5 * j];
+            o[1][j] = hy + d[5 * j + 1];
+            o[2][j] = w + d[5 * j + 2];
+            o[3][j] = (t3 * w * w - t4 * u + c[j].u_ref) / t1 + d[5 * j + 3];
+            o[4][j] = (-t5 * u * w - t6 * w + c[j].w_ref) / t2 + d[5 * j + 4];
         }
+        let dst = &mut out[5 * g..5 * (g + LANES)];
+        for j in 0..LANES {
+            for (k, ok) in o.iter().enumerate() {
+                dst[5 * j + k] = ok[j];
+            }
+        }
+    }
+    for i in whole..n {
+        let rg = 5 * i..5 * i + 5;
+        robots[i].derivative(
+            &states[rg.clone()],
+            commands[i],
+            &delta[rg.clone()],
+            &mut out[rg],
+        );
     }
 }
 
@@ -273,6 +349,148 @@ impl OutputLinearization for Unicycle {
 
     fn limits(&self) -> &CommandLimits {
         &self.limits
+    }
+
+    /// Eq. (12) for the whole fleet, in groups of [`LANES`] robots with the widest
+    /// instruction set ([`fleet_outputs_groups`]); bit for bit the per-robot loop.
+    #[inline]
+    fn fleet_outputs(robots: &[Self], states: &[f64], xi: &mut [f64], xi_dot: &mut [f64]) {
+        dispatch!(
+            Isa::detect(),
+            fleet_outputs_groups,
+            fleet_outputs_avx2,
+            fleet_outputs_avx512,
+            (robots, states, xi, xi_dot)
+        )
+    }
+
+    /// Eq. (14) for the whole fleet, in groups of [`LANES`] robots with the widest
+    /// instruction set ([`fleet_linearizing_input_groups`]); bit for bit the per-robot
+    /// loop.
+    #[inline]
+    fn fleet_linearizing_input(robots: &[Self], states: &[f64], mu: &[f64], out: &mut [Command]) {
+        dispatch!(
+            Isa::detect(),
+            fleet_linearizing_input_groups,
+            fleet_linearizing_input_avx2,
+            fleet_linearizing_input_avx512,
+            (robots, states, mu, out)
+        )
+    }
+}
+
+isa_variants!(fleet_outputs_groups, fleet_outputs_avx2, fleet_outputs_avx512,
+    (robots: &[Unicycle], states: &[f64], xi: &mut [f64], xi_dot: &mut [f64]));
+isa_variants!(fleet_linearizing_input_groups, fleet_linearizing_input_avx2,
+    fleet_linearizing_input_avx512,
+    (robots: &[Unicycle], states: &[f64], mu: &[f64], out: &mut [Command]));
+
+/// The headings `ψ` of the `LANES` robots from `g` in the stacked unicycle states `x`,
+/// if all are within the fast [`sin_cos`]'s range (`|ψ| < 1e8` rad, finite); else
+/// `None` (the caller then takes those robots one at a time).
+#[inline(always)]
+fn group_headings(x: &[f64], g: usize) -> Option<Lane> {
+    let mut psi: Lane = [0.0; LANES];
+    for (j, p) in psi.iter_mut().enumerate() {
+        *p = x[5 * (g + j) + 2];
+    }
+    psi.iter().all(|p| p.abs() < 1e8).then_some(psi)
+}
+
+/// Eq. (12) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot): `h` into
+/// `xi`, `ḣ` into `xi_dot`, whole groups of [`LANES`] robots lane by lane and the rest
+/// robot by robot, with the same operations as [`point_output`] (the same bits).
+///
+/// # Panics
+/// If `states` holds fewer than five values per robot or `xi`, `xi_dot` fewer than two.
+#[inline(always)]
+pub fn fleet_outputs_groups(
+    robots: &[Unicycle],
+    states: &[f64],
+    xi: &mut [f64],
+    xi_dot: &mut [f64],
+) {
+    let n = robots.len();
+    assert!(
+        states.len() >= 5 * n && xi.len() >= 2 * n && xi_dot.len() >= 2 * n,
+        "fleet_outputs: {n} robots need 5n states and 2n outputs"
+    );
+    let whole = n - n % LANES;
+    let mut tail = whole;
+    for g in (0..whole).step_by(LANES) {
+        let Some(psi) = group_headings(states, g) else {
+            tail = g;
+            break;
+        };
+        let x = &states[5 * g..5 * (g + LANES)];
+        let (mut hx, mut hy): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
+        for j in 0..LANES {
+            let (s, c) = sin_cos(psi[j]);
+            (hx[j], hy[j]) = body_to_world(s, c, x[5 * j + 3], robots[g + j].a * x[5 * j + 4]);
+        }
+        for j in 0..LANES {
+            xi[2 * (g + j)] = x[5 * j];
+            xi[2 * (g + j) + 1] = x[5 * j + 1];
+            xi_dot[2 * (g + j)] = hx[j];
+            xi_dot[2 * (g + j) + 1] = hy[j];
+        }
+    }
+    for i in tail..n {
+        let o = point_output(&states[5 * i..5 * i + 5], robots[i].a);
+        xi[2 * i..2 * i + 2].copy_from_slice(&[o.h.x, o.h.y]);
+        xi_dot[2 * i..2 * i + 2].copy_from_slice(&[o.h_dot.x, o.h_dot.y]);
+    }
+}
+
+/// Eq. (14) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot, `υ_i =
+/// (mu[2i], mu[2i+1])`): whole groups of [`LANES`] robots lane by lane and the rest
+/// robot by robot, with the same operations as
+/// [`OutputLinearization::linearizing_input`] (the same bits).
+///
+/// # Panics
+/// If `states` holds fewer than five values per robot, `mu` fewer than two or `out`
+/// fewer than one.
+#[inline(always)]
+pub fn fleet_linearizing_input_groups(
+    robots: &[Unicycle],
+    states: &[f64],
+    mu: &[f64],
+    out: &mut [Command],
+) {
+    let n = robots.len();
+    assert!(
+        states.len() >= 5 * n && mu.len() >= 2 * n && out.len() >= n,
+        "fleet_linearizing_input: {n} robots need 5n states, 2n accelerations and n commands"
+    );
+    let whole = n - n % LANES;
+    let mut tail = whole;
+    for g in (0..whole).step_by(LANES) {
+        let Some(psi) = group_headings(states, g) else {
+            tail = g;
+            break;
+        };
+        let x = &states[5 * g..5 * (g + LANES)];
+        let (mut cu, mut cw): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
+        for j in 0..LANES {
+            let r = &robots[g + j];
+            let [t1, t2, t3, t4, t5, t6] = r.theta.0;
+            let (u, w) = (x[5 * j + 3], x[5 * j + 4]);
+            // point_accelerations, inlined on the group
+            let (s, c) = sin_cos(psi[j]);
+            let aw2 = r.a * w * w;
+            let rx = mu[2 * (g + j)] - (-u * w * s - aw2 * c);
+            let ry = mu[2 * (g + j) + 1] - (u * w * c - aw2 * s);
+            let (du, dw) = (c * rx + s * ry, (-s * rx + c * ry) / r.a);
+            cu[j] = t1 * du - t3 * w * w + t4 * u;
+            cw[j] = t2 * dw + t5 * u * w + t6 * w;
+        }
+        for j in 0..LANES {
+            out[g + j] = Command::new(cu[j], cw[j]);
+        }
+    }
+    for i in tail..n {
+        let ups = Vector2::new(mu[2 * i], mu[2 * i + 1]);
+        out[i] = robots[i].linearizing_input(&states[5 * i..5 * i + 5], ups);
     }
 }
 

@@ -41,17 +41,18 @@ fn fleet_derivative_overrides_equal_the_per_robot_loop() {
     for p in presets() {
         let r = p.robot(0.12).unwrap();
         assert_eq!(
-            check_fleet_derivative(&r, 7, 50, 3).unwrap(),
+            check_fleet_derivative(&r, 19, 50, 3).unwrap(),
             50,
             "{}",
             p.name
         );
     }
     let k = KinematicUnicycle::new(0.12, PIONEER_LIMITS).unwrap();
-    assert_eq!(check_fleet_derivative(&k, 4, 20, 3).unwrap(), 20);
-    // an override that skips the disturbance of the last robot is caught
+    assert_eq!(check_fleet_derivative(&k, 19, 20, 3).unwrap(), 20);
+    // an override that skips the disturbance of the last robot (`which` 0), one that
+    // drops the last robot's ω_ref (1) and one that moves the last robot's ḣ (2) are caught
     #[derive(Clone)]
-    struct Skips(Unicycle);
+    struct Skips(Unicycle, u8);
     impl StateSpace for Skips {
         fn name(&self) -> &str {
             "skips"
@@ -72,8 +73,10 @@ fn fleet_derivative_overrides_equal_the_per_robot_loop() {
             out: &mut [f64],
         ) {
             formation_core::fleet_derivative_loop(robots, states, commands, delta, out);
-            let last = out.len() - 1;
-            out[last] -= delta[last];
+            if robots[0].1 == 0 {
+                let last = out.len() - 1;
+                out[last] -= delta[last];
+            }
         }
     }
     impl OutputLinearization for Skips {
@@ -86,6 +89,25 @@ fn fleet_derivative_overrides_equal_the_per_robot_loop() {
         fn limits(&self) -> &CommandLimits {
             self.0.limits()
         }
+        fn fleet_outputs(robots: &[Self], states: &[f64], xi: &mut [f64], xi_dot: &mut [f64]) {
+            formation_core::fleet_outputs_loop(robots, states, xi, xi_dot);
+            if robots[0].1 == 2 {
+                let last = xi_dot.len() - 1;
+                xi_dot[last] += 1e-12;
+            }
+        }
+        fn fleet_linearizing_input(
+            robots: &[Self],
+            states: &[f64],
+            mu: &[f64],
+            out: &mut [Command],
+        ) {
+            formation_core::fleet_linearizing_input_loop(robots, states, mu, out);
+            if robots[0].1 == 1 {
+                let last = out.len() - 1;
+                out[last].w_ref = 0.0;
+            }
+        }
     }
     impl TelemetryMap for Skips {
         fn telemetry(&self, x: &[f64]) -> Telemetry {
@@ -95,10 +117,20 @@ fn fleet_derivative_overrides_equal_the_per_robot_loop() {
             self.0.state_from_telemetry(t, out)
         }
     }
-    let bad = Skips(presets()[0].robot(0.12).unwrap());
-    match check_fleet_derivative(&bad, 3, 10, 1) {
-        Err(ConformanceError::FleetDerivative { index, .. }) => assert_eq!(index, 14),
-        other => panic!("not caught: {other:?}"),
+    for (which, method, entry) in [
+        (0, "fleet_derivative", 14),
+        (1, "fleet_linearizing_input", 7),
+        (2, "fleet_outputs (ξ̇)", 5),
+    ] {
+        let bad = Skips(presets()[0].robot(0.12).unwrap(), which);
+        match check_fleet_derivative(&bad, 3, 10, 1) {
+            Err(ConformanceError::FleetDerivative {
+                method: m, index, ..
+            }) => {
+                assert_eq!((m, index), (method, entry))
+            }
+            other => panic!("{method} not caught: {other:?}"),
+        }
     }
 }
 

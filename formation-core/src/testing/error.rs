@@ -462,9 +462,12 @@ pub enum ConformanceError {
     /// [`Dynamics::fleet_derivative`](crate::Dynamics::fleet_derivative) differs from the
     /// per-robot loop [`fleet_derivative_loop`](crate::fleet_derivative_loop).
     #[error(
-        "fleet_derivative differs from the per-robot derivative at entry {index} of the stacked state: {got} against {want} (stacked states {states:?})"
+        "{method} differs from the per-robot loop at entry {index}: {got} against {want} (stacked states {states:?})"
     )]
     FleetDerivative {
+        /// The fleet method: `fleet_derivative`, `fleet_outputs` (ξ or ξ̇) or
+        /// `fleet_linearizing_input`.
+        method: &'static str,
         /// The stacked states of the fleet.
         states: Vec<f64>,
         /// The entry (0-based) of the stacked derivative.

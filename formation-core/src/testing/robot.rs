@@ -16,9 +16,11 @@
 //!   previous command, within the rate bounds.
 //! - *Telemetry round trip* ([`TelemetryMap`](crate::TelemetryMap)): [`state_from_telemetry`] then
 //!   [`telemetry`] returns the pose and velocities, and the telemetry's `x, y` are `h`.
-//! - *Fleet derivative* ([`check_fleet_derivative`]): a model's
-//!   [`fleet_derivative`](crate::Dynamics::fleet_derivative) equals the per-robot loop bit
-//!   for bit (an override must not change the simulation).
+//! - *Fleet methods* ([`check_fleet_derivative`]): a model's
+//!   [`fleet_derivative`](crate::Dynamics::fleet_derivative),
+//!   [`fleet_outputs`](crate::OutputLinearization::fleet_outputs) and
+//!   [`fleet_linearizing_input`](crate::OutputLinearization::fleet_linearizing_input)
+//!   equal the per-robot loops bit for bit (an override must not change the simulation).
 //! - *Lateral channel*: a model whose [`lateral`] is false has `v_ref = 0` in every
 //!   linearizing input, `v = 0` in every telemetry, and a derivative that ignores `v_ref`.
 //!
@@ -439,14 +441,21 @@ pub fn check_robot<R: RobotModel + ?Sized>(
     Ok(cases)
 }
 
-/// Checks that [`Dynamics::fleet_derivative`](crate::Dynamics::fleet_derivative) of a fleet
-/// of `copies` of `robot` equals the per-robot loop
-/// [`fleet_derivative_loop`](crate::fleet_derivative_loop) bit for bit, on `cases` seeded
-/// random stacked states, commands and disturbances. Returns the number of cases.
+/// Checks that the fleet methods of a fleet of `copies` of `robot` equal the per-robot
+/// loops bit for bit: [`Dynamics::fleet_derivative`](crate::Dynamics::fleet_derivative)
+/// against [`fleet_derivative_loop`](crate::fleet_derivative_loop),
+/// [`OutputLinearization::fleet_outputs`](crate::OutputLinearization::fleet_outputs)
+/// against [`fleet_outputs_loop`](crate::fleet_outputs_loop) and
+/// [`OutputLinearization::fleet_linearizing_input`](crate::OutputLinearization::fleet_linearizing_input)
+/// against [`fleet_linearizing_input_loop`](crate::fleet_linearizing_input_loop), on
+/// `cases` seeded random stacked states, commands, accelerations and disturbances (every
+/// other case with one robot's heading beyond 1e8 rad, where fast trigonometry hands over
+/// to the C library). Use `copies` of at least 17 to cover whole vector groups and a
+/// remainder. Returns the number of cases.
 ///
 /// # Errors
-/// [`ConformanceError::FleetDerivative`] with the first entry that differs, a panic in
-/// either, or `cases == 0` ([`ConformanceError::NoCases`]).
+/// [`ConformanceError::FleetDerivative`] with the method and the first entry that
+/// differs, a panic in either, or `cases == 0` ([`ConformanceError::NoCases`]).
 pub fn check_fleet_derivative<R: RobotModel + Clone>(
     robot: &R,
     copies: usize,
@@ -467,6 +476,10 @@ pub fn check_fleet_derivative<R: RobotModel + Clone>(
         for (j, v) in states.iter_mut().enumerate() {
             *v = draw(j, if j % n == 2 { 7.0 } else { 3.0 });
         }
+        if case % 2 == 1 && n > 2 {
+            // a heading that has wound up far: the C library's range of `sin_cos_any`
+            states[(case / 2 % copies) * n + 2] = 3e8 + draw(len, 1.0);
+        }
         for (j, d) in delta.iter_mut().enumerate() {
             *d = draw(len + j, 0.3);
         }
@@ -485,14 +498,58 @@ pub fn check_fleet_derivative<R: RobotModel + Clone>(
         guard(&call, || {
             crate::fleet_derivative_loop(&robots, &states, &commands, &delta, &mut each)
         })?;
-        if let Some(index) = (0..len).find(|&j| fleet[j].to_bits() != each[j].to_bits()) {
-            return Err(ConformanceError::FleetDerivative {
-                states: states.clone(),
-                index,
-                got: fleet[index],
-                want: each[index],
-            });
-        }
+        first_difference("fleet_derivative", &states, &fleet, &each)?;
+        let ups: Vec<f64> = (0..2 * copies).map(|k| draw(3 * len + k, 2.0)).collect();
+        let (mut xi, mut xi_dot) = (vec![0.0; 2 * copies], vec![0.0; 2 * copies]);
+        let (mut xi_each, mut xi_dot_each) = (vec![0.0; 2 * copies], vec![0.0; 2 * copies]);
+        let call = || Call::new(Method::Output);
+        guard(&call, || {
+            R::fleet_outputs(&robots, &states, &mut xi, &mut xi_dot)
+        })?;
+        guard(&call, || {
+            crate::fleet_outputs_loop(&robots, &states, &mut xi_each, &mut xi_dot_each)
+        })?;
+        first_difference("fleet_outputs (ξ)", &states, &xi, &xi_each)?;
+        first_difference("fleet_outputs (ξ̇)", &states, &xi_dot, &xi_dot_each)?;
+        let (mut cmd, mut cmd_each) = (
+            vec![Command::default(); copies],
+            vec![Command::default(); copies],
+        );
+        let call = || Call::new(Method::LinearizingInput);
+        guard(&call, || {
+            R::fleet_linearizing_input(&robots, &states, &ups, &mut cmd)
+        })?;
+        guard(&call, || {
+            crate::fleet_linearizing_input_loop(&robots, &states, &ups, &mut cmd_each)
+        })?;
+        let flat = |c: &[Command]| -> Vec<f64> {
+            c.iter().flat_map(|c| [c.u_ref, c.w_ref, c.v_ref]).collect()
+        };
+        first_difference(
+            "fleet_linearizing_input",
+            &states,
+            &flat(&cmd),
+            &flat(&cmd_each),
+        )?;
     }
     Ok(cases)
+}
+
+/// `Ok` if `got` and `want` are equal bit for bit, else the first entry that differs.
+fn first_difference(
+    method: &'static str,
+    states: &[f64],
+    got: &[f64],
+    want: &[f64],
+) -> Result<(), ConformanceError> {
+    match (0..got.len()).find(|&j| got[j].to_bits() != want[j].to_bits()) {
+        Some(index) => Err(ConformanceError::FleetDerivative {
+            method,
+            states: states.to_vec(),
+            index,
+            got: got[index],
+            want: want[index],
+        }),
+        None => Ok(()),
+    }
 }
