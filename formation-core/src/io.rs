@@ -60,14 +60,15 @@ impl std::fmt::Display for Num {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Short(pub f64);
 
-/// A stack buffer for the exponent form of an `f64` (at most 24 bytes: `-`, 17 digits,
-/// `.`, `e-324`).
-struct ExpBuf {
+/// The laid-out text of a [`Short`] (and Rust's exponent form it is laid out from): at most
+/// 1 (sign) + 17 (digits) + 1 (`.`) + 5 (`e-324`) bytes in exponent form, or a plain
+/// decimal no longer than that, plus a two-byte suffix.
+struct ShortBuf {
     bytes: [u8; 32],
     len: usize,
 }
 
-impl std::fmt::Write for ExpBuf {
+impl std::fmt::Write for ShortBuf {
     fn write_str(&mut self, s: &str) -> std::fmt::Result {
         let end = self.len + s.len();
         if end > self.bytes.len() {
@@ -79,42 +80,185 @@ impl std::fmt::Write for ExpBuf {
     }
 }
 
+impl ShortBuf {
+    #[inline]
+    fn push(&mut self, b: u8) {
+        self.bytes[self.len] = b;
+        self.len += 1;
+    }
+    #[inline]
+    fn extend(&mut self, s: &[u8]) {
+        self.bytes[self.len..self.len + s.len()].copy_from_slice(s);
+        self.len += s.len();
+    }
+    #[inline]
+    fn zeros(&mut self, n: usize) {
+        self.bytes[self.len..self.len + n].fill(b'0');
+        self.len += n;
+    }
+}
+
 impl Short {
+    /// Lays out the finite `self.0` into `out`: Rust's shortest round-trip digits
+    /// (those of `{:e}` and `{}`, computed once), as a plain decimal or in exponent form,
+    /// whichever is shorter (plain on a tie); `integer_suffix` (at most two bytes) after a
+    /// plain decimal without a `.`. Text only ASCII.
+    fn layout(self, integer_suffix: &str, out: &mut ShortBuf) {
+        use std::fmt::Write as _;
+        let mut sci = ShortBuf {
+            bytes: [0; 32],
+            len: 0,
+        };
+        // Rust's shortest round-trip digits in exponent form, `d.ddde±x`; a finite f64's
+        // fits in 24 bytes, so this cannot fail
+        let _ = write!(sci, "{:e}", self.0);
+        let text = &sci.bytes[..sci.len];
+        // `[-]d[.ddd]e[-]x`: the digits (the first nonzero unless the value is 0, and no
+        // trailing zeros) and the decimal exponent of the first
+        let negative = text[0] == b'-';
+        let text = &text[usize::from(negative)..];
+        let mut digits = [0u8; 20];
+        let mut nd = 0;
+        let mut i = 0;
+        while i < text.len() && text[i] != b'e' {
+            if text[i] != b'.' {
+                digits[nd] = text[i];
+                nd += 1;
+            }
+            i += 1;
+        }
+        let (exp_negative, mut j) = match text.get(i + 1) {
+            Some(b'-') => (true, i + 2),
+            _ => (false, i + 1),
+        };
+        let mut e: i32 = 0;
+        while j < text.len() {
+            e = 10 * e + i32::from(text[j] - b'0');
+            j += 1;
+        }
+        if exp_negative {
+            e = -e;
+        }
+        let digits = &digits[..nd];
+        let sign = usize::from(negative);
+        let exp_text = itoa_i32(e);
+        let exp_len = sign + nd + usize::from(nd > 1) + 1 + exp_text.len();
+        let plain_len = sign
+            + if e >= 0 {
+                let int = e as usize + 1;
+                if nd <= int { int } else { nd + 1 }
+            } else {
+                nd + 1 + e.unsigned_abs() as usize
+            };
+        if negative {
+            out.push(b'-');
+        }
+        if plain_len <= exp_len {
+            if e >= 0 {
+                let int = e as usize + 1;
+                if nd <= int {
+                    out.extend(digits);
+                    out.zeros(int - nd);
+                    out.extend(integer_suffix.as_bytes());
+                } else {
+                    out.extend(&digits[..int]);
+                    out.push(b'.');
+                    out.extend(&digits[int..]);
+                }
+            } else {
+                out.extend(b"0.");
+                out.zeros(e.unsigned_abs() as usize - 1);
+                out.extend(digits);
+            }
+        } else {
+            out.push(digits[0]);
+            if nd > 1 {
+                out.push(b'.');
+                out.extend(&digits[1..]);
+            }
+            out.push(b'e');
+            out.extend(exp_text.as_bytes());
+        }
+    }
+
+    /// Writes the number's text (as [`Display`](std::fmt::Display) does) to `w` without
+    /// the formatting machinery: what the CSV writers call once per cell.
+    ///
+    /// # Errors
+    /// `w`'s.
+    pub fn write_to<W: std::io::Write + ?Sized>(self, w: &mut W) -> std::io::Result<()> {
+        let v = self.0;
+        if v.is_nan() {
+            return w.write_all(b"NaN");
+        }
+        if v.is_infinite() {
+            return w.write_all(if v > 0.0 { b"inf" } else { b"-inf" });
+        }
+        let mut out = ShortBuf {
+            bytes: [0; 32],
+            len: 0,
+        };
+        self.layout("", &mut out);
+        w.write_all(&out.bytes[..out.len])
+    }
+
     /// Writes the shorter form into `f`; `integer_suffix` is appended to a plain decimal
     /// without a `.` (JSON's `30.0`).
     fn write(self, f: &mut std::fmt::Formatter<'_>, integer_suffix: &str) -> std::fmt::Result {
-        use std::fmt::Write as _;
         let v = self.0;
         if !v.is_finite() {
             return write!(f, "{v}");
         }
-        let mut e = ExpBuf {
+        let mut out = ShortBuf {
             bytes: [0; 32],
             len: 0,
         };
-        write!(e, "{v:e}")?;
-        let text = std::str::from_utf8(&e.bytes[..e.len]).map_err(|_| std::fmt::Error)?;
-        let (mantissa, exp) = text.split_once('e').ok_or(std::fmt::Error)?;
-        let exp: i32 = exp.parse().map_err(|_| std::fmt::Error)?;
-        let sign = usize::from(mantissa.starts_with('-'));
-        let digits = mantissa.bytes().filter(u8::is_ascii_digit).count();
-        // Length of Rust's plain decimal of the same digits.
-        let decimal = sign
-            + if exp >= 0 {
-                let int = exp as usize + 1;
-                if digits <= int { int } else { digits + 1 }
-            } else {
-                digits + 1 + exp.unsigned_abs() as usize
-            };
-        if decimal <= text.len() {
-            write!(f, "{v}")?;
-            if exp >= 0 && digits <= exp as usize + 1 {
-                f.write_str(integer_suffix)?;
-            }
-            Ok(())
-        } else {
-            f.write_str(text)
+        self.layout(integer_suffix, &mut out);
+        // ASCII by construction
+        f.write_str(std::str::from_utf8(&out.bytes[..out.len]).map_err(|_| std::fmt::Error)?)
+    }
+}
+
+/// The decimal text of an exponent (|e| ≤ 324) on the stack.
+fn itoa_i32(e: i32) -> SmallText {
+    let mut t = SmallText {
+        bytes: [0; 8],
+        len: 0,
+    };
+    if e < 0 {
+        t.bytes[0] = b'-';
+        t.len = 1;
+    }
+    let mut a = e.unsigned_abs();
+    let mut rev = [0u8; 6];
+    let mut n = 0;
+    loop {
+        rev[n] = b'0' + (a % 10) as u8;
+        n += 1;
+        a /= 10;
+        if a == 0 {
+            break;
         }
+    }
+    for i in (0..n).rev() {
+        t.bytes[t.len] = rev[i];
+        t.len += 1;
+    }
+    t
+}
+
+/// A few ASCII bytes on the stack.
+struct SmallText {
+    bytes: [u8; 8],
+    len: usize,
+}
+
+impl SmallText {
+    fn len(&self) -> usize {
+        self.len
+    }
+    fn as_bytes(&self) -> &[u8] {
+        &self.bytes[..self.len]
     }
 }
 
@@ -293,6 +437,93 @@ pub fn write_atomic(target: impl AsRef<Path>, bytes: &[u8]) -> io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The layout computed independently: Rust's `{:e}` and `{}` (each the shortest
+    /// round-trip digits), the shorter one.
+    fn reference(v: f64, suffix: &str) -> String {
+        let e = format!("{v:e}");
+        let (mantissa, exp) = e.split_once('e').unwrap();
+        let exp: i32 = exp.parse().unwrap();
+        let sign = usize::from(mantissa.starts_with('-'));
+        let digits = mantissa.bytes().filter(u8::is_ascii_digit).count();
+        let decimal = sign
+            + if exp >= 0 {
+                let int = exp as usize + 1;
+                if digits <= int { int } else { digits + 1 }
+            } else {
+                digits + 1 + exp.unsigned_abs() as usize
+            };
+        if decimal <= e.len() {
+            let mut p = format!("{v}");
+            if exp >= 0 && digits <= exp as usize + 1 {
+                p.push_str(suffix);
+            }
+            p
+        } else {
+            e
+        }
+    }
+
+    #[test]
+    fn short_is_the_shorter_of_rusts_two_forms_on_every_kind_of_value() {
+        let mut cases = vec![
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.1,
+            30.0,
+            1e15,
+            1e16,
+            1e-5,
+            1e-6,
+            5e-324,
+            f64::MIN_POSITIVE,
+            f64::MAX,
+            f64::MIN,
+            f64::EPSILON,
+            123456789012345680.0,
+            0.000123,
+            1.5e300,
+            -2.5e-9,
+            100.0,
+            1e21,
+            1e22,
+            9007199254740993.0,
+        ];
+        // counter-based random bit patterns over every exponent, and short decimals
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for _ in 0..200_000 {
+            let v = f64::from_bits(next());
+            if v.is_finite() {
+                cases.push(v);
+            }
+        }
+        for _ in 0..100_000 {
+            let r = next();
+            let mantissa = (r % 100_000) as f64;
+            let exp = ((r >> 20) % 40) as i32 - 20;
+            cases.push(mantissa * 10f64.powi(exp));
+            cases.push(-(mantissa / 10f64.powi(exp.abs())));
+        }
+        cases.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY]);
+        for v in cases {
+            let mut bytes = Vec::new();
+            Short(v).write_to(&mut bytes).unwrap();
+            assert_eq!(String::from_utf8(bytes).unwrap(), Short(v).to_string());
+            if !v.is_finite() {
+                continue;
+            }
+            assert_eq!(Short(v).to_string(), reference(v, ""), "{v:e}");
+            assert_eq!(JsonNum(v).to_string(), reference(v, ".0"), "{v:e}");
+        }
+    }
 
     fn dir(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("formation-io-{name}-{}", std::process::id()));

@@ -512,38 +512,35 @@ fn nan_max(a: f64, b: f64) -> f64 {
 
 /// One CSV row (no allocation: numbers are written straight into the buffer), with the
 /// desired points `φ₁⁻¹(z¹_d)` when the map is known (`NaN` outside its domain).
-fn write_row(
-    w: &mut impl Write,
+fn write_row<W: Write>(
+    w: &mut W,
     s: &Snapshot<'_>,
     m: usize,
     desired: Option<&mut DesiredPoints>,
 ) -> std::io::Result<()> {
-    write!(w, "{}", Short(s.t))?;
+    let cell = |w: &mut W, v: f64| -> std::io::Result<()> {
+        w.write_all(b",")?;
+        Short(v).write_to(w)
+    };
+    Short(s.t).write_to(w)?;
     for (tel, c) in s.telemetry.iter().zip(s.commands) {
-        write!(
-            w,
-            ",{},{},{},{},{},{},{}",
-            Short(tel.x),
-            Short(tel.y),
-            Short(tel.psi),
-            Short(tel.u),
-            Short(tel.w),
-            Short(c.u_ref),
-            Short(c.w_ref)
-        )?;
+        for v in [tel.x, tel.y, tel.psi, tel.u, tel.w, c.u_ref, c.w_ref] {
+            cell(w, v)?;
+        }
     }
     for k in 0..m {
-        write!(w, ",{},{}", Short(s.z1[k]), Short(s.z1_desired[k]))?;
+        cell(w, s.z1[k])?;
+        cell(w, s.z1_desired[k])?;
     }
     for &sat in s.saturated {
-        write!(w, ",{}", sat as u8)?;
+        w.write_all(if sat { b",1" } else { b",0" })?;
     }
     if let Some(d) = desired {
         if (d.inverse)(s.z1_desired, &mut d.xi).is_err() {
             d.xi.fill(f64::NAN);
         }
-        for v in &d.xi {
-            write!(w, ",{}", Short(*v))?;
+        for &v in &d.xi {
+            cell(w, v)?;
         }
     }
     writeln!(w)
