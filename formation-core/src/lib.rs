@@ -67,7 +67,7 @@ pub use simulation::{
     Snapshot,
 };
 pub use trajectory::{DesiredTrajectory, Path, PathEval, PathTrajectory, PerComponent, Profile};
-pub use uncertainty::{NoiseSpec, Signal, UniformNoise};
+pub use uncertainty::{LastValue, NoiseSpec, Signal, UniformNoise};
 
 pub use nalgebra;
 pub use num_dual;

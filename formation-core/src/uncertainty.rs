@@ -60,6 +60,14 @@ pub enum Signal {
     },
 }
 
+/// The last value of one signal stream and what it was computed for (a hold slot or the
+/// bits of `t`), for [`Signal::value_cached`]. Empty by default.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LastValue {
+    key: Option<u64>,
+    value: f64,
+}
+
 impl Signal {
     /// The value at `t` \[s\]; `seed`, `robot`, `channel` select the random stream.
     #[inline]
@@ -72,10 +80,48 @@ impl Signal {
                 omega,
                 phase,
                 offset,
-            } => offset + amplitude * (omega * t + phase).sin(),
+            } => offset + amplitude * crate::fastmath::sin_cos_any(omega * t + phase).0,
             Signal::Random { bound, hold } => {
-                let slot = (t / hold).floor().max(0.0) as u64;
+                let slot = crate::fastmath::floor(t / hold).max(0.0) as u64;
                 bound * uniform_pm1(seed, robot as u64, channel, slot)
+            }
+        }
+    }
+
+    /// [`value`](Self::value), bit for bit, reusing the last value of this signal's stream
+    /// kept in `last` when it is still valid: the same `t` (RK4's two middle stages share
+    /// a time), or for [`Signal::Random`] the same hold slot (a new value every `hold`
+    /// seconds, so most calls). `last` must serve one `(self, seed, robot, channel)` only.
+    #[inline]
+    pub fn value_cached(
+        &self,
+        t: f64,
+        seed: u64,
+        robot: usize,
+        channel: u64,
+        last: &mut LastValue,
+    ) -> f64 {
+        match *self {
+            Signal::Off | Signal::Constant(_) => self.value(t, seed, robot, channel),
+            Signal::Random { bound, hold } => {
+                let slot = crate::fastmath::floor(t / hold).max(0.0) as u64;
+                if last.key != Some(slot) {
+                    *last = LastValue {
+                        key: Some(slot),
+                        value: bound * uniform_pm1(seed, robot as u64, channel, slot),
+                    };
+                }
+                last.value
+            }
+            Signal::Sinusoid { .. } => {
+                let key = t.to_bits();
+                if last.key != Some(key) {
+                    *last = LastValue {
+                        key: Some(key),
+                        value: self.value(t, seed, robot, channel),
+                    };
+                }
+                last.value
             }
         }
     }
@@ -245,6 +291,39 @@ impl SensorNoise for UniformNoise {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cached_values_are_the_values_bit_for_bit() {
+        let signals = [
+            Signal::Off,
+            Signal::Constant(0.3),
+            Signal::Sinusoid {
+                amplitude: 0.01,
+                omega: 0.5,
+                phase: 0.2,
+                offset: -0.1,
+            },
+            Signal::Random {
+                bound: 0.02,
+                hold: 0.5,
+            },
+        ];
+        for sig in signals {
+            let mut last = LastValue::default();
+            // RK4's stage times of dt = 1 ms, and a jump back (a reset run)
+            let times = (0..3000)
+                .flat_map(|k| {
+                    let t = k as f64 * 1e-3;
+                    [t, t + 5e-4, t + 5e-4, t + 1e-3]
+                })
+                .chain([0.0, 0.25, 0.75]);
+            for t in times {
+                let want = sig.value(t, 7, 3, 2);
+                let got = sig.value_cached(t, 7, 3, 2, &mut last);
+                assert_eq!(got.to_bits(), want.to_bits(), "{sig:?} at t = {t}");
+            }
+        }
+    }
 
     #[test]
     fn uniform_is_in_range_and_centred() {

@@ -19,7 +19,7 @@
 //! The linearized output then obeys `ḧ = υ + η` (15) with
 //! `η = M(ψ) [δu; δω] + [δ̇x; δ̇y]`, bounded by [`DeltaSpec::eta_bound`].
 
-use formation_core::{Disturbance, ParameterError, RobotModel, Signal, Telemetry};
+use formation_core::{Disturbance, LastValue, ParameterError, RobotModel, Signal, Telemetry};
 use serde::{Deserialize, Serialize};
 
 /// The δ terms of (7) for a unicycle, one signal per physical cause (all default off).
@@ -108,6 +108,8 @@ pub struct UnicycleDelta {
     seed: u64,
     /// Robots of the fleet checked at construction.
     robots: usize,
+    /// The last value of each robot's four channels (lateral, longitudinal, δu, δω).
+    last: Vec<[LastValue; 4]>,
 }
 
 /// The state length of the unicycle layout `[x, y, ψ, u, ω]`.
@@ -180,6 +182,7 @@ impl UnicycleDelta {
             spec,
             seed,
             robots: fleet.len(),
+            last: vec![[LastValue::default(); 4]; fleet.len()],
         })
     }
 }
@@ -195,17 +198,18 @@ impl Disturbance for UnicycleDelta {
             out.fill(f64::NAN);
             return;
         }
-        let s = &self.spec;
+        let (s, seed, last) = (&self.spec, self.seed, &mut self.last[robot]);
         let (lat, lon) = (
-            s.slip_lateral.value(t, self.seed, robot, 0),
-            s.slip_longitudinal.value(t, self.seed, robot, 1),
+            s.slip_lateral.value_cached(t, seed, robot, 0, &mut last[0]),
+            s.slip_longitudinal
+                .value_cached(t, seed, robot, 1, &mut last[1]),
         );
-        let (sn, cs) = state[2].sin_cos();
+        let (sn, cs) = formation_core::fastmath::sin_cos_any(state[2]);
         out[0] = lon * cs - lat * sn;
         out[1] = lon * sn + lat * cs;
         out[2] = 0.0;
-        out[3] = s.du.value(t, self.seed, robot, 2);
-        out[4] = s.dw.value(t, self.seed, robot, 3);
+        out[3] = s.du.value_cached(t, seed, robot, 2, &mut last[2]);
+        out[4] = s.dw.value_cached(t, seed, robot, 3, &mut last[3]);
     }
 }
 
