@@ -283,51 +283,40 @@ pub fn fleet_derivative_groups(
         states.len() >= 5 * n && delta.len() >= 5 * n && out.len() >= 5 * n && commands.len() >= n,
         "fleet_derivative: {n} robots need 5n states, deltas and outputs and n commands"
     );
-    let whole = n - n % LANES;
-    for g in (0..whole).step_by(LANES) {
-        let Some(psi) = group_headings(states, g) else {
-            for i in g..g + LANES {
-                let rg = 5 * i..5 * i + 5;
-                robots[i].derivative(
-                    &states[rg.clone()],
-                    commands[i],
-                    &delta[rg.clone()],
-                    &mut out[rg],
-                );
-            }
-            continue;
-        };
-        let x = &states[5 * g..5 * (g + LANES)];
-        let d = &delta[5 * g..5 * (g + LANES)];
-        let (r, c) = (&robots[g..g + LANES], &commands[g..g + LANES]);
-        let mut o: [Lane; 5] = [[0.0; LANES]; 5];
-        for j in 0..LANES {
-            let [t1, t2, t3, t4, t5, t6] = r[j].theta.0;
-            let (u, w) = (x[5 * j + 3], x[5 * j + 4]);
-            let (s, co) = sin_cos(psi[j]);
-            let (hx, hy) = body_to_world(s, co, u, r[j].a * w);
-            o[0][j] = hx + d[5 * j];
-            o[1][j] = hy + d[5 * j + 1];
-            o[2][j] = w + d[5 * j + 2];
-            o[3][j] = (t3 * w * w - t4 * u + c[j].u_ref) / t1 + d[5 * j + 3];
-            o[4][j] = (-t5 * u * w - t6 * w + c[j].w_ref) / t2 + d[5 * j + 4];
+    by_groups(n, states, |span| match span {
+        Span::One(i) => {
+            let rg = 5 * i..5 * i + 5;
+            robots[i].derivative(
+                &states[rg.clone()],
+                commands[i],
+                &delta[rg.clone()],
+                &mut out[rg],
+            );
         }
-        let dst = &mut out[5 * g..5 * (g + LANES)];
-        for j in 0..LANES {
-            for (k, ok) in o.iter().enumerate() {
-                dst[5 * j + k] = ok[j];
+        Span::Group(g, psi) => {
+            let x = &states[5 * g..5 * (g + LANES)];
+            let d = &delta[5 * g..5 * (g + LANES)];
+            let (r, c) = (&robots[g..g + LANES], &commands[g..g + LANES]);
+            let mut o: [Lane; 5] = [[0.0; LANES]; 5];
+            for j in 0..LANES {
+                let [t1, t2, t3, t4, t5, t6] = r[j].theta.0;
+                let (u, w) = (x[5 * j + 3], x[5 * j + 4]);
+                let (s, co) = sin_cos(psi[j]);
+                let (hx, hy) = body_to_world(s, co, u, r[j].a * w);
+                o[0][j] = hx + d[5 * j];
+                o[1][j] = hy + d[5 * j + 1];
+                o[2][j] = w + d[5 * j + 2];
+                o[3][j] = (t3 * w * w - t4 * u + c[j].u_ref) / t1 + d[5 * j + 3];
+                o[4][j] = (-t5 * u * w - t6 * w + c[j].w_ref) / t2 + d[5 * j + 4];
+            }
+            let dst = &mut out[5 * g..5 * (g + LANES)];
+            for j in 0..LANES {
+                for (k, ok) in o.iter().enumerate() {
+                    dst[5 * j + k] = ok[j];
+                }
             }
         }
-    }
-    for i in whole..n {
-        let rg = 5 * i..5 * i + 5;
-        robots[i].derivative(
-            &states[rg.clone()],
-            commands[i],
-            &delta[rg.clone()],
-            &mut out[rg],
-        );
-    }
+    });
 }
 
 impl OutputLinearization for Unicycle {
@@ -397,6 +386,28 @@ fn group_headings(x: &[f64], g: usize) -> Option<Lane> {
     psi.iter().all(|p| p.abs() < 1e8).then_some(psi)
 }
 
+/// A piece of a fleet for the group kernels: a whole group of [`LANES`] robots from `g`
+/// with their headings, or one robot.
+enum Span {
+    Group(usize, Lane),
+    One(usize),
+}
+
+/// Calls `f` on the fleet of `n` unicycles (stacked states `states`) in order: each whole
+/// group of [`LANES`] robots as a [`Span::Group`] when [`group_headings`] allows, else its
+/// robots one by one, and the last `n mod LANES` robots one by one.
+#[inline(always)]
+fn by_groups(n: usize, states: &[f64], mut f: impl FnMut(Span)) {
+    let whole = n - n % LANES;
+    for g in (0..whole).step_by(LANES) {
+        match group_headings(states, g) {
+            Some(psi) => f(Span::Group(g, psi)),
+            None => (g..g + LANES).for_each(|i| f(Span::One(i))),
+        }
+    }
+    (whole..n).for_each(|i| f(Span::One(i)));
+}
+
 /// Eq. (12) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot): `h` into
 /// `xi`, `ḣ` into `xi_dot`, whole groups of [`LANES`] robots lane by lane and the rest
 /// robot by robot, with the same operations as [`point_output`] (the same bits).
@@ -415,31 +426,27 @@ pub fn fleet_outputs_groups(
         states.len() >= 5 * n && xi.len() >= 2 * n && xi_dot.len() >= 2 * n,
         "fleet_outputs: {n} robots need 5n states and 2n outputs"
     );
-    let whole = n - n % LANES;
-    let mut tail = whole;
-    for g in (0..whole).step_by(LANES) {
-        let Some(psi) = group_headings(states, g) else {
-            tail = g;
-            break;
-        };
-        let x = &states[5 * g..5 * (g + LANES)];
-        let (mut hx, mut hy): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
-        for j in 0..LANES {
-            let (s, c) = sin_cos(psi[j]);
-            (hx[j], hy[j]) = body_to_world(s, c, x[5 * j + 3], robots[g + j].a * x[5 * j + 4]);
+    by_groups(n, states, |span| match span {
+        Span::One(i) => {
+            let o = point_output(&states[5 * i..5 * i + 5], robots[i].a);
+            xi[2 * i..2 * i + 2].copy_from_slice(&[o.h.x, o.h.y]);
+            xi_dot[2 * i..2 * i + 2].copy_from_slice(&[o.h_dot.x, o.h_dot.y]);
         }
-        for j in 0..LANES {
-            xi[2 * (g + j)] = x[5 * j];
-            xi[2 * (g + j) + 1] = x[5 * j + 1];
-            xi_dot[2 * (g + j)] = hx[j];
-            xi_dot[2 * (g + j) + 1] = hy[j];
+        Span::Group(g, psi) => {
+            let x = &states[5 * g..5 * (g + LANES)];
+            let (mut hx, mut hy): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
+            for j in 0..LANES {
+                let (s, c) = sin_cos(psi[j]);
+                (hx[j], hy[j]) = body_to_world(s, c, x[5 * j + 3], robots[g + j].a * x[5 * j + 4]);
+            }
+            for j in 0..LANES {
+                xi[2 * (g + j)] = x[5 * j];
+                xi[2 * (g + j) + 1] = x[5 * j + 1];
+                xi_dot[2 * (g + j)] = hx[j];
+                xi_dot[2 * (g + j) + 1] = hy[j];
+            }
         }
-    }
-    for i in tail..n {
-        let o = point_output(&states[5 * i..5 * i + 5], robots[i].a);
-        xi[2 * i..2 * i + 2].copy_from_slice(&[o.h.x, o.h.y]);
-        xi_dot[2 * i..2 * i + 2].copy_from_slice(&[o.h_dot.x, o.h_dot.y]);
-    }
+    });
 }
 
 /// Eq. (14) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot, `υ_i =
@@ -462,36 +469,32 @@ pub fn fleet_linearizing_input_groups(
         states.len() >= 5 * n && mu.len() >= 2 * n && out.len() >= n,
         "fleet_linearizing_input: {n} robots need 5n states, 2n accelerations and n commands"
     );
-    let whole = n - n % LANES;
-    let mut tail = whole;
-    for g in (0..whole).step_by(LANES) {
-        let Some(psi) = group_headings(states, g) else {
-            tail = g;
-            break;
-        };
-        let x = &states[5 * g..5 * (g + LANES)];
-        let (mut cu, mut cw): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
-        for j in 0..LANES {
-            let r = &robots[g + j];
-            let [t1, t2, t3, t4, t5, t6] = r.theta.0;
-            let (u, w) = (x[5 * j + 3], x[5 * j + 4]);
-            // point_accelerations, inlined on the group
-            let (s, c) = sin_cos(psi[j]);
-            let aw2 = r.a * w * w;
-            let rx = mu[2 * (g + j)] - (-u * w * s - aw2 * c);
-            let ry = mu[2 * (g + j) + 1] - (u * w * c - aw2 * s);
-            let (du, dw) = (c * rx + s * ry, (-s * rx + c * ry) / r.a);
-            cu[j] = t1 * du - t3 * w * w + t4 * u;
-            cw[j] = t2 * dw + t5 * u * w + t6 * w;
+    by_groups(n, states, |span| match span {
+        Span::One(i) => {
+            let ups = Vector2::new(mu[2 * i], mu[2 * i + 1]);
+            out[i] = robots[i].linearizing_input(&states[5 * i..5 * i + 5], ups);
         }
-        for j in 0..LANES {
-            out[g + j] = Command::new(cu[j], cw[j]);
+        Span::Group(g, psi) => {
+            let x = &states[5 * g..5 * (g + LANES)];
+            let (mut cu, mut cw): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
+            for j in 0..LANES {
+                let r = &robots[g + j];
+                let [t1, t2, t3, t4, t5, t6] = r.theta.0;
+                let (u, w) = (x[5 * j + 3], x[5 * j + 4]);
+                // point_accelerations, inlined on the group
+                let (s, c) = sin_cos(psi[j]);
+                let aw2 = r.a * w * w;
+                let rx = mu[2 * (g + j)] - (-u * w * s - aw2 * c);
+                let ry = mu[2 * (g + j) + 1] - (u * w * c - aw2 * s);
+                let (du, dw) = (c * rx + s * ry, (-s * rx + c * ry) / r.a);
+                cu[j] = t1 * du - t3 * w * w + t4 * u;
+                cw[j] = t2 * dw + t5 * u * w + t6 * w;
+            }
+            for j in 0..LANES {
+                out[g + j] = Command::new(cu[j], cw[j]);
+            }
         }
-    }
-    for i in tail..n {
-        let ups = Vector2::new(mu[2 * i], mu[2 * i + 1]);
-        out[i] = robots[i].linearizing_input(&states[5 * i..5 * i + 5], ups);
-    }
+    });
 }
 
 impl TelemetryMap for Unicycle {
