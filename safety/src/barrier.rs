@@ -17,6 +17,14 @@
 //! `2(h − q)` (`q` the closest point) and a piecewise-constant Hessian: `2 n nᵀ` when `q` is
 //! inside the segment, `2 I` at an end point, so `b̈ = ḣᵀHḣ + 2(h − q)·υ` exactly in each
 //! region (`2(n·ḣ)²` resp. `2|ḣ|²` for the velocity term).
+//!
+//! # Model error (robust rows)
+//! On a real robot `ḧ_i = υ_i + δ_i`: θ mismatch in (14), slip and delay break the
+//! double integrator. If `|δ_i| ≤ ε_i`, the true `b̈` differs from the nominal by
+//! `2dp·(δ_i − δ_j) ≥ −2|dp|(ε_i + ε_j)`, so the row tightened by `ε_i + ε_j`
+//! ([`robust_tightening`]) gives `ψ ≥ 0` for the *true* motion and the invariance argument
+//! holds unchanged (a robust CBF; without it `{b ≥ −2|dp|ε̄/k₀}` is what stays invariant, the
+//! input-to-state-safe set of Kolathaya & Ames, IEEE L-CSS 2019).
 
 use formation_core::nalgebra::Vector2;
 use formation_core::safety::Nearest;
@@ -60,6 +68,9 @@ pub struct BarrierRow {
     pub velocity_term: f64,
     /// The sampled-data margin `m` \[m²/s²\] subtracted (0 without it).
     pub margin: f64,
+    /// The robust tightening `ε` [m/s²] subtracted from `rhs` ([`robust_tightening`]; 0
+    /// without it).
+    pub robust: f64,
     /// `dist` \[m\] (between output points; from the output point to an obstacle's
     /// reference set).
     pub distance: f64,
@@ -94,6 +105,29 @@ impl BarrierRow {
             + 2.0 * self.distance * self.normal.dot(&alpha)
             + gains.k1 * self.b_dot
             + gains.k0 * self.b
+    }
+}
+
+/// Tightens a barrier row for a bounded model error: `ε` [m/s²] bounds `|n·(δ_i − δ_j)|`
+/// for a pair (`ε = ε_i + ε_j`) or `|n·δ_i|` for an obstacle (`ε = ε_i`), where
+/// `ḧ_i = υ_i + δ_i` is the true acceleration.
+///
+/// # Math
+/// The row `−n·α − σ ≤ rhs` is `ψ(α) ≥ m − 2|dp|σ`. With the true relative acceleration
+/// `α + δ`, `ψ(α + δ) = ψ(α) + 2|dp| n·δ ≥ ψ(α) − 2|dp| ε`, so the row
+/// `−n·α − σ ≤ rhs − ε` gives `ψ(α + δ) ≥ m − 2|dp|σ`: the guarantees of the nominal row
+/// (forward invariance, the sampled-data margin) hold for the true motion. The end-of-hold
+/// row `−ĝ·α − σ ≤ rhs_T` (`ĝ = g/|g|`, `p(T) = K + g·α`) likewise becomes
+/// `−ĝ·α − σ ≤ rhs_T − ε`: `g·(α + δ) ≥ g·α − |g| ε` because `|ĝ·(δ_i − δ_j)| ≤ ε_i + ε_j`
+/// for every unit vector; a row that does not depend on `α` (`ĝ = 0`) is unchanged. For the sampled-data margin the bound `Ā` must then cover
+/// `|α + δ|`. Units: `rhs` in m/s².
+pub fn robust_tightening(row: &mut BarrierRow, eps: f64) {
+    row.rhs -= eps;
+    row.robust = eps;
+    if let Some(end) = row.end.as_mut()
+        && end.direction != Vector2::zeros()
+    {
+        end.rhs -= eps;
     }
 }
 
@@ -360,6 +394,7 @@ fn row(
         b_dot,
         velocity_term: q,
         margin,
+        robust: 0.0,
         distance,
         required,
         end,

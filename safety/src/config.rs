@@ -5,6 +5,9 @@ use crate::barrier::Gains;
 use formation_core::SafetyError;
 use serde::{Deserialize, Serialize};
 
+/// The longest delay [periods] that [`CbfConfig::delay_periods`] compensates.
+pub const MAX_DELAY_PERIODS: u32 = 100;
+
 /// Settings of the barrier-certificate filter.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -52,6 +55,24 @@ pub struct CbfConfig {
     /// no barrier is violated by `υ_nom` are unaffected (`υ_nom` passes unchanged).
     /// Default 0 (off).
     pub right_hand_bias: f64,
+    /// The robust (input-to-state-safe) margin ε₀ [m/s²]: a bound on each robot's model
+    /// error `δ_i = ḧ_i − υ_i` that does not scale with its speed (gain errors of the
+    /// linearization (14), tool forces). Every barrier row is tightened by the bound
+    /// `ε_i + ε_j` on `|n·(δ_i − δ_j)|` (`ε_i` for an obstacle), with
+    /// `ε_i = ε₀ + ε_v |ḣ_i|` ([`robust_speed_gain`](Self::robust_speed_gain)), so that
+    /// `ψ ≥ 0` holds for the true `ḧ = υ + δ` whenever `|δ_i| ≤ ε_i` (see
+    /// [`barrier::robust_tightening`](crate::barrier::robust_tightening)). Default 0 (the
+    /// nominal model is trusted).
+    pub robust_margin: f64,
+    /// The speed-proportional part ε_v \[1/s\] of the robust margin: model errors that
+    /// grow with the robot's speed, as the friction terms `θ₄u`, `θ₆ω` of (7) do when `θ`
+    /// is off (±20 % of the Pioneer's θ gives `|δ| ≲ 1.0·|ḣ|`). Default 0.
+    pub robust_speed_gain: f64,
+    /// The measurement delay d [control periods] to compensate: when d > 0 the filter
+    /// predicts each robot's `h`, `ḣ` d periods ahead with the double integrator and the
+    /// `υ` it sent in the last d periods, and writes the barriers at the predicted state,
+    /// where its command will act. Default 0 (no prediction).
+    pub delay_periods: u32,
 }
 
 impl Default for CbfConfig {
@@ -66,6 +87,9 @@ impl Default for CbfConfig {
             tolerance: 1e-6,
             max_iterations: 50,
             right_hand_bias: 0.0,
+            robust_margin: 0.0,
+            robust_speed_gain: 0.0,
+            delay_periods: 0,
         }
     }
 }
@@ -128,6 +152,21 @@ impl CbfConfig {
                 "must be finite and ≥ 0",
             ));
         }
+        for (field, v) in [
+            ("robust_margin", self.robust_margin),
+            ("robust_speed_gain", self.robust_speed_gain),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(field, v, "must be finite and ≥ 0"));
+            }
+        }
+        if self.delay_periods > MAX_DELAY_PERIODS {
+            return Err(invalid(
+                "delay_periods",
+                f64::from(self.delay_periods),
+                "must be ≤ 100 (the prediction integrates the held commands of every period)",
+            ));
+        }
         if self.max_iterations == 0 {
             return Err(invalid("max_iterations", 0.0, "must be ≥ 1"));
         }
@@ -137,5 +176,11 @@ impl CbfConfig {
     /// The barrier gains of [`poles`](Self::poles).
     pub fn gains(&self) -> Gains {
         Gains::from_poles(self.poles[0], self.poles[1])
+    }
+
+    /// The robust margin `ε_i = ε₀ + ε_v |ḣ_i|` [m/s²] of a robot moving at `speed` [m/s]
+    /// ([`robust_margin`](Self::robust_margin), [`robust_speed_gain`](Self::robust_speed_gain)).
+    pub fn robust_bound(&self, speed: f64) -> f64 {
+        self.robust_margin + self.robust_speed_gain * speed
     }
 }

@@ -1,6 +1,6 @@
 //! [`CbfFilter`]: the barrier-certificate QP as a [`SafetyFilter`].
 
-use crate::barrier::{BarrierRow, Gains, Hold, obstacle_row, pair_row};
+use crate::barrier::{BarrierRow, Gains, Hold, obstacle_row, pair_row, robust_tightening};
 use crate::config::CbfConfig;
 use crate::neighbours::CellGrid;
 use crate::qp::{self, Kind, Pattern, Row, key, unkey};
@@ -34,6 +34,12 @@ pub struct CbfFilter {
     q: Vec<f64>,
     p_diag: Vec<f64>,
     pattern: Option<Pattern>,
+    /// The robots at the predicted state (delay compensation), reused every period.
+    predicted: Vec<SafetyRobot>,
+    /// The `υ` sent in the last `delay_periods` periods (`2n` each), a ring.
+    history: Vec<f64>,
+    /// The ring's oldest slot.
+    history_at: usize,
     started: bool,
     last_solved: bool,
     rebuilds: usize,
@@ -160,6 +166,9 @@ impl CbfFilter {
             q: Vec::new(),
             p_diag: Vec::new(),
             pattern: None,
+            predicted: Vec::new(),
+            history: Vec::new(),
+            history_at: 0,
             started: false,
             last_solved: false,
             rebuilds: 0,
@@ -274,10 +283,56 @@ impl CbfFilter {
         Ok(())
     }
 
-    /// The rows of one period into `self.rows` (sorted), with the report's geometry.
-    fn build_rows(&mut self, input: &SafetyInput<'_>, report: &mut SafetyReport) {
-        let robots = input.robots;
+    /// Predicts every robot `d = delay_periods` periods ahead into `self.predicted`: the
+    /// double integrator `ḧ = υ` from the measured `(h, ḣ)` with the `υ` sent in each of
+    /// the last d periods, oldest first (`h ← h + ḣT + ½υT²`, `ḣ ← ḣ + υT`); zeros before
+    /// d periods have been sent. `ψ`, the command map and the limits stay the measured ones.
+    fn predict(&mut self, input: &SafetyInput<'_>) {
+        let n = input.robots.len();
+        let d = self.config.delay_periods as usize;
+        if self.history.len() != 2 * n * d {
+            self.history.clear();
+            self.history.resize(2 * n * d, 0.0);
+            self.history_at = 0;
+        }
+        self.predicted.clear();
+        self.predicted.extend_from_slice(input.robots);
+        let t = input.period;
+        for k in 0..d {
+            let slot = (self.history_at + k) % d;
+            let u = &self.history[2 * n * slot..2 * n * (slot + 1)];
+            for (i, r) in self.predicted.iter_mut().enumerate() {
+                let a = Vector2::new(u[2 * i], u[2 * i + 1]);
+                r.h += r.h_dot * t + 0.5 * a * t * t;
+                r.h_dot += a * t;
+            }
+        }
+    }
+
+    /// Records the `υ` sent this period in the prediction's ring.
+    fn remember(&mut self, upsilon: &[f64]) {
+        let d = self.config.delay_periods as usize;
+        if d == 0 {
+            return;
+        }
+        let n2 = upsilon.len();
+        let slot = self.history_at;
+        self.history[n2 * slot..n2 * (slot + 1)].copy_from_slice(upsilon);
+        self.history_at = (slot + 1) % d;
+    }
+
+    /// The rows of one period into `self.rows` (sorted), with the report's geometry:
+    /// barriers at `robots` (measured, or predicted with delay compensation), clearances
+    /// of the `measured` robots.
+    fn build_rows(
+        &mut self,
+        input: &SafetyInput<'_>,
+        robots: &[SafetyRobot],
+        report: &mut SafetyReport,
+    ) {
+        let measured = input.robots;
         let n = robots.len();
+        let config = self.config;
         let sigma = (2 * n) as u32;
         let range = self.config.sensing_range;
         let gains = self.gains;
@@ -298,7 +353,8 @@ impl CbfFilter {
             |i, j| {
                 let (a, b) = (&robots[i], &robots[j]);
                 report.pairs += 1;
-                let clearance = body_clearance(a.h, a.psi, &a.body, b.h, b.psi, &b.body);
+                let (ma, mb) = (&measured[i], &measured[j]);
+                let clearance = body_clearance(ma.h, ma.psi, &ma.body, mb.h, mb.psi, &mb.body);
                 if clearance < report.min_pair_clearance {
                     report.min_pair_clearance = clearance;
                     report.closest_pair = Some(Constraint::Pair {
@@ -307,7 +363,7 @@ impl CbfFilter {
                     });
                 }
                 let required = pair_distance(&a.body, &b.body);
-                let Some(row) = pair_row(
+                let Some(mut row) = pair_row(
                     &gains,
                     hold_pair.as_ref(),
                     a.h,
@@ -321,6 +377,10 @@ impl CbfFilter {
                     report.min_barrier_gap = report.min_barrier_gap.min(-required);
                     return;
                 };
+                let eps = config.robust_bound(a.h_dot.norm()) + config.robust_bound(b.h_dot.norm());
+                if eps > 0.0 {
+                    robust_tightening(&mut row, eps);
+                }
                 note(&row, report);
                 let nrm = row.normal;
                 let (ci, cj) = (2 * i as u32, 2 * j as u32);
@@ -345,13 +405,14 @@ impl CbfFilter {
         );
 
         for (i, r) in robots.iter().enumerate() {
+            let m = &measured[i];
             for (k, o) in input.obstacles.iter().enumerate() {
                 let nearest = o.nearest(r.h);
                 if nearest.distance - o.inflation() > range {
                     continue;
                 }
                 report.obstacle_pairs += 1;
-                let clearance = o.body_clearance(r.h, r.psi, &r.body);
+                let clearance = o.body_clearance(m.h, m.psi, &m.body);
                 if clearance < report.min_obstacle_clearance {
                     report.min_obstacle_clearance = clearance;
                     report.closest_obstacle = Some(Constraint::Obstacle {
@@ -366,7 +427,7 @@ impl CbfFilter {
                     _ => None,
                 };
                 let required = o.required_distance(&r.body);
-                let Some(row) = obstacle_row(
+                let Some(mut row) = obstacle_row(
                     &gains,
                     hold_one.as_ref(),
                     r.h,
@@ -380,6 +441,10 @@ impl CbfFilter {
                     report.min_barrier_gap = report.min_barrier_gap.min(-required);
                     continue;
                 };
+                let eps = config.robust_bound(r.h_dot.norm());
+                if eps > 0.0 {
+                    robust_tightening(&mut row, eps);
+                }
                 note(&row, report);
                 let ci = 2 * i as u32;
                 rows.push(Row {
@@ -511,7 +576,14 @@ impl SafetyFilter for CbfFilter {
         let n = input.robots.len();
         let vars = 2 * n + 1;
         let mut report = SafetyReport::default();
-        self.build_rows(input, &mut report);
+        if self.config.delay_periods > 0 {
+            self.predict(input);
+            let predicted = std::mem::take(&mut self.predicted);
+            self.build_rows(input, &predicted, &mut report);
+            self.predicted = predicted;
+        } else {
+            self.build_rows(input, input.robots, &mut report);
+        }
 
         self.x_nom.clear();
         self.x_nom.extend_from_slice(input.nominal);
@@ -520,6 +592,7 @@ impl SafetyFilter for CbfFilter {
         if self.rows.iter().all(|r| r.dot(x_nom) <= r.rhs) {
             // υ_nom is feasible with σ = 0 and has cost 0: it is the QP's unique solution
             upsilon.copy_from_slice(input.nominal);
+            self.remember(upsilon);
             report.solve_time = started_at.elapsed();
             return Ok(report);
         }
@@ -612,6 +685,7 @@ impl SafetyFilter for CbfFilter {
             }
         }
         self.last_solved = true;
+        self.remember(upsilon);
         report.solve_time = started_at.elapsed();
         Ok(report)
     }
@@ -619,5 +693,7 @@ impl SafetyFilter for CbfFilter {
     fn reset(&mut self) {
         self.started = false;
         self.last_solved = false;
+        self.history.fill(0.0);
+        self.history_at = 0;
     }
 }

@@ -182,3 +182,156 @@ fn a_period_allocates_nothing_after_the_first() {
     fresh.filter(&input, &mut u).unwrap();
     assert!(allocations() > before);
 }
+
+/// Three robots: `z¹ = [x1, y1, x2 − x1, y2 − y1, x3 − x1, y3 − y1]` (a linear map, the
+/// generic dual-number path for J̄ r and J̄̇ z²).
+#[derive(Clone)]
+struct Offsets;
+impl formation_core::FormationMap for Offsets {
+    fn robot_count(&self) -> usize {
+        3
+    }
+    fn components(&self) -> Vec<formation_core::Component> {
+        use formation_core::{Component, ComponentKind};
+        ["x1", "y1", "dx2", "dy2", "dx3", "dy3"]
+            .iter()
+            .map(|n| Component::new(*n, ComponentKind::Position))
+            .collect()
+    }
+    fn forward<T: formation_core::Real>(
+        &self,
+        xi: &[T],
+        z: &mut [T],
+    ) -> Result<(), formation_core::FormationError> {
+        z[0] = xi[0];
+        z[1] = xi[1];
+        for k in 1..3 {
+            z[2 * k] = xi[2 * k] - xi[0];
+            z[2 * k + 1] = xi[2 * k + 1] - xi[1];
+        }
+        Ok(())
+    }
+    fn inverse<T: formation_core::Real>(
+        &self,
+        z: &[T],
+        xi: &mut [T],
+    ) -> Result<(), formation_core::FormationError> {
+        xi[0] = z[0];
+        xi[1] = z[1];
+        for k in 1..3 {
+            xi[2 * k] = z[0] + z[2 * k];
+            xi[2 * k + 1] = z[1] + z[2 * k + 1];
+        }
+        Ok(())
+    }
+}
+
+/// The whole period of a [`ControlLoop`](formation_core::ControlLoop) with the
+/// [`SafetyStage`](formation_core::SafetyStage): measurement, the formation law (31), the
+/// filter with the robust margin and delay compensation, (14) and the limits. Three
+/// Pioneers (with the plant integrated here, allocation-free) swap so that the filter
+/// must act. After the first period (and the first solve, which builds the QP) a period
+/// allocates nothing, except Clarabel's one
+/// timer allocation in a period that solves the QP; no other. (A period in which a pair
+/// enters the sensing range rebuilds the QP and allocates; the range here holds them all.)
+#[test]
+fn a_control_loop_period_with_the_filter_allocates_nothing_of_its_own() {
+    use formation_core::integrate::{RK4_SCRATCH, rk4_step};
+    use formation_core::safety::DeadlockConfig;
+    use formation_core::{
+        CentralizedController, ControlLoop, Dynamics, Gains, LoopConfig, PerComponent, Profile,
+        SafetyStage, Telemetry, TelemetryMap,
+    };
+    let p = preset("pioneer3dx-camera").unwrap();
+    let a = 0.12;
+    let model = p.robot(a).unwrap();
+    let c = |value: f64| Profile::ConstantRate { value, rate: 0.0 };
+    // robot 2 to the far side of robot 1, robot 3 across both
+    let desired = PerComponent(vec![c(0.0), c(0.0), c(-2.0), c(0.0), c(1.0), c(-1.2)]);
+    let controller = CentralizedController::new(
+        vec![model.clone(); 3],
+        Offsets,
+        Gains::Diagonal(vec![0.25; 6]),
+        Gains::Diagonal(vec![1.5; 6]),
+        Box::new(desired),
+    )
+    .unwrap();
+    let filter = CbfFilter::new(CbfConfig {
+        right_hand_bias: 0.3,
+        robust_margin: 0.05,
+        robust_speed_gain: 0.3,
+        delay_periods: 1,
+        // every pair and the obstacle stay in range: the QP's pattern is never rebuilt
+        sensing_range: 6.0,
+        ..CbfConfig::default()
+    })
+    .unwrap();
+    let body = Body::new(0.267, a).unwrap();
+    let stage = SafetyStage::new(
+        Box::new(filter),
+        vec![body; 3],
+        vec![Obstacle::circle([0.8, 2.5], 0.2)],
+        DeadlockConfig::default(),
+    )
+    .unwrap();
+    let period = 0.1;
+    let mut control = ControlLoop::new(
+        controller,
+        LoopConfig {
+            control_period: period,
+            saturate: true,
+        },
+    )
+    .unwrap()
+    .with_safety(stage)
+    .unwrap();
+    let mut x = [
+        [0.0, 0.0, 0.0, 0.0, 0.0],
+        [2.0, 0.05, std::f64::consts::PI, 0.0, 0.0],
+        [1.0, 1.2, -1.5, 0.0, 0.0],
+    ];
+    let mut tel = [Telemetry::default(); 3];
+    let mut scratch = [0.0; 5 * RK4_SCRATCH];
+    let (mut solved, mut passed) = (0, 0);
+    for k in 0..150 {
+        for (i, s) in x.iter().enumerate() {
+            tel[i] = model.telemetry(s);
+        }
+        let before = allocations();
+        let commands = control.update(k as f64 * period, &tel).unwrap();
+        let mut sent = [Command::default(); 3];
+        sent.copy_from_slice(commands);
+        let made = allocations() - before;
+        let report = *control.safety().unwrap().report();
+        if report.rebuilt {
+            // the QP's first solve builds it (allocates); never again
+            assert_eq!(solved, 0, "period {k} rebuilt the QP");
+        } else if k >= 1 {
+            let allowed = if report.active { CLARABEL_PER_SOLVE } else { 0 };
+            assert_eq!(
+                made, allowed,
+                "period {k} (active {}): {made} allocations",
+                report.active
+            );
+        }
+        solved += usize::from(report.active);
+        passed += usize::from(!report.active);
+        for (i, s) in x.iter_mut().enumerate() {
+            for _ in 0..10 {
+                rk4_step(
+                    |_, st, out| model.derivative(st, sent[i], &[0.0; 5], out),
+                    0.0,
+                    period / 10.0,
+                    s,
+                    &mut scratch,
+                );
+            }
+        }
+    }
+    assert!(
+        solved > 10 && passed > 10,
+        "solved {solved}, passed {passed}"
+    );
+    let monitor = control.safety().unwrap().monitor();
+    assert!(monitor.min_pair_clearance > 0.0, "{monitor:?}");
+}
