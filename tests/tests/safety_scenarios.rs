@@ -416,3 +416,40 @@ fn a_symmetric_head_on_pair_deadlocks_and_the_right_hand_bias_resolves_it() {
     );
     assert!(passed.min_pair_clearance > 0.0);
 }
+
+/// `scenarios/swap-uncertain.ron`'s robust margin is what keeps its seeded Monte Carlo
+/// apart: run 833 of `formation montecarlo scenarios/swap-uncertain.ron --seed 0` (±20 %
+/// θ, slip, noise, one period of delay) completes without contact, while the same run
+/// with the margin removed (`robust_margin`, `robust_speed_gain` = 0; all else equal)
+/// brings two bodies into contact.
+#[test]
+fn the_robust_margin_keeps_a_seeded_uncertain_swap_apart_and_its_mutant_collides() {
+    use formation_scenario::montecarlo::randomized;
+    let base = scenario("swap-uncertain.ron");
+    let run = |sc: &Scenario| {
+        let r = run_scenario(sc, None).unwrap_or_else(|e| panic!("{e}"));
+        let s = r.summary.safety.clone().expect("safety summary");
+        (
+            s.min_body_distance.unwrap(),
+            s.collision,
+            r.summary.within_bounds,
+        )
+    };
+    let FilterSpec::Cbf(config) = base.safety.as_ref().unwrap().filter.clone() else {
+        panic!("swap-uncertain.ron uses the CBF filter");
+    };
+    assert!(config.robust_margin > 0.0 && config.robust_speed_gain > 0.0);
+    let (d, collision, within) = run(&randomized(&base, 0, 833).unwrap());
+    assert!(!collision && d > 0.1, "with the margin: {d} m");
+    assert_eq!(within, Some(true), "the swap did not complete");
+    let mutant = with_filter(
+        base,
+        FilterSpec::Cbf(CbfConfig {
+            robust_margin: 0.0,
+            robust_speed_gain: 0.0,
+            ..config
+        }),
+    );
+    let (d, collision, _) = run(&randomized(&mutant, 0, 833).unwrap());
+    assert!(collision && d < 0.0, "without the margin: {d} m");
+}
