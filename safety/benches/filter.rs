@@ -129,6 +129,13 @@ fn filter_step(c: &mut Criterion) {
                 },
             ),
             ("hold margin", held),
+            (
+                "pruned",
+                CbfConfig {
+                    prune_redundant: true,
+                    ..plain
+                },
+            ),
         ],
     );
 
@@ -145,7 +152,17 @@ fn filter_step(c: &mut Criterion) {
         &robots,
         &nominal,
         &walls,
-        &[("default", range(plain)), ("hold margin", range(held))],
+        &[
+            ("default", range(plain)),
+            ("hold margin", range(held)),
+            (
+                "pruned",
+                range(CbfConfig {
+                    prune_redundant: true,
+                    ..plain
+                }),
+            ),
+        ],
     );
 }
 

@@ -73,6 +73,14 @@ pub struct CbfConfig {
     /// `υ` it sent in the last d periods, and writes the barriers at the predicted state,
     /// where its command will act. Default 0 (no prediction).
     pub delay_periods: u32,
+    /// Leave out the barrier rows that every admissible `υ` meets: a pair row
+    /// `−n·(υ_i − υ_j) − σ ≤ rhs` with `rhs ≥ U_i + U_j`, where `U_i` bounds `|υ_i|` over
+    /// robot i's own command-limit rows (the parallelogram `lo ≤ M υ + c ≤ hi` of its
+    /// `u_ref`, `ω_ref` windows, and `√2·A` with `accel_max`); an obstacle row with
+    /// `rhs ≥ U_i`. Since `−n·α ≤ |α| ≤ U_i + U_j` on the feasible set, the QP and its
+    /// solution are unchanged (up to the solver's tolerance) and smaller. Default off (the
+    /// solver's path, and so its last digits, differ).
+    pub prune_redundant: bool,
 }
 
 impl Default for CbfConfig {
@@ -90,6 +98,7 @@ impl Default for CbfConfig {
             robust_margin: 0.0,
             robust_speed_gain: 0.0,
             delay_periods: 0,
+            prune_redundant: false,
         }
     }
 }

@@ -1,6 +1,6 @@
 //! [`CbfFilter`]: the barrier-certificate QP as a [`SafetyFilter`].
 
-use crate::barrier::{BarrierRow, Gains, Hold, obstacle_row, pair_row, robust_tightening};
+use crate::barrier::{BarrierRow, EndRow, Gains, Hold, obstacle_row, pair_row, robust_tightening};
 use crate::config::CbfConfig;
 use crate::neighbours::CellGrid;
 use crate::qp::{self, Kind, Pattern, Row, key, unkey};
@@ -40,6 +40,9 @@ pub struct CbfFilter {
     history: Vec<f64>,
     /// The ring's oldest slot.
     history_at: usize,
+    /// Per robot, the bound `U_i` on `|υ_i|` from its limit rows (∞ without one), for
+    /// [`CbfConfig::prune_redundant`].
+    reach: Vec<f64>,
     started: bool,
     last_solved: bool,
     rebuilds: usize,
@@ -169,6 +172,7 @@ impl CbfFilter {
             predicted: Vec::new(),
             history: Vec::new(),
             history_at: 0,
+            reach: Vec::new(),
             started: false,
             last_solved: false,
             rebuilds: 0,
@@ -338,8 +342,21 @@ impl CbfFilter {
         let gains = self.gains;
         let hold_pair = self.hold(input.period, 2);
         let hold_one = self.hold(input.period, 1);
-        let Self { grid, rows, .. } = self;
+        let Self {
+            grid, rows, reach, ..
+        } = self;
         rows.clear();
+        reach.clear();
+        if config.prune_redundant {
+            reach.extend(
+                robots
+                    .iter()
+                    .map(|r| accel_reach(r, input.period, config.accel_max)),
+            );
+        } else {
+            reach.resize(n, f64::INFINITY);
+        }
+        let reach = &*reach;
         let note = |row: &BarrierRow, report: &mut SafetyReport| {
             report.min_barrier_gap = report.min_barrier_gap.min(row.distance - row.required);
             if !row.start_condition_holds(&gains) {
@@ -384,14 +401,19 @@ impl CbfFilter {
                 note(&row, report);
                 let nrm = row.normal;
                 let (ci, cj) = (2 * i as u32, 2 * j as u32);
-                rows.push(Row {
-                    key: key(Kind::Pair, i, j),
-                    cols: [ci, ci + 1, cj, cj + 1, sigma],
-                    coef: [-nrm.x, -nrm.y, nrm.x, nrm.y, -1.0],
-                    len: 5,
-                    rhs: row.rhs,
-                });
-                if let Some(end) = row.end {
+                let bound = reach[i] + reach[j];
+                if row.rhs < bound {
+                    rows.push(Row {
+                        key: key(Kind::Pair, i, j),
+                        cols: [ci, ci + 1, cj, cj + 1, sigma],
+                        coef: [-nrm.x, -nrm.y, nrm.x, nrm.y, -1.0],
+                        len: 5,
+                        rhs: row.rhs,
+                    });
+                }
+                if let Some(end) = row.end
+                    && !redundant(&end, bound)
+                {
                     let g = end.direction;
                     rows.push(Row {
                         key: key(Kind::PairEnd, i, j),
@@ -447,14 +469,18 @@ impl CbfFilter {
                 }
                 note(&row, report);
                 let ci = 2 * i as u32;
-                rows.push(Row {
-                    key: key(Kind::Obstacle, i, k),
-                    cols: [ci, ci + 1, sigma, 0, 0],
-                    coef: [-row.normal.x, -row.normal.y, -1.0, 0.0, 0.0],
-                    len: 3,
-                    rhs: row.rhs,
-                });
-                if let Some(end) = row.end {
+                if row.rhs < reach[i] {
+                    rows.push(Row {
+                        key: key(Kind::Obstacle, i, k),
+                        cols: [ci, ci + 1, sigma, 0, 0],
+                        coef: [-row.normal.x, -row.normal.y, -1.0, 0.0, 0.0],
+                        len: 3,
+                        rhs: row.rhs,
+                    });
+                }
+                if let Some(end) = row.end
+                    && !redundant(&end, reach[i])
+                {
                     let g = end.direction;
                     rows.push(Row {
                         key: key(Kind::ObstacleEnd, i, k),
@@ -498,6 +524,74 @@ impl CbfFilter {
     }
 }
 
+/// Whether the end-of-hold row `−ĝ·α − σ ≤ rhs` holds for every `|α| ≤ bound` (and
+/// `σ ≥ 0`): `rhs ≥ bound`, or `rhs ≥ 0` for a row that does not depend on `α`.
+fn redundant(end: &EndRow, bound: f64) -> bool {
+    if end.direction == Vector2::zeros() {
+        end.rhs >= 0.0
+    } else {
+        end.rhs >= bound
+    }
+}
+
+/// The window `[lo, hi]` of command channel `ch` (0 `u_ref`, 1 `ω_ref`, 2 `v_ref`) of `r`:
+/// the speed window met with the rate window around the previous command; when they do
+/// not meet, the rate window (`false`: the limits cannot both hold). `None` for a channel
+/// without limits.
+fn window(r: &SafetyRobot, ch: usize, period: f64) -> Option<(f64, f64, bool)> {
+    let l = &r.limits;
+    let prev = r.previous;
+    let (speed, rate, previous) = match ch {
+        0 => (l.u_max, l.du_max, prev.map(|p| p.u_ref)),
+        1 => (l.w_max, l.dw_max, prev.map(|p| p.w_ref)),
+        _ => (l.v_max, None, prev.map(|p| p.v_ref)),
+    };
+    if speed.is_infinite() && rate.is_none() {
+        return None;
+    }
+    let (lo, hi) = (-speed, speed);
+    if let (Some(rate), Some(p)) = (rate, previous) {
+        let (wlo, whi) = (p - rate * period, p + rate * period);
+        if lo.max(wlo) <= hi.min(whi) {
+            return Some((lo.max(wlo), hi.min(whi), true));
+        }
+        return Some((wlo, whi, false));
+    }
+    Some((lo, hi, true))
+}
+
+/// A bound `U` [m/s²] on `|υ|` over robot `r`'s limit rows: with finite windows on
+/// `u_ref` and `ω_ref` and an invertible `[M_u; M_ω]`, `υ` lies in the parallelogram
+/// `lo ≤ M υ + c ≤ hi` and `U` is its largest vertex norm `|M⁻¹(w − c)|` over the four
+/// corners `w` of the window box; with `accel_max` also `U ≤ √2·A`. Infinite otherwise.
+fn accel_reach(r: &SafetyRobot, period: f64, accel_max: f64) -> f64 {
+    let cap = std::f64::consts::SQRT_2 * accel_max;
+    let (Some((ulo, uhi, _)), Some((wlo, whi, _))) = (window(r, 0, period), window(r, 1, period))
+    else {
+        return cap;
+    };
+    if !(ulo.is_finite() && uhi.is_finite() && wlo.is_finite() && whi.is_finite()) {
+        return cap;
+    }
+    let (mu, mw) = (r.map.m[0], r.map.m[1]);
+    let det = mu[0] * mw[1] - mu[1] * mw[0];
+    let scale = (mu[0].hypot(mu[1]) * mw[0].hypot(mw[1])).max(f64::MIN_POSITIVE);
+    if det.abs() <= 1e-9 * scale {
+        return cap;
+    }
+    let mut u: f64 = 0.0;
+    for a in [ulo, uhi] {
+        for b in [wlo, whi] {
+            let (p, q) = (a - r.map.c[0], b - r.map.c[1]);
+            // [M_u; M_ω]⁻¹ (p, q) by Cramer's rule
+            let x = (p * mw[1] - q * mu[1]) / det;
+            let y = (q * mu[0] - p * mw[0]) / det;
+            u = u.max(x.hypot(y));
+        }
+    }
+    u.min(cap)
+}
+
 /// The rows `lo ≤ M_r υ + c_r ≤ hi` of robot `i`'s command channels, normalized by `|M_r|`.
 ///
 /// `[lo, hi]` is the speed window `[−max, max]` met with the rate window
@@ -510,27 +604,13 @@ fn limit_rows(
     rows: &mut Vec<Row>,
     report: &mut SafetyReport,
 ) {
-    let l = &r.limits;
-    let prev = r.previous;
-    let channels = [
-        (l.u_max, l.du_max, prev.map(|p| p.u_ref)),
-        (l.w_max, l.dw_max, prev.map(|p| p.w_ref)),
-        (l.v_max, None, prev.map(|p| p.v_ref)),
-    ];
     let ci = 2 * i as u32;
-    for (ch, (speed, rate, previous)) in channels.into_iter().enumerate() {
-        if speed.is_infinite() && rate.is_none() {
+    for ch in 0..3 {
+        let Some((lo, hi, meet)) = window(r, ch, period) else {
             continue;
-        }
-        let (mut lo, mut hi) = (-speed, speed);
-        if let (Some(rate), Some(p)) = (rate, previous) {
-            let (wlo, whi) = (p - rate * period, p + rate * period);
-            if lo.max(wlo) <= hi.min(whi) {
-                (lo, hi) = (lo.max(wlo), hi.min(whi));
-            } else {
-                report.unenforceable_limits += 1;
-                (lo, hi) = (wlo, whi);
-            }
+        };
+        if !meet {
+            report.unenforceable_limits += 1;
         }
         let m = Vector2::from(r.map.m[ch]);
         let c = r.map.c[ch];

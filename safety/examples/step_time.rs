@@ -1,0 +1,113 @@
+//! The time of one filter step per step, as the criterion bench `filter` shapes it (10
+//! Pioneers, all 45 pairs in range; or 50 on a grid with a wall), measured step by step so
+//! that a loaded machine's preemptions show in the tail, not the median:
+//! `cargo run --release -p formation-safety --example step_time -- N STEPS [TOLERANCE]`
+//! with `N` 10 or 50; `PRUNE=1` sets `prune_redundant`. Prints the interior-point
+//! iterations, the QP's rows and the median and minimum step time. Under
+//! `perf stat -e task-clock` the CPU time per step is the task clock over STEPS.
+use formation_core::nalgebra::Vector2;
+use formation_core::safety::{Body, SafetyRobot};
+use formation_core::{Command, CommandLimits, Obstacle, SafetyFilter, SafetyInput};
+use formation_safety::{CbfConfig, CbfFilter};
+use robots::Unicycle;
+use robots::presets::preset;
+use std::hint::black_box;
+/// `n` Pioneers on a grid of `cols` columns, `spacing` apart, moving inward, with the
+/// nominal pulling them to the centre.
+fn team(n: usize, cols: usize, spacing: f64) -> (Vec<SafetyRobot>, Vec<f64>) {
+    let theta = preset("pioneer3dx-camera").unwrap().theta;
+    let limits = CommandLimits {
+        u_max: 0.75,
+        w_max: 1.745,
+        v_max: f64::INFINITY,
+        du_max: Some(3.0),
+        dw_max: Some(17.45),
+    };
+    let a = 0.15;
+    let model = Unicycle::new(theta, a, limits).unwrap();
+    let body = Body::new(0.25, a).unwrap();
+    let rows = n.div_ceil(cols);
+    let centre = Vector2::new((cols - 1) as f64, (rows - 1) as f64) * (spacing / 2.0);
+    let mut robots = Vec::new();
+    let mut nominal = Vec::new();
+    for i in 0..n {
+        let h = Vector2::new((i % cols) as f64, (i / cols) as f64) * spacing;
+        let inward = centre - h;
+        let psi = inward.y.atan2(inward.x) + 0.1 * (i as f64).sin();
+        let x = [h.x, h.y, psi, 0.25, 0.05 * (i as f64).cos()];
+        robots.push(SafetyRobot::from_model(
+            &model,
+            &x,
+            body,
+            Some(Command::new(0.25, 0.0)),
+        ));
+        let acc = 0.8 * inward;
+        nominal.extend([acc.x, acc.y]);
+    }
+    (robots, nominal)
+}
+
+/// Runs the steps and prints the figures.
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |k: usize| args.get(k).and_then(|s| s.parse::<f64>().ok());
+    let (Some(n), Some(steps)) = (arg(1), arg(2)) else {
+        eprintln!("usage: step_time N STEPS [TOLERANCE]   (N = 10 or 50, STEPS ≥ 1)");
+        std::process::exit(2);
+    };
+    let (n, steps) = (n as usize, steps as usize);
+    if !(n == 10 || n == 50) || steps == 0 {
+        eprintln!("step_time: N must be 10 or 50 and STEPS ≥ 1 (got {n}, {steps})");
+        std::process::exit(2);
+    }
+    let tol = arg(3).unwrap_or(1e-6);
+    let (robots, nominal, range, walls) = if n == 10 {
+        let (r, nm) = team(10, 5, 0.9);
+        (r, nm, 5.0, vec![])
+    } else {
+        let (r, nm) = team(50, 10, 1.2);
+        (
+            r,
+            nm,
+            2.5,
+            vec![Obstacle::segment([-1.0, -1.0], [11.8, -1.0])],
+        )
+    };
+    let config = CbfConfig {
+        sensing_range: range,
+        tolerance: tol,
+        prune_redundant: std::env::var("PRUNE").is_ok(),
+        ..CbfConfig::default()
+    };
+    let mut f = match CbfFilter::new(config) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("step_time: {e}");
+            std::process::exit(2);
+        }
+    };
+    let mut u = vec![0.0; 2 * n];
+    let input = SafetyInput {
+        robots: &robots,
+        obstacles: &walls,
+        nominal: &nominal,
+        period: 0.1,
+    };
+    let r = f.filter(&input, &mut u).unwrap();
+    let mut times = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        let t = std::time::Instant::now();
+        black_box(f.filter(black_box(&input), &mut u).unwrap());
+        times.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    times.sort_by(f64::total_cmp);
+    println!(
+        "n {n} iters {} rows {} median {:.1} us min {:.1} us u0 {:.9} {:.9}",
+        r.iterations,
+        f.last_qp().map_or(0, |q| q.b.len()),
+        times[steps / 2],
+        times[0],
+        u[0],
+        u[1]
+    );
+}
