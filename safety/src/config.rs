@@ -5,7 +5,7 @@ use crate::barrier::Gains;
 use formation_core::SafetyError;
 use serde::{Deserialize, Serialize};
 
-/// The longest delay [periods] that [`CbfConfig::delay_periods`] compensates.
+/// The longest delay \[periods\] that [`CbfConfig::delay_periods`] compensates.
 pub const MAX_DELAY_PERIODS: u32 = 100;
 
 /// Settings of the barrier-certificate filter.

@@ -75,6 +75,25 @@
 //! slip, noise and delay are not in either bound and must be measured (the closed-loop
 //! tests with the Pioneer's dynamics (7), and Monte Carlo).
 //!
+//! ## Model error and delay
+//! The argument above is for the nominal model (14). On a robot whose θ is off, that slips
+//! or that is measured late, `ḧ_i = υ_i + δ_i`. With a bound `|δ_i| ≤ ε_i`, the true
+//! `b̈` is the nominal one plus `2dp·(δ_i − δ_j) ≥ −2|dp|(ε_i + ε_j)`, so every pair row
+//! tightened by `ε_i + ε_j` (an obstacle row by `ε_i`) gives `ψ ≥ 0` for the *true* motion
+//! and the invariance argument holds as it stands (a robust CBF; without the tightening the
+//! set that stays invariant is the larger input-to-state-safe `{b ≥ −2|dp|ε̄/k₀}` of
+//! Kolathaya & Ames, IEEE L-CSS 2019) ([`barrier::robust_tightening`]). The filter uses
+//! `ε_i = ε₀ + ε_v|ḣ_i|` ([`CbfConfig::robust_margin`], [`CbfConfig::robust_speed_gain`]):
+//! the part of a θ mismatch that the linearization (14) leaves is a velocity feedback,
+//! `ḧ − υ ≈ R(ψ)[(θ₄ⁿ − θ₄)/θ₁·u; a(θ₆ⁿ − θ₆)/θ₂·ω]` plus a gain error `(θ₁ⁿ/θ₁ − 1)` on υ,
+//! so `|δ| ≲ 1.0·|ḣ| + 0.25|υ|` for ±20 % of the Pioneer's θ; `ε₀` covers the gain part
+//! for the accelerations used and the slip forces. With a measurement delay of d periods,
+//! [`CbfConfig::delay_periods`] writes the barriers at the state predicted with the
+//! double integrator and the `υ` sent in the last d periods (exact for `ḧ = υ`; on a
+//! Pioneer the delayed velocities inside (14) are a larger error than the positions, and
+//! on `scenarios/swap-uncertain.ron` the prediction alone made contacts more frequent,
+//! 15 against 2 in 1000 runs: there the margin, not the prediction, is what works).
+//!
 //! # The QP
 //! Decision `x = [υ_1; …; υ_n; σ]`:
 //!
@@ -102,7 +121,9 @@
 //! Pairs within the sensing range are found by a hashed uniform grid
 //! ([`neighbours::CellGrid`]), so the QP has `2n + 1` variables and
 //! `pairs in range + robot–obstacle pairs in range + 4·(limited channels) + 4n + 1` rows,
-//! never the `n(n−1)/2` pairs of a team. The sparsity pattern is kept and the solver
+//! never the `n(n−1)/2` pairs of a team. With [`CbfConfig::prune_redundant`] the rows
+//! that every `υ` within the robots' own limit rows meets are left out as well (exact:
+//! the solution does not change beyond the solver's tolerance; a quarter less time). The sparsity pattern is kept and the solver
 //! updated in place while the set of rows is unchanged or shrinks (the missing rows become
 //! `0·x ≤ 1`); it is rebuilt when a new pair enters the range ([`qp`]). A period that does
 //! not rebuild allocates nothing of its own; Clarabel 0.11's `solve()` makes one small
