@@ -402,7 +402,7 @@ impl CbfFilter {
                 let nrm = row.normal;
                 let (ci, cj) = (2 * i as u32, 2 * j as u32);
                 let bound = reach[i] + reach[j];
-                if row.rhs < bound {
+                if needed(row.rhs, bound) {
                     rows.push(Row {
                         key: key(Kind::Pair, i, j),
                         cols: [ci, ci + 1, cj, cj + 1, sigma],
@@ -469,7 +469,7 @@ impl CbfFilter {
                 }
                 note(&row, report);
                 let ci = 2 * i as u32;
-                if row.rhs < reach[i] {
+                if needed(row.rhs, reach[i]) {
                     rows.push(Row {
                         key: key(Kind::Obstacle, i, k),
                         cols: [ci, ci + 1, sigma, 0, 0],
@@ -524,10 +524,21 @@ impl CbfFilter {
     }
 }
 
+/// Whether the barrier row `−n·α − σ ≤ rhs` is needed when `|α| ≤ bound` on the
+/// feasible set: always for an infinite `bound` (no pruning, or a robot without limits),
+/// else when `rhs < bound` (a NaN `rhs` is kept, for the solver to report).
+fn needed(rhs: f64, bound: f64) -> bool {
+    bound.is_infinite() || rhs.is_nan() || rhs < bound
+}
+
 /// Whether the end-of-hold row `−ĝ·α − σ ≤ rhs` holds for every `|α| ≤ bound` (and
 /// `σ ≥ 0`): `rhs ≥ bound`, or `rhs ≥ 0` for a row that does not depend on `α`.
+/// Never for an infinite `bound` (no pruning, or a robot without limits): the row is then
+/// kept as it is.
 fn redundant(end: &EndRow, bound: f64) -> bool {
-    if end.direction == Vector2::zeros() {
+    if bound.is_infinite() {
+        false
+    } else if end.direction == Vector2::zeros() {
         end.rhs >= 0.0
     } else {
         end.rhs >= bound
