@@ -1,6 +1,6 @@
 //! [`CbfFilter`]: the barrier-certificate QP as a [`SafetyFilter`].
 
-use crate::barrier::{BarrierRow, Gains, Hold, obstacle_row, pair_row};
+use crate::barrier::{BarrierRow, EndRow, Gains, Hold, obstacle_row, pair_row, robust_tightening};
 use crate::config::CbfConfig;
 use crate::neighbours::CellGrid;
 use crate::qp::{self, Kind, Pattern, Row, key, unkey};
@@ -34,6 +34,15 @@ pub struct CbfFilter {
     q: Vec<f64>,
     p_diag: Vec<f64>,
     pattern: Option<Pattern>,
+    /// The robots at the predicted state (delay compensation), reused every period.
+    predicted: Vec<SafetyRobot>,
+    /// The `υ` sent in the last `delay_periods` periods (`2n` each), a ring.
+    history: Vec<f64>,
+    /// The ring's oldest slot.
+    history_at: usize,
+    /// Per robot, the bound `U_i` on `|υ_i|` from its limit rows (∞ without one), for
+    /// [`CbfConfig::prune_redundant`].
+    reach: Vec<f64>,
     started: bool,
     last_solved: bool,
     rebuilds: usize,
@@ -160,6 +169,10 @@ impl CbfFilter {
             q: Vec::new(),
             p_diag: Vec::new(),
             pattern: None,
+            predicted: Vec::new(),
+            history: Vec::new(),
+            history_at: 0,
+            reach: Vec::new(),
             started: false,
             last_solved: false,
             rebuilds: 0,
@@ -274,17 +287,76 @@ impl CbfFilter {
         Ok(())
     }
 
-    /// The rows of one period into `self.rows` (sorted), with the report's geometry.
-    fn build_rows(&mut self, input: &SafetyInput<'_>, report: &mut SafetyReport) {
-        let robots = input.robots;
+    /// Predicts every robot `d = delay_periods` periods ahead into `self.predicted`: the
+    /// double integrator `ḧ = υ` from the measured `(h, ḣ)` with the `υ` sent in each of
+    /// the last d periods, oldest first (`h ← h + ḣT + ½υT²`, `ḣ ← ḣ + υT`); zeros before
+    /// d periods have been sent. `ψ`, the command map and the limits stay the measured ones.
+    fn predict(&mut self, input: &SafetyInput<'_>) {
+        let n = input.robots.len();
+        let d = self.config.delay_periods as usize;
+        if self.history.len() != 2 * n * d {
+            self.history.clear();
+            self.history.resize(2 * n * d, 0.0);
+            self.history_at = 0;
+        }
+        self.predicted.clear();
+        self.predicted.extend_from_slice(input.robots);
+        let t = input.period;
+        for k in 0..d {
+            let slot = (self.history_at + k) % d;
+            let u = &self.history[2 * n * slot..2 * n * (slot + 1)];
+            for (i, r) in self.predicted.iter_mut().enumerate() {
+                let a = Vector2::new(u[2 * i], u[2 * i + 1]);
+                r.h += r.h_dot * t + 0.5 * a * t * t;
+                r.h_dot += a * t;
+            }
+        }
+    }
+
+    /// Records the `υ` sent this period in the prediction's ring.
+    fn remember(&mut self, upsilon: &[f64]) {
+        let d = self.config.delay_periods as usize;
+        if d == 0 {
+            return;
+        }
+        let n2 = upsilon.len();
+        let slot = self.history_at;
+        self.history[n2 * slot..n2 * (slot + 1)].copy_from_slice(upsilon);
+        self.history_at = (slot + 1) % d;
+    }
+
+    /// The rows of one period into `self.rows` (sorted), with the report's geometry:
+    /// barriers at `robots` (measured, or predicted with delay compensation), clearances
+    /// of the `measured` robots.
+    fn build_rows(
+        &mut self,
+        input: &SafetyInput<'_>,
+        robots: &[SafetyRobot],
+        report: &mut SafetyReport,
+    ) {
+        let measured = input.robots;
         let n = robots.len();
+        let config = self.config;
         let sigma = (2 * n) as u32;
         let range = self.config.sensing_range;
         let gains = self.gains;
         let hold_pair = self.hold(input.period, 2);
         let hold_one = self.hold(input.period, 1);
-        let Self { grid, rows, .. } = self;
+        let Self {
+            grid, rows, reach, ..
+        } = self;
         rows.clear();
+        reach.clear();
+        if config.prune_redundant {
+            reach.extend(
+                robots
+                    .iter()
+                    .map(|r| accel_reach(r, input.period, config.accel_max)),
+            );
+        } else {
+            reach.resize(n, f64::INFINITY);
+        }
+        let reach = &*reach;
         let note = |row: &BarrierRow, report: &mut SafetyReport| {
             report.min_barrier_gap = report.min_barrier_gap.min(row.distance - row.required);
             if !row.start_condition_holds(&gains) {
@@ -298,7 +370,8 @@ impl CbfFilter {
             |i, j| {
                 let (a, b) = (&robots[i], &robots[j]);
                 report.pairs += 1;
-                let clearance = body_clearance(a.h, a.psi, &a.body, b.h, b.psi, &b.body);
+                let (ma, mb) = (&measured[i], &measured[j]);
+                let clearance = body_clearance(ma.h, ma.psi, &ma.body, mb.h, mb.psi, &mb.body);
                 if clearance < report.min_pair_clearance {
                     report.min_pair_clearance = clearance;
                     report.closest_pair = Some(Constraint::Pair {
@@ -307,7 +380,7 @@ impl CbfFilter {
                     });
                 }
                 let required = pair_distance(&a.body, &b.body);
-                let Some(row) = pair_row(
+                let Some(mut row) = pair_row(
                     &gains,
                     hold_pair.as_ref(),
                     a.h,
@@ -321,17 +394,26 @@ impl CbfFilter {
                     report.min_barrier_gap = report.min_barrier_gap.min(-required);
                     return;
                 };
+                let eps = config.robust_bound(a.h_dot.norm()) + config.robust_bound(b.h_dot.norm());
+                if eps > 0.0 {
+                    robust_tightening(&mut row, eps);
+                }
                 note(&row, report);
                 let nrm = row.normal;
                 let (ci, cj) = (2 * i as u32, 2 * j as u32);
-                rows.push(Row {
-                    key: key(Kind::Pair, i, j),
-                    cols: [ci, ci + 1, cj, cj + 1, sigma],
-                    coef: [-nrm.x, -nrm.y, nrm.x, nrm.y, -1.0],
-                    len: 5,
-                    rhs: row.rhs,
-                });
-                if let Some(end) = row.end {
+                let bound = reach[i] + reach[j];
+                if needed(row.rhs, bound) {
+                    rows.push(Row {
+                        key: key(Kind::Pair, i, j),
+                        cols: [ci, ci + 1, cj, cj + 1, sigma],
+                        coef: [-nrm.x, -nrm.y, nrm.x, nrm.y, -1.0],
+                        len: 5,
+                        rhs: row.rhs,
+                    });
+                }
+                if let Some(end) = row.end
+                    && !redundant(&end, bound)
+                {
                     let g = end.direction;
                     rows.push(Row {
                         key: key(Kind::PairEnd, i, j),
@@ -345,13 +427,14 @@ impl CbfFilter {
         );
 
         for (i, r) in robots.iter().enumerate() {
+            let m = &measured[i];
             for (k, o) in input.obstacles.iter().enumerate() {
                 let nearest = o.nearest(r.h);
                 if nearest.distance - o.inflation() > range {
                     continue;
                 }
                 report.obstacle_pairs += 1;
-                let clearance = o.body_clearance(r.h, r.psi, &r.body);
+                let clearance = o.body_clearance(m.h, m.psi, &m.body);
                 if clearance < report.min_obstacle_clearance {
                     report.min_obstacle_clearance = clearance;
                     report.closest_obstacle = Some(Constraint::Obstacle {
@@ -366,7 +449,7 @@ impl CbfFilter {
                     _ => None,
                 };
                 let required = o.required_distance(&r.body);
-                let Some(row) = obstacle_row(
+                let Some(mut row) = obstacle_row(
                     &gains,
                     hold_one.as_ref(),
                     r.h,
@@ -380,16 +463,24 @@ impl CbfFilter {
                     report.min_barrier_gap = report.min_barrier_gap.min(-required);
                     continue;
                 };
+                let eps = config.robust_bound(r.h_dot.norm());
+                if eps > 0.0 {
+                    robust_tightening(&mut row, eps);
+                }
                 note(&row, report);
                 let ci = 2 * i as u32;
-                rows.push(Row {
-                    key: key(Kind::Obstacle, i, k),
-                    cols: [ci, ci + 1, sigma, 0, 0],
-                    coef: [-row.normal.x, -row.normal.y, -1.0, 0.0, 0.0],
-                    len: 3,
-                    rhs: row.rhs,
-                });
-                if let Some(end) = row.end {
+                if needed(row.rhs, reach[i]) {
+                    rows.push(Row {
+                        key: key(Kind::Obstacle, i, k),
+                        cols: [ci, ci + 1, sigma, 0, 0],
+                        coef: [-row.normal.x, -row.normal.y, -1.0, 0.0, 0.0],
+                        len: 3,
+                        rhs: row.rhs,
+                    });
+                }
+                if let Some(end) = row.end
+                    && !redundant(&end, reach[i])
+                {
                     let g = end.direction;
                     rows.push(Row {
                         key: key(Kind::ObstacleEnd, i, k),
@@ -433,6 +524,85 @@ impl CbfFilter {
     }
 }
 
+/// Whether the barrier row `−n·α − σ ≤ rhs` is needed when `|α| ≤ bound` on the
+/// feasible set: always for an infinite `bound` (no pruning, or a robot without limits),
+/// else when `rhs < bound` (a NaN `rhs` is kept, for the solver to report).
+fn needed(rhs: f64, bound: f64) -> bool {
+    bound.is_infinite() || rhs.is_nan() || rhs < bound
+}
+
+/// Whether the end-of-hold row `−ĝ·α − σ ≤ rhs` holds for every `|α| ≤ bound` (and
+/// `σ ≥ 0`): `rhs ≥ bound`, or `rhs ≥ 0` for a row that does not depend on `α`.
+/// Never for an infinite `bound` (no pruning, or a robot without limits): the row is then
+/// kept as it is.
+fn redundant(end: &EndRow, bound: f64) -> bool {
+    if bound.is_infinite() {
+        false
+    } else if end.direction == Vector2::zeros() {
+        end.rhs >= 0.0
+    } else {
+        end.rhs >= bound
+    }
+}
+
+/// The window `[lo, hi]` of command channel `ch` (0 `u_ref`, 1 `ω_ref`, 2 `v_ref`) of `r`:
+/// the speed window met with the rate window around the previous command; when they do
+/// not meet, the rate window (`false`: the limits cannot both hold). `None` for a channel
+/// without limits.
+fn window(r: &SafetyRobot, ch: usize, period: f64) -> Option<(f64, f64, bool)> {
+    let l = &r.limits;
+    let prev = r.previous;
+    let (speed, rate, previous) = match ch {
+        0 => (l.u_max, l.du_max, prev.map(|p| p.u_ref)),
+        1 => (l.w_max, l.dw_max, prev.map(|p| p.w_ref)),
+        _ => (l.v_max, None, prev.map(|p| p.v_ref)),
+    };
+    if speed.is_infinite() && rate.is_none() {
+        return None;
+    }
+    let (lo, hi) = (-speed, speed);
+    if let (Some(rate), Some(p)) = (rate, previous) {
+        let (wlo, whi) = (p - rate * period, p + rate * period);
+        if lo.max(wlo) <= hi.min(whi) {
+            return Some((lo.max(wlo), hi.min(whi), true));
+        }
+        return Some((wlo, whi, false));
+    }
+    Some((lo, hi, true))
+}
+
+/// A bound `U` [m/s²] on `|υ|` over robot `r`'s limit rows: with finite windows on
+/// `u_ref` and `ω_ref` and an invertible `[M_u; M_ω]`, `υ` lies in the parallelogram
+/// `lo ≤ M υ + c ≤ hi` and `U` is its largest vertex norm `|M⁻¹(w − c)|` over the four
+/// corners `w` of the window box; with `accel_max` also `U ≤ √2·A`. Infinite otherwise.
+fn accel_reach(r: &SafetyRobot, period: f64, accel_max: f64) -> f64 {
+    let cap = std::f64::consts::SQRT_2 * accel_max;
+    let (Some((ulo, uhi, _)), Some((wlo, whi, _))) = (window(r, 0, period), window(r, 1, period))
+    else {
+        return cap;
+    };
+    if !(ulo.is_finite() && uhi.is_finite() && wlo.is_finite() && whi.is_finite()) {
+        return cap;
+    }
+    let (mu, mw) = (r.map.m[0], r.map.m[1]);
+    let det = mu[0] * mw[1] - mu[1] * mw[0];
+    let scale = (mu[0].hypot(mu[1]) * mw[0].hypot(mw[1])).max(f64::MIN_POSITIVE);
+    if det.abs() <= 1e-9 * scale {
+        return cap;
+    }
+    let mut u: f64 = 0.0;
+    for a in [ulo, uhi] {
+        for b in [wlo, whi] {
+            let (p, q) = (a - r.map.c[0], b - r.map.c[1]);
+            // [M_u; M_ω]⁻¹ (p, q) by Cramer's rule
+            let x = (p * mw[1] - q * mu[1]) / det;
+            let y = (q * mu[0] - p * mw[0]) / det;
+            u = u.max(x.hypot(y));
+        }
+    }
+    u.min(cap)
+}
+
 /// The rows `lo ≤ M_r υ + c_r ≤ hi` of robot `i`'s command channels, normalized by `|M_r|`.
 ///
 /// `[lo, hi]` is the speed window `[−max, max]` met with the rate window
@@ -445,27 +615,13 @@ fn limit_rows(
     rows: &mut Vec<Row>,
     report: &mut SafetyReport,
 ) {
-    let l = &r.limits;
-    let prev = r.previous;
-    let channels = [
-        (l.u_max, l.du_max, prev.map(|p| p.u_ref)),
-        (l.w_max, l.dw_max, prev.map(|p| p.w_ref)),
-        (l.v_max, None, prev.map(|p| p.v_ref)),
-    ];
     let ci = 2 * i as u32;
-    for (ch, (speed, rate, previous)) in channels.into_iter().enumerate() {
-        if speed.is_infinite() && rate.is_none() {
+    for ch in 0..3 {
+        let Some((lo, hi, meet)) = window(r, ch, period) else {
             continue;
-        }
-        let (mut lo, mut hi) = (-speed, speed);
-        if let (Some(rate), Some(p)) = (rate, previous) {
-            let (wlo, whi) = (p - rate * period, p + rate * period);
-            if lo.max(wlo) <= hi.min(whi) {
-                (lo, hi) = (lo.max(wlo), hi.min(whi));
-            } else {
-                report.unenforceable_limits += 1;
-                (lo, hi) = (wlo, whi);
-            }
+        };
+        if !meet {
+            report.unenforceable_limits += 1;
         }
         let m = Vector2::from(r.map.m[ch]);
         let c = r.map.c[ch];
@@ -511,7 +667,14 @@ impl SafetyFilter for CbfFilter {
         let n = input.robots.len();
         let vars = 2 * n + 1;
         let mut report = SafetyReport::default();
-        self.build_rows(input, &mut report);
+        if self.config.delay_periods > 0 {
+            self.predict(input);
+            let predicted = std::mem::take(&mut self.predicted);
+            self.build_rows(input, &predicted, &mut report);
+            self.predicted = predicted;
+        } else {
+            self.build_rows(input, input.robots, &mut report);
+        }
 
         self.x_nom.clear();
         self.x_nom.extend_from_slice(input.nominal);
@@ -520,6 +683,7 @@ impl SafetyFilter for CbfFilter {
         if self.rows.iter().all(|r| r.dot(x_nom) <= r.rhs) {
             // υ_nom is feasible with σ = 0 and has cost 0: it is the QP's unique solution
             upsilon.copy_from_slice(input.nominal);
+            self.remember(upsilon);
             report.solve_time = started_at.elapsed();
             return Ok(report);
         }
@@ -612,6 +776,7 @@ impl SafetyFilter for CbfFilter {
             }
         }
         self.last_solved = true;
+        self.remember(upsilon);
         report.solve_time = started_at.elapsed();
         Ok(report)
     }
@@ -619,5 +784,7 @@ impl SafetyFilter for CbfFilter {
     fn reset(&mut self) {
         self.started = false;
         self.last_solved = false;
+        self.history.fill(0.0);
+        self.history_at = 0;
     }
 }
