@@ -1,8 +1,10 @@
 //! The `formation` program as a library function, generic over the scenario format:
 //! [`main`] for the built-in formations and robot models, [`main_with`] for a user's own
-//! beside them, [`main_for`] for any `Scenario<F, R>`. Every command, flag, output and
-//! exit status is the same whichever is used; a program built on [`main_with`] reads
-//! scenario files whose `formation:` and `model:` are built-in or its own.
+//! beside them, [`main_with_filter`] for a user's own safety filter as well, [`main_for`]
+//! and [`main_for_all`] for any `Scenario<F, R>` / `Scenario<F, R, S>`. Every command,
+//! flag, output and exit status is the same whichever is used; a program built on
+//! [`main_with`] reads scenario files whose `formation:` and `model:` are built-in or its
+//! own (and, with [`main_with_filter`], whose `safety.filter` is).
 //!
 //! ```no_run
 //! // src/bin/my-formation.rs of a crate with its own formation and robot spec types
@@ -16,7 +18,8 @@ use crate::commands;
 use crate::{interrupt, print_out};
 use clap::{Parser, Subcommand};
 use formation_scenario::plugin::Plugin;
-use formation_scenario::scenario::{FormationSource, ModelSpec, RobotSource};
+use formation_scenario::safety::FilterSpec;
+use formation_scenario::scenario::{FilterSource, FormationSource, ModelSpec, RobotSource};
 use formations::FormationSpec;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -214,9 +217,24 @@ pub fn main_with<F: FormationSource, R: RobotSource>() -> ExitCode {
     main_for::<Plugin<FormationSpec, F>, Plugin<ModelSpec, R>>()
 }
 
+/// As [`main_with`], and the scenarios' `safety.filter` is a built-in filter
+/// ([`FilterSpec`]: `Cbf(..)`, `Off`) or an `S`
+/// (`Scenario<Plugin<FormationSpec, F>, Plugin<ModelSpec, R>, Plugin<FilterSpec, S>>`):
+/// `run`, `montecarlo`, `control` and `analyze` use the user's filter through the same
+/// code as the built-in one.
+pub fn main_with_filter<F: FormationSource, R: RobotSource, S: FilterSource>() -> ExitCode {
+    main_for_all::<Plugin<FormationSpec, F>, Plugin<ModelSpec, R>, Plugin<FilterSpec, S>>()
+}
+
 /// The `formation` program for scenarios of type `Scenario<F, R>` exactly (for example
-/// only the user's formations, or `Plugin` of other sets).
+/// only the user's formations, or `Plugin` of other sets), with the built-in filters.
 pub fn main_for<F: FormationSource, R: RobotSource>() -> ExitCode {
+    main_for_all::<F, R, FilterSpec>()
+}
+
+/// The `formation` program for scenarios of type `Scenario<F, R, S>` exactly: `S` is what
+/// a scenario's `safety.filter` holds.
+pub fn main_for_all<F: FormationSource, R: RobotSource, S: FilterSource>() -> ExitCode {
     crate::exit_quietly_on_stdout_errors();
     let cli = Cli::parse();
     formation_scenario::scenario::LoadOptions {
@@ -232,9 +250,9 @@ pub fn main_for<F: FormationSource, R: RobotSource>() -> ExitCode {
         eprintln!("warning: {e}");
     }
     match cli.command {
-        None => commands::paper::<F, R>(Path::new("out/paper"), plots),
-        Some(Command::Paper { out }) => commands::paper::<F, R>(&out, plots),
-        Some(Command::Run { file, out }) => commands::run::<F, R>(&file, &out, plots),
+        None => commands::paper::<F, R, S>(Path::new("out/paper"), plots),
+        Some(Command::Paper { out }) => commands::paper::<F, R, S>(&out, plots),
+        Some(Command::Run { file, out }) => commands::run::<F, R, S>(&file, &out, plots),
         Some(Command::Bench {
             robots,
             steps,
@@ -250,11 +268,11 @@ pub fn main_for<F: FormationSource, R: RobotSource>() -> ExitCode {
             json,
             pibar,
             q,
-        }) => commands::analyze::<F, R>(&file, json, pibar, q.as_deref()),
+        }) => commands::analyze::<F, R, S>(&file, json, pibar, q.as_deref()),
         Some(Command::Montecarlo {
             action: Some(MontecarloAction::Merge { out, shard_dirs }),
             ..
-        }) => commands::montecarlo_merge::<F, R>(&out, &shard_dirs, plots),
+        }) => commands::montecarlo_merge::<F, R, S>(&out, &shard_dirs, plots),
         Some(Command::Montecarlo {
             action: None,
             file,
@@ -276,10 +294,10 @@ pub fn main_for<F: FormationSource, R: RobotSource>() -> ExitCode {
                 shard,
                 shards,
             };
-            commands::montecarlo::<F, R>(&file, &options, &out, plots)
+            commands::montecarlo::<F, R, S>(&file, &options, &out, plots)
         }
         Some(Command::Plot { dir }) => commands::plot(&dir),
-        Some(Command::Control { file }) => commands::control::<F, R>(&file),
+        Some(Command::Control { file }) => commands::control::<F, R, S>(&file),
         Some(Command::Identify(args)) => crate::identify::run_identify(&args),
         Some(Command::Excite(args)) => crate::identify::run_excite(&args),
     }

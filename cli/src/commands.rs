@@ -6,7 +6,7 @@ use crate::{EXIT_INTERRUPTED, bad_input, interrupt, print_out};
 use formation_core::FormationMap as _;
 use formation_core::io::Num;
 use formation_scenario::run::format_table;
-use formation_scenario::scenario::{FormationSource, PAPER_SCENARIO, RobotSource};
+use formation_scenario::scenario::{FilterSource, FormationSource, PAPER_SCENARIO, RobotSource};
 use formation_scenario::{RunError, Scenario, run_scenario};
 use std::io::{self, Write as _};
 use std::path::Path;
@@ -47,13 +47,13 @@ impl mc::Progress for Bar {
 
 /// `formation analyze FILE [--json] [--pibar X] [--q Q]`: prints the analysis; exit
 /// status 2 on a bad scenario, option or a failed analysis.
-pub fn analyze<F: FormationSource, R: RobotSource>(
+pub fn analyze<F: FormationSource, R: RobotSource, S: FilterSource>(
     file: &std::path::Path,
     json: bool,
     pibar: Option<f64>,
     q: Option<&str>,
 ) -> std::process::ExitCode {
-    let sc = match Scenario::<F, R>::read(file) {
+    let sc = match Scenario::<F, R, S>::read(file) {
         Ok(sc) => sc,
         Err(e) => return bad_input(e),
     };
@@ -84,8 +84,8 @@ pub fn analyze<F: FormationSource, R: RobotSource>(
 /// and output. Exit status 2 on a bad scenario, 0 at end of input, 1 when standard input
 /// cannot be read or a reply cannot be written (quietly when standard output was
 /// closed: a broken pipe).
-pub fn control<F: FormationSource, R: RobotSource>(file: &Path) -> ExitCode {
-    let scenario = match Scenario::<F, R>::read(file) {
+pub fn control<F: FormationSource, R: RobotSource, S: FilterSource>(file: &Path) -> ExitCode {
+    let scenario = match Scenario::<F, R, S>::read(file) {
         Ok(s) => s,
         Err(e) => return bad_input(e),
     };
@@ -127,7 +127,7 @@ pub struct McOptions {
 /// done so far are written; a shard writes nothing then). `--threads` above
 /// `formation_scenario::montecarlo::thread_limit` is lowered to it with a notice on
 /// stderr. The progress bar is drawn only when stderr is a terminal.
-pub fn montecarlo<F: FormationSource, R: RobotSource>(
+pub fn montecarlo<F: FormationSource, R: RobotSource, S: FilterSource>(
     file: &Path,
     o: &McOptions,
     out: &Path,
@@ -151,9 +151,9 @@ pub fn montecarlo<F: FormationSource, R: RobotSource>(
         eprintln!("notice: {notice}");
     }
     if let Some((which, from)) = chosen {
-        return montecarlo_shard::<F, R>(file, o, which, &from, out);
+        return montecarlo_shard::<F, R, S>(file, o, which, &from, out);
     }
-    let sc = match Scenario::<F, R>::read(file) {
+    let sc = match Scenario::<F, R, S>::read(file) {
         Ok(sc) => sc,
         Err(e) => return bad_input(e),
     };
@@ -194,8 +194,8 @@ fn study_failed(e: mc::MonteCarloError, file: &Path, out: &Path) -> ExitCode {
 
 /// Draws a finished study's pictures (unless off or interrupted) and prints its summary;
 /// `intro` is printed first.
-fn report_study<F: FormationSource, R: RobotSource>(
-    first: &Scenario<F, R>,
+fn report_study<F: FormationSource, R: RobotSource, S: FilterSource>(
+    first: &Scenario<F, R, S>,
     study: mc::Study,
     out: &Path,
     plots: bool,
@@ -258,7 +258,7 @@ fn report_study<F: FormationSource, R: RobotSource>(
 }
 
 /// One shard of a study: its files into `out`.
-fn montecarlo_shard<F: FormationSource, R: RobotSource>(
+fn montecarlo_shard<F: FormationSource, R: RobotSource, S: FilterSource>(
     file: &Path,
     o: &McOptions,
     which: formation_scenario::shard::Shard,
@@ -266,7 +266,7 @@ fn montecarlo_shard<F: FormationSource, R: RobotSource>(
     out: &Path,
 ) -> ExitCode {
     use formation_scenario::shard;
-    let (source, sc) = match shard::Source::read::<F, R>(
+    let (source, sc) = match shard::Source::read::<F, R, S>(
         file,
         formation_scenario::scenario::LoadOptions::process_default(),
     ) {
@@ -307,13 +307,13 @@ fn montecarlo_shard<F: FormationSource, R: RobotSource>(
 
 /// `formation montecarlo merge OUT SHARD_DIR...`: exit status 2 when the shards are not
 /// one whole study (nothing is written then), 1 when an output cannot be written.
-pub fn montecarlo_merge<F: FormationSource, R: RobotSource>(
+pub fn montecarlo_merge<F: FormationSource, R: RobotSource, S: FilterSource>(
     out: &Path,
     dirs: &[std::path::PathBuf],
     plots: bool,
 ) -> ExitCode {
     use formation_scenario::shard;
-    match shard::merge::<F, R>(out, dirs) {
+    match shard::merge::<F, R, S>(out, dirs) {
         Ok(m) => {
             let intro = format!("Merged {} shards.\n", m.shards);
             report_study(m.plan.first(), m.study, out, plots, &intro)
@@ -415,8 +415,12 @@ pub fn plot(dir: &Path) -> std::process::ExitCode {
 /// `plots` is off, prints the table. Exit status: 0; 2 for a bad scenario or a run that
 /// stopped (left the domain, diverged); 1 when an output could not be written (files,
 /// pictures or stdout); 130 when interrupted.
-pub fn run<F: FormationSource, R: RobotSource>(file: &Path, out: &Path, plots: bool) -> ExitCode {
-    match Scenario::<F, R>::read(file) {
+pub fn run<F: FormationSource, R: RobotSource, S: FilterSource>(
+    file: &Path,
+    out: &Path,
+    plots: bool,
+) -> ExitCode {
+    match Scenario::<F, R, S>::read(file) {
         Ok(sc) => execute(&sc, out, plots, false),
         Err(e) => bad_input(e),
     }
@@ -424,8 +428,11 @@ pub fn run<F: FormationSource, R: RobotSource>(file: &Path, out: &Path, plots: b
 
 /// `formation paper [--out DIR]` (and `formation` alone): runs the embedded paper
 /// scenario (`scenarios/paper.ron`) into `out`, as [`run`] does a file.
-pub fn paper<F: FormationSource, R: RobotSource>(out: &Path, plots: bool) -> ExitCode {
-    let sc = match paper_scenario::<F, R>() {
+pub fn paper<F: FormationSource, R: RobotSource, S: FilterSource>(
+    out: &Path,
+    plots: bool,
+) -> ExitCode {
+    let sc = match paper_scenario::<F, R, S>() {
         Ok(sc) => sc,
         Err(e) => return bad_input(e),
     };
@@ -440,17 +447,17 @@ pub fn paper<F: FormationSource, R: RobotSource>(out: &Path, plots: bool) -> Exi
     execute(&sc, out, plots, stdout_failed)
 }
 
-/// The embedded paper scenario read as a `Scenario<F, R>` (whose formation and robots
+/// The embedded paper scenario read as a `Scenario<F, R, S>` (whose formation and robots
 /// are built in: an error only for an `F` or `R` without the built-ins).
-fn paper_scenario<F: FormationSource, R: RobotSource>()
--> Result<Scenario<F, R>, formation_scenario::ScenarioError> {
+fn paper_scenario<F: FormationSource, R: RobotSource, S: FilterSource>()
+-> Result<Scenario<F, R, S>, formation_scenario::ScenarioError> {
     Scenario::parse(PAPER_SCENARIO, "scenarios/paper.ron (embedded)", None)
 }
 
 /// Whether `sc` is the paper's Section V scenario: the embedded one, or a file with the
 /// same content (where it was read from and with what trust aside).
-fn is_paper<F: FormationSource, R: RobotSource>(sc: &Scenario<F, R>) -> bool {
-    let Ok(paper) = paper_scenario::<F, R>() else {
+fn is_paper<F: FormationSource, R: RobotSource, S: FilterSource>(sc: &Scenario<F, R, S>) -> bool {
+    let Ok(paper) = paper_scenario::<F, R, S>() else {
         return false;
     };
     let mut same = sc.clone();
@@ -461,7 +468,7 @@ fn is_paper<F: FormationSource, R: RobotSource>(sc: &Scenario<F, R>) -> bool {
 
 /// The line after the table: the paper's claim for the paper's scenario, else the
 /// scenario's own bounds, else nothing.
-fn claim<F: FormationSource, R: RobotSource>(sc: &Scenario<F, R>) -> String {
+fn claim<F: FormationSource, R: RobotSource, S: FilterSource>(sc: &Scenario<F, R, S>) -> String {
     if is_paper(sc) {
         "Paper's claim (Section V, real robots): distance errors < 0.05 m and angle error < 0.03 rad after 17.5 s.\n".into()
     } else if let Some(b) = &sc.bounds {
@@ -480,8 +487,8 @@ fn claim<F: FormationSource, R: RobotSource>(sc: &Scenario<F, R>) -> String {
 /// Runs `sc` into `out`, draws its pictures, prints the table. Exit status: 0; 2 for a
 /// bad scenario or a run that stopped (left the domain, diverged); 1 when an output
 /// could not be written (files, pictures or stdout); 130 when interrupted.
-fn execute<F: FormationSource, R: RobotSource>(
-    sc: &Scenario<F, R>,
+fn execute<F: FormationSource, R: RobotSource, S: FilterSource>(
+    sc: &Scenario<F, R, S>,
     out: &Path,
     plots: bool,
     stdout_failed: bool,

@@ -17,7 +17,7 @@ pub mod app;
 pub mod commands;
 pub mod identify;
 
-pub use app::{main, main_for, main_with};
+pub use app::{main, main_for, main_for_all, main_with, main_with_filter};
 
 use std::io::Write as _;
 use std::process::ExitCode;

@@ -1,9 +1,11 @@
-//! What a scenario file needs to know of the user's formation and robot model: the spec
-//! types written after `formation:` and `model:`, how their values are checked (naming
-//! the field) and what they build.
+//! What a scenario file needs to know of the user's formation, robot model and safety
+//! filter: the spec types written after `formation:`, `model:` and `safety.filter:`, how
+//! their values are checked (naming the field) and what they build.
 
-use crate::{Triangle, WheelUnicycle, Wheels};
-use formation_core::{ParameterError, error::require_finite};
+use crate::{SeparationFilter, Triangle, WheelUnicycle, Wheels};
+use formation_core::io::Num;
+use formation_core::{ParameterError, SafetyError, SafetyFilter, error::require_finite};
+use formation_scenario::safety::FilterSource;
 use formation_scenario::scenario::{BuiltRobot, FormationSource, RobotContext, RobotSource};
 use serde::{Deserialize, Serialize};
 
@@ -90,5 +92,52 @@ impl RobotSource for WheelSpec {
         "This program's own: WheelSpeed(radius: .., track: .., tau_right: .., tau_left: .., a: .., max_wheel_speed: Some(..))\n\
          (a unicycle commanded by wheel speeds, formation_examples::WheelUnicycle).\n"
             .to_string()
+    }
+}
+
+/// `safety: Some((filter: Separation(gain: …, range: …)))` in a scenario file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum SeparationSpec {
+    /// The [`SeparationFilter`]: pairwise exponential barriers on the gaps.
+    Separation {
+        /// Barrier gain k [1/s] > 0.
+        gain: f64,
+        /// Sensing range \[m\] > 0: gaps at least this wide are not looked at. Default 0.5.
+        #[serde(default = "half_metre")]
+        range: f64,
+    },
+}
+
+fn half_metre() -> f64 {
+    0.5
+}
+
+impl Default for SeparationSpec {
+    /// `Separation(gain: 2.0, range: 0.5)`.
+    fn default() -> Self {
+        Self::Separation {
+            gain: 2.0,
+            range: half_metre(),
+        }
+    }
+}
+
+impl FilterSource for SeparationSpec {
+    fn build(&self) -> Result<Option<Box<dyn SafetyFilter>>, ParameterError> {
+        let Self::Separation { gain, range } = *self;
+        match SeparationFilter::new(gain, range) {
+            Ok(f) => Ok(Some(Box::new(f))),
+            Err(SafetyError::Config {
+                field,
+                value,
+                reason,
+            }) => Err(ParameterError::new(
+                format!("safety.filter.{field}"),
+                Num(value),
+                reason,
+            )),
+            Err(e) => Err(ParameterError::new("safety.filter", "", e.to_string())),
+        }
     }
 }

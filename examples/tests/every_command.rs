@@ -1,7 +1,8 @@
 //! Every command of the user's own program, `formation-example` (`src/bin`: one line,
-//! `formation_cli::main_with::<TriangleSpec, WheelSpec>()`), on every scenario of
-//! `scenarios/examples/`: the user's formation with built-in robots, the user's robots in
-//! the user's formation, a built-in formation with built-in and user robots.
+//! `formation_cli::main_with_filter::<TriangleSpec, WheelSpec, SeparationSpec>()`), on
+//! every scenario of `scenarios/examples/`: the user's formation with built-in robots, the
+//! user's robots in the user's formation, a built-in formation with built-in and user
+//! robots, a built-in formation kept safe by the user's filter.
 
 use serde_json::Value;
 use std::io::Write as _;

@@ -19,7 +19,7 @@ use super::{FONT, Figure, PanelInfo, PlotError, SeriesInfo, register_fonts};
 use formation_core::FormationMap;
 use formation_scenario::Scenario;
 use formation_scenario::montecarlo::{MonteCarloSummary, PATH_RUNS, RunPath, RunResult, Tally};
-use formation_scenario::scenario::{FormationSource, RobotSource};
+use formation_scenario::scenario::{FilterSource, FormationSource, RobotSource};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -159,9 +159,9 @@ pub fn histograms_of(tally: &Tally) -> Vec<Histogram> {
 ///
 /// # Errors
 /// Drawing or writing failed.
-pub fn plot_montecarlo<F: FormationSource, R: RobotSource>(
+pub fn plot_montecarlo<F: FormationSource, R: RobotSource, S: FilterSource>(
     dir: &Path,
-    base: &Scenario<F, R>,
+    base: &Scenario<F, R, S>,
     results: &[RunResult],
     summary: &MonteCarloSummary,
 ) -> Result<McFigures, PlotError> {
@@ -178,9 +178,9 @@ pub fn plot_montecarlo<F: FormationSource, R: RobotSource>(
 ///
 /// # Errors
 /// Drawing or writing failed.
-pub fn plot_study<F: FormationSource, R: RobotSource>(
+pub fn plot_study<F: FormationSource, R: RobotSource, S: FilterSource>(
     dir: &Path,
-    base: &Scenario<F, R>,
+    base: &Scenario<F, R, S>,
     tally: &Tally,
     paths: &[&RunPath],
     summary: &MonteCarloSummary,
@@ -380,8 +380,8 @@ fn histogram_panel<DB: DrawingBackend>(
 /// The desired path of each robot, φ₁⁻¹(z¹_d(t)) (28), from the first recorded run
 /// (every run follows the same reference), by the base scenario's map, whatever its
 /// type (a validated scenario's map: the study ran it).
-fn desired_paths<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+fn desired_paths<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     paths: &[&RunPath],
 ) -> Option<Vec<Vec<(f64, f64)>>> {
     let path = paths.first()?;

@@ -19,7 +19,7 @@
 //! `|ω| ≤ (C_γ3 + C_γ4)/|a|`, `C_γ3 = C_pe + C_xpd + C_δ`, `C_γ4 = C_pe + C_ypd + C_δ`,
 //! `C_δ` the bound of the slip speed `√(σ_l² + ū^s²)`.
 
-use crate::scenario::{FormationSource, RobotSource, Scenario};
+use crate::scenario::{FilterSource, FormationSource, RobotSource, Scenario};
 use formation_core::analysis::{
     AnalysisError, BlockMatrix, GRAM_MIN_COLS, Lyapunov, LyapunovMethod, UltimateBound,
     banded_gram_extremes, internal_dynamics_bound, singular_value_extremes,
@@ -242,8 +242,8 @@ pub fn parse_q(text: &str, m: usize) -> Result<BlockMatrix, formation_core::Para
 /// # Errors
 /// `pibar` negative or NaN, A_z not Hurwitz, a numerical failure, or the desired
 /// trajectory leaving the formation's domain.
-pub fn analyze<F: FormationSource, R: RobotSource>(
-    scenario: &Scenario<F, R>,
+pub fn analyze<F: FormationSource, R: RobotSource, S: FilterSource>(
+    scenario: &Scenario<F, R, S>,
     pibar: Option<f64>,
     q: Option<&BlockMatrix>,
 ) -> Result<Analysis, AnalyzeError> {

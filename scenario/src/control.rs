@@ -90,7 +90,7 @@
 //! except for a closed standard output (broken pipe: the reader went away), which ends
 //! it quietly. A scenario that cannot be loaded is exit status 2 before the ready line.
 
-use crate::scenario::{FormationSource, RobotSource, Scenario};
+use crate::scenario::{FilterSource, FormationSource, RobotSource, Scenario};
 use formation_core::control_loop::MOVING_OBSTACLES_RESERVED;
 use formation_core::io::Num;
 use formation_core::safety::Obstacle;
@@ -105,7 +105,7 @@ use std::fmt;
 use std::io::{self, BufRead, Read, Write};
 
 /// The control loop of a scenario: its robots, formation, gains and desired trajectory;
-/// `M` is the formation's map (`F::Map` of a `Scenario<F, R>`, the built-in
+/// `M` is the formation's map (`F::Map` of a `Scenario<F, R, S>`, the built-in
 /// [`AnyFormation`] by default).
 pub type ScenarioLoop<M = AnyFormation> = ControlLoop<Box<dyn RobotModel>, M>;
 
@@ -116,8 +116,8 @@ pub type ScenarioLoop<M = AnyFormation> = ControlLoop<Box<dyn RobotModel>, M>;
 ///
 /// # Errors
 /// An invalid robot, gain or period (naming the scenario field).
-pub fn control_loop<F: FormationSource, R: RobotSource>(
-    scenario: &Scenario<F, R>,
+pub fn control_loop<F: FormationSource, R: RobotSource, S: FilterSource>(
+    scenario: &Scenario<F, R, S>,
 ) -> Result<ScenarioLoop<F::Map>, ParameterError> {
     build_loop(scenario, None)
 }
@@ -128,8 +128,8 @@ pub fn control_loop<F: FormationSource, R: RobotSource>(
 ///
 /// # Errors
 /// As [`control_loop`]; no `safety` field.
-pub fn control_loop_with_filter<F: FormationSource, R: RobotSource>(
-    scenario: &Scenario<F, R>,
+pub fn control_loop_with_filter<F: FormationSource, R: RobotSource, S: FilterSource>(
+    scenario: &Scenario<F, R, S>,
     filter: Box<dyn SafetyFilter>,
 ) -> Result<ScenarioLoop<F::Map>, ParameterError> {
     if scenario.safety.is_none() {
@@ -143,8 +143,8 @@ pub fn control_loop_with_filter<F: FormationSource, R: RobotSource>(
 }
 
 /// The loop of `scenario`, with its safety stage (the scenario's filter or `filter`).
-fn build_loop<F: FormationSource, R: RobotSource>(
-    scenario: &Scenario<F, R>,
+fn build_loop<F: FormationSource, R: RobotSource, S: FilterSource>(
+    scenario: &Scenario<F, R, S>,
     filter: Option<Box<dyn SafetyFilter>>,
 ) -> Result<ScenarioLoop<F::Map>, ParameterError> {
     let control = ControlLoop::new(

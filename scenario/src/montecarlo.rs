@@ -26,7 +26,7 @@
 
 use crate::analyze::analyze;
 use crate::run::{Recorder, RunError, Summary};
-use crate::scenario::{FormationSource, PlantSpec, RobotSource, Scenario};
+use crate::scenario::{FilterSource, FormationSource, PlantSpec, RobotSource, Scenario};
 use formation_core::io::AtomicFile;
 use formation_core::uncertainty::mix64;
 use formation_core::{FormationMap, Observer, ObserverError, Snapshot};
@@ -238,8 +238,8 @@ type OneRun = Option<(Summary, bool, Option<RunPath>)>;
 
 /// Runs one scenario without files (as [`crate::run::run_scenario`] with no output
 /// directory), recording its path when `record` is set.
-fn run_one<F: FormationSource, R: RobotSource>(
-    sc: &Scenario<F, R>,
+fn run_one<F: FormationSource, R: RobotSource, S: FilterSource>(
+    sc: &Scenario<F, R, S>,
     record: bool,
     stop: &dyn Fn() -> bool,
 ) -> Result<OneRun, formation_core::ParameterError> {
@@ -410,11 +410,11 @@ pub fn run_seed(seed: u64, run: usize) -> u64 {
 ///
 /// # Errors
 /// The base's plant cannot be built.
-pub fn randomized<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn randomized<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     seed: u64,
     run: usize,
-) -> Result<Scenario<F, R>, formation_core::ParameterError> {
+) -> Result<Scenario<F, R, S>, formation_core::ParameterError> {
     let s = run_seed(seed, run);
     let mut rng = StdRng::seed_from_u64(s);
     let mut sc = base.clone();
@@ -461,9 +461,9 @@ pub fn randomized<F: FormationSource, R: RobotSource>(
 /// `sweep`), each with the ultimate bound (37) its runs are judged against, and `runs`
 /// seeded runs per point. The global index of run `r` of point `g` is `g · runs + r`.
 #[derive(Debug, Clone)]
-pub struct Plan<F: FormationSource, R: RobotSource> {
+pub struct Plan<F: FormationSource, R: RobotSource, S: FilterSource> {
     /// The scenario of each grid point.
-    pub points: Vec<Scenario<F, R>>,
+    pub points: Vec<Scenario<F, R, S>>,
     /// The ultimate bound (37) of each grid point.
     pub bounds: Vec<Option<f64>>,
     /// The sweep (None for a plain study).
@@ -474,13 +474,13 @@ pub struct Plan<F: FormationSource, R: RobotSource> {
     pub seed: u64,
 }
 
-impl<F: FormationSource, R: RobotSource> Plan<F, R> {
+impl<F: FormationSource, R: RobotSource, S: FilterSource> Plan<F, R, S> {
     /// The plan of `runs` runs per grid point of `base` (its `sweep`, if any), every grid
     /// point's scenario built and validated.
     ///
     /// # Errors
     /// A bad sweep or grid point (named), or `runs ×` grid points above [`MAX_RUNS`].
-    pub fn new(base: &Scenario<F, R>, runs: usize, seed: u64) -> Result<Self, MonteCarloError> {
+    pub fn new(base: &Scenario<F, R, S>, runs: usize, seed: u64) -> Result<Self, MonteCarloError> {
         let (points, sweep) = match &base.sweep {
             None => (vec![base.clone()], None),
             Some(spec) => {
@@ -518,7 +518,7 @@ impl<F: FormationSource, R: RobotSource> Plan<F, R> {
     }
 
     /// The scenario whose name, map and desired paths the study reports: grid point 0.
-    pub fn first(&self) -> &Scenario<F, R> {
+    pub fn first(&self) -> &Scenario<F, R, S> {
         &self.points[0]
     }
 
@@ -536,8 +536,8 @@ impl<F: FormationSource, R: RobotSource> Plan<F, R> {
 ///
 /// # Errors
 /// Invalid draws, or the threads failing to start.
-pub fn run_all<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn run_all<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
@@ -553,8 +553,8 @@ pub fn run_all<F: FormationSource, R: RobotSource>(
 ///
 /// # Errors
 /// Invalid draws, or the threads failing to start.
-pub fn run_all_paths<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn run_all_paths<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
@@ -588,8 +588,8 @@ pub struct Streamed {
 ///
 /// # Errors
 /// A bad sweep, invalid draws, a thread failing to start, or the sink's error.
-pub fn stream_runs<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn stream_runs<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     runs: usize,
     threads: usize,
     seed: u64,
@@ -611,8 +611,8 @@ pub fn stream_runs<F: FormationSource, R: RobotSource>(
 ///
 /// # Errors
 /// Invalid draws, a thread failing to start, or the sink's error (the runs then stop).
-pub fn stream_plan<F: FormationSource, R: RobotSource>(
-    plan: &Plan<F, R>,
+pub fn stream_plan<F: FormationSource, R: RobotSource, S: FilterSource>(
+    plan: &Plan<F, R, S>,
     range: std::ops::Range<usize>,
     threads: usize,
     progress: &dyn Progress,
@@ -744,7 +744,9 @@ pub fn stream_plan<F: FormationSource, R: RobotSource>(
 }
 
 /// The ultimate bound (37) for the largest disturbance the draws allow.
-fn ultimate_bound<F: FormationSource, R: RobotSource>(base: &Scenario<F, R>) -> Option<f64> {
+fn ultimate_bound<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
+) -> Option<f64> {
     let mut sc = base.clone();
     let s = base.montecarlo.map(|m| m.disturbance_scale).unwrap_or(0.0);
     if let Some(u) = sc.uncertainty.as_mut() {
@@ -845,9 +847,9 @@ impl Tally {
     }
 
     /// The summary of the runs counted, `requested` having been asked for.
-    pub fn summary<F: FormationSource, R: RobotSource>(
+    pub fn summary<F: FormationSource, R: RobotSource, S: FilterSource>(
         &self,
-        base: &Scenario<F, R>,
+        base: &Scenario<F, R, S>,
         seed: u64,
         bound: Option<f64>,
         requested: usize,
@@ -1127,8 +1129,8 @@ pub fn write_sweep_csv(dir: &Path, s: &SweepSummary) -> Result<(), MonteCarloErr
 }
 
 /// Statistics of the runs (all of those asked for: not interrupted).
-pub fn summarize<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn summarize<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     seed: u64,
     results: &[RunResult],
     bound: Option<f64>,
@@ -1147,7 +1149,7 @@ pub struct RunColumns {
 
 impl RunColumns {
     /// The columns of a study of the plan's grid points.
-    pub fn of<F: FormationSource, R: RobotSource>(plan: &Plan<F, R>) -> Self {
+    pub fn of<F: FormationSource, R: RobotSource, S: FilterSource>(plan: &Plan<F, R, S>) -> Self {
         Self {
             sweep: plan.sweep.is_some(),
             safety: plan.points.iter().any(|p| p.safety.is_some()),
@@ -1399,8 +1401,8 @@ pub fn summary_text(summary: &MonteCarloSummary) -> String {
 }
 
 /// The components of `base`'s formation map, as `(name, unit)`.
-pub fn components_of<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn components_of<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
 ) -> Vec<(String, String)> {
     base.formation_map()
         .components()
@@ -1532,8 +1534,8 @@ pub struct Study {
 ///
 /// # Errors
 /// See [`study`].
-pub fn montecarlo<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn montecarlo<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
@@ -1568,8 +1570,8 @@ pub fn check_options(runs: usize, threads: Option<usize>) -> Result<(), MonteCar
 
 /// The summary of a whole study from its tallies (one process or merged shards: the
 /// same numbers give the same bytes).
-pub fn study_summary<F: FormationSource, R: RobotSource>(
-    plan: &Plan<F, R>,
+pub fn study_summary<F: FormationSource, R: RobotSource, S: FilterSource>(
+    plan: &Plan<F, R, S>,
     tally: &Tally,
     points: &SweepTally,
     interrupted: bool,
@@ -1598,8 +1600,8 @@ pub fn study_summary<F: FormationSource, R: RobotSource>(
 /// `runs` of 0 or above [`MAX_RUNS`], `threads` of 0, a bad sweep, invalid draws, the
 /// threads failing to start, or the outputs not being written (the previous outputs then
 /// stay).
-pub fn study<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn study<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,

@@ -1,7 +1,8 @@
 //! A user's own formations and robot models *beside* the built-in ones in one scenario
 //! format: [`Plugin<B, U>`] reads an enum value of RON such as `Chain(robots: 5)` or
 //! `Triangle(zeta: 0.0)` by its variant name, as the built-in `B` when the name is one of
-//! `B`'s variants and as the user's `U` otherwise.
+//! `B`'s variants and as the user's `U` otherwise. The same holds for a scenario's
+//! `safety.filter` (`Plugin<FilterSpec, MyFilter>`, see [`crate::safety`]).
 //!
 //! ```
 //! use formation_scenario::plugin::Plugin;
@@ -38,8 +39,10 @@
 //! nest). A variant name both have is read as the built-in one; [`Plugin::shadowed`]
 //! lists such names so a test can forbid them.
 
-use crate::scenario::{BuiltRobot, FormationSource, RobotContext, RobotSource};
-use formation_core::{Component, FormationError, FormationMap, ParameterError, Real, Workspace};
+use crate::scenario::{BuiltRobot, FilterSource, FormationSource, RobotContext, RobotSource};
+use formation_core::{
+    Component, FormationError, FormationMap, ParameterError, Real, SafetyFilter, Workspace,
+};
 use formations::FormationSpec;
 use serde::de::{self, DeserializeSeed, Deserializer, EnumAccess, IntoDeserializer, Visitor};
 use serde::{Deserialize, Serialize, Serializer};
@@ -362,11 +365,39 @@ impl<B: FormationSource, U: FormationSource> FormationSource for Plugin<B, U> {
     }
 }
 
+impl<B: Default, U> Default for Plugin<B, U> {
+    /// The built-in default (for a filter: the one of `safety: Some(())`).
+    fn default() -> Self {
+        Plugin::Builtin(B::default())
+    }
+}
+
+impl<B: FilterSource, U: FilterSource> FilterSource for Plugin<B, U> {
+    fn build(&self) -> Result<Option<Box<dyn SafetyFilter>>, ParameterError> {
+        match self {
+            Plugin::Builtin(b) => b.build(),
+            Plugin::User(u) => u.build(),
+        }
+    }
+    fn name(&self) -> String {
+        match self {
+            Plugin::Builtin(b) => b.name(),
+            Plugin::User(u) => u.name(),
+        }
+    }
+}
+
 impl<B: RobotSource, U: RobotSource> RobotSource for Plugin<B, U> {
     fn build(&self, ctx: &RobotContext<'_>) -> Result<BuiltRobot, ParameterError> {
         match self {
             Plugin::Builtin(b) => b.build(ctx),
             Plugin::User(u) => u.build(ctx),
+        }
+    }
+    fn footprint(&self) -> Option<f64> {
+        match self {
+            Plugin::Builtin(b) => b.footprint(),
+            Plugin::User(u) => u.footprint(),
         }
     }
     fn help() -> String {

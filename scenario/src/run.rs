@@ -6,7 +6,7 @@
 //! it. A run stopped by SIGINT/SIGTERM ([`crate::interrupt`]) writes the trajectory up to
 //! the signal with a summary saying `"completed": false`.
 
-use crate::scenario::{Bounds, FormationSource, Record, RobotSource, Scenario};
+use crate::scenario::{Bounds, FilterSource, FormationSource, Record, RobotSource, Scenario};
 use formation_core::io::{AtomicFile, JsonNum, Num, Short};
 use formation_core::{
     Component, ComponentKind, FormationError, FormationMap, Observer, ObserverError, SimError,
@@ -571,8 +571,8 @@ pub struct RunReport {
 /// Any formation source works (a user's own formation too): the CSV's desired points
 /// (`x{i}_des, y{i}_des`) and the summary's `setup` (limits and the map's links) are all
 /// that the pictures need, whatever the formation's type.
-pub fn run_scenario<F: FormationSource, R: RobotSource>(
-    scenario: &Scenario<F, R>,
+pub fn run_scenario<F: FormationSource, R: RobotSource, S: FilterSource>(
+    scenario: &Scenario<F, R, S>,
     out_dir: Option<&Path>,
 ) -> Result<RunReport, RunError> {
     let (mut sim, x0) = scenario.build()?;
@@ -626,8 +626,8 @@ pub fn run_scenario<F: FormationSource, R: RobotSource>(
 ///
 /// # Errors
 /// A body that cannot be built (as [`Scenario::body`]).
-pub fn geometry_meter<F: FormationSource, R: RobotSource, M>(
-    scenario: &Scenario<F, R>,
+pub fn geometry_meter<F: FormationSource, R: RobotSource, S: FilterSource, M>(
+    scenario: &Scenario<F, R, S>,
     sim: &formation_core::Simulator<Box<dyn formation_core::RobotModel>, M>,
 ) -> Result<Option<GeometryMeter>, formation_core::ParameterError>
 where

@@ -21,9 +21,40 @@
 //! measured during it (`summary.json`'s `safety`) and drawn: the "filter off" half of a
 //! comparison.
 //!
-//! A program may bring its own [`SafetyFilter`]: [`Scenario::build_with_filter`] and
-//! [`crate::control::control_loop_with_filter`] take any boxed filter in place of the
-//! one the scenario names.
+//! # A user's own filter, named in the scenario file
+//! What `filter:` holds is a [`FilterSource`]: the built-in [`FilterSpec`] by default. A
+//! crate with its own [`SafetyFilter`] writes a spec enum for it, implements
+//! [`FilterSource`] (check the values, naming `safety.filter.<field>`; build the boxed
+//! filter) and reads files as `Scenario<F, R, Plugin<FilterSpec, ItsSpec>>` (see
+//! [`crate::plugin`]): `filter: Cbf(..)`, `filter: Off` and `filter: ItsVariant(..)` are
+//! then all read, checked, run, measured and drawn by the same code (`formation run`,
+//! `montecarlo`, `control`, `analyze`; `formation_cli::main_with_filter` is that program).
+//!
+//! ```
+//! use formation_scenario::plugin::Plugin;
+//! use formation_scenario::safety::{FilterSource, FilterSpec};
+//! use formation_scenario::scenario::{ModelSpec, Scenario};
+//! use formation_core::{ParameterError, SafetyFilter};
+//! use formations::FormationSpec;
+//! # use serde::{Deserialize, Serialize};
+//! #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+//! pub enum MyFilter {
+//!     #[default]
+//!     Nothing,
+//! }
+//! impl FilterSource for MyFilter {
+//!     fn build(&self) -> Result<Option<Box<dyn SafetyFilter>>, ParameterError> {
+//!         Ok(None) // a real one returns Some(Box::new(..))
+//!     }
+//! }
+//! type MyScenario = Scenario<FormationSpec, ModelSpec, Plugin<FilterSpec, MyFilter>>;
+//! let paper = MyScenario::parse(formation_scenario::scenario::PAPER_SCENARIO, "paper.ron", None);
+//! assert!(paper.unwrap().safety.is_none());
+//! ```
+//!
+//! A program may also pass its own boxed filter directly:
+//! [`Scenario::build_with_filter`] and [`crate::control::control_loop_with_filter`] take
+//! it in place of the one the scenario names.
 
 use crate::scenario::{FormationSource, RobotSource, Scenario};
 use formation_core::io::Num;
@@ -45,6 +76,58 @@ pub enum FilterSpec {
 impl Default for FilterSpec {
     fn default() -> Self {
         Self::Cbf(CbfConfig::default())
+    }
+}
+
+/// What a scenario's `safety.filter` holds: a description that checks its values and
+/// builds a [`SafetyFilter`] (or none). The built-in [`FilterSpec`] is the default; a
+/// crate with its own filter implements this for its own spec enum and reads files as
+/// `Scenario<F, R, ItsSpec>` or, beside the built-ins,
+/// `Scenario<F, R, Plugin<FilterSpec, ItsSpec>>` (see the [module documentation](self)
+/// and the separation filter in `examples/`).
+///
+/// # Requirements
+/// - [`build`](Self::build) checks every value before using it and names a bad one by
+///   its full path (`safety.filter.gain`); it never panics on bad values.
+/// - [`Default`] is the filter of `safety: Some(())` (a `filter:` not written).
+/// - The filter it builds follows [`SafetyFilter`]'s requirements.
+pub trait FilterSource:
+    std::fmt::Debug
+    + Clone
+    + PartialEq
+    + Default
+    + Serialize
+    + serde::de::DeserializeOwned
+    + Send
+    + Sync
+    + 'static
+{
+    /// Checks the description's values and builds the filter: `None` for no filter (the
+    /// commands are then unchanged; bodies and obstacles are still checked and measured).
+    ///
+    /// # Errors
+    /// An invalid value, naming its field (`safety.filter.<field>`).
+    fn build(&self) -> Result<Option<Box<dyn SafetyFilter>>, ParameterError>;
+
+    /// The description's name in messages: by default its variant name (the text of its
+    /// `Debug` up to the first character that is not part of an identifier: `Cbf`).
+    fn name(&self) -> String {
+        let text = format!("{self:?}");
+        let end = text
+            .find(|c: char| !(c.is_alphanumeric() || c == '_'))
+            .unwrap_or(text.len());
+        text[..end].to_string()
+    }
+}
+
+impl FilterSource for FilterSpec {
+    fn build(&self) -> Result<Option<Box<dyn SafetyFilter>>, ParameterError> {
+        match self {
+            FilterSpec::Off => Ok(None),
+            FilterSpec::Cbf(c) => CbfFilter::new(*c)
+                .map(|f| Some(Box::new(f) as Box<dyn SafetyFilter>))
+                .map_err(|e| config_error(e, "safety.filter")),
+        }
     }
 }
 
@@ -77,13 +160,15 @@ pub enum ObstacleSpec {
     },
 }
 
-/// The scenario's `safety` field (see the [module documentation](self)).
+/// The scenario's `safety` field (see the [module documentation](self)); `S` is what
+/// its `filter:` holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SafetySpec {
-    /// The filter (default `Cbf(())`, its default settings).
+#[serde(deny_unknown_fields, bound = "S: FilterSource")]
+pub struct SafetySpec<S = FilterSpec> {
+    /// The filter (default `S::default()`: for [`FilterSpec`] `Cbf(())`, its default
+    /// settings).
     #[serde(default)]
-    pub filter: FilterSpec,
+    pub filter: S,
     /// The obstacles (default none).
     #[serde(default)]
     pub obstacles: Vec<ObstacleSpec>,
@@ -110,7 +195,7 @@ fn config_error(e: formation_core::SafetyError, prefix: &str) -> ParameterError 
     }
 }
 
-impl SafetySpec {
+impl<S: FilterSource> SafetySpec<S> {
     /// The obstacles as the filter sees them (a polygon as its edges).
     pub fn obstacles(&self) -> Vec<Obstacle> {
         let mut out = Vec::new();
@@ -136,21 +221,16 @@ impl SafetySpec {
         out
     }
 
-    /// The filter the spec names (`None` for `Off`).
+    /// The filter the spec names (`None` for `Off`): [`FilterSource::build`].
     ///
     /// # Errors
     /// An invalid setting, named `safety.filter.<setting>`.
     pub fn filter(&self) -> Result<Option<Box<dyn SafetyFilter>>, ParameterError> {
-        match &self.filter {
-            FilterSpec::Off => Ok(None),
-            FilterSpec::Cbf(c) => CbfFilter::new(*c)
-                .map(|f| Some(Box::new(f) as Box<dyn SafetyFilter>))
-                .map_err(|e| config_error(e, "safety.filter")),
-        }
+        self.filter.build()
     }
 }
 
-impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
+impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
     /// Robot `i`'s body: its radius (`safety.radii[i]`, `safety.radius`, or its model's
     /// published footprint) and the offset `a` of its output point.
     ///
@@ -209,16 +289,14 @@ impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
         let Some(spec) = &self.safety else {
             return Ok(());
         };
-        spec.filter()?;
+        let filter = spec.filter()?;
         spec.deadlock
             .validate()
             .map_err(|e| config_error(e, "safety"))?;
-        if self.control_mode == formation_core::ControlMode::Continuous
-            && !matches!(spec.filter, FilterSpec::Off)
-        {
+        if self.control_mode == formation_core::ControlMode::Continuous && filter.is_some() {
             return Err(ParameterError::new(
                 "safety.filter",
-                "Cbf",
+                spec.filter.name(),
                 "the safety filter runs once per control period: it needs `control_mode: Sampled`",
             ));
         }

@@ -19,6 +19,8 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
+pub use crate::safety::FilterSource;
+
 /// How far a scenario file is trusted while it is loaded.
 ///
 /// A scenario names other files: robot files (`Unicycle(file: Some("robot.ron"), ..)`).
@@ -236,10 +238,14 @@ impl FormationSource for FormationSpec {
 }
 
 /// A complete scenario; `F` is what its `formation:` field holds, `R` what its robots'
-/// `model:` fields hold. `Scenario` with no parameters is the built-in format.
+/// `model:` fields hold, `S` what its `safety.filter` holds ([`FilterSource`]).
+/// `Scenario` with no parameters is the built-in format.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, bound = "F: FormationSource, R: RobotSource")]
-pub struct Scenario<F = FormationSpec, R = ModelSpec> {
+#[serde(
+    deny_unknown_fields,
+    bound = "F: FormationSource, R: RobotSource, S: FilterSource"
+)]
+pub struct Scenario<F = FormationSpec, R = ModelSpec, S = crate::safety::FilterSpec> {
     /// Name, used in messages.
     pub name: String,
     /// Free text.
@@ -305,7 +311,7 @@ pub struct Scenario<F = FormationSpec, R = ModelSpec> {
     /// The safety filter, the robots' bodies and the obstacles (default none: no filter,
     /// nothing measured; see [`crate::safety`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub safety: Option<crate::safety::SafetySpec>,
+    pub safety: Option<crate::safety::SafetySpec<S>>,
 }
 
 /// Which control periods a run writes to `trajectory.csv` (scenario field `record`).
@@ -825,7 +831,7 @@ impl Scenario {
     }
 }
 
-impl<F: FormationSource, R: RobotSource> Scenario<F, R> {
+impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
     /// Parses RON text whose `formation:` is an `F`; `file` names the source in
     /// messages, relative robot `file` paths are taken from `base_dir` (else the working
     /// directory). For built-in formations [`Scenario::from_ron_in`] says the same.

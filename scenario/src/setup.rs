@@ -5,7 +5,7 @@
 //! (`x{i}_des, y{i}_des`, see [`crate::run::desired_header`]); the links come from
 //! [`FormationMap::links`].
 
-use crate::scenario::{FormationSource, RobotSource, Scenario};
+use crate::scenario::{FilterSource, FormationSource, RobotSource, Scenario};
 use formation_core::{FormationMap, ParameterError};
 use formations::FormationSpec;
 use serde::{Deserialize, Deserializer, Serialize};
@@ -60,8 +60,8 @@ impl RunSetup {
     ///
     /// # Errors
     /// An invalid formation description or robot (as [`Scenario::robot`]).
-    pub fn from_scenario<F: FormationSource, R: RobotSource>(
-        scenario: &Scenario<F, R>,
+    pub fn from_scenario<F: FormationSource, R: RobotSource, S: FilterSource>(
+        scenario: &Scenario<F, R, S>,
     ) -> Result<Self, ParameterError> {
         scenario.formation.validate()?;
         let finite = |v: f64| v.is_finite().then_some(v);

@@ -29,7 +29,7 @@ use crate::montecarlo::{
     self as mc, MonteCarloError, PATH_RUNS, Plan, Progress, RowStats, RunColumns, RunPath, RunsCsv,
     Study, SweepTally, Tally,
 };
-use crate::scenario::{FormationSource, LoadOptions, RobotSource, Scenario};
+use crate::scenario::{FilterSource, FormationSource, LoadOptions, RobotSource, Scenario};
 use formation_core::io::AtomicFile;
 use serde::{Deserialize, Serialize};
 use std::hash::Hasher as _;
@@ -324,10 +324,10 @@ impl Source {
     ///
     /// # Errors
     /// As [`Scenario::read_with`].
-    pub fn read<F: FormationSource, R: RobotSource>(
+    pub fn read<F: FormationSource, R: RobotSource, S: FilterSource>(
         path: &Path,
         options: LoadOptions,
-    ) -> Result<(Self, Scenario<F, R>), crate::ScenarioError> {
+    ) -> Result<(Self, Scenario<F, R, S>), crate::ScenarioError> {
         let text = formation_core::LoadError::read(path)?;
         let sc = Scenario::parse_with(&text, &path.display().to_string(), path.parent(), options)?;
         let dir = path
@@ -361,8 +361,8 @@ fn io(path: &Path, e: &dyn std::fmt::Display) -> MonteCarloError {
 /// Bad options or sweep (nothing written), a failed write (the shard's previous files
 /// stay), or an interrupt (no file written).
 #[allow(clippy::too_many_arguments)]
-pub fn run_shard<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn run_shard<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     source: &Source,
     runs: usize,
     threads: Option<usize>,
@@ -629,11 +629,11 @@ fn check(mut found: Vec<Found>) -> Result<Vec<Found>, ShardError> {
 /// The merged study: what was written, and the scenario (grid point 0) its pictures are
 /// drawn for.
 #[derive(Debug, Clone)]
-pub struct Merged<F: FormationSource, R: RobotSource> {
+pub struct Merged<F: FormationSource, R: RobotSource, S: FilterSource> {
     /// The summary, the statistics and the paths, as [`crate::montecarlo::study`] gives them.
     pub study: Study,
     /// The study's plan (its scenarios and grid).
-    pub plan: Plan<F, R>,
+    pub plan: Plan<F, R, S>,
     /// How many shards were merged.
     pub shards: usize,
 }
@@ -645,10 +645,10 @@ pub struct Merged<F: FormationSource, R: RobotSource> {
 /// # Errors
 /// No shard, shards of different studies, a missing or duplicated shard, a file not as
 /// its manifest says (each named; nothing is written), or a failed write.
-pub fn merge<F: FormationSource, R: RobotSource>(
+pub fn merge<F: FormationSource, R: RobotSource, S: FilterSource>(
     out: &Path,
     dirs: &[PathBuf],
-) -> Result<Merged<F, R>, ShardError> {
+) -> Result<Merged<F, R, S>, ShardError> {
     if dirs.is_empty() {
         return Err(ShardError::Shards(
             "no shard folder given: formation montecarlo merge OUT SHARD_DIR...".into(),
@@ -660,7 +660,7 @@ pub fn merge<F: FormationSource, R: RobotSource>(
         allow_outside_files: m0.allow_outside_files,
     };
     let name = format!("{} (recorded in {})", m0.scenario, found[0].file.display());
-    let base: Scenario<F, R> = Scenario::parse_with(
+    let base: Scenario<F, R, S> = Scenario::parse_with(
         &m0.scenario_text,
         &name,
         m0.scenario_dir.as_deref(),

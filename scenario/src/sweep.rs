@@ -31,7 +31,7 @@
 //! (common random numbers), so two grid points differ only by their parameters, and a
 //! result depends on `(seed, g, r)` alone, never on how the work was split.
 
-use crate::scenario::{FormationSource, PlantSpec, RobotSource, Scenario};
+use crate::scenario::{FilterSource, FormationSource, PlantSpec, RobotSource, Scenario};
 use formation_core::ParameterError;
 use formation_core::controller::Gains;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -340,11 +340,11 @@ impl Sweep {
     /// # Errors
     /// The variant is not a valid scenario (e.g. a control period that does not divide
     /// the duration), named with the grid point and its values.
-    pub fn apply<F: FormationSource, R: RobotSource>(
+    pub fn apply<F: FormationSource, R: RobotSource, S: FilterSource>(
         &self,
-        base: &Scenario<F, R>,
+        base: &Scenario<F, R, S>,
         g: usize,
-    ) -> Result<Scenario<F, R>, ParameterError> {
+    ) -> Result<Scenario<F, R, S>, ParameterError> {
         let wrap = |e: ParameterError| {
             ParameterError::new(
                 format!("sweep point {g} ({})", self.describe(g)),
