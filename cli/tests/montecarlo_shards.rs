@@ -118,6 +118,40 @@ fn merged_shards_equal_one_process_for_any_k_and_order() {
     }
 }
 
+/// A study with `safety` (its `runs.csv` safety columns and its summary's `safety`
+/// counts): the filter on, and off (bodies collide), merge to the one process's bytes.
+#[test]
+fn a_safety_studys_shards_merge_to_the_one_process_bytes() {
+    let d = tmp("safety");
+    let on = scenario("swap-uncertain.ron");
+    let text = std::fs::read_to_string(&on).unwrap();
+    let off = d.join("swap-off.ron");
+    std::fs::write(
+        &off,
+        text.replacen("filter: Cbf((right_hand_bias: 0.3))", "filter: Off", 1),
+    )
+    .unwrap();
+    for (file, name) in [(on, "on"), (off, "off")] {
+        let one = d.join(format!("{name}-one"));
+        one_process(&file, &one);
+        let summary = std::fs::read_to_string(one.join("summary.json")).unwrap();
+        assert!(summary.contains("\"runs_with_contact\""), "{summary}");
+        for k in [2usize, 5] {
+            let dirs: Vec<PathBuf> = (0..k)
+                .rev()
+                .map(|i| {
+                    let dir = d.join(format!("{name}-k{k}-s{i}"));
+                    assert_ok(&shard(&file, &dir, i, k));
+                    dir
+                })
+                .collect();
+            let merged = d.join(format!("{name}-merged-{k}"));
+            assert_ok(&merge(&merged, &dirs, false));
+            same_study(&one, &merged);
+        }
+    }
+}
+
 #[test]
 fn shards_sharing_a_folder_merge_and_draw_the_same_pictures() {
     let d = tmp("shared");

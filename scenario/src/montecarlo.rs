@@ -308,6 +308,64 @@ impl Stats {
     }
 }
 
+/// The spread of a per-run smallest distance over the runs: the smallest, the 5th
+/// percentile, the median, the 95th percentile and the largest value \[m\] (percentiles
+/// nearest-rank, as [`Stats`]: the `⌈0.05 n⌉`-th and `⌈0.95 n⌉`-th smallest).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DistanceStats {
+    /// Smallest value \[m\].
+    pub min: f64,
+    /// 5th percentile \[m\].
+    pub p5: f64,
+    /// Median \[m\] (mean of the two middle values for an even count).
+    pub median: f64,
+    /// 95th percentile \[m\].
+    pub p95: f64,
+    /// Largest value \[m\].
+    pub max: f64,
+}
+
+impl DistanceStats {
+    /// Statistics of `v` (None when empty).
+    pub fn of(v: &[f64]) -> Option<Self> {
+        let st = Stats::of(v)?;
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        let rank = ((0.05 * s.len() as f64).ceil() as usize).clamp(1, s.len());
+        Some(Self {
+            min: s[0],
+            p5: s[rank - 1],
+            median: st.median,
+            p95: st.p95,
+            max: st.max,
+        })
+    }
+}
+
+/// The `safety` part of a study's `summary.json` (a scenario with a `safety` field):
+/// how many runs came to harm, over every run that started (completed or not), from the
+/// same per-run measures as `runs.csv`'s [`SAFETY_COLUMNS`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StudySafety {
+    /// Runs whose safety was measured (every run that started).
+    pub runs_measured: usize,
+    /// Runs in which two bodies touched: `min_body_distance < 0`.
+    pub runs_with_contact: usize,
+    /// Runs in which a body touched an obstacle: `min_obstacle_clearance < 0`.
+    pub runs_with_obstacle_contact: usize,
+    /// Runs in which the filter reported a deadlock (`deadlocks > 0`; none with
+    /// `filter: Off`).
+    pub runs_with_deadlock: usize,
+    /// Runs in which the filter needed slack (`max_slack > 0`).
+    pub runs_with_slack: usize,
+    /// Runs that did not reach the duration (`completed` false), of all the study's runs.
+    pub runs_not_completed: usize,
+    /// Each run's smallest body-to-body clearance \[m\] (None for one robot).
+    pub min_body_distance: Option<DistanceStats>,
+    /// Each run's smallest body-to-obstacle clearance \[m\] (None without obstacles).
+    pub min_obstacle_clearance: Option<DistanceStats>,
+}
+
 /// Error statistics of one formation-state component over the completed runs.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct ComponentStats {
@@ -358,6 +416,10 @@ pub struct MonteCarloSummary {
     /// above then counts the runs of every grid point.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sweep: Option<SweepSummary>,
+    /// For a scenario with a `safety` field, the study's safety counts (absent otherwise,
+    /// so a study without `safety` writes the summary it always did).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub safety: Option<StudySafety>,
 }
 
 /// The `sweep` part of a sweep's `summary.json` (also written as `sweep.csv`).
@@ -769,6 +831,35 @@ pub struct Tally {
     norm_after: Vec<f64>,
     state_final: Vec<Vec<f64>>,
     state_after: Vec<Vec<f64>>,
+    safety: SafetyTally,
+}
+
+/// The safety measures of the runs, kept as they stream by.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct SafetyTally {
+    measured: usize,
+    contact: usize,
+    obstacle_contact: usize,
+    deadlock: usize,
+    slack: usize,
+    body: Vec<f64>,
+    obstacle: Vec<f64>,
+}
+
+impl SafetyTally {
+    fn add(&mut self, c: &SafetyCells) {
+        self.measured += 1;
+        if let Some(d) = c.min_body_distance {
+            self.contact += usize::from(d < 0.0);
+            self.body.push(d);
+        }
+        if let Some(d) = c.min_obstacle_clearance {
+            self.obstacle_contact += usize::from(d < 0.0);
+            self.obstacle.push(d);
+        }
+        self.deadlock += usize::from(c.deadlocks.is_some_and(|d| d > 0));
+        self.slack += usize::from(c.max_slack.is_some_and(|s| s > 0.0));
+    }
 }
 
 impl Tally {
@@ -812,6 +903,9 @@ impl Tally {
             self.state_after = vec![Vec::new(); m];
         }
         self.runs += 1;
+        if let Some(c) = &r.safety {
+            self.safety.add(c);
+        }
         self.left_domain += usize::from(r.left_domain);
         self.saturated += usize::from(r.saturated);
         self.inside += usize::from(r.inside_bound == Some(true));
@@ -882,6 +976,19 @@ impl Tally {
             runs_requested: requested,
             interrupted,
             sweep: None,
+            safety: base.safety.as_ref().map(|_| {
+                let t = &self.safety;
+                StudySafety {
+                    runs_measured: t.measured,
+                    runs_with_contact: t.contact,
+                    runs_with_obstacle_contact: t.obstacle_contact,
+                    runs_with_deadlock: t.deadlock,
+                    runs_with_slack: t.slack,
+                    runs_not_completed: self.runs - self.completed,
+                    min_body_distance: DistanceStats::of(&t.body),
+                    min_obstacle_clearance: DistanceStats::of(&t.obstacle),
+                }
+            }),
         }
     }
 }
@@ -903,6 +1010,8 @@ pub struct RowStats {
     pub max_error_norm_after_settle: f64,
     /// Per component: `|final error|` and the largest `|error|` after settle.
     pub states: Vec<(f64, f64)>,
+    /// The run's safety measures ([`SAFETY_COLUMNS`]; None without them).
+    pub safety: Option<SafetyCells>,
 }
 
 impl RowStats {
@@ -921,6 +1030,7 @@ impl RowStats {
                 .iter()
                 .map(|st| (st.final_error.abs(), st.max_abs_error_after_settle))
                 .collect(),
+            safety: SafetyCells::of(r),
         }
     }
 
@@ -971,6 +1081,33 @@ impl RowStats {
                 num(&format!("z{k}_max_abs_error_after_settle"))?,
             ));
         }
+        // the safety cells, when the file has them and the run measured them (a run that
+        // could not start leaves them all empty)
+        let has = |name: &str| header.iter().any(|h| h == name);
+        let safety = if SAFETY_COLUMNS.iter().all(|c| has(c)) && !col("collision")?.is_empty() {
+            let opt = |name: &str| -> Result<Option<f64>, String> {
+                match col(name)? {
+                    "" => Ok(None),
+                    _ => num(name).map(Some),
+                }
+            };
+            let deadlocks = match col("deadlocks")? {
+                "" => None,
+                t => Some(
+                    t.parse()
+                        .map_err(|_| format!("deadlocks = {t:?} is not a whole number"))?,
+                ),
+            };
+            Some(SafetyCells {
+                min_body_distance: opt("min_body_distance")?,
+                collision: flag("collision")?,
+                min_obstacle_clearance: opt("min_obstacle_clearance")?,
+                deadlocks,
+                max_slack: opt("max_slack")?,
+            })
+        } else {
+            None
+        };
         Ok(Self {
             completed: flag("completed")?,
             left_domain: flag("left_domain")?,
@@ -979,6 +1116,7 @@ impl RowStats {
             final_error_norm: num("final_error_norm")?,
             max_error_norm_after_settle: num("max_error_norm_after_settle")?,
             states,
+            safety,
         })
     }
 }
@@ -1481,6 +1619,39 @@ pub fn format_summary(s: &MonteCarloSummary) -> String {
             fmt_stats(st.max_abs_error_after_settle)
         );
     }
+    if let Some(g) = &s.safety {
+        let _ = writeln!(
+            o,
+            "safety ({} runs measured): {} with a body contact, {} with an obstacle contact, {} deadlocked, {} used slack; {} did not complete",
+            g.runs_measured,
+            g.runs_with_contact,
+            g.runs_with_obstacle_contact,
+            g.runs_with_deadlock,
+            g.runs_with_slack,
+            g.runs_not_completed
+        );
+        let _ = writeln!(
+            o,
+            "{:<34} {:>12} {:>12} {:>12} {:>12} {:>12}",
+            "smallest clearance per run [m]", "min", "p5", "median", "p95", "max"
+        );
+        for (name, d) in [
+            ("body to body", g.min_body_distance),
+            ("body to obstacle", g.min_obstacle_clearance),
+        ] {
+            let cells = match d {
+                Some(d) => format!(
+                    "{:>12.4e} {:>12.4e} {:>12.4e} {:>12.4e} {:>12.4e}",
+                    d.min, d.p5, d.median, d.p95, d.max
+                ),
+                None => format!(
+                    "{:>12} {:>12} {:>12} {:>12} {:>12}",
+                    "-", "-", "-", "-", "-"
+                ),
+            };
+            let _ = writeln!(o, "{name:<34} {cells}");
+        }
+    }
     match (s.ultimate_bound, s.fraction_inside_bound) {
         (Some(b), Some(f)) => {
             let _ = writeln!(
@@ -1641,4 +1812,80 @@ pub fn study<F: FormationSource, R: RobotSource, S: FilterSource>(
         tally,
         paths: kept,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distance_stats_are_nearest_rank_over_the_sorted_sample() {
+        // 1..=40 in a scrambled order: p5 is the 2nd smallest, p95 the 38th
+        let v: Vec<f64> = (0..40).map(|k| f64::from((k * 17) % 40 + 1)).collect();
+        let d = DistanceStats::of(&v).unwrap();
+        assert_eq!(
+            (d.min, d.p5, d.median, d.p95, d.max),
+            (1.0, 2.0, 20.5, 38.0, 40.0)
+        );
+        let one = DistanceStats::of(&[-0.25]).unwrap();
+        assert_eq!(
+            (one.min, one.p5, one.median, one.p95, one.max),
+            (-0.25, -0.25, -0.25, -0.25, -0.25)
+        );
+        assert!(DistanceStats::of(&[]).is_none());
+    }
+
+    #[test]
+    fn a_rows_safety_cells_read_back_as_written() {
+        let components = vec![("d12".to_string(), "m".to_string())];
+        let columns = RunColumns {
+            sweep: false,
+            safety: true,
+        };
+        let header = csv::StringRecord::from(runs_header(&components, columns));
+        let fixed = "0,1,true,false,0,0.1,0.2,,3.5,0.01,0.02,0.03";
+        for (cells, want) in [
+            (
+                "-0.0125,true,0.30000000000000004,2,1e-7",
+                Some(SafetyCells {
+                    min_body_distance: Some(-0.0125),
+                    collision: true,
+                    min_obstacle_clearance: Some(0.30000000000000004),
+                    deadlocks: Some(2),
+                    max_slack: Some(1e-7),
+                }),
+            ),
+            (
+                ",false,,,",
+                Some(SafetyCells {
+                    min_body_distance: None,
+                    collision: false,
+                    min_obstacle_clearance: None,
+                    deadlocks: None,
+                    max_slack: None,
+                }),
+            ),
+            // a run that could not start measured nothing
+            (",,,,", None),
+        ] {
+            let line = format!("{fixed},{cells}");
+            let row = csv::StringRecord::from(line.split(',').collect::<Vec<_>>());
+            let got = RowStats::parse(&header, &row).unwrap();
+            assert_eq!(got.safety, want, "{line}");
+            let mut t = Tally::with_components(components.clone());
+            t.add_row(&got);
+            assert_eq!(t.safety.measured, usize::from(want.is_some()));
+            assert_eq!(
+                t.safety.contact,
+                usize::from(want.is_some_and(|c| c.min_body_distance.is_some_and(|d| d < 0.0)))
+            );
+        }
+        let bad = csv::StringRecord::from(
+            format!("{fixed},0.1,false,,x,0")
+                .split(',')
+                .collect::<Vec<_>>(),
+        );
+        let e = RowStats::parse(&header, &bad).unwrap_err();
+        assert!(e.contains("deadlocks"), "{e}");
+    }
 }
