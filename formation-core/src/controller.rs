@@ -331,7 +331,7 @@ impl<R: RobotModel> Fleet<R> {
     }
 
     /// Stacks the outputs: `ξ = [h¹; …; hⁿ]`, `ξ̇ = [ḣ¹; …; ḣⁿ]` (26), by one
-    /// [`OutputLinearization::fleet_outputs`] call.
+    /// [`fleet_outputs`](crate::OutputLinearization::fleet_outputs) call.
     pub fn outputs(&self, states: &[f64], xi: &mut [f64], xi_dot: &mut [f64]) {
         R::fleet_outputs(&self.robots, states, xi, xi_dot);
     }

@@ -71,7 +71,7 @@ impl Isa {
     }
 }
 
-/// Calls `$avx512` or `$avx2` (wrappers of `$plain` made by [`isa_variants!`]) as the
+/// Calls `$avx512` or `$avx2` (wrappers of `$plain` made by `isa_variants!`) as the
 /// [`Isa`] `$isa` says, else `$plain` (the same code for the baseline), with the same
 /// arguments. `$isa` is clamped to [`Isa::hardware`], so an instruction set the CPU does
 /// not have is never called.

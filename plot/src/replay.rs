@@ -197,9 +197,12 @@ fn changed_rect(prev: &[u8], next: &[u8], w: usize) -> Option<(usize, usize, usi
     (x0 != usize::MAX).then(|| (x0, y0, x1 - x0 + 1, y1 - y0 + 1))
 }
 
+/// A range `(low, high)` \[m\].
+type Range = (f64, f64);
+
 /// The replay's x and y ranges \[m\]: every position, the obstacles and the bodies' reach,
 /// padded by 5 %.
-fn view(data: &RunData, info: &RunInfo) -> Result<((f64, f64), (f64, f64)), String> {
+fn view(data: &RunData, info: &RunInfo) -> Result<(Range, Range), String> {
     let mut points: Vec<(f64, f64)> = data
         .robots
         .iter()
@@ -237,7 +240,7 @@ fn view(data: &RunData, info: &RunInfo) -> Result<((f64, f64), (f64, f64)), Stri
 /// temporary name and renamed into place).
 ///
 /// # Encoding
-/// One global palette of [`PALETTE_SIZE`] entries for every frame ([`Palette`]: the
+/// One global palette of [`PALETTE_SIZE`] entries for every frame (the most frequent colours:
 /// drawn colours exactly), and after the first frame only the rectangle that changed,
 /// with the pixels in it that did not change left transparent (disposal "keep"): the
 /// still background, mesh and obstacles are written once, so the file grows with what
