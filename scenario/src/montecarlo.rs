@@ -26,7 +26,7 @@
 
 use crate::analyze::analyze;
 use crate::run::{Recorder, RunError, Summary};
-use crate::scenario::{FormationSource, PlantSpec, RobotSource, Scenario};
+use crate::scenario::{FilterSource, FormationSource, PlantSpec, RobotSource, Scenario};
 use formation_core::io::AtomicFile;
 use formation_core::uncertainty::mix64;
 use formation_core::{FormationMap, Observer, ObserverError, Snapshot};
@@ -238,8 +238,8 @@ type OneRun = Option<(Summary, bool, Option<RunPath>)>;
 
 /// Runs one scenario without files (as [`crate::run::run_scenario`] with no output
 /// directory), recording its path when `record` is set.
-fn run_one<F: FormationSource, R: RobotSource>(
-    sc: &Scenario<F, R>,
+fn run_one<F: FormationSource, R: RobotSource, S: FilterSource>(
+    sc: &Scenario<F, R, S>,
     record: bool,
     stop: &dyn Fn() -> bool,
 ) -> Result<OneRun, formation_core::ParameterError> {
@@ -308,6 +308,64 @@ impl Stats {
     }
 }
 
+/// The spread of a per-run smallest distance over the runs: the smallest, the 5th
+/// percentile, the median, the 95th percentile and the largest value \[m\] (percentiles
+/// nearest-rank, as [`Stats`]: the `⌈0.05 n⌉`-th and `⌈0.95 n⌉`-th smallest).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DistanceStats {
+    /// Smallest value \[m\].
+    pub min: f64,
+    /// 5th percentile \[m\].
+    pub p5: f64,
+    /// Median \[m\] (mean of the two middle values for an even count).
+    pub median: f64,
+    /// 95th percentile \[m\].
+    pub p95: f64,
+    /// Largest value \[m\].
+    pub max: f64,
+}
+
+impl DistanceStats {
+    /// Statistics of `v` (None when empty).
+    pub fn of(v: &[f64]) -> Option<Self> {
+        let st = Stats::of(v)?;
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        let rank = ((0.05 * s.len() as f64).ceil() as usize).clamp(1, s.len());
+        Some(Self {
+            min: s[0],
+            p5: s[rank - 1],
+            median: st.median,
+            p95: st.p95,
+            max: st.max,
+        })
+    }
+}
+
+/// The `safety` part of a study's `summary.json` (a scenario with a `safety` field):
+/// how many runs came to harm, over every run that started (completed or not), from the
+/// same per-run measures as `runs.csv`'s [`SAFETY_COLUMNS`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StudySafety {
+    /// Runs whose safety was measured (every run that started).
+    pub runs_measured: usize,
+    /// Runs in which two bodies touched: `min_body_distance < 0`.
+    pub runs_with_contact: usize,
+    /// Runs in which a body touched an obstacle: `min_obstacle_clearance < 0`.
+    pub runs_with_obstacle_contact: usize,
+    /// Runs in which the filter reported a deadlock (`deadlocks > 0`; none with
+    /// `filter: Off`).
+    pub runs_with_deadlock: usize,
+    /// Runs in which the filter needed slack (`max_slack > 0`).
+    pub runs_with_slack: usize,
+    /// Runs that did not reach the duration (`completed` false), of all the study's runs.
+    pub runs_not_completed: usize,
+    /// Each run's smallest body-to-body clearance \[m\] (None for one robot).
+    pub min_body_distance: Option<DistanceStats>,
+    /// Each run's smallest body-to-obstacle clearance \[m\] (None without obstacles).
+    pub min_obstacle_clearance: Option<DistanceStats>,
+}
+
 /// Error statistics of one formation-state component over the completed runs.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct ComponentStats {
@@ -358,6 +416,10 @@ pub struct MonteCarloSummary {
     /// above then counts the runs of every grid point.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sweep: Option<SweepSummary>,
+    /// For a scenario with a `safety` field, the study's safety counts (absent otherwise,
+    /// so a study without `safety` writes the summary it always did).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub safety: Option<StudySafety>,
 }
 
 /// The `sweep` part of a sweep's `summary.json` (also written as `sweep.csv`).
@@ -410,11 +472,11 @@ pub fn run_seed(seed: u64, run: usize) -> u64 {
 ///
 /// # Errors
 /// The base's plant cannot be built.
-pub fn randomized<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn randomized<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     seed: u64,
     run: usize,
-) -> Result<Scenario<F, R>, formation_core::ParameterError> {
+) -> Result<Scenario<F, R, S>, formation_core::ParameterError> {
     let s = run_seed(seed, run);
     let mut rng = StdRng::seed_from_u64(s);
     let mut sc = base.clone();
@@ -461,9 +523,9 @@ pub fn randomized<F: FormationSource, R: RobotSource>(
 /// `sweep`), each with the ultimate bound (37) its runs are judged against, and `runs`
 /// seeded runs per point. The global index of run `r` of point `g` is `g · runs + r`.
 #[derive(Debug, Clone)]
-pub struct Plan<F: FormationSource, R: RobotSource> {
+pub struct Plan<F: FormationSource, R: RobotSource, S: FilterSource> {
     /// The scenario of each grid point.
-    pub points: Vec<Scenario<F, R>>,
+    pub points: Vec<Scenario<F, R, S>>,
     /// The ultimate bound (37) of each grid point.
     pub bounds: Vec<Option<f64>>,
     /// The sweep (None for a plain study).
@@ -474,13 +536,13 @@ pub struct Plan<F: FormationSource, R: RobotSource> {
     pub seed: u64,
 }
 
-impl<F: FormationSource, R: RobotSource> Plan<F, R> {
+impl<F: FormationSource, R: RobotSource, S: FilterSource> Plan<F, R, S> {
     /// The plan of `runs` runs per grid point of `base` (its `sweep`, if any), every grid
     /// point's scenario built and validated.
     ///
     /// # Errors
     /// A bad sweep or grid point (named), or `runs ×` grid points above [`MAX_RUNS`].
-    pub fn new(base: &Scenario<F, R>, runs: usize, seed: u64) -> Result<Self, MonteCarloError> {
+    pub fn new(base: &Scenario<F, R, S>, runs: usize, seed: u64) -> Result<Self, MonteCarloError> {
         let (points, sweep) = match &base.sweep {
             None => (vec![base.clone()], None),
             Some(spec) => {
@@ -518,7 +580,7 @@ impl<F: FormationSource, R: RobotSource> Plan<F, R> {
     }
 
     /// The scenario whose name, map and desired paths the study reports: grid point 0.
-    pub fn first(&self) -> &Scenario<F, R> {
+    pub fn first(&self) -> &Scenario<F, R, S> {
         &self.points[0]
     }
 
@@ -536,8 +598,8 @@ impl<F: FormationSource, R: RobotSource> Plan<F, R> {
 ///
 /// # Errors
 /// Invalid draws, or the threads failing to start.
-pub fn run_all<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn run_all<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
@@ -553,8 +615,8 @@ pub fn run_all<F: FormationSource, R: RobotSource>(
 ///
 /// # Errors
 /// Invalid draws, or the threads failing to start.
-pub fn run_all_paths<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn run_all_paths<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
@@ -588,8 +650,8 @@ pub struct Streamed {
 ///
 /// # Errors
 /// A bad sweep, invalid draws, a thread failing to start, or the sink's error.
-pub fn stream_runs<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn stream_runs<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     runs: usize,
     threads: usize,
     seed: u64,
@@ -611,8 +673,8 @@ pub fn stream_runs<F: FormationSource, R: RobotSource>(
 ///
 /// # Errors
 /// Invalid draws, a thread failing to start, or the sink's error (the runs then stop).
-pub fn stream_plan<F: FormationSource, R: RobotSource>(
-    plan: &Plan<F, R>,
+pub fn stream_plan<F: FormationSource, R: RobotSource, S: FilterSource>(
+    plan: &Plan<F, R, S>,
     range: std::ops::Range<usize>,
     threads: usize,
     progress: &dyn Progress,
@@ -744,7 +806,9 @@ pub fn stream_plan<F: FormationSource, R: RobotSource>(
 }
 
 /// The ultimate bound (37) for the largest disturbance the draws allow.
-fn ultimate_bound<F: FormationSource, R: RobotSource>(base: &Scenario<F, R>) -> Option<f64> {
+fn ultimate_bound<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
+) -> Option<f64> {
     let mut sc = base.clone();
     let s = base.montecarlo.map(|m| m.disturbance_scale).unwrap_or(0.0);
     if let Some(u) = sc.uncertainty.as_mut() {
@@ -767,6 +831,35 @@ pub struct Tally {
     norm_after: Vec<f64>,
     state_final: Vec<Vec<f64>>,
     state_after: Vec<Vec<f64>>,
+    safety: SafetyTally,
+}
+
+/// The safety measures of the runs, kept as they stream by.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct SafetyTally {
+    measured: usize,
+    contact: usize,
+    obstacle_contact: usize,
+    deadlock: usize,
+    slack: usize,
+    body: Vec<f64>,
+    obstacle: Vec<f64>,
+}
+
+impl SafetyTally {
+    fn add(&mut self, c: &SafetyCells) {
+        self.measured += 1;
+        if let Some(d) = c.min_body_distance {
+            self.contact += usize::from(d < 0.0);
+            self.body.push(d);
+        }
+        if let Some(d) = c.min_obstacle_clearance {
+            self.obstacle_contact += usize::from(d < 0.0);
+            self.obstacle.push(d);
+        }
+        self.deadlock += usize::from(c.deadlocks.is_some_and(|d| d > 0));
+        self.slack += usize::from(c.max_slack.is_some_and(|s| s > 0.0));
+    }
 }
 
 impl Tally {
@@ -810,6 +903,9 @@ impl Tally {
             self.state_after = vec![Vec::new(); m];
         }
         self.runs += 1;
+        if let Some(c) = &r.safety {
+            self.safety.add(c);
+        }
         self.left_domain += usize::from(r.left_domain);
         self.saturated += usize::from(r.saturated);
         self.inside += usize::from(r.inside_bound == Some(true));
@@ -845,9 +941,9 @@ impl Tally {
     }
 
     /// The summary of the runs counted, `requested` having been asked for.
-    pub fn summary<F: FormationSource, R: RobotSource>(
+    pub fn summary<F: FormationSource, R: RobotSource, S: FilterSource>(
         &self,
-        base: &Scenario<F, R>,
+        base: &Scenario<F, R, S>,
         seed: u64,
         bound: Option<f64>,
         requested: usize,
@@ -880,6 +976,19 @@ impl Tally {
             runs_requested: requested,
             interrupted,
             sweep: None,
+            safety: base.safety.as_ref().map(|_| {
+                let t = &self.safety;
+                StudySafety {
+                    runs_measured: t.measured,
+                    runs_with_contact: t.contact,
+                    runs_with_obstacle_contact: t.obstacle_contact,
+                    runs_with_deadlock: t.deadlock,
+                    runs_with_slack: t.slack,
+                    runs_not_completed: self.runs - self.completed,
+                    min_body_distance: DistanceStats::of(&t.body),
+                    min_obstacle_clearance: DistanceStats::of(&t.obstacle),
+                }
+            }),
         }
     }
 }
@@ -901,6 +1010,8 @@ pub struct RowStats {
     pub max_error_norm_after_settle: f64,
     /// Per component: `|final error|` and the largest `|error|` after settle.
     pub states: Vec<(f64, f64)>,
+    /// The run's safety measures ([`SAFETY_COLUMNS`]; None without them).
+    pub safety: Option<SafetyCells>,
 }
 
 impl RowStats {
@@ -919,6 +1030,7 @@ impl RowStats {
                 .iter()
                 .map(|st| (st.final_error.abs(), st.max_abs_error_after_settle))
                 .collect(),
+            safety: SafetyCells::of(r),
         }
     }
 
@@ -969,6 +1081,33 @@ impl RowStats {
                 num(&format!("z{k}_max_abs_error_after_settle"))?,
             ));
         }
+        // the safety cells, when the file has them and the run measured them (a run that
+        // could not start leaves them all empty)
+        let has = |name: &str| header.iter().any(|h| h == name);
+        let safety = if SAFETY_COLUMNS.iter().all(|c| has(c)) && !col("collision")?.is_empty() {
+            let opt = |name: &str| -> Result<Option<f64>, String> {
+                match col(name)? {
+                    "" => Ok(None),
+                    _ => num(name).map(Some),
+                }
+            };
+            let deadlocks = match col("deadlocks")? {
+                "" => None,
+                t => Some(
+                    t.parse()
+                        .map_err(|_| format!("deadlocks = {t:?} is not a whole number"))?,
+                ),
+            };
+            Some(SafetyCells {
+                min_body_distance: opt("min_body_distance")?,
+                collision: flag("collision")?,
+                min_obstacle_clearance: opt("min_obstacle_clearance")?,
+                deadlocks,
+                max_slack: opt("max_slack")?,
+            })
+        } else {
+            None
+        };
         Ok(Self {
             completed: flag("completed")?,
             left_domain: flag("left_domain")?,
@@ -977,6 +1116,7 @@ impl RowStats {
             final_error_norm: num("final_error_norm")?,
             max_error_norm_after_settle: num("max_error_norm_after_settle")?,
             states,
+            safety,
         })
     }
 }
@@ -1127,8 +1267,8 @@ pub fn write_sweep_csv(dir: &Path, s: &SweepSummary) -> Result<(), MonteCarloErr
 }
 
 /// Statistics of the runs (all of those asked for: not interrupted).
-pub fn summarize<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn summarize<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     seed: u64,
     results: &[RunResult],
     bound: Option<f64>,
@@ -1147,7 +1287,7 @@ pub struct RunColumns {
 
 impl RunColumns {
     /// The columns of a study of the plan's grid points.
-    pub fn of<F: FormationSource, R: RobotSource>(plan: &Plan<F, R>) -> Self {
+    pub fn of<F: FormationSource, R: RobotSource, S: FilterSource>(plan: &Plan<F, R, S>) -> Self {
         Self {
             sweep: plan.sweep.is_some(),
             safety: plan.points.iter().any(|p| p.safety.is_some()),
@@ -1399,8 +1539,8 @@ pub fn summary_text(summary: &MonteCarloSummary) -> String {
 }
 
 /// The components of `base`'s formation map, as `(name, unit)`.
-pub fn components_of<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn components_of<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
 ) -> Vec<(String, String)> {
     base.formation_map()
         .components()
@@ -1479,6 +1619,39 @@ pub fn format_summary(s: &MonteCarloSummary) -> String {
             fmt_stats(st.max_abs_error_after_settle)
         );
     }
+    if let Some(g) = &s.safety {
+        let _ = writeln!(
+            o,
+            "safety ({} runs measured): {} with a body contact, {} with an obstacle contact, {} deadlocked, {} used slack; {} did not complete",
+            g.runs_measured,
+            g.runs_with_contact,
+            g.runs_with_obstacle_contact,
+            g.runs_with_deadlock,
+            g.runs_with_slack,
+            g.runs_not_completed
+        );
+        let _ = writeln!(
+            o,
+            "{:<34} {:>12} {:>12} {:>12} {:>12} {:>12}",
+            "smallest clearance per run [m]", "min", "p5", "median", "p95", "max"
+        );
+        for (name, d) in [
+            ("body to body", g.min_body_distance),
+            ("body to obstacle", g.min_obstacle_clearance),
+        ] {
+            let cells = match d {
+                Some(d) => format!(
+                    "{:>12.4e} {:>12.4e} {:>12.4e} {:>12.4e} {:>12.4e}",
+                    d.min, d.p5, d.median, d.p95, d.max
+                ),
+                None => format!(
+                    "{:>12} {:>12} {:>12} {:>12} {:>12}",
+                    "-", "-", "-", "-", "-"
+                ),
+            };
+            let _ = writeln!(o, "{name:<34} {cells}");
+        }
+    }
     match (s.ultimate_bound, s.fraction_inside_bound) {
         (Some(b), Some(f)) => {
             let _ = writeln!(
@@ -1532,8 +1705,8 @@ pub struct Study {
 ///
 /// # Errors
 /// See [`study`].
-pub fn montecarlo<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn montecarlo<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
@@ -1568,8 +1741,8 @@ pub fn check_options(runs: usize, threads: Option<usize>) -> Result<(), MonteCar
 
 /// The summary of a whole study from its tallies (one process or merged shards: the
 /// same numbers give the same bytes).
-pub fn study_summary<F: FormationSource, R: RobotSource>(
-    plan: &Plan<F, R>,
+pub fn study_summary<F: FormationSource, R: RobotSource, S: FilterSource>(
+    plan: &Plan<F, R, S>,
     tally: &Tally,
     points: &SweepTally,
     interrupted: bool,
@@ -1598,8 +1771,8 @@ pub fn study_summary<F: FormationSource, R: RobotSource>(
 /// `runs` of 0 or above [`MAX_RUNS`], `threads` of 0, a bad sweep, invalid draws, the
 /// threads failing to start, or the outputs not being written (the previous outputs then
 /// stay).
-pub fn study<F: FormationSource, R: RobotSource>(
-    base: &Scenario<F, R>,
+pub fn study<F: FormationSource, R: RobotSource, S: FilterSource>(
+    base: &Scenario<F, R, S>,
     runs: usize,
     threads: Option<usize>,
     seed: u64,
@@ -1639,4 +1812,80 @@ pub fn study<F: FormationSource, R: RobotSource>(
         tally,
         paths: kept,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distance_stats_are_nearest_rank_over_the_sorted_sample() {
+        // 1..=40 in a scrambled order: p5 is the 2nd smallest, p95 the 38th
+        let v: Vec<f64> = (0..40).map(|k| f64::from((k * 17) % 40 + 1)).collect();
+        let d = DistanceStats::of(&v).unwrap();
+        assert_eq!(
+            (d.min, d.p5, d.median, d.p95, d.max),
+            (1.0, 2.0, 20.5, 38.0, 40.0)
+        );
+        let one = DistanceStats::of(&[-0.25]).unwrap();
+        assert_eq!(
+            (one.min, one.p5, one.median, one.p95, one.max),
+            (-0.25, -0.25, -0.25, -0.25, -0.25)
+        );
+        assert!(DistanceStats::of(&[]).is_none());
+    }
+
+    #[test]
+    fn a_rows_safety_cells_read_back_as_written() {
+        let components = vec![("d12".to_string(), "m".to_string())];
+        let columns = RunColumns {
+            sweep: false,
+            safety: true,
+        };
+        let header = csv::StringRecord::from(runs_header(&components, columns));
+        let fixed = "0,1,true,false,0,0.1,0.2,,3.5,0.01,0.02,0.03";
+        for (cells, want) in [
+            (
+                "-0.0125,true,0.30000000000000004,2,1e-7",
+                Some(SafetyCells {
+                    min_body_distance: Some(-0.0125),
+                    collision: true,
+                    min_obstacle_clearance: Some(0.30000000000000004),
+                    deadlocks: Some(2),
+                    max_slack: Some(1e-7),
+                }),
+            ),
+            (
+                ",false,,,",
+                Some(SafetyCells {
+                    min_body_distance: None,
+                    collision: false,
+                    min_obstacle_clearance: None,
+                    deadlocks: None,
+                    max_slack: None,
+                }),
+            ),
+            // a run that could not start measured nothing
+            (",,,,", None),
+        ] {
+            let line = format!("{fixed},{cells}");
+            let row = csv::StringRecord::from(line.split(',').collect::<Vec<_>>());
+            let got = RowStats::parse(&header, &row).unwrap();
+            assert_eq!(got.safety, want, "{line}");
+            let mut t = Tally::with_components(components.clone());
+            t.add_row(&got);
+            assert_eq!(t.safety.measured, usize::from(want.is_some()));
+            assert_eq!(
+                t.safety.contact,
+                usize::from(want.is_some_and(|c| c.min_body_distance.is_some_and(|d| d < 0.0)))
+            );
+        }
+        let bad = csv::StringRecord::from(
+            format!("{fixed},0.1,false,,x,0")
+                .split(',')
+                .collect::<Vec<_>>(),
+        );
+        let e = RowStats::parse(&header, &bad).unwrap_err();
+        assert!(e.contains("deadlocks"), "{e}");
+    }
 }
