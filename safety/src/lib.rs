@@ -143,7 +143,9 @@ pub mod config;
 pub mod filter;
 pub mod neighbours;
 pub mod qp;
+pub mod velocity;
 
 pub use barrier::{Gains, Hold};
 pub use config::CbfConfig;
 pub use filter::{CbfFilter, QpSnapshot, RowKind};
+pub use velocity::{BarrierCertificate, UnicycleBarrierCertificate, VelocityConfig};
