@@ -217,3 +217,100 @@ def robot_preset(name: str) -> Dict[str, Any]:
 
 def read_text(path: _Path) -> str:
     """A text file, at most the scenario size limit."""
+
+_SpeedLimit = Union[str, int]
+
+class BarrierCertificate:
+    """A velocity-level barrier certificate with the Robotarium's call signature (from
+    :func:`create_single_integrator_barrier_certificate` or
+    :func:`create_unicycle_barrier_certificate`)."""
+
+    def __call__(self, dxi: _Floats, x: _Floats) -> npt.NDArray[np.float64]:
+        """Single integrators: ``dxi`` (2, N) [m/s], ``x`` (2, N) [m] -> safe (2, N) [m/s].
+        Unicycles: ``dxu`` (2, N) [v m/s; omega rad/s], ``x`` (3, N) [m, m, rad] -> safe
+        (2, N) [v; omega]. Raises ``ValueError`` (shape, non-finite value) or
+        ``RuntimeError`` (solver failure); warns ``RuntimeWarning`` when a pair had to be
+        relaxed. The inputs are not modified."""
+    @property
+    def report(self) -> Optional[Dict[str, Any]]:
+        """The last call: active, pairs, slack [m/s], relaxed, worst_pair, min_distance
+        [m], closest_pair, inside, scaled, correction [m/s], iterations, rebuilt,
+        almost_solved, seconds."""
+    @property
+    def point_distance(self) -> float:
+        """The distance kept between the points [m] (unicycles: safety_radius + 2 d)."""
+    @property
+    def sensing_range(self) -> float:
+        """Pairs farther apart [m] are left out (by default: none of them can bind)."""
+    @property
+    def max_safe_period(self) -> float:
+        """The longest period [s] at which held velocities stay safe at every sample."""
+    @property
+    def kind(self) -> str:
+        """``"single_integrator"`` or ``"unicycle"``."""
+
+def barrier_certificate(
+    dxi: _Floats,
+    x: _Floats,
+    *,
+    safety_radius: float = 0.17,
+    barrier_gain: float = 100.0,
+    magnitude_limit: float = 0.2,
+    projection_distance: float = 0.05,
+    barrier: str = "cubic",
+    speed_limit: Optional[_SpeedLimit] = None,
+    sensing_range: Optional[float] = None,
+    right_hand_bias: float = 0.0,
+    warn: bool = True,
+) -> npt.NDArray[np.float64]:
+    """Safe velocities (2, N) [m/s] for the nominal ``dxi`` (2, N) of the points ``x``
+    (2, N) [m] (or (3, N) unicycle poses, the points ``projection_distance`` ahead, kept
+    ``safety_radius + 2 projection_distance`` apart): the least change keeping
+    ``-2 dp^T dv <= barrier_gain h^3`` for every pair, ``h = |dp|^2 - safety_radius^2``,
+    nominals scaled to ``magnitude_limit`` [m/s], outputs within the octagon of that
+    radius."""
+
+def create_single_integrator_barrier_certificate(
+    barrier_gain: float = 100.0,
+    safety_radius: float = 0.17,
+    magnitude_limit: float = 0.2,
+    *,
+    barrier: str = "cubic",
+    speed_limit: Optional[_SpeedLimit] = None,
+    sensing_range: Optional[float] = None,
+    right_hand_bias: float = 0.0,
+    warn: bool = True,
+) -> BarrierCertificate:
+    """The Robotarium's factory: a callable ``f(dxi, x)`` on (2, N) arrays that reuses its
+    solver from call to call."""
+
+def create_unicycle_barrier_certificate(
+    barrier_gain: float = 100.0,
+    safety_radius: float = 0.12,
+    projection_distance: float = 0.05,
+    magnitude_limit: float = 0.2,
+    *,
+    angular_velocity_limit: Optional[float] = None,
+    barrier: str = "cubic",
+    speed_limit: Optional[_SpeedLimit] = None,
+    sensing_range: Optional[float] = None,
+    right_hand_bias: float = 0.0,
+    warn: bool = True,
+) -> BarrierCertificate:
+    """The Robotarium's factory: a callable ``f(dxu, x)`` with dxu (2, N) [v; omega] and
+    x (3, N) poses; axles kept ``safety_radius`` apart."""
+
+def create_si_to_uni_mapping(
+    projection_distance: float = 0.05,
+    angular_velocity_limit: float = ...,
+) -> Tuple[
+    Callable[[_Floats, _Floats], npt.NDArray[np.float64]],
+    Callable[[_Floats], npt.NDArray[np.float64]],
+]:
+    """``(si_to_uni_dyn(dxi, poses), uni_to_si_states(poses))``: the Robotarium's
+    near-identity map (omega clipped to angular_velocity_limit [rad/s])."""
+
+def create_uni_to_si_dynamics(
+    projection_distance: float = 0.05,
+) -> Callable[[_Floats, _Floats], npt.NDArray[np.float64]]:
+    """``uni_to_si_dyn(dxu, poses)``: unicycle commands -> point velocities (2, N)."""

@@ -38,6 +38,8 @@ use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+mod barrier;
+
 create_exception!(
     _formation,
     ScenarioError,
@@ -1361,6 +1363,16 @@ fn _formation(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(robot_presets, m)?)?;
     m.add_function(wrap_pyfunction!(robot_preset, m)?)?;
     m.add_function(wrap_pyfunction!(read_text, m)?)?;
+    m.add_class::<barrier::PyBarrierCertificate>()?;
+    m.add_function(wrap_pyfunction!(barrier::barrier_certificate, m)?)?;
+    m.add_function(wrap_pyfunction!(
+        barrier::create_single_integrator_barrier_certificate,
+        m
+    )?)?;
+    m.add_function(wrap_pyfunction!(
+        barrier::create_unicycle_barrier_certificate,
+        m
+    )?)?;
     m.add("ScenarioError", py.get_type::<ScenarioError>())?;
     m.add("ControlError", py.get_type::<ControlError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
