@@ -86,7 +86,7 @@ def test_values_that_are_not_finite_are_refused():
         formation.barrier_certificate(np.zeros((2, 4)), x)
     dxi = np.zeros((2, 4))
     dxi[0, 3] = np.inf
-    with pytest.raises(ValueError, match=r"dxi .* robot 3"):
+    with pytest.raises(ValueError, match=r"dxi of shape .*\(robot 3\)"):
         formation.create_single_integrator_barrier_certificate()(dxi, circle(4, 1.0))
 
 
