@@ -45,3 +45,15 @@ def test_paper_example_runs(tmp_path, capsys):
     else:
         assert (tmp_path / "fig4_paths.png").stat().st_size > 10_000
         assert (tmp_path / "fig5_errors.png").stat().st_size > 10_000
+
+
+def test_barrier_swap_example_runs(capsys):
+    """The Robotarium-style swap: every robot arrives with the bias, none comes within
+    the safety radius; the printout has its table."""
+    ex = load("barrier_swap")
+    r = ex.swap(8, bias=0.05, seconds=40.0)
+    assert r["arrived"] is not None and r["froze"] is None
+    assert r["min_distance"] >= 0.17 - 1e-7
+    assert ex.main(["--robots", "8", "--seconds", "20"]) == 0
+    out = capsys.readouterr().out
+    assert "all arrived" in out and "call median/p99 [ms]" in out
