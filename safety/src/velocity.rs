@@ -52,7 +52,7 @@
 //! from `h_k ≥ 0` for every state when `T ≤ T̄ = inf_{h>0} h / min(γα(h), 4V̄√(h + D²))`
 //! ([`BarrierCertificate::max_safe_period`]). For the linear shape `T̄ = 1/γ` (10 ms at
 //! `γ = 100`, shorter than the Robotarium's 33 ms: there the linear barrier lets two
-//! robots overlap); for the cubic `T̄` is where `1/(γh²) = h/(4V̄√(h + D²))`, 0.25 s for the
+//! robots overlap); for the cubic `T̄` is where `1/(γh²) = h/(4V̄√(h + D²))`, 0.44 s for the
 //! defaults. The bound is exact for single integrators; for unicycles the point's
 //! velocity turns by `ωT` within the hold, which it does not cover.
 //!
@@ -86,7 +86,7 @@
 //! `γα(ℓ² − D²)/(2ℓ)` increases with `ℓ > D`, so pairs farther than the root `R` of
 //! `γα(R² − D²) = 4RV̄` are redundant: leaving them out does not change the solution.
 //! The certificate finds them with the crate's cell grid ([`CellGrid`]) at that range
-//! (0.43 m for the defaults) unless a larger [`VelocityConfig::sensing_range`] is given,
+//! (0.42 m for the defaults) unless a larger [`VelocityConfig::sensing_range`] is given,
 //! so the QP has `2n + P` variables and `P` pairs, not `n(n − 1)/2`. Clarabel's solver is
 //! updated in place while the set of pairs in range is unchanged and rebuilt when it
 //! changes.

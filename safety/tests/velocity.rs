@@ -198,9 +198,9 @@ fn the_exact_range_is_the_root_of_its_equation() {
         let lhs = c.barrier_gain * shape.alpha(r * r - c.safety_radius.powi(2));
         assert!((lhs - 4.0 * r * c.max_speed()).abs() < 1e-9, "{shape:?}");
     }
-    // the defaults: about 0.43 m
+    // the defaults: the documented 0.42 m
     let r = VelocityConfig::default().exact_range();
-    assert!(r > 0.40 && r < 0.45, "{r}");
+    assert!(r > 0.415 && r < 0.425, "{r}");
     let bad = VelocityConfig {
         sensing_range: Some(0.3),
         ..VelocityConfig::default()
@@ -383,7 +383,7 @@ fn the_sampled_data_bound_is_real_and_the_cubic_meets_it_at_33_ms() {
     assert!(head_on_min_h(linear, 0.009) >= -1e-9);
     let cubic = VelocityConfig::default();
     let tbar = cubic.max_safe_period();
-    assert!(tbar > 0.033, "T̄ = {tbar}");
+    assert!(tbar > 0.43 && tbar < 0.45, "T̄ = {tbar}"); // the documented 0.44 s
     assert!(head_on_min_h(cubic, 0.033) >= -1e-9);
     // T̄ is the infimum of its expression
     let d2 = cubic.safety_radius.powi(2);
