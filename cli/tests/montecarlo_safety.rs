@@ -139,7 +139,7 @@ fn the_swaps_counts_are_those_of_its_runs() {
     // off: the bodies collide (the counts are not all zero)
     let off = variant(
         &swap,
-        "filter: Cbf((right_hand_bias: 0.3))",
+        "filter: Cbf((right_hand_bias: 0.5, robust_margin: 0.1, robust_speed_gain: 0.5))",
         "filter: Off",
         "swap-off.ron",
     );
