@@ -72,9 +72,11 @@ fn bench_case(
         };
         let report = filter.filter(&input, &mut u).unwrap();
         assert_eq!(report.status, FilterStatus::Solved);
-        let rows = filter.last_qp().map_or(0, |qp| qp.b.len());
+        let (rows, live) = filter.last_qp().map_or((0, 0), |qp| {
+            (qp.b.len(), qp.live.iter().filter(|&&l| l).count())
+        });
         eprintln!(
-            "{name} / {label}: {} pairs in range, {rows} rows, {} iterations, slack {:.2e}",
+            "{name} / {label}: {} pairs in range, {live} live rows of {rows}, {} iterations, slack {:.2e}",
             report.pairs, report.iterations, report.slack
         );
         g.bench_with_input(BenchmarkId::new(*label, n), &n, |b, _| {
@@ -120,7 +122,7 @@ fn filter_step(c: &mut Criterion) {
         &nominal,
         &[],
         &[
-            ("default", plain),
+            ("default (pruned)", plain),
             (
                 "tolerance 1e-7",
                 CbfConfig {
@@ -130,9 +132,9 @@ fn filter_step(c: &mut Criterion) {
             ),
             ("hold margin", held),
             (
-                "pruned",
+                "every row",
                 CbfConfig {
-                    prune_redundant: true,
+                    prune_redundant: false,
                     ..plain
                 },
             ),
@@ -153,12 +155,12 @@ fn filter_step(c: &mut Criterion) {
         &nominal,
         &walls,
         &[
-            ("default", range(plain)),
+            ("default (pruned)", range(plain)),
             ("hold margin", range(held)),
             (
-                "pruned",
+                "every row",
                 range(CbfConfig {
-                    prune_redundant: true,
+                    prune_redundant: false,
                     ..plain
                 }),
             ),

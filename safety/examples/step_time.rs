@@ -2,8 +2,8 @@
 //! Pioneers, all 45 pairs in range; or 50 on a grid with a wall), measured step by step so
 //! that a loaded machine's preemptions show in the tail, not the median:
 //! `cargo run --release -p formation-safety --example step_time -- N STEPS [TOLERANCE]`
-//! with `N` 10 or 50; `PRUNE=1` sets `prune_redundant`. Prints the interior-point
-//! iterations, the QP's rows and the median and minimum step time. Under
+//! with `N` 10 or 50; `ALL_ROWS=1` clears `prune_redundant` (every row). Prints the interior-point
+//! iterations, the QP's live rows and the median and minimum step time. Under
 //! `perf stat -e task-clock` the CPU time per step is the task clock over STEPS.
 use formation_core::nalgebra::Vector2;
 use formation_core::safety::{Body, SafetyRobot};
@@ -76,7 +76,7 @@ fn main() {
     let config = CbfConfig {
         sensing_range: range,
         tolerance: tol,
-        prune_redundant: std::env::var("PRUNE").is_ok(),
+        prune_redundant: std::env::var("ALL_ROWS").is_err(),
         ..CbfConfig::default()
     };
     let mut f = match CbfFilter::new(config) {
@@ -104,7 +104,8 @@ fn main() {
     println!(
         "n {n} iters {} rows {} median {:.1} us min {:.1} us u0 {:.9} {:.9}",
         r.iterations,
-        f.last_qp().map_or(0, |q| q.b.len()),
+        f.last_qp()
+            .map_or(0, |q| q.live.iter().filter(|&&l| l).count()),
         times[steps / 2],
         times[0],
         u[0],

@@ -28,6 +28,12 @@ pub struct CbfFilter {
     gains: Gains,
     grid: CellGrid,
     rows: Vec<Row>,
+    /// The rows [`CbfConfig::prune_redundant`] left out this period, as vacuous `0·x ≤ 1`
+    /// rows: they enter the pattern when it is built, so that a row that becomes needed
+    /// later is updated in place instead of rebuilding (allocating).
+    spare: Vec<Row>,
+    /// Scratch of a rebuild: the live and spare rows merged.
+    merged: Vec<Row>,
     map: Vec<u32>,
     mark: Vec<bool>,
     x_nom: Vec<f64>,
@@ -163,6 +169,8 @@ impl CbfFilter {
             config,
             grid: CellGrid::new(),
             rows: Vec::new(),
+            spare: Vec::new(),
+            merged: Vec::new(),
             map: Vec::new(),
             mark: Vec::new(),
             x_nom: Vec::new(),
@@ -343,9 +351,14 @@ impl CbfFilter {
         let hold_pair = self.hold(input.period, 2);
         let hold_one = self.hold(input.period, 1);
         let Self {
-            grid, rows, reach, ..
+            grid,
+            rows,
+            spare,
+            reach,
+            ..
         } = self;
         rows.clear();
+        spare.clear();
         reach.clear();
         if config.prune_redundant {
             reach.extend(
@@ -402,26 +415,24 @@ impl CbfFilter {
                 let nrm = row.normal;
                 let (ci, cj) = (2 * i as u32, 2 * j as u32);
                 let bound = reach[i] + reach[j];
-                if needed(row.rhs, bound) {
-                    rows.push(Row {
-                        key: key(Kind::Pair, i, j),
-                        cols: [ci, ci + 1, cj, cj + 1, sigma],
-                        coef: [-nrm.x, -nrm.y, nrm.x, nrm.y, -1.0],
-                        len: 5,
-                        rhs: row.rhs,
-                    });
-                }
-                if let Some(end) = row.end
-                    && !redundant(&end, bound)
-                {
+                let pair = Row {
+                    key: key(Kind::Pair, i, j),
+                    cols: [ci, ci + 1, cj, cj + 1, sigma],
+                    coef: [-nrm.x, -nrm.y, nrm.x, nrm.y, -1.0],
+                    len: 5,
+                    rhs: row.rhs,
+                };
+                keep(rows, spare, pair, needed(row.rhs, bound));
+                if let Some(end) = row.end {
                     let g = end.direction;
-                    rows.push(Row {
+                    let end_row = Row {
                         key: key(Kind::PairEnd, i, j),
                         cols: [ci, ci + 1, cj, cj + 1, sigma],
                         coef: [-g.x, -g.y, g.x, g.y, -1.0],
                         len: 5,
                         rhs: end.rhs,
-                    });
+                    };
+                    keep(rows, spare, end_row, !redundant(&end, bound));
                 }
             },
         );
@@ -469,26 +480,24 @@ impl CbfFilter {
                 }
                 note(&row, report);
                 let ci = 2 * i as u32;
-                if needed(row.rhs, reach[i]) {
-                    rows.push(Row {
-                        key: key(Kind::Obstacle, i, k),
-                        cols: [ci, ci + 1, sigma, 0, 0],
-                        coef: [-row.normal.x, -row.normal.y, -1.0, 0.0, 0.0],
-                        len: 3,
-                        rhs: row.rhs,
-                    });
-                }
-                if let Some(end) = row.end
-                    && !redundant(&end, reach[i])
-                {
+                let obstacle = Row {
+                    key: key(Kind::Obstacle, i, k),
+                    cols: [ci, ci + 1, sigma, 0, 0],
+                    coef: [-row.normal.x, -row.normal.y, -1.0, 0.0, 0.0],
+                    len: 3,
+                    rhs: row.rhs,
+                };
+                keep(rows, spare, obstacle, needed(row.rhs, reach[i]));
+                if let Some(end) = row.end {
                     let g = end.direction;
-                    rows.push(Row {
+                    let end_row = Row {
                         key: key(Kind::ObstacleEnd, i, k),
                         cols: [ci, ci + 1, sigma, 0, 0],
                         coef: [-g.x, -g.y, -1.0, 0.0, 0.0],
                         len: 3,
                         rhs: end.rhs,
-                    });
+                    };
+                    keep(rows, spare, end_row, !redundant(&end, reach[i]));
                 }
             }
         }
@@ -521,6 +530,20 @@ impl CbfFilter {
             rhs: 0.0,
         });
         self.rows.sort_unstable_by_key(|r| r.key);
+    }
+}
+
+/// Puts `row` into the QP's `rows` when `needed`, else into `spare` as the vacuous
+/// `0·x ≤ 1` with its sparsity (a pruned row: kept in the pattern, not in the QP).
+fn keep(rows: &mut Vec<Row>, spare: &mut Vec<Row>, row: Row, needed: bool) {
+    if needed {
+        rows.push(row);
+    } else {
+        spare.push(Row {
+            coef: [0.0; 5],
+            rhs: 1.0,
+            ..row
+        });
     }
 }
 
@@ -720,7 +743,7 @@ impl SafetyFilter for CbfFilter {
         let reusable = match &self.pattern {
             Some(p) => {
                 p.vars == vars
-                    && p.keys.len() <= 2 * self.rows.len() + 16
+                    && p.keys.len() <= 2 * (self.rows.len() + self.spare.len()) + 16
                     && p.locate(&self.rows, &mut self.map)
             }
             None => false,
@@ -737,14 +760,20 @@ impl SafetyFilter for CbfFilter {
         } else {
             self.pattern = None;
             let settings = qp::settings(self.config.tolerance, self.config.max_iterations);
-            let p = Pattern::build(&self.rows, vars, &self.p_diag, &self.q, settings)
+            // the pattern holds the pruned rows too (vacuous now), so that they can come
+            // back without a rebuild
+            self.merged.clear();
+            self.merged.extend_from_slice(&self.rows);
+            self.merged.extend_from_slice(&self.spare);
+            self.merged.sort_unstable_by_key(|r| r.key);
+            let p = Pattern::build(&self.merged, vars, &self.p_diag, &self.q, settings)
                 .map_err(failed)?;
+            let located = p.locate(&self.rows, &mut self.map);
+            debug_assert!(located, "the live rows are in the merged pattern");
             self.pattern = Some(p);
-            self.map.clear();
-            self.map.extend(0..self.rows.len() as u32);
             // the scratch of later in-place updates, sized now (a rebuild allocates anyway)
             self.mark.clear();
-            self.mark.resize(self.rows.len(), false);
+            self.mark.resize(self.merged.len(), false);
             self.rebuilds += 1;
             report.rebuilt = true;
         }

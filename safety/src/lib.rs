@@ -121,9 +121,9 @@
 //! Pairs within the sensing range are found by a hashed uniform grid
 //! ([`neighbours::CellGrid`]), so the QP has `2n + 1` variables and
 //! `pairs in range + robot–obstacle pairs in range + 4·(limited channels) + 4n + 1` rows,
-//! never the `n(n−1)/2` pairs of a team. With [`CbfConfig::prune_redundant`] the rows
-//! that every `υ` within the robots' own limit rows meets are left out as well (exact:
-//! the solution does not change beyond the solver's tolerance; a quarter less time). The sparsity pattern is kept and the solver
+//! never the `n(n−1)/2` pairs of a team. With [`CbfConfig::prune_redundant`] (the default) the rows
+//! that every `υ` within the robots' own limit rows meets are vacuous as well (exact:
+//! the solution does not change beyond the solver's tolerance; one iteration less). The sparsity pattern is kept and the solver
 //! updated in place while the set of rows is unchanged or shrinks (the missing rows become
 //! `0·x ≤ 1`); it is rebuilt when a new pair enters the range ([`qp`]). A period that does
 //! not rebuild allocates nothing of its own; Clarabel 0.11's `solve()` makes one small

@@ -65,6 +65,7 @@ fn pruned_rows_change_nothing_but_the_size() {
             sensing_range: 5.0,
             hold_margin: case % 2 == 1,
             accel_max: if case % 2 == 1 { 3.0 } else { f64::INFINITY },
+            prune_redundant: false,
             ..CbfConfig::default()
         };
         let input = SafetyInput {
@@ -88,8 +89,11 @@ fn pruned_rows_change_nothing_but_the_size() {
             continue;
         };
         check_kkt(&ql, 1e-5);
-        assert!(ql.b.len() <= qf.b.len());
-        pruned_rows += qf.b.len() - ql.b.len();
+        // the pruned rows stay in the pattern as vacuous `0·x ≤ 1` rows
+        let live = |q: &formation_safety::QpSnapshot| q.live.iter().filter(|&&l| l).count();
+        assert_eq!(ql.b.len(), qf.b.len(), "the same pattern");
+        assert!(live(&ql) <= live(&qf));
+        pruned_rows += live(&qf) - live(&ql);
         // the lean υ meets every barrier row of the full QP (σ = 0)
         for (r, kind) in qf.kinds.iter().enumerate() {
             if !matches!(kind, RowKind::Barrier { .. }) {
