@@ -4,49 +4,15 @@
 //! QP (the nominal squeezes the team together). Seeded, deterministic inputs.
 
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
-use formation_core::nalgebra::Vector2;
-use formation_core::safety::{Body, FilterStatus, SafetyRobot};
-use formation_core::{Command, CommandLimits, Obstacle, SafetyFilter, SafetyInput};
+use formation_core::safety::{FilterStatus, SafetyRobot};
+use formation_core::{Obstacle, SafetyFilter, SafetyInput};
 use formation_safety::{CbfConfig, CbfFilter};
-use robots::Unicycle;
-use robots::presets::preset;
 use std::hint::black_box;
 use std::time::Duration;
 
-/// `n` Pioneers on a grid of `cols` columns, `spacing` apart, moving inward, with the
-/// nominal pulling them to the centre.
-fn team(n: usize, cols: usize, spacing: f64) -> (Vec<SafetyRobot>, Vec<f64>) {
-    let theta = preset("pioneer3dx-camera").unwrap().theta;
-    let limits = CommandLimits {
-        u_max: 0.75,
-        w_max: 1.745,
-        v_max: f64::INFINITY,
-        du_max: Some(3.0),
-        dw_max: Some(17.45),
-    };
-    let a = 0.15;
-    let model = Unicycle::new(theta, a, limits).unwrap();
-    let body = Body::new(0.25, a).unwrap();
-    let rows = n.div_ceil(cols);
-    let centre = Vector2::new((cols - 1) as f64, (rows - 1) as f64) * (spacing / 2.0);
-    let mut robots = Vec::new();
-    let mut nominal = Vec::new();
-    for i in 0..n {
-        let h = Vector2::new((i % cols) as f64, (i / cols) as f64) * spacing;
-        let inward = centre - h;
-        let psi = inward.y.atan2(inward.x) + 0.1 * (i as f64).sin();
-        let x = [h.x, h.y, psi, 0.25, 0.05 * (i as f64).cos()];
-        robots.push(SafetyRobot::from_model(
-            &model,
-            &x,
-            body,
-            Some(Command::new(0.25, 0.0)),
-        ));
-        let acc = 0.8 * inward;
-        nominal.extend([acc.x, acc.y]);
-    }
-    (robots, nominal)
-}
+#[path = "team.rs"]
+mod team;
+use team::team;
 
 fn bench_case(
     c: &mut Criterion,
