@@ -116,11 +116,16 @@ impl BarrierRow {
 /// The row `−n·α − σ ≤ rhs` is `ψ(α) ≥ m − 2|dp|σ`. With the true relative acceleration
 /// `α + δ`, `ψ(α + δ) = ψ(α) + 2|dp| n·δ ≥ ψ(α) − 2|dp| ε`, so the row
 /// `−n·α − σ ≤ rhs − ε` gives `ψ(α + δ) ≥ m − 2|dp|σ`: the guarantees of the nominal row
-/// (forward invariance, the sampled-data margin) hold for the true motion. The end-of-hold
+/// (forward invariance at the samples) hold for the true motion. The end-of-hold
 /// row `−ĝ·α − σ ≤ rhs_T` (`ĝ = g/|g|`, `p(T) = K + g·α`) likewise becomes
 /// `−ĝ·α − σ ≤ rhs_T − ε`: `g·(α + δ) ≥ g·α − |g| ε` because `|ĝ·(δ_i − δ_j)| ≤ ε_i + ε_j`
-/// for every unit vector; a row that does not depend on `α` (`ĝ = 0`) is unchanged. For the sampled-data margin the bound `Ā` must then cover
-/// `|α + δ|`. Units: `rhs` in m/s².
+/// for every unit vector; a row that does not depend on `α` (`ĝ = 0`) is unchanged.
+///
+/// Not covered: the inter-sample part of the hold margin ([`held_rows`]) bounds the
+/// relative acceleration by the filter's `Ā` built from `accel_max` alone, for an
+/// acceleration held over the period; it does not add `ε_i + ε_j` nor allow `δ` to vary
+/// within the hold. With `hold_margin` and a robust margin together, the guarantee for the
+/// true motion is the one at the samples. Units: `rhs` in m/s².
 pub fn robust_tightening(row: &mut BarrierRow, eps: f64) {
     row.rhs -= eps;
     row.robust = eps;

@@ -61,8 +61,9 @@ pub struct CbfConfig {
     /// `ε_i + ε_j` on `|n·(δ_i − δ_j)|` (`ε_i` for an obstacle), with
     /// `ε_i = ε₀ + ε_v |ḣ_i|` ([`robust_speed_gain`](Self::robust_speed_gain)), so that
     /// `ψ ≥ 0` holds for the true `ḧ = υ + δ` whenever `|δ_i| ≤ ε_i` (see
-    /// [`barrier::robust_tightening`](crate::barrier::robust_tightening)). Default 0 (the
-    /// nominal model is trusted).
+    /// [`barrier::robust_tightening`](crate::barrier::robust_tightening); at the samples:
+    /// the hold margin's inter-sample part stays that of the nominal model). Default 0
+    /// (the nominal model is trusted).
     pub robust_margin: f64,
     /// The speed-proportional part ε_v \[1/s\] of the robust margin: model errors that
     /// grow with the robot's speed, as the friction terms `θ₄u`, `θ₆ω` of (7) do when `θ`

@@ -35,6 +35,8 @@ pub struct CbfFilter {
     /// Scratch of a rebuild: the live and spare rows merged.
     merged: Vec<Row>,
     map: Vec<u32>,
+    /// The pattern rows of `spare` (scratch of the reuse check).
+    spare_map: Vec<u32>,
     mark: Vec<bool>,
     x_nom: Vec<f64>,
     q: Vec<f64>,
@@ -147,7 +149,9 @@ pub struct QpSnapshot {
     pub b: Vec<f64>,
     /// What each row stands for.
     pub kinds: Vec<RowKind>,
-    /// Whether each row was live (not a vacuous `0·x ≤ 1` row kept for the pattern).
+    /// Whether each row was one of this period's rows (not a pattern row made vacuous,
+    /// `0·x ≤ 1`: a pruned row or one of a pair out of range; a limit row that is vacuous
+    /// by itself, on a channel that does not depend on `υ`, counts as live).
     pub live: Vec<bool>,
     /// The solution `x = [υ; σ]`.
     pub x: Vec<f64>,
@@ -172,6 +176,7 @@ impl CbfFilter {
             spare: Vec::new(),
             merged: Vec::new(),
             map: Vec::new(),
+            spare_map: Vec::new(),
             mark: Vec::new(),
             x_nom: Vec::new(),
             q: Vec::new(),
@@ -322,6 +327,20 @@ impl CbfFilter {
     }
 
     /// Records the `υ` sent this period in the prediction's ring.
+    /// A period without a filtered `υ` (an error): the robots keep their held command, so
+    /// the ring records the newest `υ` once more and stays in step with the periods.
+    fn remember_held(&mut self, n2: usize) {
+        let d = self.config.delay_periods as usize;
+        if d == 0 || self.history.len() != n2 * d {
+            return;
+        }
+        let newest = (self.history_at + d - 1) % d;
+        let slot = self.history_at;
+        self.history
+            .copy_within(n2 * newest..n2 * (newest + 1), n2 * slot);
+        self.history_at = (slot + 1) % d;
+    }
+
     fn remember(&mut self, upsilon: &[f64]) {
         let d = self.config.delay_periods as usize;
         if d == 0 {
@@ -530,20 +549,18 @@ impl CbfFilter {
             rhs: 0.0,
         });
         self.rows.sort_unstable_by_key(|r| r.key);
+        self.spare.sort_unstable_by_key(|r| r.key);
     }
 }
 
-/// Puts `row` into the QP's `rows` when `needed`, else into `spare` as the vacuous
-/// `0·x ≤ 1` with its sparsity (a pruned row: kept in the pattern, not in the QP).
+/// Puts `row` into the QP's `rows` when `needed`, else into `spare` (a pruned row: in the
+/// pattern as the vacuous `0·x ≤ 1`, not in the QP; its values kept for the right-hand
+/// bias, which looks at every pair row that `υ_nom` violates, pruned or not).
 fn keep(rows: &mut Vec<Row>, spare: &mut Vec<Row>, row: Row, needed: bool) {
     if needed {
         rows.push(row);
     } else {
-        spare.push(Row {
-            coef: [0.0; 5],
-            rhs: 1.0,
-            ..row
-        });
+        spare.push(row);
     }
 }
 
@@ -609,7 +626,12 @@ fn accel_reach(r: &SafetyRobot, period: f64, accel_max: f64) -> f64 {
     }
     let (mu, mw) = (r.map.m[0], r.map.m[1]);
     let det = mu[0] * mw[1] - mu[1] * mw[0];
-    let scale = (mu[0].hypot(mu[1]) * mw[0].hypot(mw[1])).max(f64::MIN_POSITIVE);
+    let (nu, nw) = (mu[0].hypot(mu[1]), mw[0].hypot(mw[1]));
+    // a channel that does not depend on υ is a vacuous row in the QP (limit_rows): no bound
+    if nu <= NO_DEPENDENCE || nw <= NO_DEPENDENCE {
+        return cap;
+    }
+    let scale = nu * nw;
     if det.abs() <= 1e-9 * scale {
         return cap;
     }
@@ -670,12 +692,10 @@ fn limit_rows(
     }
 }
 
-impl SafetyFilter for CbfFilter {
-    fn name(&self) -> &str {
-        "cbf"
-    }
-
-    fn filter(
+impl CbfFilter {
+    /// One period of [`SafetyFilter::filter`] (which keeps the delay ring in step when it
+    /// fails).
+    fn filter_period(
         &mut self,
         input: &SafetyInput<'_>,
         upsilon: &mut [f64],
@@ -718,7 +738,8 @@ impl SafetyFilter for CbfFilter {
         if beta > 0.0 {
             // every pair whose barrier υ_nom violates steers both robots to their right:
             // the QP's target is υ_nom + β·(right of the direction to the other robot)
-            for r in &self.rows {
+            // the pruned rows too: the bias is that of the full QP
+            for r in self.rows.iter().chain(&self.spare) {
                 if let RowKind::Barrier {
                     constraint: Constraint::Pair { first, second },
                     end: false,
@@ -745,6 +766,9 @@ impl SafetyFilter for CbfFilter {
                 p.vars == vars
                     && p.keys.len() <= 2 * (self.rows.len() + self.spare.len()) + 16
                     && p.locate(&self.rows, &mut self.map)
+                    // a pruned row new to the pattern (its pair just entered the range) is
+                    // a new row too: rebuilt now, so that it can come back in place
+                    && p.locate(&self.spare, &mut self.spare_map)
             }
             None => false,
         };
@@ -764,16 +788,29 @@ impl SafetyFilter for CbfFilter {
             // back without a rebuild
             self.merged.clear();
             self.merged.extend_from_slice(&self.rows);
-            self.merged.extend_from_slice(&self.spare);
+            self.merged.extend(self.spare.iter().map(|r| Row {
+                coef: [0.0; 5],
+                rhs: 1.0,
+                ..*r
+            }));
             self.merged.sort_unstable_by_key(|r| r.key);
             let p = Pattern::build(&self.merged, vars, &self.p_diag, &self.q, settings)
                 .map_err(failed)?;
             let located = p.locate(&self.rows, &mut self.map);
             debug_assert!(located, "the live rows are in the merged pattern");
             self.pattern = Some(p);
-            // the scratch of later in-place updates, sized now (a rebuild allocates anyway)
+            // the scratch of later in-place updates, sized now (a rebuild allocates anyway):
+            // while the pattern is reused, the live and the spare rows are each at most
+            // the pattern's rows
+            let m = self.merged.len();
             self.mark.clear();
-            self.mark.resize(self.merged.len(), false);
+            self.mark.resize(m, false);
+            for v in [&mut self.rows, &mut self.spare] {
+                v.reserve(m.saturating_sub(v.len()));
+            }
+            for v in [&mut self.map, &mut self.spare_map] {
+                v.reserve(m.saturating_sub(v.len()));
+            }
             self.rebuilds += 1;
             report.rebuilt = true;
         }
@@ -809,7 +846,24 @@ impl SafetyFilter for CbfFilter {
         report.solve_time = started_at.elapsed();
         Ok(report)
     }
+}
 
+impl SafetyFilter for CbfFilter {
+    fn name(&self) -> &str {
+        "cbf"
+    }
+
+    fn filter(
+        &mut self,
+        input: &SafetyInput<'_>,
+        upsilon: &mut [f64],
+    ) -> Result<SafetyReport, SafetyError> {
+        let result = self.filter_period(input, upsilon);
+        if result.is_err() {
+            self.remember_held(2 * input.robots.len());
+        }
+        result
+    }
     fn reset(&mut self) {
         self.started = false;
         self.last_solved = false;

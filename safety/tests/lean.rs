@@ -60,8 +60,14 @@ fn pruned_rows_change_nothing_but_the_size() {
     let (mut compared, mut pruned_rows) = (0, 0);
     for case in 0..30 {
         let n = rng.random_range(4..14);
-        let (robots, nominal) = team(&mut rng, n, 4.0);
+        let (robots, mut nominal) = team(&mut rng, n, 4.0);
+        if case % 4 == 3 {
+            // a nominal beyond the limits violates pruned rows too: the right-hand bias
+            // must see them as the full QP does
+            nominal.iter_mut().for_each(|v| *v *= 6.0);
+        }
         let base = CbfConfig {
+            right_hand_bias: if case % 2 == 1 { 0.4 } else { 0.0 },
             sensing_range: 5.0,
             hold_margin: case % 2 == 1,
             accel_max: if case % 2 == 1 { 3.0 } else { f64::INFINITY },

@@ -335,3 +335,82 @@ fn a_control_loop_period_with_the_filter_allocates_nothing_of_its_own() {
     let monitor = control.safety().unwrap().monitor();
     assert!(monitor.min_pair_clearance > 0.0, "{monitor:?}");
 }
+
+/// Rows pruned when the QP's pattern was built (robots far apart: every admissible `υ`
+/// meets their barriers) come back as the robots close in, and are written in place: no
+/// rebuild and no allocation of the filter's own, even when the pattern was built with
+/// most of its barrier rows pruned (the row buffers are sized to the pattern then).
+#[test]
+fn pruned_rows_come_back_in_place() {
+    let theta = preset("pioneer3dx-camera").unwrap().theta;
+    let limits = CommandLimits {
+        u_max: 0.75,
+        w_max: 1.745,
+        v_max: f64::INFINITY,
+        du_max: Some(3.0),
+        dw_max: Some(17.0),
+    };
+    let model = Unicycle::new(theta, 0.15, limits).unwrap();
+    let body = Body {
+        radius: 0.2,
+        offset: 0.15,
+    };
+    let mut filter = CbfFilter::new(CbfConfig {
+        sensing_range: 40.0,
+        hold_margin: true,
+        accel_max: 2.0,
+        ..CbfConfig::default()
+    })
+    .unwrap();
+    assert!(filter.config().prune_redundant);
+    let mut robots = [SafetyRobot::from_model(&model, &[0.0; 5], body, None); 10];
+    let mut nominal = [0.0; 20];
+    let mut u = [0.0; 20];
+    let mut live_rows = Vec::new();
+    for k in 0..40 {
+        // two rows of five, 4 m apart at first, 0.9 m at the end, driving inward
+        let spacing = 4.0 - 3.1 * (k as f64 / 39.0);
+        for (i, r) in robots.iter_mut().enumerate() {
+            let x = [
+                (i % 5) as f64 * spacing,
+                (i / 5) as f64 * spacing,
+                0.3 * i as f64,
+                0.2,
+                0.1,
+            ];
+            *r = SafetyRobot::from_model(&model, &x, body, Some(Command::new(0.2, 0.1)));
+        }
+        let centre = Vector2::new(2.0 * spacing, 0.5 * spacing);
+        for (i, r) in robots.iter().enumerate() {
+            // beyond the rate windows: every period solves the QP
+            let a = 3.0 * (centre - r.h).normalize();
+            nominal[2 * i] = a.x;
+            nominal[2 * i + 1] = a.y;
+        }
+        let input = SafetyInput {
+            robots: &robots,
+            obstacles: &[],
+            nominal: &nominal,
+            period: 0.1,
+        };
+        let before = allocations();
+        let report = filter.filter(&input, &mut u).unwrap();
+        let made = allocations() - before;
+        assert!(report.active, "period {k}: the QP is solved");
+        if k == 0 {
+            assert!(report.rebuilt);
+        } else {
+            assert!(!report.rebuilt, "period {k} rebuilt the QP");
+            assert_eq!(made, CLARABEL_PER_SOLVE, "period {k}: {made} allocations");
+        }
+        let qp = filter.last_qp().unwrap();
+        live_rows.push(qp.live.iter().filter(|&&l| l).count());
+    }
+    // the rows did come back: more live rows at the end than when the pattern was built
+    assert!(
+        live_rows[39] > live_rows[0] + 20,
+        "live rows {} -> {}",
+        live_rows[0],
+        live_rows[39]
+    );
+}
