@@ -106,12 +106,36 @@ fn to_array<'py>(py: Python<'py>, v: &[[f64; 2]]) -> PyResult<Bound<'py, PyAny>>
     crate::array(py, data, &[2, n])
 }
 
+/// `speed_limit` of the certificates: `"octagon"`, `"box"` or a number of polygon sides.
+fn parse_speed_limit(speed_limit: &Bound<'_, PyAny>) -> PyResult<SpeedLimit> {
+    if let Ok(s) = speed_limit.extract::<String>() {
+        match s.as_str() {
+            "octagon" => Ok(SpeedLimit::Polygon { sides: 8 }),
+            "box" => Ok(SpeedLimit::Box),
+            other => Err(PyValueError::new_err(format!(
+                "invalid speed_limit = {other:?}: \"octagon\", \"box\" or a number of polygon sides (3 to 64)"
+            ))),
+        }
+    } else if let Ok(k) = speed_limit.extract::<i64>() {
+        if !(3..=64).contains(&k) {
+            return Err(PyValueError::new_err(format!(
+                "invalid speed_limit = {k}: a polygon needs 3 to 64 sides"
+            )));
+        }
+        Ok(SpeedLimit::Polygon { sides: k as u8 })
+    } else {
+        Err(PyTypeError::new_err(
+            "speed_limit must be \"octagon\", \"box\" or an int (polygon sides)",
+        ))
+    }
+}
+
 fn parse_config(
     barrier_gain: f64,
     safety_radius: f64,
     magnitude_limit: f64,
     barrier: &str,
-    speed_limit: &Bound<'_, PyAny>,
+    speed_limit: Option<&Bound<'_, PyAny>>,
     sensing_range: Option<f64>,
     right_hand_bias: f64,
 ) -> PyResult<VelocityConfig> {
@@ -124,27 +148,11 @@ fn parse_config(
             )));
         }
     };
-    let speed = if let Ok(s) = speed_limit.extract::<String>() {
-        match s.as_str() {
-            "octagon" => SpeedLimit::Polygon { sides: 8 },
-            "box" => SpeedLimit::Box,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "invalid speed_limit = {other:?}: \"octagon\", \"box\" or a number of polygon sides (3 to 64)"
-                )));
-            }
-        }
-    } else if let Ok(k) = speed_limit.extract::<i64>() {
-        if !(3..=64).contains(&k) {
-            return Err(PyValueError::new_err(format!(
-                "invalid speed_limit = {k}: a polygon needs 3 to 64 sides"
-            )));
-        }
-        SpeedLimit::Polygon { sides: k as u8 }
+    let speed = if let Some(speed_limit) = speed_limit {
+        parse_speed_limit(speed_limit)?
     } else {
-        return Err(PyTypeError::new_err(
-            "speed_limit must be \"octagon\", \"box\" or an int (polygon sides)",
-        ));
+        // the Robotarium's octagon
+        SpeedLimit::Polygon { sides: 8 }
     };
     let config = VelocityConfig {
         safety_radius,
@@ -336,7 +344,6 @@ impl PyBarrierCertificate {
 #[pyo3(signature = (barrier_gain = BARRIER_GAIN, safety_radius = SAFETY_RADIUS, magnitude_limit = MAGNITUDE_LIMIT, *, barrier = "cubic", speed_limit = None, sensing_range = None, right_hand_bias = 0.0, warn = true))]
 #[allow(clippy::too_many_arguments)]
 pub fn create_single_integrator_barrier_certificate(
-    py: Python<'_>,
     barrier_gain: f64,
     safety_radius: f64,
     magnitude_limit: f64,
@@ -346,13 +353,12 @@ pub fn create_single_integrator_barrier_certificate(
     right_hand_bias: f64,
     warn: bool,
 ) -> PyResult<PyBarrierCertificate> {
-    let speed = speed_limit.unwrap_or_else(|| "octagon".into_pyobject(py).unwrap().into_any());
     let config = parse_config(
         barrier_gain,
         safety_radius,
         magnitude_limit,
         barrier,
-        &speed,
+        speed_limit.as_ref(),
         sensing_range,
         right_hand_bias,
     )?;
@@ -374,7 +380,6 @@ pub fn create_single_integrator_barrier_certificate(
 #[pyo3(signature = (barrier_gain = BARRIER_GAIN, safety_radius = UNI_SAFETY_RADIUS, projection_distance = PROJECTION_DISTANCE, magnitude_limit = MAGNITUDE_LIMIT, *, angular_velocity_limit = None, barrier = "cubic", speed_limit = None, sensing_range = None, right_hand_bias = 0.0, warn = true))]
 #[allow(clippy::too_many_arguments)]
 pub fn create_unicycle_barrier_certificate(
-    py: Python<'_>,
     barrier_gain: f64,
     safety_radius: f64,
     projection_distance: f64,
@@ -386,13 +391,12 @@ pub fn create_unicycle_barrier_certificate(
     right_hand_bias: f64,
     warn: bool,
 ) -> PyResult<PyBarrierCertificate> {
-    let speed = speed_limit.unwrap_or_else(|| "octagon".into_pyobject(py).unwrap().into_any());
     let config = parse_config(
         barrier_gain,
         safety_radius,
         magnitude_limit,
         barrier,
-        &speed,
+        speed_limit.as_ref(),
         sensing_range,
         right_hand_bias,
     )?;
@@ -452,15 +456,13 @@ pub fn barrier_certificate<'py>(
             )));
         }
         radius += 2.0 * projection_distance;
-        let poses: Vec<[f64; 3]> = p.clone();
-        let mut pts = vec![[0.0; 2]; poses.len()];
-        uni_to_si_states(&poses, projection_distance, &mut pts);
+        let mut pts = vec![[0.0; 2]; p.len()];
+        uni_to_si_states(&p, projection_distance, &mut pts);
         pts
     } else {
         p.iter().map(|c| [c[0], c[1]]).collect()
     };
     let mut cert = create_single_integrator_barrier_certificate(
-        py,
         barrier_gain,
         radius,
         magnitude_limit,
