@@ -28,12 +28,11 @@ pub struct CbfFilter {
     gains: Gains,
     grid: CellGrid,
     rows: Vec<Row>,
-    /// The rows [`CbfConfig::prune_redundant`] left out this period, as vacuous `0·x ≤ 1`
-    /// rows: they enter the pattern when it is built, so that a row that becomes needed
-    /// later is updated in place instead of rebuilding (allocating).
+    /// The rows [`CbfConfig::prune_redundant`] left out this period, with their values (for
+    /// the right-hand bias): they enter the pattern as vacuous `0·x ≤ 1` rows when it is
+    /// built, so that a row that becomes needed later is updated in place instead of
+    /// rebuilding (allocating).
     spare: Vec<Row>,
-    /// Scratch of a rebuild: the live and spare rows merged.
-    merged: Vec<Row>,
     map: Vec<u32>,
     /// The pattern rows of `spare` (scratch of the reuse check).
     spare_map: Vec<u32>,
@@ -174,7 +173,6 @@ impl CbfFilter {
             grid: CellGrid::new(),
             rows: Vec::new(),
             spare: Vec::new(),
-            merged: Vec::new(),
             map: Vec::new(),
             spare_map: Vec::new(),
             mark: Vec::new(),
@@ -326,7 +324,6 @@ impl CbfFilter {
         }
     }
 
-    /// Records the `υ` sent this period in the prediction's ring.
     /// A period without a filtered `υ` (an error): the robots keep their held command, so
     /// the ring records the newest `υ` once more and stays in step with the periods.
     fn remember_held(&mut self, n2: usize) {
@@ -341,6 +338,7 @@ impl CbfFilter {
         self.history_at = (slot + 1) % d;
     }
 
+    /// Records the `υ` sent this period in the prediction's ring.
     fn remember(&mut self, upsilon: &[f64]) {
         let d = self.config.delay_periods as usize;
         if d == 0 {
@@ -786,23 +784,22 @@ impl CbfFilter {
             let settings = qp::settings(self.config.tolerance, self.config.max_iterations);
             // the pattern holds the pruned rows too (vacuous now), so that they can come
             // back without a rebuild
-            self.merged.clear();
-            self.merged.extend_from_slice(&self.rows);
-            self.merged.extend(self.spare.iter().map(|r| Row {
+            let mut merged = self.rows.clone();
+            merged.extend(self.spare.iter().map(|r| Row {
                 coef: [0.0; 5],
                 rhs: 1.0,
                 ..*r
             }));
-            self.merged.sort_unstable_by_key(|r| r.key);
-            let p = Pattern::build(&self.merged, vars, &self.p_diag, &self.q, settings)
-                .map_err(failed)?;
+            merged.sort_unstable_by_key(|r| r.key);
+            let p =
+                Pattern::build(&merged, vars, &self.p_diag, &self.q, settings).map_err(failed)?;
             let located = p.locate(&self.rows, &mut self.map);
             debug_assert!(located, "the live rows are in the merged pattern");
             self.pattern = Some(p);
             // the scratch of later in-place updates, sized now (a rebuild allocates anyway):
             // while the pattern is reused, the live and the spare rows are each at most
             // the pattern's rows
-            let m = self.merged.len();
+            let m = merged.len();
             self.mark.clear();
             self.mark.resize(m, false);
             for v in [&mut self.rows, &mut self.spare] {
