@@ -5,18 +5,24 @@
 
 mod common;
 use common::{assert_ok, bin, control_session, scenario, tmp};
+use std::path::Path;
+
+/// `formation run --no-plots --out dir file`, which must succeed: its stdout.
+fn run_ok(dir: &Path, file: &Path) -> String {
+    let out = bin()
+        .args(["run", "--no-plots", "--out"])
+        .arg(dir)
+        .arg(file)
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
 
 #[test]
 fn run_writes_the_safety_keys() {
     let dir = tmp("swap");
-    let out = bin()
-        .args(["run", "--no-plots", "--out"])
-        .arg(&dir)
-        .arg(scenario("swap.ron"))
-        .output()
-        .unwrap();
-    assert_ok(&out);
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = run_ok(&dir, &scenario("swap.ron"));
     assert!(
         stdout.contains("min body-to-body distance") && stdout.contains("filter active in"),
         "{stdout}"
@@ -50,13 +56,7 @@ fn run_writes_the_safety_keys() {
     }
     // a scenario without `safety` has no such key
     let dir = tmp("paper");
-    let out = bin()
-        .args(["run", "--no-plots", "--out"])
-        .arg(&dir)
-        .arg(scenario("paper.ron"))
-        .output()
-        .unwrap();
-    assert_ok(&out);
+    run_ok(&dir, &scenario("paper.ron"));
     let s = std::fs::read_to_string(dir.join("summary.json")).unwrap();
     assert!(!s.contains("\"safety\""));
 }
@@ -216,14 +216,7 @@ fn montecarlo_runs_carry_the_minimum_distance_and_the_collision_flag() {
     // filter on: no collision, the distance of `formation run`
     let on = read(&study(&scenario("swap.ron"), "mc-swap-on"));
     let run_dir = tmp("mc-swap-run");
-    assert_ok(
-        &bin()
-            .args(["run", "--no-plots", "--out"])
-            .arg(&run_dir)
-            .arg(scenario("swap.ron"))
-            .output()
-            .unwrap(),
-    );
+    run_ok(&run_dir, &scenario("swap.ron"));
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run_dir.join("summary.json")).unwrap())
             .unwrap();

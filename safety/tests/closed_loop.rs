@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{b_of, hold_step, point, psi_fd, step};
+use common::{antipodal, b_of, hold_step, point, psi_fd, step};
 use formation_core::integrate::{RK4_SCRATCH, rk4_step};
 use formation_core::nalgebra::Vector2;
 use formation_core::safety::{Body, SafetyRobot, body_clearance, pair_distance};
@@ -206,14 +206,7 @@ fn head_on_pair_keeps_its_distance_with_the_filter_and_collides_without() {
 #[test]
 fn antipodal_swap_of_six_keeps_every_pair_apart() {
     let n = 6;
-    let mut robots = Vec::new();
-    let mut goals = Vec::new();
-    for k in 0..n {
-        let a = std::f64::consts::TAU * k as f64 / n as f64 + 0.03 * (k as f64).sin();
-        let h = 2.5 * Vector2::new(a.cos(), a.sin());
-        robots.push(point([h.x, h.y], [0.0, 0.0], BODY));
-        goals.push(-h);
-    }
+    let (robots, goals) = antipodal(n, 2.5, BODY);
     let free = double_integrator(robots.clone(), &goals, &[], None, 800);
     assert!(
         free.min_gap < -0.3,

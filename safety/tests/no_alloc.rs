@@ -40,6 +40,17 @@ fn fleet(k: usize, models: &[Unicycle], states: &mut [[f64; 5]], robots: &mut [S
     }
 }
 
+/// Pioneer-like command limits with rate windows.
+fn rate_limited() -> CommandLimits {
+    CommandLimits {
+        u_max: 0.75,
+        w_max: 1.745,
+        v_max: f64::INFINITY,
+        du_max: Some(3.0),
+        dw_max: Some(17.0),
+    }
+}
+
 /// What one `DefaultSolver::solve()` allocates after the first (its timer map).
 const CLARABEL_PER_SOLVE: usize = 1;
 
@@ -79,13 +90,7 @@ fn clarabel_alone_allocates_once_per_solve() {
 #[test]
 fn a_period_allocates_nothing_after_the_first() {
     let theta = preset("pioneer3dx-camera").unwrap().theta;
-    let limits = CommandLimits {
-        u_max: 0.75,
-        w_max: 1.745,
-        v_max: f64::INFINITY,
-        du_max: Some(3.0),
-        dw_max: Some(17.0),
-    };
+    let limits = rate_limited();
     let models: Vec<Unicycle> = (0..10)
         .map(|_| Unicycle::new(theta, 0.15, limits).unwrap())
         .collect();
@@ -343,13 +348,7 @@ fn a_control_loop_period_with_the_filter_allocates_nothing_of_its_own() {
 #[test]
 fn pruned_rows_come_back_in_place() {
     let theta = preset("pioneer3dx-camera").unwrap().theta;
-    let limits = CommandLimits {
-        u_max: 0.75,
-        w_max: 1.745,
-        v_max: f64::INFINITY,
-        du_max: Some(3.0),
-        dw_max: Some(17.0),
-    };
+    let limits = rate_limited();
     let model = Unicycle::new(theta, 0.15, limits).unwrap();
     let body = Body {
         radius: 0.2,

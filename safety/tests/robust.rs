@@ -11,7 +11,7 @@
 
 mod common;
 
-use common::{b_of, check_kkt, hold_step, point, psi_fd, step};
+use common::{antipodal, b_of, check_kkt, hold_step, point, psi_fd, step};
 use formation_core::nalgebra::Vector2;
 use formation_core::safety::{Body, SafetyRobot, pair_distance};
 use formation_safety::{CbfConfig, CbfFilter};
@@ -142,14 +142,7 @@ fn robust_rows_keep_psi_nonnegative_for_the_worst_bounded_model_error() {
 /// within each hold) and the largest final distance to the goal.
 fn disturbed_swap(config: CbfConfig, disturbed: bool) -> (f64, f64) {
     let n = 6;
-    let mut robots = Vec::new();
-    let mut goals = Vec::new();
-    for k in 0..n {
-        let a = std::f64::consts::TAU * k as f64 / n as f64 + 0.03 * (k as f64).sin();
-        let h = 2.5 * Vector2::new(a.cos(), a.sin());
-        robots.push(point([h.x, h.y], [0.0, 0.0], BODY));
-        goals.push(-h);
-    }
+    let (mut robots, goals) = antipodal(n, 2.5, BODY);
     let mut filter = CbfFilter::new(config).unwrap();
     let (mut nom, mut u, mut plant) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![0.0; 2 * n]);
     let d = pair_distance(&BODY, &BODY);

@@ -28,6 +28,18 @@ pub fn point(h: [f64; 2], v: [f64; 2], body: Body) -> SafetyRobot {
     }
 }
 
+/// `n` point robots at rest on a circle of `radius` [m] (angles `2πk/n + 0.03 sin k`, so
+/// that no three pass through the centre at once), each with its antipode as its goal.
+pub fn antipodal(n: usize, radius: f64, body: Body) -> (Vec<SafetyRobot>, Vec<Vector2<f64>>) {
+    (0..n)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / n as f64 + 0.03 * (k as f64).sin();
+            let h = radius * Vector2::new(a.cos(), a.sin());
+            (point([h.x, h.y], [0.0, 0.0], body), -h)
+        })
+        .unzip()
+}
+
 /// Checks the KKT conditions of `min ½xᵀPx + qᵀx s.t. Ax + s = b, s ≥ 0` at the snapshot's
 /// `(x, s, z)`: stationarity `Px + q + Aᵀz = 0`, primal feasibility `Ax + s = b`, `s ≥ 0`,
 /// dual feasibility `z ≥ 0` and complementarity `sᵢzᵢ = 0`, each to `tol` relative to the
