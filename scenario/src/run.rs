@@ -155,9 +155,10 @@ pub struct Recorder {
     max_norm_after: f64,
     /// Write every `stride`-th period (scenario field `record`), and the last one.
     stride: u64,
-    /// The latest row not written (stride > 1), written by `finish_parts` if it is the
-    /// last; reused for every row (one row's bytes, O(n)).
-    pending: Vec<u8>,
+    /// The latest row, unformatted (O(n) numbers, reused for every row): with stride > 1
+    /// a row that is not written costs a copy, not its formatting; `finish_parts` writes
+    /// it if it is the last.
+    pending: Row,
     /// Body and obstacle distances, with a scenario's `safety`.
     geometry: Option<GeometryMeter>,
 }
@@ -287,7 +288,7 @@ impl Recorder {
             final_norm: f64::NAN,
             max_norm_after: 0.0,
             stride: 1,
-            pending: Vec::new(),
+            pending: Row::default(),
             geometry: None,
         })
     }
@@ -339,8 +340,15 @@ impl Recorder {
         bounds: Option<Bounds>,
         error: Option<&SimError>,
     ) -> Result<(Summary, Option<AtomicFile>), RunError> {
+        let last = if self.pending.held {
+            Some(&self.pending)
+        } else {
+            None
+        };
         if let Some(w) = self.csv.as_mut()
-            && let Err(source) = w.write_all(&self.pending).and_then(|()| w.flush())
+            && let Err(source) = last
+                .map_or(Ok(()), |row| row.write_to(w, self.desired.as_mut()))
+                .and_then(|()| w.flush())
         {
             return Err(RunError::Io {
                 path: self.path,
@@ -468,20 +476,15 @@ impl Observer for Recorder {
             .sum();
         self.prev = Some(s.t);
         if let Some(w) = self.csv.as_mut() {
-            let m = self.components.len();
-            let r = if self.stride == 1 {
-                write_row(w, s, m, self.desired.as_mut())
+            let row = &mut self.pending;
+            row.fill(s, self.components.len());
+            // every stride-th row now; the others are kept until the next (the last is
+            // written by finish_parts)
+            row.held = !((self.periods - 1) as u64).is_multiple_of(self.stride);
+            let r = if row.held {
+                Ok(())
             } else {
-                // The row is kept until the next one (it is the last if none comes).
-                self.pending.clear();
-                let r = write_row(&mut self.pending, s, m, self.desired.as_mut());
-                if ((self.periods - 1) as u64).is_multiple_of(self.stride) {
-                    let r = r.and_then(|()| w.write_all(&self.pending));
-                    self.pending.clear();
-                    r
-                } else {
-                    r
-                }
+                row.write_to(w, self.desired.as_mut())
             };
             if let Err(e) = r {
                 let msg = format!("cannot write {}: {e}", self.path.display());
@@ -512,38 +515,65 @@ fn nan_max(a: f64, b: f64) -> f64 {
 
 /// One CSV row (no allocation: numbers are written straight into the buffer), with the
 /// desired points `φ₁⁻¹(z¹_d)` when the map is known (`NaN` outside its domain).
-fn write_row<W: Write>(
-    w: &mut W,
-    s: &Snapshot<'_>,
-    m: usize,
-    desired: Option<&mut DesiredPoints>,
-) -> std::io::Result<()> {
-    let cell = |w: &mut W, v: f64| -> std::io::Result<()> {
-        w.write_all(b",")?;
-        Short(v).write_to(w)
-    };
-    Short(s.t).write_to(w)?;
-    for (tel, c) in s.telemetry.iter().zip(s.commands) {
-        for v in [tel.x, tel.y, tel.psi, tel.u, tel.w, c.u_ref, c.w_ref] {
-            cell(w, v)?;
+/// One row of `trajectory.csv` as numbers ([`csv_header`]'s order): `t`, each robot's
+/// pose, velocities and commands, each component's `z¹` and `z¹_d`, then the `sat{i}`
+/// flags, then the desired points (when the map is known).
+#[derive(Debug, Default)]
+struct Row {
+    /// `t`, the robots' columns and the `z¹, z¹_d` pairs.
+    values: Vec<f64>,
+    saturated: Vec<bool>,
+    /// `z¹_d`, turned into the desired points only when the row is written.
+    z1_desired: Vec<f64>,
+    /// Filled and not yet written.
+    held: bool,
+}
+
+impl Row {
+    /// The row of snapshot `s` (`m` formation components).
+    fn fill(&mut self, s: &Snapshot<'_>, m: usize) {
+        let v = &mut self.values;
+        v.clear();
+        v.push(s.t);
+        for (tel, c) in s.telemetry.iter().zip(s.commands) {
+            v.extend([tel.x, tel.y, tel.psi, tel.u, tel.w, c.u_ref, c.w_ref]);
         }
-    }
-    for k in 0..m {
-        cell(w, s.z1[k])?;
-        cell(w, s.z1_desired[k])?;
-    }
-    for &sat in s.saturated {
-        w.write_all(if sat { b",1" } else { b",0" })?;
-    }
-    if let Some(d) = desired {
-        if (d.inverse)(s.z1_desired, &mut d.xi).is_err() {
-            d.xi.fill(f64::NAN);
+        for k in 0..m {
+            v.extend([s.z1[k], s.z1_desired[k]]);
         }
-        for &v in &d.xi {
-            cell(w, v)?;
-        }
+        self.saturated.clear();
+        self.saturated.extend_from_slice(s.saturated);
+        self.z1_desired.clear();
+        self.z1_desired.extend_from_slice(&s.z1_desired[..m]);
     }
-    writeln!(w)
+
+    /// Writes the row, shortest round-trip floats ([`Short`]), and its line end; the
+    /// desired points by `desired`'s inverse map (NaN where z¹_d is outside its domain).
+    fn write_to<W: Write>(
+        &self,
+        w: &mut W,
+        desired: Option<&mut DesiredPoints>,
+    ) -> std::io::Result<()> {
+        for (k, &v) in self.values.iter().enumerate() {
+            if k > 0 {
+                w.write_all(b",")?;
+            }
+            Short(v).write_to(w)?;
+        }
+        for &sat in &self.saturated {
+            w.write_all(if sat { b",1" } else { b",0" })?;
+        }
+        if let Some(d) = desired {
+            if (d.inverse)(&self.z1_desired, &mut d.xi).is_err() {
+                d.xi.fill(f64::NAN);
+            }
+            for &v in &d.xi {
+                w.write_all(b",")?;
+                Short(v).write_to(w)?;
+            }
+        }
+        writeln!(w)
+    }
 }
 
 /// What a finished (or stopped) run produced.
