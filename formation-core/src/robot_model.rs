@@ -318,6 +318,120 @@ pub trait Dynamics: StateSpace {
     {
         fleet_derivative_loop(robots, states, commands, delta, out);
     }
+
+    /// One classical RK4 step ([`crate::integrate`]: its formula, in its order) of the
+    /// nominal model (δ = 0) over `h` \[s\] with `command` held (zero-order hold): on
+    /// return `state` holds the state `h` later. `scratch` has at least
+    /// [`HELD_RK4_SCRATCH`]` · state_dim()` values.
+    ///
+    /// The model is autonomous between commands, so one robot's step is its rows of the
+    /// fleet's stacked step: the simulator integrates a fleet without disturbance this
+    /// way ([`fleet_rk4_step`](Self::fleet_rk4_step)), one call per robot and step
+    /// instead of four derivative calls. The default is [`rk4_step_held_default`]; an
+    /// override (the unicycle's evaluates its four stages in registers) must equal it to
+    /// the last bit (`check_fleet_derivative` checks it).
+    fn rk4_step_held(&self, state: &mut [f64], command: Command, h: f64, scratch: &mut [f64]) {
+        rk4_step_held_default(self, state, command, h, scratch);
+    }
+
+    /// One RK4 step of the whole fleet's nominal model (δ = 0) over `h` \[s\] with the
+    /// commands held: robot `i`'s state is the `i`-th run of
+    /// [`state_dim`](StateSpace::state_dim) entries of `states`, updated in place.
+    /// `scratch` has at least [`HELD_RK4_SCRATCH`]` · max state_dim` values.
+    ///
+    /// Bit for bit [`fleet_rk4_step_stacked`], the stacked step of
+    /// [`try_rk4_step`](crate::try_rk4_step) over
+    /// [`fleet_derivative`](Self::fleet_derivative) that the simulator takes with a
+    /// disturbance. The default calls [`rk4_step_held`](Self::rk4_step_held) per robot
+    /// ([`fleet_rk4_step_each`]); the unicycle overrides it with whole groups of robots
+    /// in vector registers. An override must equal the stacked step to the last bit
+    /// (`check_fleet_derivative` checks it).
+    fn fleet_rk4_step(
+        robots: &[Self],
+        states: &mut [f64],
+        commands: &[Command],
+        h: f64,
+        scratch: &mut [f64],
+    ) where
+        Self: Sized,
+    {
+        fleet_rk4_step_each(robots, states, commands, h, scratch);
+    }
+}
+
+/// Scratch of [`Dynamics::rk4_step_held`], in state-sized slices: the four RK4 stages,
+/// the stage state and a zero `δ`.
+pub const HELD_RK4_SCRATCH: usize = crate::integrate::RK4_SCRATCH + 1;
+
+/// The default of [`Dynamics::rk4_step_held`]: [`rk4_step`](crate::rk4_step) of
+/// [`Dynamics::derivative`] with `δ = 0` and `command` held.
+///
+/// # Panics
+/// `scratch` shorter than [`HELD_RK4_SCRATCH`]` · state.len()`.
+pub fn rk4_step_held_default<R: Dynamics + ?Sized>(
+    robot: &R,
+    state: &mut [f64],
+    command: Command,
+    h: f64,
+    scratch: &mut [f64],
+) {
+    let n = state.len();
+    let (zero, rest) = scratch.split_at_mut(n);
+    zero.fill(0.0);
+    let zero = &*zero;
+    crate::integrate::rk4_step(
+        |_, x, out| robot.derivative(x, command, zero, out),
+        0.0,
+        h,
+        state,
+        rest,
+    );
+}
+
+/// The default of [`Dynamics::fleet_rk4_step`]: [`Dynamics::rk4_step_held`] for each
+/// robot in turn (a shorter slice ends the loop early).
+pub fn fleet_rk4_step_each<R: Dynamics>(
+    robots: &[R],
+    states: &mut [f64],
+    commands: &[Command],
+    h: f64,
+    scratch: &mut [f64],
+) {
+    let mut at = 0;
+    for (r, &c) in robots.iter().zip(commands) {
+        let rg = at..at + r.state_dim();
+        let Some(s) = states.get_mut(rg.clone()) else {
+            return;
+        };
+        r.rk4_step_held(s, c, h, scratch);
+        at = rg.end;
+    }
+}
+
+/// The reference of [`Dynamics::fleet_rk4_step`]: one [`rk4_step`](crate::rk4_step) of
+/// the stacked state with [`Dynamics::fleet_derivative`] and `δ = 0`. `scratch` has
+/// [`HELD_RK4_SCRATCH`]` · states.len()` values.
+///
+/// # Panics
+/// `scratch` too short.
+pub fn fleet_rk4_step_stacked<R: Dynamics>(
+    robots: &[R],
+    states: &mut [f64],
+    commands: &[Command],
+    h: f64,
+    scratch: &mut [f64],
+) {
+    let n = states.len();
+    let (zero, rest) = scratch.split_at_mut(n);
+    zero.fill(0.0);
+    let zero = &*zero;
+    crate::integrate::rk4_step(
+        |_, x, out| R::fleet_derivative(robots, x, commands, zero, out),
+        0.0,
+        h,
+        states,
+        rest,
+    );
 }
 
 /// The default of [`Dynamics::fleet_derivative`]: one [`Dynamics::derivative`] call per
@@ -505,6 +619,10 @@ impl<R: Dynamics + ?Sized> Dynamics for Box<R> {
     #[inline]
     fn derivative(&self, state: &[f64], command: Command, delta: &[f64], out: &mut [f64]) {
         (**self).derivative(state, command, delta, out)
+    }
+    #[inline]
+    fn rk4_step_held(&self, state: &mut [f64], command: Command, h: f64, scratch: &mut [f64]) {
+        (**self).rk4_step_held(state, command, h, scratch)
     }
 }
 

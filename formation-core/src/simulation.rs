@@ -38,8 +38,8 @@ use crate::control_loop::{ControlLoop, LoopConfig};
 use crate::controller::{CentralizedController, Fleet};
 use crate::error::{ObserverError, ParameterError, SimError, require_positive};
 use crate::formation_map::FormationMap;
-use crate::integrate::{RK4_SCRATCH, try_rk4_step};
-use crate::robot_model::{Command, RobotModel, Telemetry};
+use crate::integrate::try_rk4_step;
+use crate::robot_model::{Command, HELD_RK4_SCRATCH, RobotModel, Telemetry};
 use serde::{Deserialize, Serialize};
 
 /// When the controller is evaluated.
@@ -275,7 +275,7 @@ pub struct Simulator<R, F> {
     /// Ring buffer of `delay + 1` periods of measured telemetry, one per robot each.
     history: Vec<Telemetry>,
     state: Vec<f64>,
-    /// RK4 scratch ([`RK4_SCRATCH`] stacked states).
+    /// RK4 scratch ([`HELD_RK4_SCRATCH`] stacked states).
     scratch: Vec<f64>,
     delta: Vec<f64>,
     /// The plant's true telemetry (of the period's state, or of an integrator stage).
@@ -333,7 +333,7 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             delay: 0,
             history: vec![Telemetry::default(); n],
             state: vec![0.0; len],
-            scratch: vec![0.0; RK4_SCRATCH * len],
+            scratch: vec![0.0; HELD_RK4_SCRATCH * len],
             delta: vec![0.0; len],
             telemetry: vec![Telemetry::default(); n],
         })
@@ -498,9 +498,26 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
     }
 
     /// One classical RK4 step of length `dt` from `t` ([`try_rk4_step`]); in continuous
-    /// mode the control loop evaluates the commands at every stage.
+    /// mode the control loop evaluates the commands at every stage. Sampled and without a
+    /// disturbance, the commands are held and δ = 0: the fleet's
+    /// [`fleet_rk4_step`](crate::Dynamics::fleet_rk4_step) takes the step, bit for bit the
+    /// stacked one.
     fn rk4(&mut self, t: f64, dt: f64) -> Result<(), SimError> {
         let continuous = self.config.mode == ControlMode::Continuous;
+        if !continuous && self.disturbance.is_none() {
+            let fleet = self
+                .plant
+                .as_ref()
+                .unwrap_or(self.control.controller().fleet());
+            R::fleet_rk4_step(
+                fleet.robots(),
+                &mut self.state,
+                self.control.commands(),
+                dt,
+                &mut self.scratch,
+            );
+            return Ok(());
+        }
         let control = &mut self.control;
         let plant = self.plant.as_ref();
         let disturbance = &mut self.disturbance;

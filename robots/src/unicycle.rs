@@ -223,15 +223,52 @@ impl Dynamics for Unicycle {
     /// Eq. (7). `delta = [δx, δy, δψ, δu, δω]` (δψ is 0 in the paper).
     #[inline]
     fn derivative(&self, x: &[f64], cmd: Command, delta: &[f64], out: &mut [f64]) {
-        let [t1, t2, t3, t4, t5, t6] = self.theta.0;
-        let (psi, u, w) = (x[2], x[3], x[4]);
-        let (s, c) = sin_cos_any(psi);
-        let (hx, hy) = body_to_world(s, c, u, self.a * w);
-        out[0] = hx + delta[0];
-        out[1] = hy + delta[1];
-        out[2] = w + delta[2];
-        out[3] = (t3 * w * w - t4 * u + cmd.u_ref) / t1 + delta[3];
-        out[4] = (-t5 * u * w - t6 * w + cmd.w_ref) / t2 + delta[4];
+        let (s, c) = sin_cos_any(x[2]);
+        let d = [delta[0], delta[1], delta[2], delta[3], delta[4]];
+        out[..5].copy_from_slice(&eq7(self, s, c, x[3], x[4], cmd, d));
+    }
+
+    /// One RK4 step of (7) with δ = 0 and the command held, its four stages in registers:
+    /// the same operations in the same order as the default (the same bits). Needs no
+    /// scratch.
+    #[inline]
+    fn rk4_step_held(&self, state: &mut [f64], command: Command, h: f64, _scratch: &mut [f64]) {
+        let x: &mut [f64; 5] = (&mut state[..5]).try_into().expect("five states");
+        let f = |y: &[f64; 5]| {
+            let (s, c) = sin_cos_any(y[2]);
+            eq7(self, s, c, y[3], y[4], command, [0.0; 5])
+        };
+        let half = 0.5 * h;
+        let k1 = f(x);
+        let k2 = f(&std::array::from_fn(|k| x[k] + half * k1[k]));
+        let k3 = f(&std::array::from_fn(|k| x[k] + half * k2[k]));
+        let k4 = f(&std::array::from_fn(|k| x[k] + h * k3[k]));
+        let w = h / 6.0;
+        for k in 0..5 {
+            x[k] += w * (k1[k] + 2.0 * (k2[k] + k3[k]) + k4[k]);
+        }
+    }
+
+    /// One RK4 step of the whole fleet, δ = 0, commands held: whole groups of [`LANES`]
+    /// robots with their four stages in vector registers ([`fleet_rk4_groups`], the
+    /// widest instruction set this CPU has), the rest (and a group whose heading at some
+    /// stage is beyond the fast `sin_cos`'s range) robot by robot through
+    /// [`rk4_step_held`](Dynamics::rk4_step_held). Bit for bit the stacked step (tested).
+    #[inline]
+    fn fleet_rk4_step(
+        robots: &[Self],
+        states: &mut [f64],
+        commands: &[Command],
+        h: f64,
+        _scratch: &mut [f64],
+    ) {
+        dispatch!(
+            Isa::detect(),
+            fleet_rk4_groups,
+            fleet_rk4_avx2,
+            fleet_rk4_avx512,
+            (robots, states, commands, h)
+        )
     }
 
     /// Eq. (7) for the whole fleet in one pass over the stacked state, five entries per
@@ -256,6 +293,95 @@ impl Dynamics for Unicycle {
             (robots, states, commands, delta, out)
         )
     }
+}
+
+/// Eq. (7) for one robot with `sin ψ, cos ψ` given (`s`, `c`), forward and angular
+/// velocities `u` [m/s], `w` [rad/s], the command held and the additive `δ`: `Ẋ`. The one
+/// expression of the model every evaluation uses (per robot, lane-wise, in RK4 stages).
+#[inline(always)]
+fn eq7(r: &Unicycle, s: f64, c: f64, u: f64, w: f64, cmd: Command, d: [f64; 5]) -> [f64; 5] {
+    let [t1, t2, t3, t4, t5, t6] = r.theta.0;
+    let (hx, hy) = body_to_world(s, c, u, r.a * w);
+    [
+        hx + d[0],
+        hy + d[1],
+        w + d[2],
+        (t3 * w * w - t4 * u + cmd.u_ref) / t1 + d[3],
+        (-t5 * u * w - t6 * w + cmd.w_ref) / t2 + d[4],
+    ]
+}
+
+/// One RK4 step (δ = 0, commands held) of a fleet of unicycles stacked `[x, y, ψ, u, ω]`
+/// per robot: each whole group of [`LANES`] robots gathered into columns once, its four
+/// stages evaluated lane-wise ([`eq7`], fast `sin_cos`) and scattered back; a group
+/// whose heading at a stage is `|ψ| ≥ 1e8` rad (or not finite), and the last
+/// `n mod LANES` robots, robot by robot ([`Dynamics::rk4_step_held`]). The same
+/// operations in the same order as the stacked step, so the same bits.
+///
+/// # Panics
+/// If `states` holds fewer than five values per robot or `commands` fewer than one.
+#[inline(always)]
+pub fn fleet_rk4_groups(robots: &[Unicycle], states: &mut [f64], commands: &[Command], h: f64) {
+    let n = robots.len();
+    assert!(
+        states.len() >= 5 * n && commands.len() >= n,
+        "fleet_rk4_step: {n} robots need 5n states and n commands"
+    );
+    let one = |i: usize, states: &mut [f64]| {
+        robots[i].rk4_step_held(&mut states[5 * i..5 * i + 5], commands[i], h, &mut []);
+    };
+    let whole = n - n % LANES;
+    for g in (0..whole).step_by(LANES) {
+        let x = &states[5 * g..5 * (g + LANES)];
+        let x0: [Lane; 5] = std::array::from_fn(|k| std::array::from_fn(|j| x[5 * j + k]));
+        match rk4_lanes(&robots[g..g + LANES], &commands[g..g + LANES], &x0, h) {
+            Some(x1) => {
+                let dst = &mut states[5 * g..5 * (g + LANES)];
+                for j in 0..LANES {
+                    for (k, col) in x1.iter().enumerate() {
+                        dst[5 * j + k] = col[j];
+                    }
+                }
+            }
+            None => (g..g + LANES).for_each(|i| one(i, states)),
+        }
+    }
+    (whole..n).for_each(|i| one(i, states));
+}
+
+isa_variants!(fleet_rk4_groups, fleet_rk4_avx2, fleet_rk4_avx512,
+    (robots: &[Unicycle], states: &mut [f64], commands: &[Command], h: f64));
+
+/// The RK4 step of one group of [`LANES`] robots from the columns `x0`, or None when a
+/// stage's heading leaves the fast `sin_cos`'s range.
+#[inline(always)]
+fn rk4_lanes(r: &[Unicycle], c: &[Command], x0: &[Lane; 5], h: f64) -> Option<[Lane; 5]> {
+    let f = |y: &[Lane; 5]| -> Option<[Lane; 5]> {
+        if !y[2].iter().all(|p| p.abs() < 1e8) {
+            return None;
+        }
+        let mut o: [Lane; 5] = [[0.0; LANES]; 5];
+        for j in 0..LANES {
+            let (s, co) = sin_cos(y[2][j]);
+            let d = eq7(&r[j], s, co, y[3][j], y[4][j], c[j], [0.0; 5]);
+            for k in 0..5 {
+                o[k][j] = d[k];
+            }
+        }
+        Some(o)
+    };
+    let stage = |k: &[Lane; 5], step: f64| -> [Lane; 5] {
+        std::array::from_fn(|i| std::array::from_fn(|j| x0[i][j] + step * k[i][j]))
+    };
+    let half = 0.5 * h;
+    let k1 = f(x0)?;
+    let k2 = f(&stage(&k1, half))?;
+    let k3 = f(&stage(&k2, half))?;
+    let k4 = f(&stage(&k3, h))?;
+    let w = h / 6.0;
+    Some(std::array::from_fn(|i| {
+        std::array::from_fn(|j| x0[i][j] + w * (k1[i][j] + 2.0 * (k2[i][j] + k3[i][j]) + k4[i][j]))
+    }))
 }
 
 isa_variants!(fleet_derivative_groups, fleet_derivative_avx2, fleet_derivative_avx512,
@@ -299,15 +425,12 @@ pub fn fleet_derivative_groups(
             let (r, c) = (&robots[g..g + LANES], &commands[g..g + LANES]);
             let mut o: [Lane; 5] = [[0.0; LANES]; 5];
             for j in 0..LANES {
-                let [t1, t2, t3, t4, t5, t6] = r[j].theta.0;
-                let (u, w) = (x[5 * j + 3], x[5 * j + 4]);
                 let (s, co) = sin_cos(psi[j]);
-                let (hx, hy) = body_to_world(s, co, u, r[j].a * w);
-                o[0][j] = hx + d[5 * j];
-                o[1][j] = hy + d[5 * j + 1];
-                o[2][j] = w + d[5 * j + 2];
-                o[3][j] = (t3 * w * w - t4 * u + c[j].u_ref) / t1 + d[5 * j + 3];
-                o[4][j] = (-t5 * u * w - t6 * w + c[j].w_ref) / t2 + d[5 * j + 4];
+                let dj = std::array::from_fn(|k| d[5 * j + k]);
+                let v = eq7(&r[j], s, co, x[5 * j + 3], x[5 * j + 4], c[j], dj);
+                for (k, ok) in o.iter_mut().enumerate() {
+                    ok[j] = v[k];
+                }
             }
             let dst = &mut out[5 * g..5 * (g + LANES)];
             for j in 0..LANES {

@@ -447,7 +447,11 @@ pub fn check_robot<R: RobotModel + ?Sized>(
 /// [`OutputLinearization::fleet_outputs`](crate::OutputLinearization::fleet_outputs)
 /// against [`fleet_outputs_loop`](crate::fleet_outputs_loop) and
 /// [`OutputLinearization::fleet_linearizing_input`](crate::OutputLinearization::fleet_linearizing_input)
-/// against [`fleet_linearizing_input_loop`](crate::fleet_linearizing_input_loop), on
+/// against [`fleet_linearizing_input_loop`](crate::fleet_linearizing_input_loop), and
+/// [`Dynamics::fleet_rk4_step`](crate::Dynamics::fleet_rk4_step) and each robot's
+/// [`Dynamics::rk4_step_held`](crate::Dynamics::rk4_step_held) against the stacked
+/// [`fleet_rk4_step_stacked`](crate::fleet_rk4_step_stacked) (steps of 0.01, 0.05 and
+/// 0.3 s), on
 /// `cases` seeded random stacked states, commands, accelerations and disturbances (every
 /// other case with one robot's heading beyond 1e8 rad, where fast trigonometry hands over
 /// to the C library). Use `copies` of at least 17 to cover whole vector groups and a
@@ -499,6 +503,23 @@ pub fn check_fleet_derivative<R: RobotModel + Clone>(
             crate::fleet_derivative_loop(&robots, &states, &commands, &delta, &mut each)
         })?;
         first_difference("fleet_derivative", &states, &fleet, &each)?;
+        // one RK4 step with the commands held (δ = 0): the fleet's own, each robot's
+        // rk4_step_held, and the stacked step of fleet_derivative (the reference)
+        let h = [0.01, 0.05, 0.3][case % 3];
+        let mut scratch = vec![0.0; crate::HELD_RK4_SCRATCH * len];
+        let (mut by_fleet, mut by_robot, mut stacked) =
+            (states.clone(), states.clone(), states.clone());
+        guard(&call, || {
+            R::fleet_rk4_step(&robots, &mut by_fleet, &commands, h, &mut scratch)
+        })?;
+        guard(&call, || {
+            crate::fleet_rk4_step_each(&robots, &mut by_robot, &commands, h, &mut scratch)
+        })?;
+        guard(&call, || {
+            crate::fleet_rk4_step_stacked(&robots, &mut stacked, &commands, h, &mut scratch)
+        })?;
+        first_difference("fleet_rk4_step", &states, &by_fleet, &stacked)?;
+        first_difference("rk4_step_held", &states, &by_robot, &stacked)?;
         let ups: Vec<f64> = (0..2 * copies).map(|k| draw(3 * len + k, 2.0)).collect();
         let (mut xi, mut xi_dot) = (vec![0.0; 2 * copies], vec![0.0; 2 * copies]);
         let (mut xi_each, mut xi_dot_each) = (vec![0.0; 2 * copies], vec![0.0; 2 * copies]);
