@@ -333,17 +333,21 @@ pub fn fleet_rk4_groups(robots: &[Unicycle], states: &mut [f64], commands: &[Com
     let whole = n - n % LANES;
     for g in (0..whole).step_by(LANES) {
         let x = &states[5 * g..5 * (g + LANES)];
-        let x0: [Lane; 5] = std::array::from_fn(|k| std::array::from_fn(|j| x[5 * j + k]));
-        match rk4_lanes(&robots[g..g + LANES], &commands[g..g + LANES], &x0, h) {
-            Some(x1) => {
-                let dst = &mut states[5 * g..5 * (g + LANES)];
-                for j in 0..LANES {
-                    for (k, col) in x1.iter().enumerate() {
-                        dst[5 * j + k] = col[j];
-                    }
+        let mut cols: [Lane; 5] = [[0.0; LANES]; 5];
+        for j in 0..LANES {
+            for (k, col) in cols.iter_mut().enumerate() {
+                col[j] = x[5 * j + k];
+            }
+        }
+        if rk4_lanes(&robots[g..g + LANES], &commands[g..g + LANES], &mut cols, h) {
+            let dst = &mut states[5 * g..5 * (g + LANES)];
+            for j in 0..LANES {
+                for (k, col) in cols.iter().enumerate() {
+                    dst[5 * j + k] = col[j];
                 }
             }
-            None => (g..g + LANES).for_each(|i| one(i, states)),
+        } else {
+            (g..g + LANES).for_each(|i| one(i, states));
         }
     }
     (whole..n).for_each(|i| one(i, states));
@@ -352,36 +356,63 @@ pub fn fleet_rk4_groups(robots: &[Unicycle], states: &mut [f64], commands: &[Com
 isa_variants!(fleet_rk4_groups, fleet_rk4_avx2, fleet_rk4_avx512,
     (robots: &[Unicycle], states: &mut [f64], commands: &[Command], h: f64));
 
-/// The RK4 step of one group of [`LANES`] robots from the columns `x0`, or None when a
-/// stage's heading leaves the fast `sin_cos`'s range.
+/// `Ẋ` of (7) (δ = 0) of one group of [`LANES`] robots at the columns `y` into `out`;
+/// false (and `out` unspecified) when a heading is beyond the fast `sin_cos`'s range.
 #[inline(always)]
-fn rk4_lanes(r: &[Unicycle], c: &[Command], x0: &[Lane; 5], h: f64) -> Option<[Lane; 5]> {
-    let f = |y: &[Lane; 5]| -> Option<[Lane; 5]> {
-        if !y[2].iter().all(|p| p.abs() < 1e8) {
-            return None;
+fn group_eq7(r: &[Unicycle], c: &[Command], y: &[Lane; 5], out: &mut [Lane; 5]) -> bool {
+    if !y[2].iter().all(|p| p.abs() < 1e8) {
+        return false;
+    }
+    for j in 0..LANES {
+        let (s, co) = sin_cos(y[2][j]);
+        let d = eq7(&r[j], s, co, y[3][j], y[4][j], c[j], [0.0; 5]);
+        for k in 0..5 {
+            out[k][j] = d[k];
         }
-        let mut o: [Lane; 5] = [[0.0; LANES]; 5];
+    }
+    true
+}
+
+/// `x0 + step · k`, column by column.
+#[inline(always)]
+fn group_stage(x0: &[Lane; 5], k: &[Lane; 5], step: f64, out: &mut [Lane; 5]) {
+    for i in 0..5 {
         for j in 0..LANES {
-            let (s, co) = sin_cos(y[2][j]);
-            let d = eq7(&r[j], s, co, y[3][j], y[4][j], c[j], [0.0; 5]);
-            for k in 0..5 {
-                o[k][j] = d[k];
+            out[i][j] = x0[i][j] + step * k[i][j];
+        }
+    }
+}
+
+/// The RK4 step of one group of [`LANES`] robots from the columns `x` (updated in
+/// place); false, with `x` unchanged, when a stage's heading leaves the fast
+/// `sin_cos`'s range.
+#[inline(always)]
+fn rk4_lanes(r: &[Unicycle], c: &[Command], x: &mut [Lane; 5], h: f64) -> bool {
+    let z: [Lane; 5] = [[0.0; LANES]; 5];
+    let (mut k1, mut k2, mut k3, mut k4, mut y) = (z, z, z, z, z);
+    let half = 0.5 * h;
+    let ok = group_eq7(r, c, x, &mut k1)
+        && {
+            group_stage(x, &k1, half, &mut y);
+            group_eq7(r, c, &y, &mut k2)
+        }
+        && {
+            group_stage(x, &k2, half, &mut y);
+            group_eq7(r, c, &y, &mut k3)
+        }
+        && {
+            group_stage(x, &k3, h, &mut y);
+            group_eq7(r, c, &y, &mut k4)
+        };
+    if ok {
+        let w = h / 6.0;
+        for i in 0..5 {
+            for j in 0..LANES {
+                x[i][j] += w * (k1[i][j] + 2.0 * (k2[i][j] + k3[i][j]) + k4[i][j]);
             }
         }
-        Some(o)
-    };
-    let stage = |k: &[Lane; 5], step: f64| -> [Lane; 5] {
-        std::array::from_fn(|i| std::array::from_fn(|j| x0[i][j] + step * k[i][j]))
-    };
-    let half = 0.5 * h;
-    let k1 = f(x0)?;
-    let k2 = f(&stage(&k1, half))?;
-    let k3 = f(&stage(&k2, half))?;
-    let k4 = f(&stage(&k3, h))?;
-    let w = h / 6.0;
-    Some(std::array::from_fn(|i| {
-        std::array::from_fn(|j| x0[i][j] + w * (k1[i][j] + 2.0 * (k2[i][j] + k3[i][j]) + k4[i][j]))
-    }))
+    }
+    ok
 }
 
 isa_variants!(fleet_derivative_groups, fleet_derivative_avx2, fleet_derivative_avx512,
@@ -409,37 +440,39 @@ pub fn fleet_derivative_groups(
         states.len() >= 5 * n && delta.len() >= 5 * n && out.len() >= 5 * n && commands.len() >= n,
         "fleet_derivative: {n} robots need 5n states, deltas and outputs and n commands"
     );
-    by_groups(n, states, |span| match span {
-        Span::One(i) => {
-            let rg = 5 * i..5 * i + 5;
-            robots[i].derivative(
-                &states[rg.clone()],
-                commands[i],
-                &delta[rg.clone()],
-                &mut out[rg],
-            );
-        }
-        Span::Group(g, psi) => {
-            let x = &states[5 * g..5 * (g + LANES)];
-            let d = &delta[5 * g..5 * (g + LANES)];
-            let (r, c) = (&robots[g..g + LANES], &commands[g..g + LANES]);
-            let mut o: [Lane; 5] = [[0.0; LANES]; 5];
-            for j in 0..LANES {
-                let (s, co) = sin_cos(psi[j]);
-                let dj = std::array::from_fn(|k| d[5 * j + k]);
-                let v = eq7(&r[j], s, co, x[5 * j + 3], x[5 * j + 4], c[j], dj);
-                for (k, ok) in o.iter_mut().enumerate() {
-                    ok[j] = v[k];
+    for span in Spans::new(n, states) {
+        match span {
+            Span::One(i) => {
+                let rg = 5 * i..5 * i + 5;
+                robots[i].derivative(
+                    &states[rg.clone()],
+                    commands[i],
+                    &delta[rg.clone()],
+                    &mut out[rg],
+                );
+            }
+            Span::Group(g, psi) => {
+                let x = &states[5 * g..5 * (g + LANES)];
+                let d = &delta[5 * g..5 * (g + LANES)];
+                let (r, c) = (&robots[g..g + LANES], &commands[g..g + LANES]);
+                let mut o: [Lane; 5] = [[0.0; LANES]; 5];
+                for j in 0..LANES {
+                    let (s, co) = sin_cos(psi[j]);
+                    let dj = std::array::from_fn(|k| d[5 * j + k]);
+                    let v = eq7(&r[j], s, co, x[5 * j + 3], x[5 * j + 4], c[j], dj);
+                    for (k, ok) in o.iter_mut().enumerate() {
+                        ok[j] = v[k];
+                    }
+                }
+                let dst = &mut out[5 * g..5 * (g + LANES)];
+                for j in 0..LANES {
+                    for (k, ok) in o.iter().enumerate() {
+                        dst[5 * j + k] = ok[j];
+                    }
                 }
             }
-            let dst = &mut out[5 * g..5 * (g + LANES)];
-            for j in 0..LANES {
-                for (k, ok) in o.iter().enumerate() {
-                    dst[5 * j + k] = ok[j];
-                }
-            }
         }
-    });
+    }
 }
 
 impl OutputLinearization for Unicycle {
@@ -516,19 +549,58 @@ enum Span {
     One(usize),
 }
 
-/// Calls `f` on the fleet of `n` unicycles (stacked states `states`) in order: each whole
-/// group of [`LANES`] robots as a [`Span::Group`] when [`group_headings`] allows, else its
-/// robots one by one, and the last `n mod LANES` robots one by one.
-#[inline(always)]
-fn by_groups(n: usize, states: &[f64], mut f: impl FnMut(Span)) {
-    let whole = n - n % LANES;
-    for g in (0..whole).step_by(LANES) {
-        match group_headings(states, g) {
-            Some(psi) => f(Span::Group(g, psi)),
-            None => (g..g + LANES).for_each(|i| f(Span::One(i))),
+/// The fleet of `n` unicycles (stacked states `states`) in order: each whole group of
+/// [`LANES`] robots as a [`Span::Group`] when [`group_headings`] allows, else its robots
+/// one by one, and the last `n mod LANES` robots one by one. An iterator, not a callback,
+/// so that a kernel's group code is compiled inside the kernel, with its instruction set
+/// (a closure's body is a function of its own, compiled for the baseline).
+struct Spans<'a> {
+    states: &'a [f64],
+    n: usize,
+    whole: usize,
+    next: usize,
+    /// Robots of a group refused by [`group_headings`] still to hand out one by one.
+    single_until: usize,
+}
+
+impl<'a> Spans<'a> {
+    #[inline(always)]
+    fn new(n: usize, states: &'a [f64]) -> Self {
+        Self {
+            states,
+            n,
+            whole: n - n % LANES,
+            next: 0,
+            single_until: 0,
         }
     }
-    (whole..n).for_each(|i| f(Span::One(i)));
+}
+
+impl Iterator for Spans<'_> {
+    type Item = Span;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Span> {
+        let i = self.next;
+        if i >= self.n {
+            return None;
+        }
+        if i < self.single_until || i >= self.whole {
+            self.next += 1;
+            return Some(Span::One(i));
+        }
+        match group_headings(self.states, i) {
+            Some(psi) => {
+                self.next += LANES;
+                Some(Span::Group(i, psi))
+            }
+            None => {
+                self.single_until = i + LANES;
+                self.next += 1;
+                Some(Span::One(i))
+            }
+        }
+    }
 }
 
 /// Eq. (12) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot): `h` into
@@ -549,27 +621,30 @@ pub fn fleet_outputs_groups(
         states.len() >= 5 * n && xi.len() >= 2 * n && xi_dot.len() >= 2 * n,
         "fleet_outputs: {n} robots need 5n states and 2n outputs"
     );
-    by_groups(n, states, |span| match span {
-        Span::One(i) => {
-            let o = point_output(&states[5 * i..5 * i + 5], robots[i].a);
-            xi[2 * i..2 * i + 2].copy_from_slice(&[o.h.x, o.h.y]);
-            xi_dot[2 * i..2 * i + 2].copy_from_slice(&[o.h_dot.x, o.h_dot.y]);
-        }
-        Span::Group(g, psi) => {
-            let x = &states[5 * g..5 * (g + LANES)];
-            let (mut hx, mut hy): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
-            for j in 0..LANES {
-                let (s, c) = sin_cos(psi[j]);
-                (hx[j], hy[j]) = body_to_world(s, c, x[5 * j + 3], robots[g + j].a * x[5 * j + 4]);
+    for span in Spans::new(n, states) {
+        match span {
+            Span::One(i) => {
+                let o = point_output(&states[5 * i..5 * i + 5], robots[i].a);
+                xi[2 * i..2 * i + 2].copy_from_slice(&[o.h.x, o.h.y]);
+                xi_dot[2 * i..2 * i + 2].copy_from_slice(&[o.h_dot.x, o.h_dot.y]);
             }
-            for j in 0..LANES {
-                xi[2 * (g + j)] = x[5 * j];
-                xi[2 * (g + j) + 1] = x[5 * j + 1];
-                xi_dot[2 * (g + j)] = hx[j];
-                xi_dot[2 * (g + j) + 1] = hy[j];
+            Span::Group(g, psi) => {
+                let x = &states[5 * g..5 * (g + LANES)];
+                let (mut hx, mut hy): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
+                for j in 0..LANES {
+                    let (s, c) = sin_cos(psi[j]);
+                    (hx[j], hy[j]) =
+                        body_to_world(s, c, x[5 * j + 3], robots[g + j].a * x[5 * j + 4]);
+                }
+                for j in 0..LANES {
+                    xi[2 * (g + j)] = x[5 * j];
+                    xi[2 * (g + j) + 1] = x[5 * j + 1];
+                    xi_dot[2 * (g + j)] = hx[j];
+                    xi_dot[2 * (g + j) + 1] = hy[j];
+                }
             }
         }
-    });
+    }
 }
 
 /// Eq. (14) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot, `υ_i =
@@ -592,32 +667,34 @@ pub fn fleet_linearizing_input_groups(
         states.len() >= 5 * n && mu.len() >= 2 * n && out.len() >= n,
         "fleet_linearizing_input: {n} robots need 5n states, 2n accelerations and n commands"
     );
-    by_groups(n, states, |span| match span {
-        Span::One(i) => {
-            let ups = Vector2::new(mu[2 * i], mu[2 * i + 1]);
-            out[i] = robots[i].linearizing_input(&states[5 * i..5 * i + 5], ups);
-        }
-        Span::Group(g, psi) => {
-            let x = &states[5 * g..5 * (g + LANES)];
-            let (mut cu, mut cw): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
-            for j in 0..LANES {
-                let r = &robots[g + j];
-                let [t1, t2, t3, t4, t5, t6] = r.theta.0;
-                let (u, w) = (x[5 * j + 3], x[5 * j + 4]);
-                // point_accelerations, inlined on the group
-                let (s, c) = sin_cos(psi[j]);
-                let aw2 = r.a * w * w;
-                let rx = mu[2 * (g + j)] - (-u * w * s - aw2 * c);
-                let ry = mu[2 * (g + j) + 1] - (u * w * c - aw2 * s);
-                let (du, dw) = (c * rx + s * ry, (-s * rx + c * ry) / r.a);
-                cu[j] = t1 * du - t3 * w * w + t4 * u;
-                cw[j] = t2 * dw + t5 * u * w + t6 * w;
+    for span in Spans::new(n, states) {
+        match span {
+            Span::One(i) => {
+                let ups = Vector2::new(mu[2 * i], mu[2 * i + 1]);
+                out[i] = robots[i].linearizing_input(&states[5 * i..5 * i + 5], ups);
             }
-            for j in 0..LANES {
-                out[g + j] = Command::new(cu[j], cw[j]);
+            Span::Group(g, psi) => {
+                let x = &states[5 * g..5 * (g + LANES)];
+                let (mut cu, mut cw): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
+                for j in 0..LANES {
+                    let r = &robots[g + j];
+                    let [t1, t2, t3, t4, t5, t6] = r.theta.0;
+                    let (u, w) = (x[5 * j + 3], x[5 * j + 4]);
+                    // point_accelerations, inlined on the group
+                    let (s, c) = sin_cos(psi[j]);
+                    let aw2 = r.a * w * w;
+                    let rx = mu[2 * (g + j)] - (-u * w * s - aw2 * c);
+                    let ry = mu[2 * (g + j) + 1] - (u * w * c - aw2 * s);
+                    let (du, dw) = (c * rx + s * ry, (-s * rx + c * ry) / r.a);
+                    cu[j] = t1 * du - t3 * w * w + t4 * u;
+                    cw[j] = t2 * dw + t5 * u * w + t6 * w;
+                }
+                for j in 0..LANES {
+                    out[g + j] = Command::new(cu[j], cw[j]);
+                }
             }
         }
-    });
+    }
 }
 
 impl TelemetryMap for Unicycle {
