@@ -14,8 +14,10 @@
 //! `n ≥ 2` is guaranteed once, by the maps' constructors ([`validate`]).
 
 use crate::MIN_DISTANCE;
-use formation_core::fastmath::sin_cos_any;
+use formation_core::fastmath::{sin_cos, sin_cos_any};
+use formation_core::simd::Isa;
 use formation_core::{FormationError, Real, angle_on_branch, angle_on_branch_f64};
+use formation_core::{dispatch, isa_variants};
 
 /// How a robot's parent is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -182,8 +184,85 @@ pub(crate) fn inverse<T: Real>(
     Ok(())
 }
 
-/// Hand-written `z¹ = φ₁(ξ)`, `z² = J(ξ)ξ̇` in one O(n) pass.
+/// Hand-written `z¹ = φ₁(ξ)`, `z² = J(ξ)ξ̇` in one O(n) pass: the links lane-wise
+/// ([`state_links`], with the widest instruction set this CPU has) when every input is
+/// finite and every link at least [`MIN_DISTANCE`] long; otherwise (and for the error
+/// naming what is wrong) the link-by-link [`state_checked`]. Both give the same bits.
 pub(crate) fn state(
+    top: Topology,
+    n: usize,
+    zeta: f64,
+    xi: &[f64],
+    xi_dot: &[f64],
+    z1: &mut [f64],
+    z2: &mut [f64],
+) -> Result<(), FormationError> {
+    let m = 2 * n;
+    if xi.len() == m && xi_dot.len() == m && z1.len() == m && z2.len() == m {
+        let ok = dispatch!(
+            Isa::detect(),
+            state_links,
+            state_links_avx2,
+            state_links_avx512,
+            (top, n, zeta, xi, xi_dot, z1, z2)
+        );
+        if ok {
+            return Ok(());
+        }
+    }
+    state_checked(top, n, zeta, xi, xi_dot, z1, z2)
+}
+
+/// The links of [`state`] without a branch per link: writes `z¹, z²` and returns true if
+/// the inputs are in the domain (ξ, ξ̇ finite, every `d ≥ MIN_DISTANCE`), when the
+/// values are those of [`state_checked`]; false (values unspecified) otherwise. Every
+/// robot is on a link to robot 1, so finite link differences and a finite robot 1 mean
+/// a finite ξ and ξ̇. Slices of length `2n` (the caller checks).
+#[inline(always)]
+fn state_links(
+    top: Topology,
+    n: usize,
+    zeta: f64,
+    xi: &[f64],
+    xi_dot: &[f64],
+    z1: &mut [f64],
+    z2: &mut [f64],
+) -> bool {
+    let (xi, xi_dot) = (&xi[..2 * n], &xi_dot[..2 * n]);
+    let (z1, z2) = (&mut z1[..2 * n], &mut z2[..2 * n]);
+    let mut ok =
+        xi[0].is_finite() & xi[1].is_finite() & xi_dot[0].is_finite() & xi_dot[1].is_finite();
+    z1[0] = xi[0];
+    z1[1] = xi[1];
+    z2[0] = xi_dot[0];
+    z2[1] = xi_dot[1];
+    for j in 1..n {
+        let p = top.parent(j);
+        let (dx, dy) = (xi[2 * p] - xi[2 * j], xi[2 * p + 1] - xi[2 * j + 1]);
+        let (dvx, dvy) = (
+            xi_dot[2 * p] - xi_dot[2 * j],
+            xi_dot[2 * p + 1] - xi_dot[2 * j + 1],
+        );
+        let l = LinkState::new(dx, dy, dvx, dvy);
+        ok &= dx.is_finite()
+            & dy.is_finite()
+            & dvx.is_finite()
+            & dvy.is_finite()
+            & (l.d >= MIN_DISTANCE);
+        z1[2 * j] = l.d;
+        z1[2 * j + 1] = angle_on_branch_f64(dx, dy, zeta);
+        z2[2 * j] = l.d_dot;
+        z2[2 * j + 1] = l.theta_dot;
+    }
+    ok
+}
+
+isa_variants!(state_links, state_links_avx2, state_links_avx512,
+    (top: Topology, n: usize, zeta: f64, xi: &[f64], xi_dot: &[f64], z1: &mut [f64], z2: &mut [f64]) -> bool);
+
+/// [`state`] link by link, each input and link checked: the reference, and the path that
+/// names the first value outside the domain.
+fn state_checked(
     top: Topology,
     n: usize,
     zeta: f64,
@@ -236,8 +315,100 @@ pub(crate) fn jbar_mul(
 }
 
 /// Hand-written fused `μ = J̄(z¹) r + J̄̇(z)z²` (31) in one O(n) pass; with `r = 0` it is
-/// `J̄̇(z)z²` alone.
+/// `J̄̇(z)z²` alone. Each link's term lane-wise and then the sum over the path to robot 1
+/// ([`acceleration_links`]) when `z¹` is finite, every distance > 0 and every bearing
+/// within the fast `sin_cos`'s range (`|θ| < 1e8` rad); otherwise (and for the error)
+/// link by link ([`acceleration_checked`]). Both give the same bits.
 pub(crate) fn acceleration(
+    top: Topology,
+    n: usize,
+    z1: &[f64],
+    z2: &[f64],
+    r: Option<&[f64]>,
+    mu: &mut [f64],
+) -> Result<(), FormationError> {
+    let m = 2 * n;
+    if z1.len() == m && z2.len() == m && mu.len() == m && r.is_none_or(|r| r.len() == m) {
+        let ok = dispatch!(
+            Isa::detect(),
+            acceleration_links,
+            acceleration_links_avx2,
+            acceleration_links_avx512,
+            (top, n, z1, z2, r, mu)
+        );
+        if ok {
+            return Ok(());
+        }
+    }
+    acceleration_checked(top, n, z1, z2, r, mu)
+}
+
+/// The links of [`acceleration`] without a branch per link: each link's term into its
+/// rows of `μ`, then `μ_j += μ_{p(j)}` in robot order; true if `z¹` is in the domain
+/// (finite, distances > 0, `|θ| < 1e8`), when `μ` is that of [`acceleration_checked`]
+/// (`a + b = b + a` exactly); false (values unspecified) otherwise. Slices of length
+/// `2n` (the caller checks).
+#[inline(always)]
+fn acceleration_links(
+    top: Topology,
+    n: usize,
+    z1: &[f64],
+    z2: &[f64],
+    r: Option<&[f64]>,
+    mu: &mut [f64],
+) -> bool {
+    let (z1, z2, mu) = (&z1[..2 * n], &z2[..2 * n], &mut mu[..2 * n]);
+    let mut ok = z1[0].is_finite() & z1[1].is_finite();
+    match r {
+        Some(r) => {
+            let r = &r[..2 * n];
+            mu[0] = r[0];
+            mu[1] = r[1];
+            for j in 1..n {
+                ok &= link_term(j, z1, z2, r[2 * j], r[2 * j + 1], mu);
+            }
+        }
+        None => {
+            mu[0] = 0.0;
+            mu[1] = 0.0;
+            for j in 1..n {
+                ok &= link_term(j, z1, z2, 0.0, 0.0, mu);
+            }
+        }
+    }
+    for j in 1..n {
+        let p = top.parent(j);
+        mu[2 * j] += mu[2 * p];
+        mu[2 * j + 1] += mu[2 * p + 1];
+    }
+    ok
+}
+
+/// Link `j`'s term of `μ` into `mu[2j..2j + 2]`, and whether its `z¹` rows are in the
+/// fast path's domain.
+#[inline(always)]
+fn link_term(j: usize, z1: &[f64], z2: &[f64], rd: f64, rt: f64, mu: &mut [f64]) -> bool {
+    let (d, th) = (z1[2 * j], z1[2 * j + 1]);
+    let (sin, cos) = sin_cos(th);
+    let l = LinkState {
+        d,
+        cos,
+        sin,
+        d_dot: z2[2 * j],
+        theta_dot: z2[2 * j + 1],
+    };
+    let (ax, ay) = l.acceleration(rd, rt);
+    mu[2 * j] = ax;
+    mu[2 * j + 1] = ay;
+    d.is_finite() & (d > 0.0) & (th.abs() < 1e8)
+}
+
+isa_variants!(acceleration_links, acceleration_links_avx2, acceleration_links_avx512,
+    (top: Topology, n: usize, z1: &[f64], z2: &[f64], r: Option<&[f64]>, mu: &mut [f64]) -> bool);
+
+/// [`acceleration`] link by link with its domain checked first: the reference, and the
+/// path that names the first value outside the domain.
+fn acceleration_checked(
     top: Topology,
     n: usize,
     z1: &[f64],
@@ -302,4 +473,93 @@ pub(crate) fn validate(n: usize, zeta: f64) -> Result<(), formation_core::Parame
         ));
     }
     formation_core::error::require_finite("formation.zeta", zeta)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A reproducible value in (−m, m) for case `c`, entry `k` (splitmix64).
+    fn draw(c: u64, k: u64, m: f64) -> f64 {
+        let mut z = (c << 32 ^ k).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        m * ((z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0)
+    }
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// The lane-wise links equal the checked link-by-link path bit for bit, inside the
+    /// domain, and hand over to it (same error) outside: a coincident pair, a NaN or
+    /// infinite input, a bearing beyond the fast range, a zero distance.
+    #[test]
+    fn lane_wise_links_equal_the_checked_path() {
+        for top in [Topology::Chain, Topology::Star] {
+            for n in [2, 3, 9, 17, 40] {
+                for case in 0..40u64 {
+                    let c = case + 1000 * n as u64;
+                    let m = 2 * n;
+                    let mut xi: Vec<f64> = (0..m).map(|k| draw(c, k as u64, 20.0)).collect();
+                    let mut xi_dot: Vec<f64> =
+                        (0..m).map(|k| draw(c, (m + k) as u64, 2.0)).collect();
+                    let r: Vec<f64> = (0..m).map(|k| draw(c, (2 * m + k) as u64, 3.0)).collect();
+                    match case % 8 {
+                        1 => {
+                            let j = 1 + case as usize % (n - 1);
+                            let p = top.parent(j);
+                            xi[2 * j] = xi[2 * p] + 1e-12;
+                            xi[2 * j + 1] = xi[2 * p + 1];
+                        }
+                        2 => xi[(case as usize * 7) % m] = f64::NAN,
+                        3 => xi_dot[(case as usize * 5) % m] = f64::INFINITY,
+                        4 => xi[(case as usize * 3) % m] = f64::NEG_INFINITY,
+                        _ => {}
+                    }
+                    let zeta = draw(c, 4 * m as u64, 3.0);
+                    let (mut z1, mut z2) = (vec![0.0; m], vec![0.0; m]);
+                    let (mut w1, mut w2) = (vec![0.0; m], vec![0.0; m]);
+                    let got = state(top, n, zeta, &xi, &xi_dot, &mut z1, &mut z2);
+                    let want = state_checked(top, n, zeta, &xi, &xi_dot, &mut w1, &mut w2);
+                    // Debug text: a NaN value in the error is not == itself
+                    assert_eq!(
+                        format!("{got:?}"),
+                        format!("{want:?}"),
+                        "{top:?} n = {n} case {case}"
+                    );
+                    if want.is_ok() {
+                        assert_eq!(bits(&z1), bits(&w1), "z¹ {top:?} n = {n} case {case}");
+                        assert_eq!(bits(&z2), bits(&w2), "z² {top:?} n = {n} case {case}");
+                    }
+                    // the acceleration from a z¹ given directly (any bearing)
+                    let mut zz: Vec<f64> =
+                        (0..m).map(|k| draw(c, (5 * m + k) as u64, 9.0)).collect();
+                    for j in 1..n {
+                        zz[2 * j] = zz[2 * j].abs() + 0.1;
+                    }
+                    match case % 8 {
+                        5 => zz[2 * (1 + case as usize % (n - 1)) + 1] = 3e8,
+                        6 => zz[2 * (1 + case as usize % (n - 1))] = 0.0,
+                        7 => zz[(case as usize) % m] = f64::NAN,
+                        _ => {}
+                    }
+                    for rr in [Some(r.as_slice()), None] {
+                        let (mut mu, mut mu_ref) = (vec![0.0; m], vec![0.0; m]);
+                        let got = acceleration(top, n, &zz, &xi_dot, rr, &mut mu);
+                        let want = acceleration_checked(top, n, &zz, &xi_dot, rr, &mut mu_ref);
+                        assert_eq!(
+                            format!("{got:?}"),
+                            format!("{want:?}"),
+                            "μ {top:?} n = {n} case {case}"
+                        );
+                        if want.is_ok() {
+                            assert_eq!(bits(&mu), bits(&mu_ref), "μ {top:?} n = {n} case {case}");
+                        }
+                    }
+                }
+            }
+        }
+    }
 }

@@ -233,20 +233,7 @@ impl Dynamics for Unicycle {
     /// scratch.
     #[inline]
     fn rk4_step_held(&self, state: &mut [f64], command: Command, h: f64, _scratch: &mut [f64]) {
-        let x: &mut [f64; 5] = (&mut state[..5]).try_into().expect("five states");
-        let f = |y: &[f64; 5]| {
-            let (s, c) = sin_cos_any(y[2]);
-            eq7(self, s, c, y[3], y[4], command, [0.0; 5])
-        };
-        let half = 0.5 * h;
-        let k1 = f(x);
-        let k2 = f(&std::array::from_fn(|k| x[k] + half * k1[k]));
-        let k3 = f(&std::array::from_fn(|k| x[k] + half * k2[k]));
-        let k4 = f(&std::array::from_fn(|k| x[k] + h * k3[k]));
-        let w = h / 6.0;
-        for k in 0..5 {
-            x[k] += w * (k1[k] + 2.0 * (k2[k] + k3[k]) + k4[k]);
-        }
+        rk4_held(self, state, command, h);
     }
 
     /// One RK4 step of the whole fleet, δ = 0, commands held: whole groups of [`LANES`]
@@ -311,6 +298,40 @@ fn eq7(r: &Unicycle, s: f64, c: f64, u: f64, w: f64, cmd: Command, d: [f64; 5]) 
     ]
 }
 
+/// [`Dynamics::rk4_step_held`] of the unicycle: one RK4 step of (7) with δ = 0 and the
+/// command held, written out (no closures, so it inlines into the group kernels).
+///
+/// # Panics
+/// `state` shorter than 5.
+#[inline(always)]
+fn rk4_held(r: &Unicycle, state: &mut [f64], command: Command, h: f64) {
+    #[inline(always)]
+    fn f(r: &Unicycle, y: &[f64; 5], c: Command) -> [f64; 5] {
+        let (s, co) = sin_cos_any(y[2]);
+        eq7(r, s, co, y[3], y[4], c, [0.0; 5])
+    }
+    #[inline(always)]
+    fn stage(x: &[f64; 5], k: &[f64; 5], step: f64) -> [f64; 5] {
+        [
+            x[0] + step * k[0],
+            x[1] + step * k[1],
+            x[2] + step * k[2],
+            x[3] + step * k[3],
+            x[4] + step * k[4],
+        ]
+    }
+    let x: &mut [f64; 5] = (&mut state[..5]).try_into().expect("five states");
+    let half = 0.5 * h;
+    let k1 = f(r, x, command);
+    let k2 = f(r, &stage(x, &k1, half), command);
+    let k3 = f(r, &stage(x, &k2, half), command);
+    let k4 = f(r, &stage(x, &k3, h), command);
+    let w = h / 6.0;
+    for k in 0..5 {
+        x[k] += w * (k1[k] + 2.0 * (k2[k] + k3[k]) + k4[k]);
+    }
+}
+
 /// One RK4 step (δ = 0, commands held) of a fleet of unicycles stacked `[x, y, ψ, u, ω]`
 /// per robot: each whole group of [`LANES`] robots gathered into columns once, its four
 /// stages evaluated lane-wise ([`eq7`], fast `sin_cos`) and scattered back; a group
@@ -327,9 +348,6 @@ pub fn fleet_rk4_groups(robots: &[Unicycle], states: &mut [f64], commands: &[Com
         states.len() >= 5 * n && commands.len() >= n,
         "fleet_rk4_step: {n} robots need 5n states and n commands"
     );
-    let one = |i: usize, states: &mut [f64]| {
-        robots[i].rk4_step_held(&mut states[5 * i..5 * i + 5], commands[i], h, &mut []);
-    };
     let whole = n - n % LANES;
     for g in (0..whole).step_by(LANES) {
         let x = &states[5 * g..5 * (g + LANES)];
@@ -347,10 +365,14 @@ pub fn fleet_rk4_groups(robots: &[Unicycle], states: &mut [f64], commands: &[Com
                 }
             }
         } else {
-            (g..g + LANES).for_each(|i| one(i, states));
+            for i in g..g + LANES {
+                rk4_held(&robots[i], &mut states[5 * i..5 * i + 5], commands[i], h);
+            }
         }
     }
-    (whole..n).for_each(|i| one(i, states));
+    for i in whole..n {
+        rk4_held(&robots[i], &mut states[5 * i..5 * i + 5], commands[i], h);
+    }
 }
 
 isa_variants!(fleet_rk4_groups, fleet_rk4_avx2, fleet_rk4_avx512,
