@@ -43,18 +43,39 @@ pub fn angle_on_branch_f64(x: f64, y: f64, zeta: f64) -> f64 {
     a + branch_shift(a, zeta)
 }
 
+/// The largest `|ζ|` \[rad\] for which [`angle_on_branch_lane`] holds.
+pub const LANE_ZETA_MAX: f64 = 1e6;
+
+/// [`angle_on_branch_f64`] without a branch, for `|ζ| ≤` [`LANE_ZETA_MAX`] (the caller
+/// checks it once): there `(a − ζ)/2π` is far inside the range of
+/// [`floor_small`](crate::fastmath::floor_small), so the result is the same to the last
+/// bit. What lane-wise kernels use (the chain's formation state).
+#[inline(always)]
+pub fn angle_on_branch_lane(x: f64, y: f64, zeta: f64) -> f64 {
+    let a = crate::fastmath::atan2(y, x);
+    a + branch_shift_by(a, zeta, crate::fastmath::floor_small)
+}
+
 /// The multiple of 2π that moves `a ∈ (-π, π]` into `[ζ, ζ + 2π)`.
 #[inline]
 fn branch_shift(a: f64, zeta: f64) -> f64 {
-    let k = crate::fastmath::floor((a - zeta) / TAU);
-    let mut s = -k * TAU;
+    branch_shift_by(a, zeta, crate::fastmath::floor)
+}
+
+/// [`branch_shift`] with the floor `floor`, the guards as selects.
+#[inline(always)]
+fn branch_shift_by(a: f64, zeta: f64, floor: impl Fn(f64) -> f64) -> f64 {
+    let k = floor((a - zeta) / TAU);
+    let s = -k * TAU;
     // Guard against rounding at the cut.
-    if a + s < zeta {
-        s += TAU;
-    } else if a + s >= zeta + TAU {
-        s -= TAU;
+    let (up, down) = (a + s < zeta, a + s >= zeta + TAU);
+    if up {
+        s + TAU
+    } else if down {
+        s - TAU
+    } else {
+        s
     }
-    s
 }
 
 #[cfg(test)]

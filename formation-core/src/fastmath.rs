@@ -95,12 +95,19 @@ fn libm_sin_cos(x: f64) -> (f64, f64) {
 #[inline(always)]
 pub fn floor(x: f64) -> f64 {
     if x.abs() < 2_251_799_813_685_248.0 {
-        let r = (x + MAGIC) - MAGIC;
-        let r = if r > x { r - 1.0 } else { r };
-        r.copysign(x)
+        floor_small(x)
     } else {
         libm_floor(x)
     }
+}
+
+/// [`floor`] for `|x| < 2⁵¹` (the caller guarantees it), without a branch: what lane-wise
+/// kernels use. Outside that range the result is meaningless.
+#[inline(always)]
+pub fn floor_small(x: f64) -> f64 {
+    let r = (x + MAGIC) - MAGIC;
+    let r = select(r > x, r - 1.0, r);
+    r.copysign(x)
 }
 
 /// [`f64::floor`] behind a call the optimizer may not hoist (see [`libm_sin_cos`]).

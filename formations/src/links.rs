@@ -14,9 +14,10 @@
 //! `n ≥ 2` is guaranteed once, by the maps' constructors ([`validate`]).
 
 use crate::MIN_DISTANCE;
+use formation_core::angle_on_branch_lane;
 use formation_core::fastmath::{sin_cos, sin_cos_any};
-use formation_core::simd::Isa;
-use formation_core::{FormationError, Real, angle_on_branch, angle_on_branch_f64};
+use formation_core::simd::{Isa, LANES};
+use formation_core::{FormationError, LANE_ZETA_MAX, Real, angle_on_branch, angle_on_branch_f64};
 use formation_core::{dispatch, isa_variants};
 
 /// How a robot's parent is chosen.
@@ -214,7 +215,8 @@ pub(crate) fn state(
 }
 
 /// The links of [`state`] without a branch per link: writes `z¹, z²` and returns true if
-/// the inputs are in the domain (ξ, ξ̇ finite, every `d ≥ MIN_DISTANCE`), when the
+/// the inputs are in the domain (ξ, ξ̇ finite, every `d ≥ MIN_DISTANCE`, and
+/// `|ζ| ≤` [`LANE_ZETA_MAX`] for the branch-free bearing), when the
 /// values are those of [`state_checked`]; false (values unspecified) otherwise. Every
 /// robot is on a link to robot 1, so finite link differences and a finite robot 1 mean
 /// a finite ξ and ξ̇. Slices of length `2n` (the caller checks).
@@ -230,13 +232,47 @@ fn state_links(
 ) -> bool {
     let (xi, xi_dot) = (&xi[..2 * n], &xi_dot[..2 * n]);
     let (z1, z2) = (&mut z1[..2 * n], &mut z2[..2 * n]);
-    let mut ok =
-        xi[0].is_finite() & xi[1].is_finite() & xi_dot[0].is_finite() & xi_dot[1].is_finite();
+    let mut ok = xi[0].is_finite()
+        & xi[1].is_finite()
+        & xi_dot[0].is_finite()
+        & xi_dot[1].is_finite()
+        & (zeta.abs() <= LANE_ZETA_MAX);
     z1[0] = xi[0];
     z1[1] = xi[1];
     z2[0] = xi_dot[0];
     z2[1] = xi_dot[1];
-    for j in 1..n {
+    // whole groups of LANES links: gather, compute on columns (which vectorizes), scatter
+    let mut j0 = 1;
+    while j0 + LANES <= n {
+        let (mut dx, mut dy, mut dvx, mut dvy) =
+            ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
+        for k in 0..LANES {
+            let (j, p) = (j0 + k, top.parent(j0 + k));
+            dx[k] = xi[2 * p] - xi[2 * j];
+            dy[k] = xi[2 * p + 1] - xi[2 * j + 1];
+            dvx[k] = xi_dot[2 * p] - xi_dot[2 * j];
+            dvy[k] = xi_dot[2 * p + 1] - xi_dot[2 * j + 1];
+        }
+        let (mut d, mut th, mut dd, mut td) =
+            ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
+        let mut good = [true; LANES];
+        for k in 0..LANES {
+            let l = LinkState::new(dx[k], dy[k], dvx[k], dvy[k]);
+            good[k] = in_state_domain(dx[k], dy[k], dvx[k], dvy[k], l.d);
+            (d[k], dd[k], td[k]) = (l.d, l.d_dot, l.theta_dot);
+            th[k] = angle_on_branch_lane(dx[k], dy[k], zeta);
+        }
+        ok &= good.iter().all(|&g| g);
+        for k in 0..LANES {
+            let j = j0 + k;
+            z1[2 * j] = d[k];
+            z1[2 * j + 1] = th[k];
+            z2[2 * j] = dd[k];
+            z2[2 * j + 1] = td[k];
+        }
+        j0 += LANES;
+    }
+    for j in j0..n {
         let p = top.parent(j);
         let (dx, dy) = (xi[2 * p] - xi[2 * j], xi[2 * p + 1] - xi[2 * j + 1]);
         let (dvx, dvy) = (
@@ -244,17 +280,20 @@ fn state_links(
             xi_dot[2 * p + 1] - xi_dot[2 * j + 1],
         );
         let l = LinkState::new(dx, dy, dvx, dvy);
-        ok &= dx.is_finite()
-            & dy.is_finite()
-            & dvx.is_finite()
-            & dvy.is_finite()
-            & (l.d >= MIN_DISTANCE);
+        ok &= in_state_domain(dx, dy, dvx, dvy, l.d);
         z1[2 * j] = l.d;
         z1[2 * j + 1] = angle_on_branch_f64(dx, dy, zeta);
         z2[2 * j] = l.d_dot;
         z2[2 * j + 1] = l.theta_dot;
     }
     ok
+}
+
+/// Whether a link with differences `dx, dy, dvx, dvy` and length `d` is in the domain of
+/// the lane-wise [`state_links`]: finite differences, `d ≥ MIN_DISTANCE`.
+#[inline(always)]
+fn in_state_domain(dx: f64, dy: f64, dvx: f64, dvy: f64, d: f64) -> bool {
+    dx.is_finite() & dy.is_finite() & dvx.is_finite() & dvy.is_finite() & (d >= MIN_DISTANCE)
 }
 
 isa_variants!(state_links, state_links_avx2, state_links_avx512,

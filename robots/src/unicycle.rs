@@ -287,15 +287,63 @@ impl Dynamics for Unicycle {
 /// expression of the model every evaluation uses (per robot, lane-wise, in RK4 stages).
 #[inline(always)]
 fn eq7(r: &Unicycle, s: f64, c: f64, u: f64, w: f64, cmd: Command, d: [f64; 5]) -> [f64; 5] {
-    let [t1, t2, t3, t4, t5, t6] = r.theta.0;
-    let (hx, hy) = body_to_world(s, c, u, r.a * w);
+    eq7_with(&r.theta.0, r.a, s, c, u, w, cmd.u_ref, cmd.w_ref, d)
+}
+
+/// [`eq7`] with θ, `a` and the command's `u_ref`, `ω_ref` given as numbers (a group's
+/// columns).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn eq7_with(
+    th: &[f64; 6],
+    a: f64,
+    s: f64,
+    c: f64,
+    u: f64,
+    w: f64,
+    u_ref: f64,
+    w_ref: f64,
+    d: [f64; 5],
+) -> [f64; 5] {
+    let [t1, t2, t3, t4, t5, t6] = *th;
+    let (hx, hy) = body_to_world(s, c, u, a * w);
     [
         hx + d[0],
         hy + d[1],
         w + d[2],
-        (t3 * w * w - t4 * u + cmd.u_ref) / t1 + d[3],
-        (-t5 * u * w - t6 * w + cmd.w_ref) / t2 + d[4],
+        (t3 * w * w - t4 * u + u_ref) / t1 + d[3],
+        (-t5 * u * w - t6 * w + w_ref) / t2 + d[4],
     ]
+}
+
+/// θ, `a` and the held command of a group of [`LANES`] robots, as columns (gathered once
+/// per step, not once per stage).
+struct GroupModel {
+    th: [Lane; 6],
+    a: Lane,
+    u_ref: Lane,
+    w_ref: Lane,
+}
+
+impl GroupModel {
+    #[inline(always)]
+    fn gather(r: &[Unicycle], c: &[Command]) -> Self {
+        let mut m = Self {
+            th: [[0.0; LANES]; 6],
+            a: [0.0; LANES],
+            u_ref: [0.0; LANES],
+            w_ref: [0.0; LANES],
+        };
+        for j in 0..LANES {
+            for k in 0..6 {
+                m.th[k][j] = r[j].theta.0[k];
+            }
+            m.a[j] = r[j].a;
+            m.u_ref[j] = c[j].u_ref;
+            m.w_ref[j] = c[j].w_ref;
+        }
+        m
+    }
 }
 
 /// [`Dynamics::rk4_step_held`] of the unicycle: one RK4 step of (7) with δ = 0 and the
@@ -381,13 +429,16 @@ isa_variants!(fleet_rk4_groups, fleet_rk4_avx2, fleet_rk4_avx512,
 /// `Ẋ` of (7) (δ = 0) of one group of [`LANES`] robots at the columns `y` into `out`;
 /// false (and `out` unspecified) when a heading is beyond the fast `sin_cos`'s range.
 #[inline(always)]
-fn group_eq7(r: &[Unicycle], c: &[Command], y: &[Lane; 5], out: &mut [Lane; 5]) -> bool {
+fn group_eq7(m: &GroupModel, y: &[Lane; 5], out: &mut [Lane; 5]) -> bool {
     if !y[2].iter().all(|p| p.abs() < 1e8) {
         return false;
     }
     for j in 0..LANES {
         let (s, co) = sin_cos(y[2][j]);
-        let d = eq7(&r[j], s, co, y[3][j], y[4][j], c[j], [0.0; 5]);
+        let th = std::array::from_fn(|k| m.th[k][j]);
+        let d = eq7_with(
+            &th, m.a[j], s, co, y[3][j], y[4][j], m.u_ref[j], m.w_ref[j], [0.0; 5],
+        );
         for k in 0..5 {
             out[k][j] = d[k];
         }
@@ -410,21 +461,22 @@ fn group_stage(x0: &[Lane; 5], k: &[Lane; 5], step: f64, out: &mut [Lane; 5]) {
 /// `sin_cos`'s range.
 #[inline(always)]
 fn rk4_lanes(r: &[Unicycle], c: &[Command], x: &mut [Lane; 5], h: f64) -> bool {
+    let m = &GroupModel::gather(r, c);
     let z: [Lane; 5] = [[0.0; LANES]; 5];
     let (mut k1, mut k2, mut k3, mut k4, mut y) = (z, z, z, z, z);
     let half = 0.5 * h;
-    let ok = group_eq7(r, c, x, &mut k1)
+    let ok = group_eq7(m, x, &mut k1)
         && {
             group_stage(x, &k1, half, &mut y);
-            group_eq7(r, c, &y, &mut k2)
+            group_eq7(m, &y, &mut k2)
         }
         && {
             group_stage(x, &k2, half, &mut y);
-            group_eq7(r, c, &y, &mut k3)
+            group_eq7(m, &y, &mut k3)
         }
         && {
             group_stage(x, &k3, h, &mut y);
-            group_eq7(r, c, &y, &mut k4)
+            group_eq7(m, &y, &mut k4)
         };
     if ok {
         let w = h / 6.0;
@@ -564,6 +616,12 @@ fn group_headings(x: &[f64], g: usize) -> Option<Lane> {
     psi.iter().all(|p| p.abs() < 1e8).then_some(psi)
 }
 
+/// Entry `k` of each of the [`LANES`] robots of the stacked `x` (five per robot).
+#[inline(always)]
+fn column(x: &[f64], k: usize) -> Lane {
+    std::array::from_fn(|j| x[5 * j + k])
+}
+
 /// A piece of a fleet for the group kernels: a whole group of [`LANES`] robots from `g`
 /// with their headings, or one robot.
 enum Span {
@@ -652,11 +710,13 @@ pub fn fleet_outputs_groups(
             }
             Span::Group(g, psi) => {
                 let x = &states[5 * g..5 * (g + LANES)];
+                // gather, then compute on whole columns (which vectorizes), then scatter
+                let (u, w) = (column(x, 3), column(x, 4));
+                let a: Lane = std::array::from_fn(|j| robots[g + j].a);
                 let (mut hx, mut hy): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
                 for j in 0..LANES {
                     let (s, c) = sin_cos(psi[j]);
-                    (hx[j], hy[j]) =
-                        body_to_world(s, c, x[5 * j + 3], robots[g + j].a * x[5 * j + 4]);
+                    (hx[j], hy[j]) = body_to_world(s, c, u[j], a[j] * w[j]);
                 }
                 for j in 0..LANES {
                     xi[2 * (g + j)] = x[5 * j];
@@ -697,19 +757,28 @@ pub fn fleet_linearizing_input_groups(
             }
             Span::Group(g, psi) => {
                 let x = &states[5 * g..5 * (g + LANES)];
+                // gather, then compute on whole columns (which vectorizes), then scatter
+                let (u, w) = (column(x, 3), column(x, 4));
+                let m = &mu[2 * g..2 * (g + LANES)];
+                let (mx, my): (Lane, Lane) = (
+                    std::array::from_fn(|j| m[2 * j]),
+                    std::array::from_fn(|j| m[2 * j + 1]),
+                );
+                let r = &robots[g..g + LANES];
+                let a: Lane = std::array::from_fn(|j| r[j].a);
+                let th: [Lane; 6] =
+                    std::array::from_fn(|k| std::array::from_fn(|j| r[j].theta.0[k]));
                 let (mut cu, mut cw): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
                 for j in 0..LANES {
-                    let r = &robots[g + j];
-                    let [t1, t2, t3, t4, t5, t6] = r.theta.0;
-                    let (u, w) = (x[5 * j + 3], x[5 * j + 4]);
+                    let (u, w) = (u[j], w[j]);
                     // point_accelerations, inlined on the group
                     let (s, c) = sin_cos(psi[j]);
-                    let aw2 = r.a * w * w;
-                    let rx = mu[2 * (g + j)] - (-u * w * s - aw2 * c);
-                    let ry = mu[2 * (g + j) + 1] - (u * w * c - aw2 * s);
-                    let (du, dw) = (c * rx + s * ry, (-s * rx + c * ry) / r.a);
-                    cu[j] = t1 * du - t3 * w * w + t4 * u;
-                    cw[j] = t2 * dw + t5 * u * w + t6 * w;
+                    let aw2 = a[j] * w * w;
+                    let rx = mx[j] - (-u * w * s - aw2 * c);
+                    let ry = my[j] - (u * w * c - aw2 * s);
+                    let (du, dw) = (c * rx + s * ry, (-s * rx + c * ry) / a[j]);
+                    cu[j] = th[0][j] * du - th[2][j] * w * w + th[3][j] * u;
+                    cw[j] = th[1][j] * dw + th[4][j] * u * w + th[5][j] * w;
                 }
                 for j in 0..LANES {
                     out[g + j] = Command::new(cu[j], cw[j]);
