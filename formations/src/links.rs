@@ -16,7 +16,7 @@
 use crate::MIN_DISTANCE;
 use formation_core::angle_on_branch_lane;
 use formation_core::fastmath::{sin_cos, sin_cos_any};
-use formation_core::simd::{Isa, LANES};
+use formation_core::simd::{Isa, LANES, Lane};
 use formation_core::{FormationError, LANE_ZETA_MAX, Real, angle_on_branch, angle_on_branch_f64};
 use formation_core::{dispatch, isa_variants};
 
@@ -398,22 +398,36 @@ fn acceleration_links(
 ) -> bool {
     let (z1, z2, mu) = (&z1[..2 * n], &z2[..2 * n], &mut mu[..2 * n]);
     let mut ok = z1[0].is_finite() & z1[1].is_finite();
-    match r {
-        Some(r) => {
-            let r = &r[..2 * n];
-            mu[0] = r[0];
-            mu[1] = r[1];
-            for j in 1..n {
-                ok &= link_term(j, z1, z2, r[2 * j], r[2 * j + 1], mu);
-            }
+    (mu[0], mu[1]) = r.map_or((0.0, 0.0), |r| (r[0], r[1]));
+    let rr = |j: usize| r.map_or((0.0, 0.0), |r| (r[2 * j], r[2 * j + 1]));
+    // whole groups of LANES links: gather, compute on columns (which vectorizes), scatter
+    let mut j0 = 1;
+    while j0 + LANES <= n {
+        let z = |k: usize| -> Lane { std::array::from_fn(|i| z1[2 * (j0 + i) + k]) };
+        let v = |k: usize| -> Lane { std::array::from_fn(|i| z2[2 * (j0 + i) + k]) };
+        let (d, th, dd, td) = (z(0), z(1), v(0), v(1));
+        let (rd, rt): (Lane, Lane) = (
+            std::array::from_fn(|i| rr(j0 + i).0),
+            std::array::from_fn(|i| rr(j0 + i).1),
+        );
+        let (mut ax, mut ay) = ([0.0; LANES], [0.0; LANES]);
+        let mut good = [true; LANES];
+        for i in 0..LANES {
+            (ax[i], ay[i]) = link_term(d[i], th[i], dd[i], td[i], rd[i], rt[i]);
+            good[i] = in_acceleration_domain(d[i], th[i]);
         }
-        None => {
-            mu[0] = 0.0;
-            mu[1] = 0.0;
-            for j in 1..n {
-                ok &= link_term(j, z1, z2, 0.0, 0.0, mu);
-            }
+        ok &= good.iter().all(|&g| g);
+        for i in 0..LANES {
+            mu[2 * (j0 + i)] = ax[i];
+            mu[2 * (j0 + i) + 1] = ay[i];
         }
+        j0 += LANES;
+    }
+    for j in j0..n {
+        let (d, th) = (z1[2 * j], z1[2 * j + 1]);
+        let (rd, rt) = rr(j);
+        (mu[2 * j], mu[2 * j + 1]) = link_term(d, th, z2[2 * j], z2[2 * j + 1], rd, rt);
+        ok &= in_acceleration_domain(d, th);
     }
     for j in 1..n {
         let p = top.parent(j);
@@ -423,22 +437,25 @@ fn acceleration_links(
     ok
 }
 
-/// Link `j`'s term of `μ` into `mu[2j..2j + 2]`, and whether its `z¹` rows are in the
-/// fast path's domain.
+/// One link's term of `μ` (31) from its rows `d, θ` of `z¹`, `ḋ, θ̇` of `z²` and `r_d, r_θ`
+/// of `r` ([`LinkState::acceleration`] with the fast `sin_cos`, valid for `|θ| < 1e8`).
 #[inline(always)]
-fn link_term(j: usize, z1: &[f64], z2: &[f64], rd: f64, rt: f64, mu: &mut [f64]) -> bool {
-    let (d, th) = (z1[2 * j], z1[2 * j + 1]);
+fn link_term(d: f64, th: f64, d_dot: f64, theta_dot: f64, rd: f64, rt: f64) -> (f64, f64) {
     let (sin, cos) = sin_cos(th);
     let l = LinkState {
         d,
         cos,
         sin,
-        d_dot: z2[2 * j],
-        theta_dot: z2[2 * j + 1],
+        d_dot,
+        theta_dot,
     };
-    let (ax, ay) = l.acceleration(rd, rt);
-    mu[2 * j] = ax;
-    mu[2 * j + 1] = ay;
+    l.acceleration(rd, rt)
+}
+
+/// Whether a link's `d, θ` are in the domain of the lane-wise [`acceleration_links`]:
+/// `d` finite and > 0, `|θ| < 1e8` (the fast `sin_cos`'s range; NaN fails).
+#[inline(always)]
+fn in_acceleration_domain(d: f64, th: f64) -> bool {
     d.is_finite() & (d > 0.0) & (th.abs() < 1e8)
 }
 
