@@ -323,6 +323,10 @@ impl ControlLoopError {
 
 /// `Err(NonFiniteCommand)` for the first non-finite component of robot `index`'s command.
 fn check_command(index: usize, t: f64, c: &Command) -> Result<(), ControlLoopError> {
+    // one test for the common case: `v − v` is 0 for a finite v and NaN otherwise
+    if (c.u_ref - c.u_ref) + (c.w_ref - c.w_ref) + (c.v_ref - c.v_ref) == 0.0 {
+        return Ok(());
+    }
     for (field, value) in [("u_ref", c.u_ref), ("w_ref", c.w_ref), ("v_ref", c.v_ref)] {
         if !value.is_finite() {
             return Err(ControlLoopError::NonFiniteCommand {
@@ -550,6 +554,21 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// Checks robot `index`'s (in range) measurement and writes its state into the
     /// stacked measured states.
     fn load(&mut self, index: usize, state: &Telemetry) -> Result<(), ControlLoopError> {
+        // one test for the common case (`v − v` is 0 for a finite v, NaN otherwise); the
+        // loop below names the field that is not finite
+        let Telemetry { x, y, psi, u, w, v } = *state;
+        if (x - x) + (y - y) + (psi - psi) + (u - u) + (w - w) + (v - v) != 0.0 {
+            self.non_finite(index, state)?;
+        }
+        let fleet = self.controller.fleet();
+        let range = fleet.range(index);
+        fleet.robots()[index].state_from_telemetry(state, &mut self.states[range]);
+        Ok(())
+    }
+
+    /// The error naming robot `index`'s first measured field that is not finite.
+    #[cold]
+    fn non_finite(&self, index: usize, state: &Telemetry) -> Result<(), ControlLoopError> {
         for (field, value) in [
             ("x", state.x),
             ("y", state.y),
@@ -566,9 +585,6 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
                 });
             }
         }
-        let fleet = self.controller.fleet();
-        let range = fleet.range(index);
-        fleet.robots()[index].state_from_telemetry(state, &mut self.states[range]);
         Ok(())
     }
 
@@ -720,12 +736,16 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
             });
         }
         self.begin(t)?;
+        // `measure` for every robot in order: the indices are in range and each is
+        // measured once, so only the measurements themselves can be refused
         for (i, s) in states.iter().enumerate() {
-            if let Err(e) = self.measure(i, s) {
+            if let Err(e) = self.load(i, s) {
                 self.abort();
                 return Err(e);
             }
         }
+        self.measured.iter_mut().for_each(|m| *m = true);
+        self.n_measured = states.len();
         self.compute()
     }
 

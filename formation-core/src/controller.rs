@@ -138,6 +138,8 @@ impl Gains {
 pub struct FormationController<F> {
     map: F,
     components: Vec<Component>,
+    /// Whether component k is an angle (its error is wrapped).
+    angles: Vec<bool>,
     k1: Gains,
     k2: Gains,
     ws: Workspace,
@@ -174,6 +176,7 @@ impl<F: FormationMap> FormationController<F> {
         }
         Ok(Self {
             map,
+            angles: components.iter().map(|c| c.kind.is_angle()).collect(),
             components,
             k1,
             k2,
@@ -210,11 +213,7 @@ impl<F: FormationMap> FormationController<F> {
     #[inline]
     pub fn error_component(&self, k: usize, desired: f64, actual: f64) -> f64 {
         let e = desired - actual;
-        if self.components[k].kind.is_angle() {
-            wrap_to_pi(e)
-        } else {
-            e
-        }
+        if self.angles[k] { wrap_to_pi(e) } else { e }
     }
 
     /// Eq. (31): computes `z¹, z²` from `(ξ, ξ̇)`, the errors, and `μ`. The desired
@@ -222,15 +221,21 @@ impl<F: FormationMap> FormationController<F> {
     pub fn compute(&mut self, xi: &[f64], xi_dot: &[f64]) -> Result<&[f64], FormationError> {
         self.map
             .state(xi, xi_dot, &mut self.z1, &mut self.z2, &mut self.ws)?;
-        let m = self.z1.len();
-        for k in 0..m {
-            self.e1[k] = self.error_component(k, self.z1d[k], self.z1[k]);
-            // r starts as ż²_d + K2 z̃²; K1 z̃¹ is added below
-            self.r[k] = self.z2d_dot[k];
+        for (((e, &angle), &d), &z) in self
+            .e1
+            .iter_mut()
+            .zip(&self.angles)
+            .zip(&self.z1d)
+            .zip(&self.z1)
+        {
+            let v = d - z;
+            *e = if angle { wrap_to_pi(v) } else { v };
         }
+        // r starts as ż²_d + K2 z̃²; K1 z̃¹ is added below
+        self.r.copy_from_slice(&self.z2d_dot);
         // reuse mu as scratch for z̃² (overwritten by acceleration below)
-        for k in 0..m {
-            self.mu[k] = self.z2d[k] - self.z2[k];
+        for ((m, &d), &z) in self.mu.iter_mut().zip(&self.z2d).zip(&self.z2) {
+            *m = d - z;
         }
         self.k2.mul_add(&self.mu, &mut self.r);
         self.k1.mul_add(&self.e1, &mut self.r);

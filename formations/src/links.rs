@@ -429,10 +429,16 @@ fn acceleration_links(
         (mu[2 * j], mu[2 * j + 1]) = link_term(d, th, z2[2 * j], z2[2 * j + 1], rd, rt);
         ok &= in_acceleration_domain(d, th);
     }
+    // the sum along the path to robot 1, carried in registers (not re-read from memory)
+    let (mut cx, mut cy) = (mu[0], mu[1]);
     for j in 1..n {
-        let p = top.parent(j);
-        mu[2 * j] += mu[2 * p];
-        mu[2 * j + 1] += mu[2 * p + 1];
+        if top == Topology::Star {
+            (cx, cy) = (mu[0], mu[1]);
+        }
+        cx += mu[2 * j];
+        cy += mu[2 * j + 1];
+        mu[2 * j] = cx;
+        mu[2 * j + 1] = cy;
     }
     ok
 }
