@@ -129,15 +129,20 @@ impl Actuator {
             (Elapsed::Measured, Some(prev)) => t - prev,
             _ => self.period,
         };
-        for (i, &c) in commands.iter().enumerate() {
-            let (out, active) = if self.saturate {
-                let prev = self.last.map(|_| self.sent[i]);
-                self.limits[i].apply(c, prev, elapsed)
-            } else {
-                (c, false)
-            };
-            self.proposed[i] = out;
-            self.proposed_saturated[i] = active;
+        if self.saturate {
+            let started = self.last.is_some();
+            for ((((&c, limits), &sent), out), active) in commands
+                .iter()
+                .zip(&self.limits)
+                .zip(&self.sent)
+                .zip(&mut self.proposed)
+                .zip(&mut self.proposed_saturated)
+            {
+                (*out, *active) = limits.apply(c, started.then_some(sent), elapsed);
+            }
+        } else {
+            self.proposed.copy_from_slice(commands);
+            self.proposed_saturated.fill(false);
         }
         Ok(Proposal { actuator: self, t })
     }

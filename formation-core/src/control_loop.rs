@@ -669,7 +669,9 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
             StepError::Formation(source) => formation(source),
         })?;
         let f = self.controller.formation();
-        FormationError::check_finite("z¹", f.z1()).map_err(formation)?;
+        if !crate::error::all_finite(f.z1()) {
+            FormationError::check_finite("z¹", f.z1()).map_err(formation)?;
+        }
         let mut commands = self.controller.commands();
         for (i, c) in commands.iter().enumerate() {
             check_command(i, t, c)?;

@@ -255,6 +255,10 @@ impl<F: FormationMap> FormationController<F> {
     /// # Errors
     /// [`StepError::DesiredNotFinite`] naming the quantity and the component (1-based).
     pub fn check_desired(&self) -> Result<(), StepError> {
+        let all_finite = crate::error::all_finite;
+        if all_finite(&self.z1d) && all_finite(&self.z2d) && all_finite(&self.z2d_dot) {
+            return Ok(());
+        }
         for (what, v) in [
             ("z¹_d", &self.z1d),
             ("ż¹_d", &self.z2d),

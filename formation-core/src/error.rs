@@ -400,3 +400,24 @@ impl LoadError {
         })
     }
 }
+
+/// Whether every value of `v` is finite, without a branch per value: `x − x` is 0 for a
+/// finite `x` and NaN otherwise, summed in [`LANES`](crate::simd::LANES) independent
+/// accumulators (which vectorizes). For the hot paths' common case; the slower
+/// per-value checks then name the first bad value.
+#[inline]
+pub fn all_finite(v: &[f64]) -> bool {
+    use crate::simd::LANES;
+    let mut acc = [0.0; LANES];
+    let chunks = v.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, &x) in acc.iter_mut().zip(c) {
+            *a += x - x;
+        }
+    }
+    for (a, &x) in acc.iter_mut().zip(rest) {
+        *a += x - x;
+    }
+    acc.iter().all(|&a| a == 0.0)
+}

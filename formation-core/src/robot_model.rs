@@ -216,6 +216,7 @@ impl CommandLimits {
     ///
     /// So the result is finite whenever the inputs are in the domain, and never finite
     /// from a NaN; a NaN result counts as active.
+    #[inline]
     pub fn apply(&self, cmd: Command, previous: Option<Command>, period: f64) -> (Command, bool) {
         let mut out = Command {
             u_ref: clamp_total(cmd.u_ref, -self.u_max, self.u_max),
@@ -238,8 +239,12 @@ impl CommandLimits {
 
 /// `x` clamped to `[lo, hi]`; NaN if `x` is NaN or the interval is empty or NaN
 /// (where `f64::clamp` panics).
+#[inline]
 fn clamp_total(x: f64, lo: f64, hi: f64) -> f64 {
-    if lo <= hi { x.clamp(lo, hi) } else { f64::NAN }
+    // f64::clamp without its assertion (checked here): a NaN x stays NaN
+    let v = if x < lo { lo } else { x };
+    let v = if v > hi { hi } else { v };
+    if lo <= hi { v } else { f64::NAN }
 }
 
 /// `x` within `rate · period` of `previous`. An infinite rate is no limit (even over a

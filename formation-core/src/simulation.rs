@@ -545,6 +545,9 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
     }
 
     fn check_finite(&self, t: f64) -> Result<(), SimError> {
+        if crate::error::all_finite(&self.state) {
+            return Ok(());
+        }
         let fleet = self.control.controller().fleet();
         for i in 0..fleet.len() {
             let rg = fleet.range(i);
