@@ -322,6 +322,7 @@ impl ControlLoopError {
 }
 
 /// `Err(NonFiniteCommand)` for the first non-finite component of robot `index`'s command.
+#[inline]
 fn check_command(index: usize, t: f64, c: &Command) -> Result<(), ControlLoopError> {
     // one test for the common case: `v − v` is 0 for a finite v and NaN otherwise
     if (c.u_ref - c.u_ref) + (c.w_ref - c.w_ref) + (c.v_ref - c.v_ref) == 0.0 {

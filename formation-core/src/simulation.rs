@@ -284,8 +284,11 @@ pub struct Simulator<R, F> {
 
 /// Each robot's telemetry of the stacked `states` (by the models of `fleet`) into `out`.
 fn telemetry_of<R: RobotModel>(fleet: &Fleet<R>, states: &[f64], out: &mut [Telemetry]) {
-    for (i, (r, tel)) in fleet.robots().iter().zip(out.iter_mut()).enumerate() {
-        *tel = r.telemetry(&states[fleet.range(i)]);
+    let mut at = 0;
+    for (r, tel) in fleet.robots().iter().zip(out.iter_mut()) {
+        let d = r.state_dim();
+        *tel = r.telemetry(&states[at..at + d]);
+        at += d;
     }
 }
 
