@@ -18,6 +18,7 @@
 //! `formation_core::testing::robot` (feature `testing` of `formation-core`).
 #![warn(missing_docs)]
 
+pub mod any;
 pub mod disturbance;
 pub mod excitation;
 pub mod footprint;
@@ -29,6 +30,7 @@ pub mod presets;
 pub mod robot_file;
 pub mod unicycle;
 
+pub use any::AnyRobot;
 pub use disturbance::{DeltaSpec, UnicycleDelta};
 pub use excitation::{Excitation, simulate_log};
 pub use footprint::{Footprint, footprint};
@@ -38,4 +40,4 @@ pub use log::{LogError, VelocityLog};
 pub use omnidirectional::{Omnidirectional, TimeConstants};
 pub use presets::{Preset, preset, presets};
 pub use robot_file::{RobotFile, RobotFileError};
-pub use unicycle::{PhysicalParameters, Theta, Unicycle, min_offset_for_turn_rate};
+pub use unicycle::{AsUnicycle, PhysicalParameters, Theta, Unicycle, min_offset_for_turn_rate};

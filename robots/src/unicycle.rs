@@ -282,6 +282,32 @@ impl Dynamics for Unicycle {
     }
 }
 
+/// A robot that may be a [`Unicycle`]: what the unicycle's fleet kernels are generic
+/// over, so that a fleet of [`AnyRobot`](crate::AnyRobot)s that are all unicycles runs
+/// them as a fleet of `Unicycle`s does (no box, no virtual call per robot).
+pub trait AsUnicycle {
+    /// The unicycle, if this robot is one.
+    fn as_unicycle(&self) -> Option<&Unicycle>;
+}
+
+impl AsUnicycle for Unicycle {
+    #[inline(always)]
+    fn as_unicycle(&self) -> Option<&Unicycle> {
+        Some(self)
+    }
+}
+
+/// Robot `i` of a fleet the kernels run on.
+///
+/// # Panics
+/// If it is not a unicycle (the kernels' precondition: every robot is one).
+#[inline(always)]
+fn uni<U: AsUnicycle>(robots: &[U], i: usize) -> &Unicycle {
+    robots[i]
+        .as_unicycle()
+        .expect("the unicycle's fleet kernels run on fleets of unicycles only")
+}
+
 /// Eq. (7) for one robot with `sin ψ, cos ψ` given (`s`, `c`), forward and angular
 /// velocities `u` [m/s], `w` [rad/s], the command held and the additive `δ`: `Ẋ`. The one
 /// expression of the model every evaluation uses (per robot, lane-wise, in RK4 stages).
@@ -327,7 +353,7 @@ struct GroupModel {
 
 impl GroupModel {
     #[inline(always)]
-    fn gather(r: &[Unicycle], c: &[Command]) -> Self {
+    fn gather<U: AsUnicycle>(r: &[U], c: &[Command]) -> Self {
         let mut m = Self {
             th: [[0.0; LANES]; 6],
             a: [0.0; LANES],
@@ -336,9 +362,9 @@ impl GroupModel {
         };
         for j in 0..LANES {
             for k in 0..6 {
-                m.th[k][j] = r[j].theta.0[k];
+                m.th[k][j] = uni(r, j).theta.0[k];
             }
-            m.a[j] = r[j].a;
+            m.a[j] = uni(r, j).a;
             m.u_ref[j] = c[j].u_ref;
             m.w_ref[j] = c[j].w_ref;
         }
@@ -390,7 +416,12 @@ fn rk4_held(r: &Unicycle, state: &mut [f64], command: Command, h: f64) {
 /// # Panics
 /// If `states` holds fewer than five values per robot or `commands` fewer than one.
 #[inline(always)]
-pub fn fleet_rk4_groups(robots: &[Unicycle], states: &mut [f64], commands: &[Command], h: f64) {
+pub fn fleet_rk4_groups<U: AsUnicycle>(
+    robots: &[U],
+    states: &mut [f64],
+    commands: &[Command],
+    h: f64,
+) {
     let n = robots.len();
     assert!(
         states.len() >= 5 * n && commands.len() >= n,
@@ -414,16 +445,26 @@ pub fn fleet_rk4_groups(robots: &[Unicycle], states: &mut [f64], commands: &[Com
             }
         } else {
             for i in g..g + LANES {
-                rk4_held(&robots[i], &mut states[5 * i..5 * i + 5], commands[i], h);
+                rk4_held(
+                    uni(robots, i),
+                    &mut states[5 * i..5 * i + 5],
+                    commands[i],
+                    h,
+                );
             }
         }
     }
     for i in whole..n {
-        rk4_held(&robots[i], &mut states[5 * i..5 * i + 5], commands[i], h);
+        rk4_held(
+            uni(robots, i),
+            &mut states[5 * i..5 * i + 5],
+            commands[i],
+            h,
+        );
     }
 }
 
-isa_variants!(fleet_rk4_groups, fleet_rk4_avx2, fleet_rk4_avx512,
+isa_variants!(fleet_rk4_groups::<Unicycle>, fleet_rk4_avx2, fleet_rk4_avx512,
     (robots: &[Unicycle], states: &mut [f64], commands: &[Command], h: f64));
 
 /// `Ẋ` of (7) (δ = 0) of one group of [`LANES`] robots at the columns `y` into `out`;
@@ -460,7 +501,7 @@ fn group_stage(x0: &[Lane; 5], k: &[Lane; 5], step: f64, out: &mut [Lane; 5]) {
 /// place); false, with `x` unchanged, when a stage's heading leaves the fast
 /// `sin_cos`'s range.
 #[inline(always)]
-fn rk4_lanes(r: &[Unicycle], c: &[Command], x: &mut [Lane; 5], h: f64) -> bool {
+fn rk4_lanes<U: AsUnicycle>(r: &[U], c: &[Command], x: &mut [Lane; 5], h: f64) -> bool {
     let m = &GroupModel::gather(r, c);
     let z: [Lane; 5] = [[0.0; LANES]; 5];
     let (mut k1, mut k2, mut k3, mut k4, mut y) = (z, z, z, z, z);
@@ -489,7 +530,7 @@ fn rk4_lanes(r: &[Unicycle], c: &[Command], x: &mut [Lane; 5], h: f64) -> bool {
     ok
 }
 
-isa_variants!(fleet_derivative_groups, fleet_derivative_avx2, fleet_derivative_avx512,
+isa_variants!(fleet_derivative_groups::<Unicycle>, fleet_derivative_avx2, fleet_derivative_avx512,
     (robots: &[Unicycle], states: &[f64], commands: &[Command], delta: &[f64], out: &mut [f64]));
 
 /// Eq. (7) for a fleet of unicycles, stacked `[x, y, ψ, u, ω]` per robot in `states`,
@@ -502,8 +543,8 @@ isa_variants!(fleet_derivative_groups, fleet_derivative_avx2, fleet_derivative_a
 /// If `states`, `delta` or `out` hold fewer than five values per robot or `commands`
 /// fewer than one per robot.
 #[inline(always)]
-pub fn fleet_derivative_groups(
-    robots: &[Unicycle],
+pub fn fleet_derivative_groups<U: AsUnicycle>(
+    robots: &[U],
     states: &[f64],
     commands: &[Command],
     delta: &[f64],
@@ -518,7 +559,7 @@ pub fn fleet_derivative_groups(
         match span {
             Span::One(i) => {
                 let rg = 5 * i..5 * i + 5;
-                robots[i].derivative(
+                uni(robots, i).derivative(
                     &states[rg.clone()],
                     commands[i],
                     &delta[rg.clone()],
@@ -533,7 +574,7 @@ pub fn fleet_derivative_groups(
                 for j in 0..LANES {
                     let (s, co) = sin_cos(psi[j]);
                     let dj = std::array::from_fn(|k| d[5 * j + k]);
-                    let v = eq7(&r[j], s, co, x[5 * j + 3], x[5 * j + 4], c[j], dj);
+                    let v = eq7(uni(r, j), s, co, x[5 * j + 3], x[5 * j + 4], c[j], dj);
                     for (k, ok) in o.iter_mut().enumerate() {
                         ok[j] = v[k];
                     }
@@ -598,9 +639,9 @@ impl OutputLinearization for Unicycle {
     }
 }
 
-isa_variants!(fleet_outputs_groups, fleet_outputs_avx2, fleet_outputs_avx512,
+isa_variants!(fleet_outputs_groups::<Unicycle>, fleet_outputs_avx2, fleet_outputs_avx512,
     (robots: &[Unicycle], states: &[f64], xi: &mut [f64], xi_dot: &mut [f64]));
-isa_variants!(fleet_linearizing_input_groups, fleet_linearizing_input_avx2,
+isa_variants!(fleet_linearizing_input_groups::<Unicycle>, fleet_linearizing_input_avx2,
     fleet_linearizing_input_avx512,
     (robots: &[Unicycle], states: &[f64], mu: &[f64], out: &mut [Command]));
 
@@ -690,8 +731,8 @@ impl Iterator for Spans<'_> {
 /// # Panics
 /// If `states` holds fewer than five values per robot or `xi`, `xi_dot` fewer than two.
 #[inline(always)]
-pub fn fleet_outputs_groups(
-    robots: &[Unicycle],
+pub fn fleet_outputs_groups<U: AsUnicycle>(
+    robots: &[U],
     states: &[f64],
     xi: &mut [f64],
     xi_dot: &mut [f64],
@@ -704,7 +745,7 @@ pub fn fleet_outputs_groups(
     for span in Spans::new(n, states) {
         match span {
             Span::One(i) => {
-                let o = point_output(&states[5 * i..5 * i + 5], robots[i].a);
+                let o = point_output(&states[5 * i..5 * i + 5], uni(robots, i).a);
                 xi[2 * i..2 * i + 2].copy_from_slice(&[o.h.x, o.h.y]);
                 xi_dot[2 * i..2 * i + 2].copy_from_slice(&[o.h_dot.x, o.h_dot.y]);
             }
@@ -712,7 +753,7 @@ pub fn fleet_outputs_groups(
                 let x = &states[5 * g..5 * (g + LANES)];
                 // gather, then compute on whole columns (which vectorizes), then scatter
                 let (u, w) = (column(x, 3), column(x, 4));
-                let a: Lane = std::array::from_fn(|j| robots[g + j].a);
+                let a: Lane = std::array::from_fn(|j| uni(robots, g + j).a);
                 let (mut hx, mut hy): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
                 for j in 0..LANES {
                     let (s, c) = sin_cos(psi[j]);
@@ -738,8 +779,8 @@ pub fn fleet_outputs_groups(
 /// If `states` holds fewer than five values per robot, `mu` fewer than two or `out`
 /// fewer than one.
 #[inline(always)]
-pub fn fleet_linearizing_input_groups(
-    robots: &[Unicycle],
+pub fn fleet_linearizing_input_groups<U: AsUnicycle>(
+    robots: &[U],
     states: &[f64],
     mu: &[f64],
     out: &mut [Command],
@@ -753,7 +794,7 @@ pub fn fleet_linearizing_input_groups(
         match span {
             Span::One(i) => {
                 let ups = Vector2::new(mu[2 * i], mu[2 * i + 1]);
-                out[i] = robots[i].linearizing_input(&states[5 * i..5 * i + 5], ups);
+                out[i] = uni(robots, i).linearizing_input(&states[5 * i..5 * i + 5], ups);
             }
             Span::Group(g, psi) => {
                 let x = &states[5 * g..5 * (g + LANES)];
@@ -765,9 +806,9 @@ pub fn fleet_linearizing_input_groups(
                     std::array::from_fn(|j| m[2 * j + 1]),
                 );
                 let r = &robots[g..g + LANES];
-                let a: Lane = std::array::from_fn(|j| r[j].a);
+                let a: Lane = std::array::from_fn(|j| uni(r, j).a);
                 let th: [Lane; 6] =
-                    std::array::from_fn(|k| std::array::from_fn(|j| r[j].theta.0[k]));
+                    std::array::from_fn(|k| std::array::from_fn(|j| uni(r, j).theta.0[k]));
                 let (mut cu, mut cw): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
                 for j in 0..LANES {
                     let (u, w) = (u[j], w[j]);

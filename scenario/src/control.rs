@@ -95,8 +95,8 @@ use formation_core::control_loop::MOVING_OBSTACLES_RESERVED;
 use formation_core::io::Num;
 use formation_core::safety::Obstacle;
 use formation_core::{
-    ControlLoop, ControlLoopError, FormationMap, LoopConfig, ParameterError, RobotModel,
-    SafetyFilter, SafetyStage, Telemetry,
+    ControlLoop, ControlLoopError, FormationMap, LoopConfig, ParameterError, SafetyFilter,
+    SafetyStage, Telemetry,
 };
 use formations::AnyFormation;
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
@@ -107,7 +107,7 @@ use std::io::{self, BufRead, Read, Write};
 /// The control loop of a scenario: its robots, formation, gains and desired trajectory;
 /// `M` is the formation's map (`F::Map` of a `Scenario<F, R, S>`, the built-in
 /// [`AnyFormation`] by default).
-pub type ScenarioLoop<M = AnyFormation> = ControlLoop<Box<dyn RobotModel>, M>;
+pub type ScenarioLoop<M = AnyFormation> = ControlLoop<robots::AnyRobot, M>;
 
 /// Builds the [`ControlLoop`] of `scenario` (its initial states are not used: a real
 /// loop measures them). The controller is the simulator's

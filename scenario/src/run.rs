@@ -655,7 +655,7 @@ pub fn run_scenario<F: FormationSource, R: RobotSource, S: FilterSource>(
 /// A body that cannot be built (as [`Scenario::body`]).
 pub fn geometry_meter<F: FormationSource, R: RobotSource, S: FilterSource, M>(
     scenario: &Scenario<F, R, S>,
-    sim: &formation_core::Simulator<Box<dyn formation_core::RobotModel>, M>,
+    sim: &formation_core::Simulator<robots::AnyRobot, M>,
 ) -> Result<Option<GeometryMeter>, formation_core::ParameterError>
 where
     M: FormationMap,
@@ -678,7 +678,7 @@ where
 /// `safety`.
 pub fn add_filter_stats<M: FormationMap>(
     summary: &mut Summary,
-    sim: &formation_core::Simulator<Box<dyn formation_core::RobotModel>, M>,
+    sim: &formation_core::Simulator<robots::AnyRobot, M>,
 ) {
     if let (Some(s), Some(stage)) = (summary.safety.as_mut(), sim.control_loop().safety()) {
         s.add_filter(stage.monitor());

@@ -12,8 +12,8 @@ use formation_core::{
 };
 use formations::{AnyFormation, FormationSpec};
 use robots::{
-    DeltaSpec, KinematicUnicycle, Omnidirectional, RobotFile, Theta, TimeConstants, Unicycle,
-    UnicycleDelta, preset,
+    AnyRobot, DeltaSpec, KinematicUnicycle, Omnidirectional, RobotFile, Theta, TimeConstants,
+    Unicycle, UnicycleDelta, preset,
 };
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -416,10 +416,10 @@ pub enum BuiltRobot {
 
 impl BuiltRobot {
     /// The model, whatever it is.
-    pub fn into_model(self) -> Box<dyn RobotModel> {
+    pub fn into_model(self) -> AnyRobot {
         match self {
-            BuiltRobot::Unicycle(r) => Box::new(r),
-            BuiltRobot::Other { model, .. } => model,
+            BuiltRobot::Unicycle(r) => AnyRobot::Unicycle(r),
+            BuiltRobot::Other { model, .. } => AnyRobot::Other(model),
         }
     }
 
@@ -784,7 +784,9 @@ fn yes() -> bool {
 pub type ScenarioError = formation_core::LoadError;
 
 /// The built objects of a scenario, ready to simulate.
-pub type BuiltSimulator<M = AnyFormation> = Simulator<Box<dyn RobotModel>, M>;
+/// The robots are [`AnyRobot`]s: a fleet of unicycles runs the unicycle's fleet kernels,
+/// any other fleet one call per robot.
+pub type BuiltSimulator<M = AnyFormation> = Simulator<AnyRobot, M>;
 
 impl Scenario {
     /// Parses RON text; `file` names the source in messages.
@@ -1207,7 +1209,7 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
     ///
     /// # Errors
     /// There is no robot `i`, or its description is invalid (naming the field).
-    pub fn robot(&self, i: usize) -> Result<Box<dyn RobotModel>, ParameterError> {
+    pub fn robot(&self, i: usize) -> Result<AnyRobot, ParameterError> {
         Ok(self.built_robot(i)?.into_model())
     }
 
@@ -1279,7 +1281,7 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
     }
 
     /// The stacked initial state.
-    pub fn initial_state(&self, robots: &[Box<dyn RobotModel>]) -> Vec<f64> {
+    pub fn initial_state(&self, robots: &[AnyRobot]) -> Vec<f64> {
         let mut out = Vec::new();
         for (r, e) in robots.iter().zip(&self.robots) {
             let start = out.len();
@@ -1316,8 +1318,8 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
             .map(|i| self.robot(i))
             .collect::<Result<Vec<_>, _>>()?;
         let x0 = self.initial_state(&robots);
-        let plant: Option<Vec<Box<dyn RobotModel>>> = match self.plant_robots()? {
-            Some(p) => Some(p.into_iter().map(|r| Box::new(r) as _).collect()),
+        let plant: Option<Vec<AnyRobot>> = match self.plant_robots()? {
+            Some(p) => Some(p.into_iter().map(AnyRobot::Unicycle).collect()),
             // the kinematic baseline controls the scenario's robots as its plant
             None if self.controller == ControllerKind::Kinematic => Some(robots),
             None => None,
@@ -1364,7 +1366,7 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
     ///
     /// # Errors
     /// An invalid robot, or `Kinematic` with a robot that is not a `Unicycle`.
-    pub fn controller_robots(&self) -> Result<Vec<Box<dyn RobotModel>>, ParameterError> {
+    pub fn controller_robots(&self) -> Result<Vec<AnyRobot>, ParameterError> {
         (0..self.robots.len())
             .map(|i| match self.controller {
                 ControllerKind::Dynamic => self.robot(i),
@@ -1373,7 +1375,7 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
                     let u = self.unicycle(i)?;
                     let baseline =
                         Unicycle::new(Theta([t, t, 0.0, 1.0, 0.0, 1.0]), u.a(), *u.limits())?;
-                    Ok(Box::new(baseline.named("kinematic")) as Box<dyn RobotModel>)
+                    Ok(AnyRobot::Unicycle(baseline.named("kinematic")))
                 }
             })
             .collect()
@@ -1388,7 +1390,7 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
     /// As [`controller_robots`](Self::controller_robots), and invalid gains.
     pub fn centralized_controller(
         &self,
-    ) -> Result<CentralizedController<Box<dyn RobotModel>, F::Map>, ParameterError> {
+    ) -> Result<CentralizedController<AnyRobot, F::Map>, ParameterError> {
         // the map is built from a checked description (FormationSource::build's contract)
         self.formation.validate()?;
         CentralizedController::new(

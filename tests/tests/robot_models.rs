@@ -5,7 +5,8 @@ mod common;
 use common::mutants::{RobotDefect, RobotMutant};
 use formation_core::nalgebra::Vector2;
 use formation_core::testing::robot::{
-    check_fleet_derivative, check_linearization, check_output_rate, check_robot,
+    check_fleet_derivative, check_fleet_methods, check_linearization, check_output_rate,
+    check_robot,
 };
 use formation_core::testing::{CaseKind, ConformanceError, Method};
 use formation_core::{
@@ -34,6 +35,30 @@ fn linearization_exact_and_limits_respected_for_every_preset() {
         checked >= presets().len() * 3 * CASES,
         "the suite ran {checked} cases"
     );
+}
+
+/// Unicycles that differ in every parameter, as `Unicycle`s and as `AnyRobot`s (the
+/// scenario's fleet: the unicycle's kernels when all are unicycles), and a mixed
+/// `AnyRobot` fleet (the loops): every fleet method equals its loop bit for bit, so no
+/// kernel mixes up the robots' parameters across vector lanes.
+#[test]
+fn fleets_of_different_robots_and_any_robots_equal_the_loops() {
+    let p = presets().into_iter().next().unwrap();
+    let fleet: Vec<Unicycle> = (0..19)
+        .map(|i| {
+            let base = p.robot(0.12).unwrap();
+            let k = 1.0 + 0.05 * i as f64;
+            let th = base.theta().0.map(|t| t * k);
+            Unicycle::new(robots::Theta(th), 0.1 + 0.01 * i as f64, *base.limits()).unwrap()
+        })
+        .collect();
+    assert_eq!(check_fleet_methods(&fleet, 40, 5).unwrap(), 40);
+    let any: Vec<robots::AnyRobot> = fleet.iter().cloned().map(Into::into).collect();
+    assert_eq!(check_fleet_methods(&any, 40, 5).unwrap(), 40);
+    let mut mixed: Vec<robots::AnyRobot> = fleet.iter().cloned().map(Into::into).collect();
+    let k = KinematicUnicycle::new(0.12, PIONEER_LIMITS).unwrap();
+    mixed[7] = robots::AnyRobot::Other(Box::new(k));
+    assert_eq!(check_fleet_methods(&mixed, 40, 5).unwrap(), 40);
 }
 
 #[test]

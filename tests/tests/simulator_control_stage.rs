@@ -5,7 +5,7 @@
 
 use formation_core::{
     Command, CommandLimits, ControlLoopError, ControlMode, NoObserver, Observer, ObserverError,
-    Profile, RobotModel, SimError, Simulator, Snapshot, Telemetry,
+    Profile, SimError, Simulator, Snapshot, Telemetry,
 };
 use formation_scenario::Scenario;
 use formation_scenario::control::control_loop;
@@ -118,10 +118,12 @@ fn the_plants_limits_are_applied() {
     let sc = Scenario::paper();
     let (_, x0) = sc.build().unwrap();
     let tight = CommandLimits::speeds(0.2, 0.5);
-    let plant: Vec<Box<dyn RobotModel>> = (0..2)
+    let plant: Vec<robots::AnyRobot> = (0..2)
         .map(|i| {
             let u = sc.unicycle(i).unwrap();
-            Box::new(robots::Unicycle::new(*u.theta(), u.a(), tight).unwrap()) as _
+            robots::Unicycle::new(*u.theta(), u.a(), tight)
+                .unwrap()
+                .into()
         })
         .collect();
     let sim = Simulator::new(sc.centralized_controller().unwrap(), sc.sim_config()).unwrap();

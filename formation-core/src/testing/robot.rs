@@ -466,11 +466,29 @@ pub fn check_fleet_derivative<R: RobotModel + Clone>(
     cases: usize,
     seed: u64,
 ) -> Result<usize, ConformanceError> {
+    check_fleet_methods(&vec![robot.clone(); copies], cases, seed)
+}
+
+/// [`check_fleet_derivative`] on a given fleet `robots` (which may differ in their
+/// parameters, so that a kernel mixing up the robots' parameters across vector lanes is
+/// caught; every robot of the fleet has the state dimension of the first).
+///
+/// # Errors
+/// As [`check_fleet_derivative`]; robots of different state dimensions
+/// ([`ConformanceError::NoCases`]).
+pub fn check_fleet_methods<R: RobotModel>(
+    robots: &[R],
+    cases: usize,
+    seed: u64,
+) -> Result<usize, ConformanceError> {
+    let copies = robots.len();
     if cases == 0 || copies == 0 {
         return Err(ConformanceError::NoCases(CaseKind::RobotState));
     }
-    let robots = vec![robot.clone(); copies];
-    let n = guard(&|| Call::new(Method::StateDim), || robot.state_dim())?;
+    let n = guard(&|| Call::new(Method::StateDim), || robots[0].state_dim())?;
+    if robots.iter().any(|r| r.state_dim() != n) {
+        return Err(ConformanceError::NoCases(CaseKind::RobotState));
+    }
     let len = n * copies;
     let (mut states, mut delta) = (vec![0.0; len], vec![0.0; len]);
     let mut commands = vec![Command::default(); copies];
@@ -497,10 +515,10 @@ pub fn check_fleet_derivative<R: RobotModel + Clone>(
         }
         let call = || Call::new(Method::Derivative);
         guard(&call, || {
-            R::fleet_derivative(&robots, &states, &commands, &delta, &mut fleet)
+            R::fleet_derivative(robots, &states, &commands, &delta, &mut fleet)
         })?;
         guard(&call, || {
-            crate::fleet_derivative_loop(&robots, &states, &commands, &delta, &mut each)
+            crate::fleet_derivative_loop(robots, &states, &commands, &delta, &mut each)
         })?;
         first_difference("fleet_derivative", &states, &fleet, &each)?;
         // one RK4 step with the commands held (δ = 0): the fleet's own, each robot's
@@ -510,13 +528,13 @@ pub fn check_fleet_derivative<R: RobotModel + Clone>(
         let (mut by_fleet, mut by_robot, mut stacked) =
             (states.clone(), states.clone(), states.clone());
         guard(&call, || {
-            R::fleet_rk4_step(&robots, &mut by_fleet, &commands, h, &mut scratch)
+            R::fleet_rk4_step(robots, &mut by_fleet, &commands, h, &mut scratch)
         })?;
         guard(&call, || {
-            crate::fleet_rk4_step_each(&robots, &mut by_robot, &commands, h, &mut scratch)
+            crate::fleet_rk4_step_each(robots, &mut by_robot, &commands, h, &mut scratch)
         })?;
         guard(&call, || {
-            crate::fleet_rk4_step_stacked(&robots, &mut stacked, &commands, h, &mut scratch)
+            crate::fleet_rk4_step_stacked(robots, &mut stacked, &commands, h, &mut scratch)
         })?;
         first_difference("fleet_rk4_step", &states, &by_fleet, &stacked)?;
         first_difference("rk4_step_held", &states, &by_robot, &stacked)?;
@@ -525,10 +543,10 @@ pub fn check_fleet_derivative<R: RobotModel + Clone>(
         let (mut xi_each, mut xi_dot_each) = (vec![0.0; 2 * copies], vec![0.0; 2 * copies]);
         let call = || Call::new(Method::Output);
         guard(&call, || {
-            R::fleet_outputs(&robots, &states, &mut xi, &mut xi_dot)
+            R::fleet_outputs(robots, &states, &mut xi, &mut xi_dot)
         })?;
         guard(&call, || {
-            crate::fleet_outputs_loop(&robots, &states, &mut xi_each, &mut xi_dot_each)
+            crate::fleet_outputs_loop(robots, &states, &mut xi_each, &mut xi_dot_each)
         })?;
         first_difference("fleet_outputs (ξ)", &states, &xi, &xi_each)?;
         first_difference("fleet_outputs (ξ̇)", &states, &xi_dot, &xi_dot_each)?;
@@ -538,10 +556,10 @@ pub fn check_fleet_derivative<R: RobotModel + Clone>(
         );
         let call = || Call::new(Method::LinearizingInput);
         guard(&call, || {
-            R::fleet_linearizing_input(&robots, &states, &ups, &mut cmd)
+            R::fleet_linearizing_input(robots, &states, &ups, &mut cmd)
         })?;
         guard(&call, || {
-            crate::fleet_linearizing_input_loop(&robots, &states, &ups, &mut cmd_each)
+            crate::fleet_linearizing_input_loop(robots, &states, &ups, &mut cmd_each)
         })?;
         let flat = |c: &[Command]| -> Vec<f64> {
             c.iter().flat_map(|c| [c.u_ref, c.w_ref, c.v_ref]).collect()
