@@ -324,8 +324,8 @@ impl ControlLoopError {
 /// `Err(NonFiniteCommand)` for the first non-finite component of robot `index`'s command.
 #[inline]
 fn check_command(index: usize, t: f64, c: &Command) -> Result<(), ControlLoopError> {
-    // one test for the common case: `v − v` is 0 for a finite v and NaN otherwise
-    if (c.u_ref - c.u_ref) + (c.w_ref - c.w_ref) + (c.v_ref - c.v_ref) == 0.0 {
+    // one test for the common case; the loop below names the field
+    if crate::error::all_finite(&[c.u_ref, c.w_ref, c.v_ref]) {
         return Ok(());
     }
     for (field, value) in [("u_ref", c.u_ref), ("w_ref", c.w_ref), ("v_ref", c.v_ref)] {
@@ -555,10 +555,9 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// Checks robot `index`'s (in range) measurement and writes its state into the
     /// stacked measured states.
     fn load(&mut self, index: usize, state: &Telemetry) -> Result<(), ControlLoopError> {
-        // one test for the common case (`v − v` is 0 for a finite v, NaN otherwise); the
-        // loop below names the field that is not finite
+        // one test for the common case; the loop of non_finite names the field
         let Telemetry { x, y, psi, u, w, v } = *state;
-        if (x - x) + (y - y) + (psi - psi) + (u - u) + (w - w) + (v - v) != 0.0 {
+        if !crate::error::all_finite(&[x, y, psi, u, w, v]) {
             self.non_finite(index, state)?;
         }
         let fleet = self.controller.fleet();

@@ -406,6 +406,7 @@ impl LoadError {
 /// accumulators (which vectorizes). For the hot paths' common case; the slower
 /// per-value checks then name the first bad value.
 #[inline]
+#[allow(clippy::eq_op)] // x − x is the test, not a slip
 pub fn all_finite(v: &[f64]) -> bool {
     use crate::simd::LANES;
     let mut acc = [0.0; LANES];

@@ -43,7 +43,7 @@ fn linearization_exact_and_limits_respected_for_every_preset() {
 /// kernel mixes up the robots' parameters across vector lanes.
 #[test]
 fn fleets_of_different_robots_and_any_robots_equal_the_loops() {
-    let p = presets().into_iter().next().unwrap();
+    let p = &presets()[0];
     let fleet: Vec<Unicycle> = (0..19)
         .map(|i| {
             let base = p.robot(0.12).unwrap();
