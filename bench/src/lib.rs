@@ -44,8 +44,8 @@ use formation_core::{
     CentralizedController, CommandLimits, ControlMode, FormationMap, Gains, NoObserver,
     ParameterError, PerComponent, Profile, SimConfig, Simulator, wrap_to_pi,
 };
-use formations::{Chain, LinkState};
-use robots::{Unicycle, preset, unicycle::body_to_world};
+use formations::{AnyFormation, Chain, LinkState};
+use robots::{AnyRobot, Unicycle, preset, unicycle::body_to_world};
 use serde::Serialize;
 use std::f64::consts::PI;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -1174,8 +1174,10 @@ fn place(ctx: &Ctx, n: usize, src: &Soa, dst: &mut Soa) {
     }
 }
 
-/// The library's generic closed loop on the same workload: [`Simulator`] with a
-/// [`CentralizedController`] of [`Chain`] and [`Unicycle`]s, T = dt = 0.01 s.
+/// The library's generic closed loop on the same workload, built as a scenario's is
+/// (`formation_scenario::BuiltSimulator`): [`Simulator`] with a [`CentralizedController`]
+/// of the [`Chain`] as an [`AnyFormation`] and the [`Unicycle`]s as [`AnyRobot`]s,
+/// T = dt = 0.01 s.
 ///
 /// # Errors
 /// Invalid parameters.
@@ -1183,10 +1185,13 @@ pub fn generic_simulator(
     n: usize,
     work: &Workload,
     duration: f64,
-) -> Result<Simulator<Unicycle, Chain>, ParameterError> {
-    let chain = Chain::new(n, 0.0)?;
+) -> Result<Simulator<AnyRobot, AnyFormation>, ParameterError> {
+    let chain = AnyFormation::Chain(Chain::new(n, 0.0)?);
     let (k1, k2) = work.gains(n);
-    let robots = vec![bench_robot(work); n];
+    let robots = vec![bench_robot(work); n]
+        .into_iter()
+        .map(AnyRobot::from)
+        .collect();
     let ctrl = CentralizedController::new(robots, chain, k1, k2, Box::new(work.desired(n)))?;
     Simulator::new(
         ctrl,

@@ -308,6 +308,16 @@ fn uni<U: AsUnicycle>(robots: &[U], i: usize) -> &Unicycle {
         .expect("the unicycle's fleet kernels run on fleets of unicycles only")
 }
 
+/// The [`LANES`] robots of a fleet from `g` as unicycles (one check each, then plain
+/// references).
+///
+/// # Panics
+/// As [`uni`].
+#[inline(always)]
+fn group<U: AsUnicycle>(robots: &[U], g: usize) -> [&Unicycle; LANES] {
+    std::array::from_fn(|j| uni(robots, g + j))
+}
+
 /// Eq. (7) for one robot with `sin ψ, cos ψ` given (`s`, `c`), forward and angular
 /// velocities `u` [m/s], `w` [rad/s], the command held and the additive `δ`: `Ẋ`. The one
 /// expression of the model every evaluation uses (per robot, lane-wise, in RK4 stages).
@@ -360,11 +370,12 @@ impl GroupModel {
             u_ref: [0.0; LANES],
             w_ref: [0.0; LANES],
         };
+        let r = group(r, 0);
         for j in 0..LANES {
             for k in 0..6 {
-                m.th[k][j] = uni(r, j).theta.0[k];
+                m.th[k][j] = r[j].theta.0[k];
             }
-            m.a[j] = uni(r, j).a;
+            m.a[j] = r[j].a;
             m.u_ref[j] = c[j].u_ref;
             m.w_ref[j] = c[j].w_ref;
         }
@@ -569,12 +580,12 @@ pub fn fleet_derivative_groups<U: AsUnicycle>(
             Span::Group(g, psi) => {
                 let x = &states[5 * g..5 * (g + LANES)];
                 let d = &delta[5 * g..5 * (g + LANES)];
-                let (r, c) = (&robots[g..g + LANES], &commands[g..g + LANES]);
+                let (r, c) = (group(robots, g), &commands[g..g + LANES]);
                 let mut o: [Lane; 5] = [[0.0; LANES]; 5];
                 for j in 0..LANES {
                     let (s, co) = sin_cos(psi[j]);
                     let dj = std::array::from_fn(|k| d[5 * j + k]);
-                    let v = eq7(uni(r, j), s, co, x[5 * j + 3], x[5 * j + 4], c[j], dj);
+                    let v = eq7(r[j], s, co, x[5 * j + 3], x[5 * j + 4], c[j], dj);
                     for (k, ok) in o.iter_mut().enumerate() {
                         ok[j] = v[k];
                     }
@@ -753,7 +764,8 @@ pub fn fleet_outputs_groups<U: AsUnicycle>(
                 let x = &states[5 * g..5 * (g + LANES)];
                 // gather, then compute on whole columns (which vectorizes), then scatter
                 let (u, w) = (column(x, 3), column(x, 4));
-                let a: Lane = std::array::from_fn(|j| uni(robots, g + j).a);
+                let r = group(robots, g);
+                let a: Lane = std::array::from_fn(|j| r[j].a);
                 let (mut hx, mut hy): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
                 for j in 0..LANES {
                     let (s, c) = sin_cos(psi[j]);
@@ -806,9 +818,10 @@ pub fn fleet_linearizing_input_groups<U: AsUnicycle>(
                     std::array::from_fn(|j| m[2 * j + 1]),
                 );
                 let r = &robots[g..g + LANES];
-                let a: Lane = std::array::from_fn(|j| uni(r, j).a);
+                let r = group(r, 0);
+                let a: Lane = std::array::from_fn(|j| r[j].a);
                 let th: [Lane; 6] =
-                    std::array::from_fn(|k| std::array::from_fn(|j| uni(r, j).theta.0[k]));
+                    std::array::from_fn(|k| std::array::from_fn(|j| r[j].theta.0[k]));
                 let (mut cu, mut cw): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
                 for j in 0..LANES {
                     let (u, w) = (u[j], w[j]);
