@@ -1256,9 +1256,10 @@ pub fn stacked_errors(
 pub enum BenchPath {
     /// The fused structure-of-arrays kernel [`FastChain`] (the default).
     Fused,
-    /// The library's generic [`Simulator`] with a [`CentralizedController`] of [`Chain`]
-    /// and [`Unicycle`]s ([`generic_simulator`]), on one thread: what `formation run`
-    /// executes (`formation bench --generic`).
+    /// The library's generic [`Simulator`] with a [`CentralizedController`] of the
+    /// [`Chain`] and [`Unicycle`]s, built as a scenario's is ([`AnyFormation`],
+    /// [`AnyRobot`]; [`generic_simulator`]), on one thread: what `formation run` executes
+    /// (`formation bench --generic`).
     Generic,
 }
 

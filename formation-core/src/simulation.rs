@@ -19,6 +19,13 @@
 //! In [`ControlMode::Continuous`] the loop evaluates the control law at every integrator
 //! stage instead (the limits then act between consecutive stages).
 //!
+//! Sampled and without a disturbance, the commands are held and δ = 0 between control
+//! instants, so the plant's RK4 step is the fleet's
+//! [`Dynamics::fleet_rk4_step`](crate::Dynamics::fleet_rk4_step) (one call per step, bit
+//! for bit the stacked [`try_rk4_step`] over
+//! [`Dynamics::fleet_derivative`](crate::Dynamics::fleet_derivative) that a disturbed or
+//! continuous run takes).
+//!
 //! Logging and stopping are [`Observer`]s, not branches in the loop.
 //!
 //! # Uncertainty

@@ -419,7 +419,7 @@ fn rk4_held(r: &Unicycle, state: &mut [f64], command: Command, h: f64) {
 
 /// One RK4 step (δ = 0, commands held) of a fleet of unicycles stacked `[x, y, ψ, u, ω]`
 /// per robot: each whole group of [`LANES`] robots gathered into columns once, its four
-/// stages evaluated lane-wise ([`eq7`], fast `sin_cos`) and scattered back; a group
+/// stages evaluated lane-wise (model (7), fast `sin_cos`) and scattered back; a group
 /// whose heading at a stage is `|ψ| ≥ 1e8` rad (or not finite), and the last
 /// `n mod LANES` robots, robot by robot ([`Dynamics::rk4_step_held`]). The same
 /// operations in the same order as the stacked step, so the same bits.
