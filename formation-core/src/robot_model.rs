@@ -380,17 +380,24 @@ pub fn rk4_step_held_default<R: Dynamics + ?Sized>(
     h: f64,
     scratch: &mut [f64],
 ) {
-    let n = state.len();
-    let (zero, rest) = scratch.split_at_mut(n);
+    rk4_step_zero_delta(state, h, scratch, |x, zero, out| {
+        robot.derivative(x, command, zero, out)
+    });
+}
+
+/// [`rk4_step`](crate::rk4_step) of `x` over `h` for the derivative `f(x, δ, out)` of an
+/// autonomous system with `δ = 0`: the first `x.len()` values of `scratch` hold the zero
+/// `δ`, the rest the RK4 scratch.
+fn rk4_step_zero_delta(
+    x: &mut [f64],
+    h: f64,
+    scratch: &mut [f64],
+    mut f: impl FnMut(&[f64], &[f64], &mut [f64]),
+) {
+    let (zero, rest) = scratch.split_at_mut(x.len());
     zero.fill(0.0);
     let zero = &*zero;
-    crate::integrate::rk4_step(
-        |_, x, out| robot.derivative(x, command, zero, out),
-        0.0,
-        h,
-        state,
-        rest,
-    );
+    crate::integrate::rk4_step(|_, y, out| f(y, zero, out), 0.0, h, x, rest);
 }
 
 /// The default of [`Dynamics::fleet_rk4_step`]: [`Dynamics::rk4_step_held`] for each
@@ -426,17 +433,9 @@ pub fn fleet_rk4_step_stacked<R: Dynamics>(
     h: f64,
     scratch: &mut [f64],
 ) {
-    let n = states.len();
-    let (zero, rest) = scratch.split_at_mut(n);
-    zero.fill(0.0);
-    let zero = &*zero;
-    crate::integrate::rk4_step(
-        |_, x, out| R::fleet_derivative(robots, x, commands, zero, out),
-        0.0,
-        h,
-        states,
-        rest,
-    );
+    rk4_step_zero_delta(states, h, scratch, |x, zero, out| {
+        R::fleet_derivative(robots, x, commands, zero, out)
+    });
 }
 
 /// The default of [`Dynamics::fleet_derivative`]: one [`Dynamics::derivative`] call per
