@@ -83,6 +83,44 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
+    /// The branch-free bearing equals `angle_on_branch_f64` to the bit for every branch
+    /// start up to `LANE_ZETA_MAX`, on both sides of each cut.
+    #[test]
+    fn the_lane_bearing_is_the_f64_bearing_bit_for_bit() {
+        let mut checked = 0;
+        for k in 0..2000u32 {
+            let a = -3.2 + 6.4 * f64::from(k) / 2000.0;
+            let (x, y) = (a.cos(), a.sin());
+            for zeta in [
+                0.0,
+                -PI,
+                PI,
+                1e-3,
+                -2.5,
+                7.0,
+                -40.0,
+                1234.5,
+                -9.9e5,
+                LANE_ZETA_MAX,
+                -LANE_ZETA_MAX,
+            ] {
+                for z in [zeta, a, a + 1e-12, a - 1e-12] {
+                    if z.abs() > LANE_ZETA_MAX {
+                        continue;
+                    }
+                    let (lane, f) = (angle_on_branch_lane(x, y, z), angle_on_branch_f64(x, y, z));
+                    assert_eq!(
+                        lane.to_bits(),
+                        f.to_bits(),
+                        "({x}, {y}) ζ = {z}: {lane} vs {f}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 80_000, "{checked}");
+    }
+
     #[test]
     fn wrap_range() {
         for k in -20..=20 {
