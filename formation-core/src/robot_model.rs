@@ -342,15 +342,16 @@ pub trait Dynamics: StateSpace {
     /// One RK4 step of the whole fleet's nominal model (δ = 0) over `h` \[s\] with the
     /// commands held: robot `i`'s state is the `i`-th run of
     /// [`state_dim`](StateSpace::state_dim) entries of `states`, updated in place.
-    /// `scratch` has at least [`HELD_RK4_SCRATCH`]` · max state_dim` values.
+    /// `scratch` has at least [`HELD_RK4_SCRATCH`]` · states.len()` values.
     ///
-    /// Bit for bit [`fleet_rk4_step_stacked`], the stacked step of
-    /// [`try_rk4_step`](crate::try_rk4_step) over
-    /// [`fleet_derivative`](Self::fleet_derivative) that the simulator takes with a
-    /// disturbance. The default calls [`rk4_step_held`](Self::rk4_step_held) per robot
-    /// ([`fleet_rk4_step_each`]); the unicycle overrides it with whole groups of robots
-    /// in vector registers. An override must equal the stacked step to the last bit
-    /// (`check_fleet_derivative` checks it).
+    /// The default is [`fleet_rk4_step_stacked`]: the stacked step of
+    /// [`rk4_step`](crate::rk4_step) over [`fleet_derivative`](Self::fleet_derivative)
+    /// (so a model's own `fleet_derivative` serves here too), which the simulator takes
+    /// with a disturbance as well. A fleet of boxed models steps each robot with its
+    /// [`rk4_step_held`](Self::rk4_step_held) instead ([`fleet_rk4_step_each`]: one
+    /// virtual call per robot and step, not four), and the unicycle overrides it with
+    /// whole groups of robots in vector registers. Any override must equal the stacked
+    /// step to the last bit (`check_fleet_derivative` checks it).
     fn fleet_rk4_step(
         robots: &[Self],
         states: &mut [f64],
@@ -360,7 +361,7 @@ pub trait Dynamics: StateSpace {
     ) where
         Self: Sized,
     {
-        fleet_rk4_step_each(robots, states, commands, h, scratch);
+        fleet_rk4_step_stacked(robots, states, commands, h, scratch);
     }
 }
 
@@ -400,8 +401,9 @@ fn rk4_step_zero_delta(
     crate::integrate::rk4_step(|_, y, out| f(y, zero, out), 0.0, h, x, rest);
 }
 
-/// The default of [`Dynamics::fleet_rk4_step`]: [`Dynamics::rk4_step_held`] for each
-/// robot in turn (a shorter slice ends the loop early).
+/// [`Dynamics::fleet_rk4_step`] robot by robot: [`Dynamics::rk4_step_held`] for each
+/// robot in turn (a shorter slice ends the loop early), bit for bit the stacked step.
+/// What a fleet of boxed models takes.
 pub fn fleet_rk4_step_each<R: Dynamics>(
     robots: &[R],
     states: &mut [f64],
@@ -420,9 +422,9 @@ pub fn fleet_rk4_step_each<R: Dynamics>(
     }
 }
 
-/// The reference of [`Dynamics::fleet_rk4_step`]: one [`rk4_step`](crate::rk4_step) of
-/// the stacked state with [`Dynamics::fleet_derivative`] and `δ = 0`. `scratch` has
-/// [`HELD_RK4_SCRATCH`]` · states.len()` values.
+/// The default and reference of [`Dynamics::fleet_rk4_step`]: one
+/// [`rk4_step`](crate::rk4_step) of the stacked state with [`Dynamics::fleet_derivative`]
+/// and `δ = 0`. `scratch` has [`HELD_RK4_SCRATCH`]` · states.len()` values.
 ///
 /// # Panics
 /// `scratch` too short.
@@ -627,6 +629,17 @@ impl<R: Dynamics + ?Sized> Dynamics for Box<R> {
     #[inline]
     fn rk4_step_held(&self, state: &mut [f64], command: Command, h: f64, scratch: &mut [f64]) {
         (**self).rk4_step_held(state, command, h, scratch)
+    }
+    /// Robot by robot ([`fleet_rk4_step_each`]): a boxed fleet's `fleet_derivative` is the
+    /// loop of virtual calls, so one call per robot and step beats four.
+    fn fleet_rk4_step(
+        robots: &[Self],
+        states: &mut [f64],
+        commands: &[Command],
+        h: f64,
+        scratch: &mut [f64],
+    ) {
+        fleet_rk4_step_each(robots, states, commands, h, scratch);
     }
 }
 
