@@ -234,3 +234,28 @@ fn the_counter_counts() {
     assert!(v.capacity() >= 16);
     assert_eq!(allocations() - before, 1);
 }
+
+/// A scenario's own simulator (`AnyRobot` fleets, `AnyFormation`), as `formation run`
+/// builds it: a fleet of unicycles (the unicycle's kernels) and a mixed fleet (the loops,
+/// each boxed robot's own RK4 step) allocate the same for 10 periods as for 200.
+#[test]
+fn scenario_simulators_allocate_independently_of_their_length() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    for file in ["paper.ron", "mixed.ron"] {
+        let sc = formation_scenario::Scenario::load(&dir.join(file)).unwrap();
+        let count = |periods: f64| {
+            let mut sc = sc.clone();
+            sc.duration = periods * sc.control_period;
+            sc.settle_time = 0.0;
+            let (mut sim, x0) = sc.build().unwrap();
+            let before = allocations();
+            sim.run(&x0, &mut NoObserver).unwrap();
+            allocations() - before
+        };
+        let (short, long) = (count(10.0), count(200.0));
+        assert_eq!(
+            short, long,
+            "{file}: 10 periods: {short} allocations, 200 periods: {long}"
+        );
+    }
+}
