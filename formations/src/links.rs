@@ -247,20 +247,13 @@ fn state_links(
         let (mut dx, mut dy, mut dvx, mut dvy) =
             ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
         for k in 0..LANES {
-            let (j, p) = (j0 + k, top.parent(j0 + k));
-            dx[k] = xi[2 * p] - xi[2 * j];
-            dy[k] = xi[2 * p + 1] - xi[2 * j + 1];
-            dvx[k] = xi_dot[2 * p] - xi_dot[2 * j];
-            dvy[k] = xi_dot[2 * p + 1] - xi_dot[2 * j + 1];
+            (dx[k], dy[k], dvx[k], dvy[k]) = link_differences(top, xi, xi_dot, j0 + k);
         }
         let (mut d, mut th, mut dd, mut td) =
             ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
         let mut good = [true; LANES];
         for k in 0..LANES {
-            let l = LinkState::new(dx[k], dy[k], dvx[k], dvy[k]);
-            good[k] = in_state_domain(dx[k], dy[k], dvx[k], dvy[k], l.d);
-            (d[k], dd[k], td[k]) = (l.d, l.d_dot, l.theta_dot);
-            th[k] = angle_on_branch_lane(dx[k], dy[k], zeta);
+            (d[k], th[k], dd[k], td[k], good[k]) = link_values(dx[k], dy[k], dvx[k], dvy[k], zeta);
         }
         ok &= good.iter().all(|&g| g);
         for k in 0..LANES {
@@ -273,27 +266,37 @@ fn state_links(
         j0 += LANES;
     }
     for j in j0..n {
-        let p = top.parent(j);
-        let (dx, dy) = (xi[2 * p] - xi[2 * j], xi[2 * p + 1] - xi[2 * j + 1]);
-        let (dvx, dvy) = (
-            xi_dot[2 * p] - xi_dot[2 * j],
-            xi_dot[2 * p + 1] - xi_dot[2 * j + 1],
-        );
-        let l = LinkState::new(dx, dy, dvx, dvy);
-        ok &= in_state_domain(dx, dy, dvx, dvy, l.d);
-        z1[2 * j] = l.d;
-        z1[2 * j + 1] = angle_on_branch_f64(dx, dy, zeta);
-        z2[2 * j] = l.d_dot;
-        z2[2 * j + 1] = l.theta_dot;
+        let (dx, dy, dvx, dvy) = link_differences(top, xi, xi_dot, j);
+        let good;
+        (z1[2 * j], z1[2 * j + 1], z2[2 * j], z2[2 * j + 1], good) =
+            link_values(dx, dy, dvx, dvy, zeta);
+        ok &= good;
     }
     ok
 }
 
-/// Whether a link with differences `dx, dy, dvx, dvy` and length `d` is in the domain of
-/// the lane-wise [`state_links`]: finite differences, `d ≥ MIN_DISTANCE`.
+/// Link `j`'s `Δx, Δy, Δẋ, Δẏ` (its parent's minus robot `j`'s).
 #[inline(always)]
-fn in_state_domain(dx: f64, dy: f64, dvx: f64, dvy: f64, d: f64) -> bool {
-    dx.is_finite() & dy.is_finite() & dvx.is_finite() & dvy.is_finite() & (d >= MIN_DISTANCE)
+fn link_differences(top: Topology, xi: &[f64], xi_dot: &[f64], j: usize) -> (f64, f64, f64, f64) {
+    let p = top.parent(j);
+    (
+        xi[2 * p] - xi[2 * j],
+        xi[2 * p + 1] - xi[2 * j + 1],
+        xi_dot[2 * p] - xi_dot[2 * j],
+        xi_dot[2 * p + 1] - xi_dot[2 * j + 1],
+    )
+}
+
+/// A link's `d, θ, ḋ, θ̇` from its differences (the bearing branch-free,
+/// [`angle_on_branch_lane`]), and whether it is in the domain of the lane-wise
+/// [`state_links`]: finite differences, `d ≥ MIN_DISTANCE`.
+#[inline(always)]
+fn link_values(dx: f64, dy: f64, dvx: f64, dvy: f64, zeta: f64) -> (f64, f64, f64, f64, bool) {
+    let l = LinkState::new(dx, dy, dvx, dvy);
+    let good =
+        dx.is_finite() & dy.is_finite() & dvx.is_finite() & dvy.is_finite() & (l.d >= MIN_DISTANCE);
+    let theta = angle_on_branch_lane(dx, dy, zeta);
+    (l.d, theta, l.d_dot, l.theta_dot, good)
 }
 
 isa_variants!(state_links, state_links_avx2, state_links_avx512,
@@ -541,13 +544,9 @@ pub(crate) fn validate(n: usize, zeta: f64) -> Result<(), formation_core::Parame
 mod tests {
     use super::*;
 
-    /// A reproducible value in (−m, m) for case `c`, entry `k` (splitmix64).
+    /// A reproducible value in (−m, m) for case `c`, entry `k`.
     fn draw(c: u64, k: u64, m: f64) -> f64 {
-        let mut z = (c << 32 ^ k).wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        m * ((z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0)
+        m * formation_core::uncertainty::uniform_pm1(0, c, k, 0)
     }
 
     fn bits(v: &[f64]) -> Vec<u64> {
