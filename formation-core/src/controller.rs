@@ -132,6 +132,13 @@ impl Gains {
     }
 }
 
+/// `desired − actual`, wrapped into `(−π, π]` for an angle component.
+#[inline]
+fn component_error(angle: bool, desired: f64, actual: f64) -> f64 {
+    let e = desired - actual;
+    if angle { wrap_to_pi(e) } else { e }
+}
+
 /// The formation-level controller (31): from `(ξ, ξ̇)` and the desired sample to the
 /// stacked acceleration `μ`. Holds its buffers; no allocation per call.
 #[derive(Debug, Clone)]
@@ -212,8 +219,7 @@ impl<F: FormationMap> FormationController<F> {
     /// `z¹_d − z¹` for component `k`, wrapped into `(−π, π]` for angles.
     #[inline]
     pub fn error_component(&self, k: usize, desired: f64, actual: f64) -> f64 {
-        let e = desired - actual;
-        if self.angles[k] { wrap_to_pi(e) } else { e }
+        component_error(self.angles[k], desired, actual)
     }
 
     /// Eq. (31): computes `z¹, z²` from `(ξ, ξ̇)`, the errors, and `μ`. The desired
@@ -228,8 +234,7 @@ impl<F: FormationMap> FormationController<F> {
             .zip(&self.z1d)
             .zip(&self.z1)
         {
-            let v = d - z;
-            *e = if angle { wrap_to_pi(v) } else { v };
+            *e = component_error(angle, d, z);
         }
         // r starts as ż²_d + K2 z̃²; K1 z̃¹ is added below
         self.r.copy_from_slice(&self.z2d_dot);

@@ -340,11 +340,7 @@ impl Recorder {
         bounds: Option<Bounds>,
         error: Option<&SimError>,
     ) -> Result<(Summary, Option<AtomicFile>), RunError> {
-        let last = if self.pending.held {
-            Some(&self.pending)
-        } else {
-            None
-        };
+        let last = self.pending.held.then_some(&self.pending);
         if let Some(w) = self.csv.as_mut()
             && let Err(source) = last
                 .map_or(Ok(()), |row| row.write_to(w, self.desired.as_mut()))
