@@ -370,17 +370,22 @@ impl GroupModel {
             u_ref: [0.0; LANES],
             w_ref: [0.0; LANES],
         };
-        let r = group(r, 0);
+        (m.th, m.a) = group_parameters(group(r, 0));
         for j in 0..LANES {
-            for k in 0..6 {
-                m.th[k][j] = r[j].theta.0[k];
-            }
-            m.a[j] = r[j].a;
             m.u_ref[j] = c[j].u_ref;
             m.w_ref[j] = c[j].w_ref;
         }
         m
     }
+}
+
+/// θ and `a` of a group of [`LANES`] unicycles, as columns.
+#[inline(always)]
+fn group_parameters(r: [&Unicycle; LANES]) -> ([Lane; 6], Lane) {
+    (
+        std::array::from_fn(|k| std::array::from_fn(|j| r[j].theta.0[k])),
+        std::array::from_fn(|j| r[j].a),
+    )
 }
 
 /// [`Dynamics::rk4_step_held`] of the unicycle: one RK4 step of (7) with δ = 0 and the
@@ -439,40 +444,26 @@ pub fn fleet_rk4_groups<U: AsUnicycle>(
         "fleet_rk4_step: {n} robots need 5n states and n commands"
     );
     let whole = n - n % LANES;
+    let each = |states: &mut [f64], robots_range: std::ops::Range<usize>| {
+        for i in robots_range {
+            rk4_held(
+                uni(robots, i),
+                &mut states[5 * i..5 * i + 5],
+                commands[i],
+                h,
+            );
+        }
+    };
     for g in (0..whole).step_by(LANES) {
-        let x = &states[5 * g..5 * (g + LANES)];
-        let mut cols: [Lane; 5] = [[0.0; LANES]; 5];
-        for j in 0..LANES {
-            for (k, col) in cols.iter_mut().enumerate() {
-                col[j] = x[5 * j + k];
-            }
-        }
+        let x = &mut states[5 * g..5 * (g + LANES)];
+        let mut cols: [Lane; 5] = std::array::from_fn(|k| column(x, k));
         if rk4_lanes(&robots[g..g + LANES], &commands[g..g + LANES], &mut cols, h) {
-            let dst = &mut states[5 * g..5 * (g + LANES)];
-            for j in 0..LANES {
-                for (k, col) in cols.iter().enumerate() {
-                    dst[5 * j + k] = col[j];
-                }
-            }
+            scatter(&cols, x);
         } else {
-            for i in g..g + LANES {
-                rk4_held(
-                    uni(robots, i),
-                    &mut states[5 * i..5 * i + 5],
-                    commands[i],
-                    h,
-                );
-            }
+            each(states, g..g + LANES);
         }
     }
-    for i in whole..n {
-        rk4_held(
-            uni(robots, i),
-            &mut states[5 * i..5 * i + 5],
-            commands[i],
-            h,
-        );
-    }
+    each(states, whole..n);
 }
 
 isa_variants!(fleet_rk4_groups::<Unicycle>, fleet_rk4_avx2, fleet_rk4_avx512,
@@ -590,12 +581,7 @@ pub fn fleet_derivative_groups<U: AsUnicycle>(
                         ok[j] = v[k];
                     }
                 }
-                let dst = &mut out[5 * g..5 * (g + LANES)];
-                for j in 0..LANES {
-                    for (k, ok) in o.iter().enumerate() {
-                        dst[5 * j + k] = ok[j];
-                    }
-                }
+                scatter(&o, &mut out[5 * g..5 * (g + LANES)]);
             }
         }
     }
@@ -672,6 +658,17 @@ fn group_headings(x: &[f64], g: usize) -> Option<Lane> {
 #[inline(always)]
 fn column(x: &[f64], k: usize) -> Lane {
     std::array::from_fn(|j| x[5 * j + k])
+}
+
+/// The inverse of [`column`] for all five entries: the columns `cols` into the stacked
+/// `x` of [`LANES`] robots.
+#[inline(always)]
+fn scatter(cols: &[Lane; 5], x: &mut [f64]) {
+    for j in 0..LANES {
+        for (k, col) in cols.iter().enumerate() {
+            x[5 * j + k] = col[j];
+        }
+    }
 }
 
 /// A piece of a fleet for the group kernels: a whole group of [`LANES`] robots from `g`
@@ -817,11 +814,7 @@ pub fn fleet_linearizing_input_groups<U: AsUnicycle>(
                     std::array::from_fn(|j| m[2 * j]),
                     std::array::from_fn(|j| m[2 * j + 1]),
                 );
-                let r = &robots[g..g + LANES];
-                let r = group(r, 0);
-                let a: Lane = std::array::from_fn(|j| r[j].a);
-                let th: [Lane; 6] =
-                    std::array::from_fn(|k| std::array::from_fn(|j| r[j].theta.0[k]));
+                let (th, a) = group_parameters(group(robots, g));
                 let (mut cu, mut cw): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
                 for j in 0..LANES {
                     let (u, w) = (u[j], w[j]);
