@@ -9,8 +9,8 @@
 //! `AnyRobot` fleet checks once per call whether every robot is
 //! [`AnyRobot::Unicycle`] (one comparison per robot) and then runs the unicycle's
 //! vectorized kernels ([`crate::unicycle`]), the same code as a `Vec<Unicycle>` and the
-//! same bits as the loops (the conformance suite's `check_fleet_derivative` checks both
-//! kinds of fleet).
+//! same bits as the loops (the conformance suite's `check_fleet_methods` checks fleets
+//! of unicycles with different parameters and a mixed fleet).
 
 use crate::unicycle::{
     AsUnicycle, Unicycle, fleet_derivative_groups, fleet_linearizing_input_groups,
