@@ -1188,10 +1188,7 @@ pub fn generic_simulator(
 ) -> Result<Simulator<AnyRobot, AnyFormation>, ParameterError> {
     let chain = AnyFormation::Chain(Chain::new(n, 0.0)?);
     let (k1, k2) = work.gains(n);
-    let robots = vec![bench_robot(work); n]
-        .into_iter()
-        .map(AnyRobot::from)
-        .collect();
+    let robots = AnyRobot::fleet(vec![bench_robot(work); n].into_iter().map(AnyRobot::from));
     let ctrl = CentralizedController::new(robots, chain, k1, k2, Box::new(work.desired(n)))?;
     Simulator::new(
         ctrl,

@@ -321,13 +321,23 @@ impl ControlLoopError {
     }
 }
 
-/// `Err(NonFiniteCommand)` for the first non-finite component of robot `index`'s command.
+/// `Err(NonFiniteCommand)` for the first non-finite component of the commands (one per
+/// robot, in order): one pass for the common case, [`check_command`] then names the
+/// robot and field.
 #[inline]
-fn check_command(index: usize, t: f64, c: &Command) -> Result<(), ControlLoopError> {
-    // one test for the common case; the loop below names the field
-    if crate::error::all_finite(&[c.u_ref, c.w_ref, c.v_ref]) {
+fn check_commands(t: f64, commands: &[Command]) -> Result<(), ControlLoopError> {
+    if crate::error::all_fields_finite(commands, |c| [c.u_ref, c.w_ref, c.v_ref]) {
         return Ok(());
     }
+    for (i, c) in commands.iter().enumerate() {
+        check_command(i, t, c)?;
+    }
+    Ok(())
+}
+
+/// `Err(NonFiniteCommand)` for the first non-finite component of robot `index`'s command.
+#[cold]
+fn check_command(index: usize, t: f64, c: &Command) -> Result<(), ControlLoopError> {
     for (field, value) in [("u_ref", c.u_ref), ("w_ref", c.w_ref), ("v_ref", c.v_ref)] {
         if !value.is_finite() {
             return Err(ControlLoopError::NonFiniteCommand {
@@ -566,6 +576,25 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         Ok(())
     }
 
+    /// Checks every robot's measurement (one per robot, in order) and writes the stacked
+    /// measured states in one fleet call
+    /// ([`fleet_state_from_telemetry`](crate::TelemetryMap::fleet_state_from_telemetry)).
+    /// The error names the first robot and field that is not finite.
+    fn load_all(&mut self, telemetry: &[Telemetry]) -> Result<(), ControlLoopError> {
+        let fields = |s: &Telemetry| [s.x, s.y, s.psi, s.u, s.w, s.v];
+        if !crate::error::all_fields_finite(telemetry, fields) {
+            for (index, state) in telemetry.iter().enumerate() {
+                self.non_finite(index, state)?;
+            }
+        }
+        R::fleet_state_from_telemetry(
+            self.controller.fleet().robots(),
+            telemetry,
+            &mut self.states,
+        );
+        Ok(())
+    }
+
     /// The error naming robot `index`'s first measured field that is not finite.
     #[cold]
     fn non_finite(&self, index: usize, state: &Telemetry) -> Result<(), ControlLoopError> {
@@ -644,9 +673,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
             });
         }
         self.phase = Phase::Idle;
-        for (i, s) in telemetry.iter().enumerate() {
-            self.load(i, s)?;
-        }
+        self.load_all(telemetry)?;
         self.period(t)
     }
 
@@ -673,9 +700,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
             FormationError::check_finite("z¹", f.z1()).map_err(formation)?;
         }
         let mut commands = self.controller.commands();
-        for (i, c) in commands.iter().enumerate() {
-            check_command(i, t, c)?;
-        }
+        check_commands(t, commands)?;
         if let Some(stage) = self.safety.as_mut() {
             stage.filter_period(
                 t,
@@ -685,9 +710,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
                 &self.config,
             )?;
             commands = &stage.commands;
-            for (i, c) in commands.iter().enumerate() {
-                check_command(i, t, c)?;
-            }
+            check_commands(t, commands)?;
         }
         // the limits over the time since the last accepted period, not yet committed
         let proposal =
@@ -697,10 +720,8 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
                     expected: robots,
                     got: commands.len(),
                 })?;
-        for (i, out) in proposal.commands().iter().enumerate() {
-            // finite inputs give a finite result unless the limits are invalid
-            check_command(i, t, out)?;
-        }
+        // finite inputs give a finite result unless the limits are invalid
+        check_commands(t, proposal.commands())?;
         // accepted: commit
         proposal.commit();
         self.unsaturated.copy_from_slice(commands);
@@ -740,11 +761,9 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
         self.begin(t)?;
         // `measure` for every robot in order: the indices are in range and each is
         // measured once, so only the measurements themselves can be refused
-        for (i, s) in states.iter().enumerate() {
-            if let Err(e) = self.load(i, s) {
-                self.abort();
-                return Err(e);
-            }
+        if let Err(e) = self.load_all(states) {
+            self.abort();
+            return Err(e);
         }
         self.measured.iter_mut().for_each(|m| *m = true);
         self.n_measured = states.len();

@@ -422,3 +422,18 @@ pub fn all_finite(v: &[f64]) -> bool {
     }
     acc.iter().all(|&a| a == 0.0)
 }
+
+/// Whether every value of `fields(item)` of every item is finite: [`all_finite`] over
+/// records (each measurement's or command's fields), one accumulator per field, without
+/// a branch per value.
+#[inline]
+#[allow(clippy::eq_op)] // x − x is the test, not a slip
+pub fn all_fields_finite<T, const K: usize>(items: &[T], fields: impl Fn(&T) -> [f64; K]) -> bool {
+    let mut acc = [0.0; K];
+    for item in items {
+        for (a, x) in acc.iter_mut().zip(fields(item)) {
+            *a += x - x;
+        }
+    }
+    acc.iter().all(|&a| a == 0.0)
+}

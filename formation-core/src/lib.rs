@@ -57,7 +57,8 @@ pub use integrate::{RK4_SCRATCH, rk4_step, try_rk4_step};
 pub use robot_model::{
     Command, CommandLimits, Dynamics, HELD_RK4_SCRATCH, Output, OutputLinearization, RobotModel,
     StateSpace, Telemetry, TelemetryMap, fleet_derivative_loop, fleet_linearizing_input_loop,
-    fleet_outputs_loop, fleet_rk4_step_each, fleet_rk4_step_stacked, rk4_step_held_default,
+    fleet_outputs_loop, fleet_rk4_step_each, fleet_rk4_step_stacked,
+    fleet_state_from_telemetry_loop, fleet_telemetry_loop, rk4_step_held_default,
 };
 pub use safety::{
     AffineCommandMap, Body, DeadlockConfig, GeometryError, Obstacle, SafetyError, SafetyFilter,

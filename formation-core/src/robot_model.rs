@@ -597,6 +597,68 @@ pub trait TelemetryMap: StateSpace {
     fn lateral(&self) -> bool {
         false
     }
+
+    /// The telemetry of a whole fleet of this model: robot `i`'s of its state (the `i`-th
+    /// run of [`state_dim`](StateSpace::state_dim) entries of `states`) into `out[i]`.
+    /// The simulator calls it once per control period.
+    ///
+    /// The default loops over [`telemetry`](Self::telemetry)
+    /// ([`fleet_telemetry_loop`]); an override (the unicycle's writes each robot's
+    /// telemetry in place) must equal the loop exactly (the conformance suite's
+    /// `check_fleet_methods` checks it). A shorter slice ends the loop early.
+    fn fleet_telemetry(robots: &[Self], states: &[f64], out: &mut [Telemetry])
+    where
+        Self: Sized,
+    {
+        fleet_telemetry_loop(robots, states, out);
+    }
+
+    /// The inverse of [`fleet_telemetry`](Self::fleet_telemetry): robot `i`'s state of
+    /// `telemetry[i]` into the `i`-th run of [`state_dim`](StateSpace::state_dim)
+    /// entries of `out`. The control loop calls it once per period, after it has checked
+    /// that every measurement is finite.
+    ///
+    /// The default loops over [`state_from_telemetry`](Self::state_from_telemetry)
+    /// ([`fleet_state_from_telemetry_loop`]); an override must equal the loop exactly
+    /// (checked by `check_fleet_methods`). A shorter slice ends the loop early.
+    fn fleet_state_from_telemetry(robots: &[Self], telemetry: &[Telemetry], out: &mut [f64])
+    where
+        Self: Sized,
+    {
+        fleet_state_from_telemetry_loop(robots, telemetry, out);
+    }
+}
+
+/// The default of [`TelemetryMap::fleet_telemetry`]: one
+/// [`telemetry`](TelemetryMap::telemetry) call per robot. Public so that an override can
+/// fall back on it and a test compare with it.
+pub fn fleet_telemetry_loop<R: TelemetryMap>(robots: &[R], states: &[f64], out: &mut [Telemetry]) {
+    let mut at = 0;
+    for (r, tel) in robots.iter().zip(out.iter_mut()) {
+        let Some(s) = states.get(at..at + r.state_dim()) else {
+            return;
+        };
+        *tel = r.telemetry(s);
+        at += s.len();
+    }
+}
+
+/// The default of [`TelemetryMap::fleet_state_from_telemetry`]: one
+/// [`state_from_telemetry`](TelemetryMap::state_from_telemetry) call per robot. Public so
+/// that an override can fall back on it and a test compare with it.
+pub fn fleet_state_from_telemetry_loop<R: TelemetryMap>(
+    robots: &[R],
+    telemetry: &[Telemetry],
+    out: &mut [f64],
+) {
+    let mut at = 0;
+    for (r, tel) in robots.iter().zip(telemetry) {
+        let Some(s) = out.get_mut(at..at + r.state_dim()) else {
+            return;
+        };
+        r.state_from_telemetry(tel, s);
+        at += r.state_dim();
+    }
 }
 
 /// A complete robot model: the plant dynamics, its output point `h`, the input that

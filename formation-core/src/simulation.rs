@@ -289,27 +289,19 @@ pub struct Simulator<R, F> {
     telemetry: Vec<Telemetry>,
 }
 
-/// Each robot's telemetry of the stacked `states` (by the models of `fleet`) into `out`.
-fn telemetry_of<R: RobotModel>(fleet: &Fleet<R>, states: &[f64], out: &mut [Telemetry]) {
-    let mut at = 0;
-    for (r, tel) in fleet.robots().iter().zip(out.iter_mut()) {
-        let d = r.state_dim();
-        *tel = r.telemetry(&states[at..at + d]);
-        at += d;
-    }
-}
-
 /// What the control loop measures: history slot `slot` (sampled: noisy and delayed), or
-/// the true telemetry (continuous).
+/// the true telemetry (continuous, or sampled without noise and delay: `slot` is `None`).
 fn measured<'a>(
     mode: ControlMode,
     history: &'a [Telemetry],
     truth: &'a [Telemetry],
-    slot: usize,
+    slot: Option<usize>,
 ) -> &'a [Telemetry] {
-    match mode {
-        ControlMode::Sampled => &history[slot * truth.len()..(slot + 1) * truth.len()],
-        ControlMode::Continuous => truth,
+    match (mode, slot) {
+        (ControlMode::Sampled, Some(slot)) => {
+            &history[slot * truth.len()..(slot + 1) * truth.len()]
+        }
+        _ => truth,
     }
 }
 
@@ -455,15 +447,20 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
             .plant
             .as_ref()
             .unwrap_or(self.control.controller().fleet());
-        telemetry_of(fleet, &self.state, &mut self.telemetry);
+        R::fleet_telemetry(fleet.robots(), &self.state, &mut self.telemetry);
     }
 
     /// Takes the measurement of period `p` (the true telemetry, corrupted by the noise)
     /// into the ring buffer and returns the slot the controller uses now: that of period
-    /// `p − d` for a delay of `d` periods (the first measurement until then).
-    fn measure(&mut self, p: usize) -> usize {
-        let n = self.telemetry.len();
+    /// `p − d` for a delay of `d` periods (the first measurement until then). Without
+    /// noise and delay the measurement is the true telemetry itself: `None`, nothing
+    /// copied.
+    fn measure(&mut self, p: usize) -> Option<usize> {
         let d = self.delay;
+        if self.noise.is_none() && d == 0 {
+            return None;
+        }
+        let n = self.telemetry.len();
         let slot = p % (d + 1);
         let buf = &mut self.history[slot * n..(slot + 1) * n];
         buf.copy_from_slice(&self.telemetry);
@@ -472,13 +469,13 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
                 noise.corrupt(p, i, tel);
             }
         }
-        if p >= d { (p - d) % (d + 1) } else { 0 }
+        Some(if p >= d { (p - d) % (d + 1) } else { 0 })
     }
 
     /// The control stage of a period at `t`: the loop's commands for the measurement in
     /// history slot `slot` (sampled) or the true telemetry (continuous). Returns how
     /// many commands a limit clipped.
-    fn control(&mut self, t: f64, slot: usize) -> Result<usize, SimError> {
+    fn control(&mut self, t: f64, slot: Option<usize>) -> Result<usize, SimError> {
         let measured = measured(self.config.mode, &self.history, &self.telemetry, slot);
         let result = match self.config.mode {
             ControlMode::Sampled => self.control.update(t, measured).map(|_| ()),
@@ -488,7 +485,12 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         Ok(self.control.saturated().iter().filter(|&&s| s).count())
     }
 
-    fn observe(&mut self, t: f64, slot: usize, obs: &mut dyn Observer) -> Result<(), SimError> {
+    fn observe(
+        &mut self,
+        t: f64,
+        slot: Option<usize>,
+        obs: &mut dyn Observer,
+    ) -> Result<(), SimError> {
         let f = self.control.controller().formation();
         let measured = measured(self.config.mode, &self.history, &self.telemetry, slot);
         let snap = Snapshot {
@@ -536,7 +538,7 @@ impl<R: RobotModel, F: FormationMap> Simulator<R, F> {
         let derivative = |t: f64, stage: &[f64], out: &mut [f64]| -> Result<(), SimError> {
             if continuous {
                 let fleet = plant.unwrap_or(control.controller().fleet());
-                telemetry_of(fleet, stage, telemetry);
+                R::fleet_telemetry(fleet.robots(), stage, telemetry);
                 control
                     .evaluate(t, telemetry)
                     .map_err(|e| SimError::from_control(t, e))?;

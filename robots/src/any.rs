@@ -5,7 +5,8 @@
 //! A `Vec<Box<dyn RobotModel>>` can only use the per-robot loops of the fleet methods
 //! ([`Dynamics::fleet_derivative`], [`Dynamics::fleet_rk4_step`],
 //! [`OutputLinearization::fleet_outputs`],
-//! [`OutputLinearization::fleet_linearizing_input`]): the boxed type is unknown. An
+//! [`OutputLinearization::fleet_linearizing_input`], [`TelemetryMap::fleet_telemetry`],
+//! [`TelemetryMap::fleet_state_from_telemetry`]): the boxed type is unknown. An
 //! `AnyRobot` fleet checks once per call whether every robot is
 //! [`AnyRobot::Unicycle`] (one comparison per robot) and then runs the unicycle's
 //! vectorized kernels ([`crate::unicycle`]), the same code as a `Vec<Unicycle>` and the
@@ -14,21 +15,29 @@
 
 use crate::unicycle::{
     AsUnicycle, Unicycle, fleet_derivative_groups, fleet_linearizing_input_groups,
-    fleet_outputs_groups, fleet_rk4_groups,
+    fleet_outputs_groups, fleet_rk4_groups, fleet_state_from_telemetry_unicycles,
+    fleet_telemetry_unicycles,
 };
 use formation_core::nalgebra::Vector2;
 use formation_core::simd::Isa;
 use formation_core::{
     Command, CommandLimits, Dynamics, Output, OutputLinearization, RobotModel, StateSpace,
     Telemetry, TelemetryMap, fleet_derivative_loop, fleet_linearizing_input_loop,
-    fleet_outputs_loop, fleet_rk4_step_each,
+    fleet_outputs_loop, fleet_rk4_step_each, fleet_state_from_telemetry_loop, fleet_telemetry_loop,
 };
 use formation_core::{dispatch, isa_variants};
+use std::sync::Arc;
 
-/// A robot of any model: the dynamic unicycle (7) by value, any other model boxed.
+/// A robot of any model: the dynamic unicycle (7) shared, any other model boxed.
+///
+/// The unicycle is held by [`Arc`], so that a fleet of robots with the same model (the
+/// common case: n robots of one preset) keeps one copy of its parameters, which the fleet
+/// kernels read for every robot: [`AnyRobot::fleet`] shares them. An `AnyRobot` is two
+/// words, so the fleet's "all unicycles?" check reads 16 bytes per robot, not a whole
+/// model.
 pub enum AnyRobot {
     /// The dynamic unicycle (7).
-    Unicycle(Unicycle),
+    Unicycle(Arc<Unicycle>),
     /// Any other model (a user's own, the kinematic baseline, the omnidirectional robot).
     Other(Box<dyn RobotModel>),
 }
@@ -44,7 +53,7 @@ impl std::fmt::Debug for AnyRobot {
 
 impl From<Unicycle> for AnyRobot {
     fn from(u: Unicycle) -> Self {
-        AnyRobot::Unicycle(u)
+        AnyRobot::Unicycle(Arc::new(u))
     }
 }
 
@@ -58,9 +67,31 @@ impl AnyRobot {
     /// The model, whatever it is.
     pub fn model(&self) -> &(dyn RobotModel + 'static) {
         match self {
-            AnyRobot::Unicycle(u) => u,
+            AnyRobot::Unicycle(u) => u.as_ref(),
             AnyRobot::Other(m) => m.as_ref(),
         }
+    }
+
+    /// A fleet of `robots` in order, each unicycle equal to the one before it (the same
+    /// parameters, limits and name) sharing that one's [`Arc`]: the same robots, with one
+    /// copy of the parameters per run of equal unicycles. O(n) comparisons.
+    pub fn fleet(robots: impl IntoIterator<Item = AnyRobot>) -> Vec<AnyRobot> {
+        let mut out: Vec<AnyRobot> = Vec::new();
+        let mut last: Option<Arc<Unicycle>> = None;
+        for r in robots {
+            let r = match (r, &last) {
+                (AnyRobot::Unicycle(u), Some(prev)) if *u == **prev => {
+                    AnyRobot::Unicycle(Arc::clone(prev))
+                }
+                (AnyRobot::Unicycle(u), _) => {
+                    last = Some(Arc::clone(&u));
+                    AnyRobot::Unicycle(u)
+                }
+                (other, _) => other,
+            };
+            out.push(r);
+        }
+        out
     }
 }
 
@@ -227,5 +258,23 @@ impl TelemetryMap for AnyRobot {
     }
     fn lateral(&self) -> bool {
         forward!(self, m => m.lateral())
+    }
+
+    /// The unicycle's in-place loop when every robot is a unicycle, else the loop.
+    fn fleet_telemetry(robots: &[Self], states: &[f64], out: &mut [Telemetry]) {
+        if all_unicycles(robots) {
+            fleet_telemetry_unicycles(robots.len(), states, out);
+        } else {
+            fleet_telemetry_loop(robots, states, out);
+        }
+    }
+
+    /// The unicycle's loop when every robot is a unicycle, else the loop.
+    fn fleet_state_from_telemetry(robots: &[Self], telemetry: &[Telemetry], out: &mut [f64]) {
+        if all_unicycles(robots) {
+            fleet_state_from_telemetry_unicycles(robots.len(), telemetry, out);
+        } else {
+            fleet_state_from_telemetry_loop(robots, telemetry, out);
+        }
     }
 }

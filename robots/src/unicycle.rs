@@ -164,6 +164,9 @@ pub fn unicycle_telemetry(x: &[f64]) -> Telemetry {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unicycle {
     theta: Theta,
+    /// `[1/θ₁, 1/θ₂, θ₃, θ₄, θ₅, θ₆]`: the coefficients of (7) as every evaluation of
+    /// it uses them (a product by the reciprocal instead of a division per stage).
+    eq7: [f64; 6],
     a: f64,
     limits: CommandLimits,
     name: String,
@@ -185,8 +188,10 @@ impl Unicycle {
             ));
         }
         limits.validate("limits.")?;
+        let [t1, t2, t3, t4, t5, t6] = theta.0;
         Ok(Self {
             theta,
+            eq7: [1.0 / t1, 1.0 / t2, t3, t4, t5, t6],
             a,
             limits,
             name: "unicycle".into(),
@@ -315,7 +320,13 @@ fn uni<U: AsUnicycle>(robots: &[U], i: usize) -> &Unicycle {
 /// As [`uni`].
 #[inline(always)]
 fn group<U: AsUnicycle>(robots: &[U], g: usize) -> [&Unicycle; LANES] {
-    std::array::from_fn(|j| uni(robots, g + j))
+    // a plain loop: `array::from_fn` with a panicking closure was left out of line
+    let r = &robots[g..g + LANES];
+    let mut out = [uni(r, 0); LANES];
+    for (j, o) in out.iter_mut().enumerate().skip(1) {
+        *o = uni(r, j);
+    }
+    out
 }
 
 /// Eq. (7) for one robot with `sin ψ, cos ψ` given (`s`, `c`), forward and angular
@@ -323,15 +334,17 @@ fn group<U: AsUnicycle>(robots: &[U], g: usize) -> [&Unicycle; LANES] {
 /// expression of the model every evaluation uses (per robot, lane-wise, in RK4 stages).
 #[inline(always)]
 fn eq7(r: &Unicycle, s: f64, c: f64, u: f64, w: f64, cmd: Command, d: [f64; 5]) -> [f64; 5] {
-    eq7_with(&r.theta.0, r.a, s, c, u, w, cmd.u_ref, cmd.w_ref, d)
+    eq7_with(&r.eq7, r.a, s, c, u, w, cmd.u_ref, cmd.w_ref, d)
 }
 
-/// [`eq7`] with θ, `a` and the command's `u_ref`, `ω_ref` given as numbers (a group's
-/// columns).
+/// [`eq7`] with the coefficients `p = [1/θ₁, 1/θ₂, θ₃, θ₄, θ₅, θ₆]`, `a` and the
+/// command's `u_ref`, `ω_ref` given as numbers (a group's columns):
+/// `u̇ = (θ₃ω² − θ₄u + u_ref)·(1/θ₁)`, `ω̇ = (−θ₅uω − θ₆ω + ω_ref)·(1/θ₂)`. The
+/// reciprocals are computed once per robot (θ₁, θ₂ > 0), not once per stage.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn eq7_with(
-    th: &[f64; 6],
+    p: &[f64; 6],
     a: f64,
     s: f64,
     c: f64,
@@ -341,21 +354,21 @@ fn eq7_with(
     w_ref: f64,
     d: [f64; 5],
 ) -> [f64; 5] {
-    let [t1, t2, t3, t4, t5, t6] = *th;
+    let [i1, i2, t3, t4, t5, t6] = *p;
     let (hx, hy) = body_to_world(s, c, u, a * w);
     [
         hx + d[0],
         hy + d[1],
         w + d[2],
-        (t3 * w * w - t4 * u + u_ref) / t1 + d[3],
-        (-t5 * u * w - t6 * w + w_ref) / t2 + d[4],
+        (t3 * w * w - t4 * u + u_ref) * i1 + d[3],
+        (-t5 * u * w - t6 * w + w_ref) * i2 + d[4],
     ]
 }
 
-/// θ, `a` and the held command of a group of [`LANES`] robots, as columns (gathered once
-/// per step, not once per stage).
+/// The coefficients of (7) (see [`eq7_with`]), `a` and the held command of a group of
+/// [`LANES`] robots, as columns (gathered once per step, not once per stage).
 struct GroupModel {
-    th: [Lane; 6],
+    p: [Lane; 6],
     a: Lane,
     u_ref: Lane,
     w_ref: Lane,
@@ -364,18 +377,13 @@ struct GroupModel {
 impl GroupModel {
     #[inline(always)]
     fn gather<U: AsUnicycle>(r: &[U], c: &[Command]) -> Self {
-        let mut m = Self {
-            th: [[0.0; LANES]; 6],
-            a: [0.0; LANES],
-            u_ref: [0.0; LANES],
-            w_ref: [0.0; LANES],
-        };
-        (m.th, m.a) = group_parameters(group(r, 0));
-        for j in 0..LANES {
-            m.u_ref[j] = c[j].u_ref;
-            m.w_ref[j] = c[j].w_ref;
+        let r = group(r, 0);
+        Self {
+            p: std::array::from_fn(|k| std::array::from_fn(|j| r[j].eq7[k])),
+            a: std::array::from_fn(|j| r[j].a),
+            u_ref: std::array::from_fn(|j| c[j].u_ref),
+            w_ref: std::array::from_fn(|j| c[j].w_ref),
         }
-        m
     }
 }
 
@@ -478,9 +486,9 @@ fn group_eq7(m: &GroupModel, y: &[Lane; 5], out: &mut [Lane; 5]) -> bool {
     }
     for j in 0..LANES {
         let (s, co) = sin_cos(y[2][j]);
-        let th = std::array::from_fn(|k| m.th[k][j]);
+        let p = std::array::from_fn(|k| m.p[k][j]);
         let d = eq7_with(
-            &th, m.a[j], s, co, y[3][j], y[4][j], m.u_ref[j], m.w_ref[j], [0.0; 5],
+            &p, m.a[j], s, co, y[3][j], y[4][j], m.u_ref[j], m.w_ref[j], [0.0; 5],
         );
         for k in 0..5 {
             out[k][j] = d[k];
@@ -842,6 +850,37 @@ impl TelemetryMap for Unicycle {
 
     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {
         out[..5].copy_from_slice(&[t.x, t.y, t.psi, t.u, t.w]);
+    }
+
+    /// [`fleet_telemetry_unicycles`]: written in place, the same values as the loop.
+    #[inline]
+    fn fleet_telemetry(robots: &[Self], states: &[f64], out: &mut [Telemetry]) {
+        fleet_telemetry_unicycles(robots.len(), states, out);
+    }
+
+    /// [`fleet_state_from_telemetry_unicycles`]: the same values as the loop.
+    #[inline]
+    fn fleet_state_from_telemetry(robots: &[Self], telemetry: &[Telemetry], out: &mut [f64]) {
+        fleet_state_from_telemetry_unicycles(robots.len(), telemetry, out);
+    }
+}
+
+/// The telemetry of `n` unicycles stacked `[x, y, ψ, u, ω]` in `states`, robot by robot
+/// into `out` ([`unicycle_telemetry`], written in place: no per-robot call or copy
+/// through the stack). The parameters play no part. Stops at the shorter slice.
+#[inline]
+pub fn fleet_telemetry_unicycles(n: usize, states: &[f64], out: &mut [Telemetry]) {
+    for (x, tel) in states.chunks_exact(5).zip(out.iter_mut()).take(n) {
+        *tel = unicycle_telemetry(x);
+    }
+}
+
+/// The inverse of [`fleet_telemetry_unicycles`]: `[x, y, ψ, u, ω]` of each of the first
+/// `n` telemetries into the stacked `out`. Stops at the shorter slice.
+#[inline]
+pub fn fleet_state_from_telemetry_unicycles(n: usize, telemetry: &[Telemetry], out: &mut [f64]) {
+    for (t, x) in telemetry.iter().zip(out.chunks_exact_mut(5)).take(n) {
+        x.copy_from_slice(&[t.x, t.y, t.psi, t.u, t.w]);
     }
 }
 

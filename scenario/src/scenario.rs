@@ -418,7 +418,7 @@ impl BuiltRobot {
     /// The model, whatever it is.
     pub fn into_model(self) -> AnyRobot {
         match self {
-            BuiltRobot::Unicycle(r) => AnyRobot::Unicycle(r),
+            BuiltRobot::Unicycle(r) => AnyRobot::from(r),
             BuiltRobot::Other { model, .. } => AnyRobot::Other(model),
         }
     }
@@ -1314,12 +1314,14 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
         &self,
         filter: Option<Box<dyn formation_core::SafetyFilter>>,
     ) -> Result<(BuiltSimulator<F::Map>, Vec<f64>), ParameterError> {
-        let robots = (0..self.robots.len())
-            .map(|i| self.robot(i))
-            .collect::<Result<Vec<_>, _>>()?;
+        let robots = AnyRobot::fleet(
+            (0..self.robots.len())
+                .map(|i| self.robot(i))
+                .collect::<Result<Vec<_>, _>>()?,
+        );
         let x0 = self.initial_state(&robots);
         let plant: Option<Vec<AnyRobot>> = match self.plant_robots()? {
-            Some(p) => Some(p.into_iter().map(AnyRobot::Unicycle).collect()),
+            Some(p) => Some(AnyRobot::fleet(p.into_iter().map(AnyRobot::from))),
             // the kinematic baseline controls the scenario's robots as its plant
             None if self.controller == ControllerKind::Kinematic => Some(robots),
             None => None,
@@ -1367,7 +1369,7 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
     /// # Errors
     /// An invalid robot, or `Kinematic` with a robot that is not a `Unicycle`.
     pub fn controller_robots(&self) -> Result<Vec<AnyRobot>, ParameterError> {
-        (0..self.robots.len())
+        let robots = (0..self.robots.len())
             .map(|i| match self.controller {
                 ControllerKind::Dynamic => self.robot(i),
                 ControllerKind::Kinematic => {
@@ -1375,10 +1377,12 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
                     let u = self.unicycle(i)?;
                     let baseline =
                         Unicycle::new(Theta([t, t, 0.0, 1.0, 0.0, 1.0]), u.a(), *u.limits())?;
-                    Ok(AnyRobot::Unicycle(baseline.named("kinematic")))
+                    Ok(AnyRobot::from(baseline.named("kinematic")))
                 }
             })
-            .collect()
+            .collect::<Result<Vec<_>, _>>()?;
+        // equal unicycles share one copy of their parameters
+        Ok(AnyRobot::fleet(robots))
     }
 
     /// The scenario's centralized controller (31): [`controller_robots`](Self::controller_robots),

@@ -61,6 +61,55 @@ fn fleets_of_different_robots_and_any_robots_equal_the_loops() {
     assert_eq!(check_fleet_methods(&mixed, 40, 5).unwrap(), 40);
 }
 
+/// `AnyRobot::fleet` shares one copy of the parameters per run of equal unicycles and
+/// nothing else: equal neighbours share, a different robot (or a boxed model) starts a
+/// new run, and the shared fleet is the same fleet to every method.
+#[test]
+fn any_robot_fleet_shares_runs_of_equal_unicycles() {
+    use robots::AnyRobot;
+    let p = &presets()[0];
+    let a = p.robot(0.12).unwrap();
+    let b = p.robot(0.15).unwrap();
+    let k = KinematicUnicycle::new(0.12, PIONEER_LIMITS).unwrap();
+    let models = [
+        Some(&a),
+        Some(&a),
+        Some(&a),
+        Some(&b),
+        Some(&a),
+        None,
+        Some(&a),
+    ];
+    let fleet = AnyRobot::fleet(models.iter().map(|m| match m {
+        Some(u) => AnyRobot::from((*u).clone()),
+        None => AnyRobot::Other(Box::new(k.clone())),
+    }));
+    let arc = |i: usize| match &fleet[i] {
+        AnyRobot::Unicycle(u) => std::sync::Arc::clone(u),
+        AnyRobot::Other(_) => panic!("robot {i} is not a unicycle"),
+    };
+    let same = |i: usize, j: usize| std::sync::Arc::ptr_eq(&arc(i), &arc(j));
+    assert!(same(0, 1) && same(1, 2), "a run of equal unicycles shares");
+    assert!(
+        !same(2, 3) && !same(3, 4),
+        "a different robot starts a new run"
+    );
+    assert!(matches!(fleet[5], AnyRobot::Other(_)));
+    assert!(
+        same(4, 6),
+        "the last unicycle's copy is shared across a boxed model"
+    );
+    for (i, m) in models.iter().enumerate() {
+        if let Some(u) = m {
+            assert_eq!(*arc(i), **u, "robot {i} keeps its own model");
+        }
+    }
+    // an all-unicycle shared fleet is the same fleet to the kernels
+    let shared =
+        AnyRobot::fleet((0..19).map(|i| AnyRobot::from(if i % 5 == 4 { &b } else { &a }.clone())));
+    assert_eq!(check_fleet_methods(&shared, 20, 9).unwrap(), 20);
+}
+
 #[test]
 fn fleet_derivative_overrides_equal_the_per_robot_loop() {
     for p in presets() {

@@ -447,7 +447,11 @@ pub fn check_robot<R: RobotModel + ?Sized>(
 /// [`OutputLinearization::fleet_outputs`](crate::OutputLinearization::fleet_outputs)
 /// against [`fleet_outputs_loop`](crate::fleet_outputs_loop) and
 /// [`OutputLinearization::fleet_linearizing_input`](crate::OutputLinearization::fleet_linearizing_input)
-/// against [`fleet_linearizing_input_loop`](crate::fleet_linearizing_input_loop), and
+/// against [`fleet_linearizing_input_loop`](crate::fleet_linearizing_input_loop),
+/// [`TelemetryMap::fleet_telemetry`](crate::TelemetryMap::fleet_telemetry) and
+/// [`TelemetryMap::fleet_state_from_telemetry`](crate::TelemetryMap::fleet_state_from_telemetry)
+/// against [`fleet_telemetry_loop`](crate::fleet_telemetry_loop) and
+/// [`fleet_state_from_telemetry_loop`](crate::fleet_state_from_telemetry_loop), and
 /// [`Dynamics::fleet_rk4_step`](crate::Dynamics::fleet_rk4_step) and each robot's
 /// [`Dynamics::rk4_step_held`](crate::Dynamics::rk4_step_held) against the stacked
 /// [`fleet_rk4_step_stacked`](crate::fleet_rk4_step_stacked) (steps of 0.01, 0.05 and
@@ -570,6 +574,32 @@ pub fn check_fleet_methods<R: RobotModel>(
             &flat(&cmd),
             &flat(&cmd_each),
         )?;
+        // telemetry and back: the fleet's own against the loops
+        let (mut tel, mut tel_each) = (
+            vec![Telemetry::default(); copies],
+            vec![Telemetry::default(); copies],
+        );
+        let call = || Call::new(Method::Telemetry);
+        guard(&call, || R::fleet_telemetry(robots, &states, &mut tel))?;
+        guard(&call, || {
+            crate::fleet_telemetry_loop(robots, &states, &mut tel_each)
+        })?;
+        let flat = |t: &[Telemetry]| -> Vec<f64> {
+            t.iter()
+                .flat_map(|t| [t.x, t.y, t.psi, t.u, t.w, t.v])
+                .collect()
+        };
+        first_difference("fleet_telemetry", &states, &flat(&tel), &flat(&tel_each))?;
+        let call = || Call::new(Method::StateFromTelemetry);
+        // every entry written: both start from values no model would write
+        let (mut back, mut back_each) = (vec![f64::NAN; len], vec![f64::NAN; len]);
+        guard(&call, || {
+            R::fleet_state_from_telemetry(robots, &tel_each, &mut back)
+        })?;
+        guard(&call, || {
+            crate::fleet_state_from_telemetry_loop(robots, &tel_each, &mut back_each)
+        })?;
+        first_difference("fleet_state_from_telemetry", &states, &back, &back_each)?;
     }
     Ok(cases)
 }
