@@ -1,6 +1,7 @@
-//! [`AnyRobot`]: a robot of any model, with the dynamic unicycle (7) unboxed, so that a
-//! scenario's fleet (which may mix models) runs the unicycle's fleet kernels whenever
-//! every robot is a unicycle, and one virtual call per robot otherwise.
+//! [`AnyRobot`]: a robot of any model, with the dynamic unicycle (7) as a known type
+//! (shared by `Arc`), so that a scenario's fleet (which may mix models)
+//! runs the unicycle's fleet kernels whenever every robot is a unicycle, and one virtual
+//! call per robot otherwise.
 //!
 //! A `Vec<Box<dyn RobotModel>>` can only use the per-robot loops of the fleet methods
 //! ([`Dynamics::fleet_derivative`], [`Dynamics::fleet_rk4_step`],
