@@ -242,10 +242,11 @@ impl Dynamics for Unicycle {
     }
 
     /// One RK4 step of the whole fleet, δ = 0, commands held: whole groups of [`LANES`]
-    /// robots with their four stages in vector registers ([`fleet_rk4_groups`], the
-    /// widest instruction set this CPU has), the rest (and a group whose heading at some
-    /// stage is beyond the fast `sin_cos`'s range) robot by robot through
-    /// [`rk4_step_held`](Dynamics::rk4_step_held). Bit for bit the stacked step (tested).
+    /// robots, then the rest in padded groups of half as many, with their four stages in
+    /// vector registers ([`fleet_rk4_groups`], the widest instruction set this CPU has);
+    /// a group whose heading at some stage is beyond the fast `sin_cos`'s range robot by
+    /// robot through [`rk4_step_held`](Dynamics::rk4_step_held). Bit for bit the stacked
+    /// step (tested).
     #[inline]
     fn fleet_rk4_step(
         robots: &[Self],
@@ -367,17 +368,16 @@ fn eq7_with(
 
 /// The coefficients of (7) (see [`eq7_with`]), `a` and the held command of a group of
 /// [`LANES`] robots, as columns (gathered once per step, not once per stage).
-struct GroupModel {
-    p: [Lane; 6],
-    a: Lane,
-    u_ref: Lane,
-    w_ref: Lane,
+struct GroupModel<const W: usize> {
+    p: [[f64; W]; 6],
+    a: [f64; W],
+    u_ref: [f64; W],
+    w_ref: [f64; W],
 }
 
-impl GroupModel {
+impl<const W: usize> GroupModel<W> {
     #[inline(always)]
-    fn gather<U: AsUnicycle>(r: &[U], c: &[Command]) -> Self {
-        let r = group(r, 0);
+    fn gather(r: [&Unicycle; W], c: &[Command; W]) -> Self {
         Self {
             p: std::array::from_fn(|k| std::array::from_fn(|j| r[j].eq7[k])),
             a: std::array::from_fn(|j| r[j].a),
@@ -432,10 +432,12 @@ fn rk4_held(r: &Unicycle, state: &mut [f64], command: Command, h: f64) {
 
 /// One RK4 step (δ = 0, commands held) of a fleet of unicycles stacked `[x, y, ψ, u, ω]`
 /// per robot: each whole group of [`LANES`] robots gathered into columns once, its four
-/// stages evaluated lane-wise (model (7), fast `sin_cos`) and scattered back; a group
-/// whose heading at a stage is `|ψ| ≥ 1e8` rad (or not finite), and the last
-/// `n mod LANES` robots, robot by robot ([`Dynamics::rk4_step_held`]). The same
-/// operations in the same order as the stacked step, so the same bits.
+/// stages evaluated lane-wise (model (7), fast `sin_cos`) and scattered back; the last
+/// `n mod LANES` robots the same way in groups of `LANES / 2` (the last one padded with
+/// copies of its first robot, whose lanes are computed and dropped: a scalar robot costs
+/// about as much as four lanes); a group whose heading at a stage is `|ψ| ≥ 1e8` rad (or
+/// not finite) robot by robot ([`Dynamics::rk4_step_held`]). The same operations in the
+/// same order as the stacked step, so the same bits.
 ///
 /// # Panics
 /// If `states` holds fewer than five values per robot or `commands` fewer than one.
@@ -465,14 +467,45 @@ pub fn fleet_rk4_groups<U: AsUnicycle>(
     for g in (0..whole).step_by(LANES) {
         let x = &mut states[5 * g..5 * (g + LANES)];
         let mut cols: [Lane; 5] = std::array::from_fn(|k| column(x, k));
-        if rk4_lanes(&robots[g..g + LANES], &commands[g..g + LANES], &mut cols, h) {
+        let c = commands[g..g + LANES].try_into().expect("a whole group");
+        if rk4_lanes(group(robots, g), c, &mut cols, h) {
             scatter(&cols, x);
         } else {
             each(states, g..g + LANES);
         }
     }
-    each(states, whole..n);
+    // the last n mod LANES robots: up to HALF of them as one half-width group padded with
+    // copies of its first robot (lanes are independent: a lane's result does not depend
+    // on the others), the rest robot by robot
+    let mut rest = whole;
+    while rest < n {
+        let k = (n - rest).min(HALF);
+        let lane = |j: usize| rest + if j < k { j } else { 0 };
+        let mut r = [uni(robots, rest); HALF];
+        let mut c = [commands[rest]; HALF];
+        let mut cols = [[0.0; HALF]; 5];
+        for j in 0..HALF {
+            r[j] = uni(robots, lane(j));
+            c[j] = commands[lane(j)];
+            for (m, col) in cols.iter_mut().enumerate() {
+                col[j] = states[5 * lane(j) + m];
+            }
+        }
+        if rk4_lanes(r, &c, &mut cols, h) {
+            for j in 0..k {
+                for (m, col) in cols.iter().enumerate() {
+                    states[5 * (rest + j) + m] = col[j];
+                }
+            }
+        } else {
+            each(states, rest..rest + k);
+        }
+        rest += k;
+    }
 }
+
+/// Robots per half-width group (the remainder of a fleet's groups of [`LANES`]).
+const HALF: usize = LANES / 2;
 
 isa_variants!(fleet_rk4_groups::<Unicycle>, fleet_rk4_avx2, fleet_rk4_avx512,
     (robots: &[Unicycle], states: &mut [f64], commands: &[Command], h: f64));
@@ -480,11 +513,15 @@ isa_variants!(fleet_rk4_groups::<Unicycle>, fleet_rk4_avx2, fleet_rk4_avx512,
 /// `Ẋ` of (7) (δ = 0) of one group of [`LANES`] robots at the columns `y` into `out`;
 /// false (and `out` unspecified) when a heading is beyond the fast `sin_cos`'s range.
 #[inline(always)]
-fn group_eq7(m: &GroupModel, y: &[Lane; 5], out: &mut [Lane; 5]) -> bool {
+fn group_eq7<const W: usize>(
+    m: &GroupModel<W>,
+    y: &[[f64; W]; 5],
+    out: &mut [[f64; W]; 5],
+) -> bool {
     if !y[2].iter().all(|p| p.abs() < 1e8) {
         return false;
     }
-    for j in 0..LANES {
+    for j in 0..W {
         let (s, co) = sin_cos(y[2][j]);
         let p = std::array::from_fn(|k| m.p[k][j]);
         let d = eq7_with(
@@ -499,9 +536,14 @@ fn group_eq7(m: &GroupModel, y: &[Lane; 5], out: &mut [Lane; 5]) -> bool {
 
 /// `x0 + step · k`, column by column.
 #[inline(always)]
-fn group_stage(x0: &[Lane; 5], k: &[Lane; 5], step: f64, out: &mut [Lane; 5]) {
+fn group_stage<const W: usize>(
+    x0: &[[f64; W]; 5],
+    k: &[[f64; W]; 5],
+    step: f64,
+    out: &mut [[f64; W]; 5],
+) {
     for i in 0..5 {
-        for j in 0..LANES {
+        for j in 0..W {
             out[i][j] = x0[i][j] + step * k[i][j];
         }
     }
@@ -511,9 +553,14 @@ fn group_stage(x0: &[Lane; 5], k: &[Lane; 5], step: f64, out: &mut [Lane; 5]) {
 /// place); false, with `x` unchanged, when a stage's heading leaves the fast
 /// `sin_cos`'s range.
 #[inline(always)]
-fn rk4_lanes<U: AsUnicycle>(r: &[U], c: &[Command], x: &mut [Lane; 5], h: f64) -> bool {
+fn rk4_lanes<const W: usize>(
+    r: [&Unicycle; W],
+    c: &[Command; W],
+    x: &mut [[f64; W]; 5],
+    h: f64,
+) -> bool {
     let m = &GroupModel::gather(r, c);
-    let z: [Lane; 5] = [[0.0; LANES]; 5];
+    let z: [[f64; W]; 5] = [[0.0; W]; 5];
     let (mut k1, mut k2, mut k3, mut k4, mut y) = (z, z, z, z, z);
     let half = 0.5 * h;
     let ok = group_eq7(m, x, &mut k1)
@@ -532,7 +579,7 @@ fn rk4_lanes<U: AsUnicycle>(r: &[U], c: &[Command], x: &mut [Lane; 5], h: f64) -
     if ok {
         let w = h / 6.0;
         for i in 0..5 {
-            for j in 0..LANES {
+            for j in 0..W {
                 x[i][j] += w * (k1[i][j] + 2.0 * (k2[i][j] + k3[i][j]) + k4[i][j]);
             }
         }

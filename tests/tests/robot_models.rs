@@ -110,6 +110,21 @@ fn any_robot_fleet_shares_runs_of_equal_unicycles() {
     assert_eq!(check_fleet_methods(&shared, 20, 9).unwrap(), 20);
 }
 
+/// Fleets of every remainder size: the unicycle's RK4 takes the last `n mod 8` robots in
+/// padded half-width groups (1 to 4 robots, or 4 and 1 to 3), which must equal the
+/// stacked step like the whole groups do.
+#[test]
+fn fleet_methods_hold_for_every_remainder_of_the_groups() {
+    let r = presets()[0].robot(0.12).unwrap();
+    for copies in (1..=15).chain([21, 23]) {
+        assert_eq!(
+            check_fleet_derivative(&r, copies, 12, 11).unwrap(),
+            12,
+            "{copies} robots"
+        );
+    }
+}
+
 #[test]
 fn fleet_derivative_overrides_equal_the_per_robot_loop() {
     for p in presets() {
