@@ -134,6 +134,18 @@ pub trait FormationMap: Send + Sync {
     /// φ₁⁻¹ (28): `z` (length `2n`) to `xi` (length `2n`, metres).
     fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError>;
 
+    /// Whether `z` (length `2n`) is in the domain of φ₁⁻¹ (28): `Ok` exactly when
+    /// [`inverse`](Self::inverse) succeeds on it, else the same error. `xi` (length `2n`)
+    /// is scratch and may be written. A scenario checks its desired trajectory with it at
+    /// every control period before a run.
+    ///
+    /// Default: `inverse` itself. Override it where the domain is cheaper to test than the
+    /// map is to evaluate (the chain and the leader formation test finiteness and positive
+    /// distances, without the trigonometry of their inverse).
+    fn check_inverse(&self, z: &[f64], xi: &mut [f64]) -> Result<(), FormationError> {
+        self.inverse(z, xi)
+    }
+
     /// Dimension `m = 2n` of `ξ` and `z¹`.
     fn dim(&self) -> usize {
         2 * self.robot_count()

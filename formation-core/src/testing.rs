@@ -252,6 +252,10 @@ pub fn check_point<F: FormationMap>(
     fresh(&mut xi2);
     fallible(&call, || map.inverse(&z1, &mut xi2))?;
     written(&call, "ξ", &xi2)?;
+    // the domain test agrees: z¹ = φ₁(ξ) is in the inverse's domain
+    let call = || Call::new(Method::CheckInverse).arg("z¹", &z1);
+    let mut scratch = vec![0.0; m];
+    fallible(&call, || map.check_inverse(&z1, &mut scratch))?;
     for k in 0..m {
         if !close(xi[k], xi2[k], tol.round_trip, xi[k].abs()) {
             return Err(mismatch(Check::RoundTripXi, k, None, xi2[k], xi[k]));
@@ -707,6 +711,9 @@ fn rejects_inverse<F: FormationMap>(map: &F, z: &[f64]) -> Result<(), Conformanc
     let mut out = vec![0.0; m];
     let call = || Call::new(Method::Inverse).arg("z¹", z);
     let result = guard(&call, || map.inverse(z, &mut out));
+    rejected(&call, result, &out)?;
+    let call = || Call::new(Method::CheckInverse).arg("z¹", z);
+    let result = guard(&call, || map.check_inverse(z, &mut out));
     rejected(&call, result, &out)?;
     let v = vec![0.1; z.len()];
     let call = || Call::new(Method::JbarMul).arg("z¹", z).arg("r", &v);

@@ -110,6 +110,9 @@ impl FormationMap for AnyFormation {
     fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
         dispatch!(self, f => f.inverse(z, xi))
     }
+    fn check_inverse(&self, z: &[f64], xi: &mut [f64]) -> Result<(), FormationError> {
+        dispatch!(self, f => f.check_inverse(z, xi))
+    }
     fn state(
         &self,
         xi: &[f64],

@@ -74,6 +74,11 @@ macro_rules! link_formation {
             fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
                 links::inverse($top, self.n, z, xi)
             }
+            /// The domain of the inverse without evaluating it: `z` finite, every link
+            /// distance > 0, `xi` of length `2n` (the checks of `inverse`, in its order).
+            fn check_inverse(&self, z: &[f64], xi: &mut [f64]) -> Result<(), FormationError> {
+                links::check_inverse(self.n, z, xi)
+            }
             /// Hand-written, O(n): `ḋ = (Δx Δẋ + Δy Δẏ)/d`, `θ̇ = (Δx Δẏ − Δy Δẋ)/d²` per link.
             fn state(
                 &self,

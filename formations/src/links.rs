@@ -164,6 +164,12 @@ pub(crate) fn check_inverse_domain<T: Real>(n: usize, z: &[T]) -> Result<(), For
     Ok(())
 }
 
+/// The checks of [`inverse`] alone, in its order: `Ok` exactly when it succeeds.
+pub(crate) fn check_inverse(n: usize, z: &[f64], xi: &[f64]) -> Result<(), FormationError> {
+    check_inverse_domain(n, z)?;
+    FormationError::check_len("ξ", 2 * n, xi.len())
+}
+
 /// φ₁⁻¹: `h_j = h_p − d_j (cos θ_j, sin θ_j)`.
 pub(crate) fn inverse<T: Real>(
     top: Topology,
@@ -551,6 +557,42 @@ mod tests {
 
     fn bits(v: &[f64]) -> Vec<u64> {
         v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// `check_inverse` accepts exactly what `inverse` accepts and refuses the rest with
+    /// the same error: valid states, a zero or negative distance, NaN and infinite
+    /// entries, a short `ξ`.
+    #[test]
+    fn check_inverse_agrees_with_inverse() {
+        for top in [Topology::Chain, Topology::Star] {
+            for n in [2, 5, 12] {
+                for case in 0..30u64 {
+                    let m = 2 * n;
+                    let c = case + 100 * n as u64;
+                    let mut z: Vec<f64> = (0..m).map(|k| draw(c, k as u64, 4.0)).collect();
+                    for j in 1..n {
+                        z[2 * j] = z[2 * j].abs() + 0.1;
+                    }
+                    let k = (case as usize * 7) % m;
+                    match case % 6 {
+                        1 => z[2 * (1 + case as usize % (n - 1))] = 0.0,
+                        2 => z[2 * (1 + case as usize % (n - 1))] = -0.5,
+                        3 => z[k] = f64::NAN,
+                        4 => z[k] = f64::INFINITY,
+                        _ => {}
+                    }
+                    let len = if case % 6 == 5 { m - 1 } else { m };
+                    let (a, mut b) = (vec![0.0; len], vec![0.0; len]);
+                    let got = check_inverse(n, &z, &a);
+                    let want = inverse(top, n, &z, &mut b);
+                    assert_eq!(
+                        format!("{got:?}"),
+                        format!("{want:?}"),
+                        "{top:?} n = {n} case {case}"
+                    );
+                }
+            }
+        }
     }
 
     /// The lane-wise links equal the checked link-by-link path bit for bit, inside the

@@ -294,6 +294,9 @@ impl<B: FormationMap, U: FormationMap> FormationMap for PluginMap<B, U> {
     fn inverse<T: Real>(&self, z: &[T], xi: &mut [T]) -> Result<(), FormationError> {
         dispatch!(self, f => f.inverse(z, xi))
     }
+    fn check_inverse(&self, z: &[f64], xi: &mut [f64]) -> Result<(), FormationError> {
+        dispatch!(self, f => f.check_inverse(z, xi))
+    }
     fn dim(&self) -> usize {
         dispatch!(self, f => f.dim())
     }

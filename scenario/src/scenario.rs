@@ -1130,7 +1130,7 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
                     ));
                 }
             }
-            if let Err(e) = map.inverse(&z1, &mut xi) {
+            if let Err(e) = map.check_inverse(&z1, &mut xi) {
                 return Err(ParameterError::new(
                     "desired",
                     format!("z1_d(t = {} s) = {z1:?}", Seconds(t)),

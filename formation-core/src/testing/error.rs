@@ -23,6 +23,9 @@ pub enum Method {
     Forward,
     /// [`FormationMap::inverse`](crate::FormationMap::inverse), φ₁⁻¹ (28).
     Inverse,
+    /// [`FormationMap::check_inverse`](crate::FormationMap::check_inverse): the domain
+    /// of φ₁⁻¹.
+    CheckInverse,
     /// [`FormationMap::state`](crate::FormationMap::state): `z¹`, `z² = J ξ̇`.
     State,
     /// [`FormationMap::jbar_mul`](crate::FormationMap::jbar_mul): `J̄ r` (28).
@@ -64,6 +67,7 @@ impl Method {
             Method::Components => "components",
             Method::Forward => "forward",
             Method::Inverse => "inverse",
+            Method::CheckInverse => "check_inverse",
             Method::State => "state",
             Method::JbarMul => "jbar_mul",
             Method::JbarDotZ2 => "jbar_dot_z2",
