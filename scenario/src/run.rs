@@ -133,6 +133,8 @@ pub struct Recorder {
     desired: Option<DesiredPoints>,
     path: PathBuf,
     components: Vec<Component>,
+    /// Whether component k is an angle (its error is wrapped), from `components`.
+    angles: Vec<bool>,
     settle: f64,
     /// Last time, final errors, max |error| after settle.
     last_t: f64,
@@ -271,6 +273,7 @@ impl Recorder {
             csv,
             desired,
             path,
+            angles: components.iter().map(|c| c.kind.is_angle()).collect(),
             components,
             settle,
             last_t: 0.0,
@@ -434,28 +437,39 @@ impl Observer for Recorder {
         self.judged += usize::from(after);
         let dt = self.prev.map(|t0| s.t - t0);
         let mut norm2 = 0.0;
-        for k in 0..self.components.len() {
-            let mut e = s.z1_desired[k] - s.z1[k];
-            if self.components[k].kind.is_angle() {
+        let m = self.components.len();
+        // one zipped pass per component (no bounds checks, the angle mask precomputed)
+        let rows = (self.final_err.iter_mut().zip(&mut self.prev_abs))
+            .zip(self.max_after.iter_mut().zip(&mut self.indices))
+            .zip(self.angles.iter().zip(&s.z1_desired[..m]))
+            .zip(
+                s.z1[..m]
+                    .iter()
+                    .zip(s.z2_desired[..m].iter().zip(&s.z2[..m])),
+            );
+        for ((((final_err, prev_abs), (max_after, acc)), (&angle, &z1d)), (&z1, (&z2d, &z2))) in
+            rows
+        {
+            let mut e = z1d - z1;
+            if angle {
                 e = formation_core::wrap_to_pi(e);
             }
-            self.final_err[k] = e;
+            *final_err = e;
             // A NaN error is kept (f64::max would drop it), so it is never "within".
             if after {
-                self.max_after[k] = nan_max(self.max_after[k], e.abs());
+                *max_after = nan_max(*max_after, e.abs());
             }
-            let e2 = s.z2_desired[k] - s.z2[k];
+            let e2 = z2d - z2;
             norm2 += e * e + e2 * e2;
             let a = e.abs();
             if let (Some(dt), Some(t0)) = (dt, self.prev) {
-                let a0 = self.prev_abs[k];
-                let acc = &mut self.indices[k];
+                let a0 = *prev_abs;
                 acc[0] += 0.5 * dt * (a0 + a);
                 acc[1] += 0.5 * dt * (t0 * a0 + s.t * a);
                 acc[2] += 0.5 * dt * (a0 * a0 + a * a);
                 acc[3] += 0.5 * dt * (t0 * a0 * a0 + s.t * a * a);
             }
-            self.prev_abs[k] = a;
+            *prev_abs = a;
         }
         let norm = norm2.sqrt();
         self.final_norm = norm;
