@@ -156,11 +156,10 @@ impl DesiredTrajectory for PerComponent {
     }
 
     fn sample(&self, t: f64, z1: &mut [f64], z2: &mut [f64], z2_dot: &mut [f64]) {
-        for (k, p) in self.0.iter().enumerate() {
-            let [v, d, dd] = p.derivatives(t);
-            z1[k] = v;
-            z2[k] = d;
-            z2_dot[k] = dd;
+        let n = self.0.len();
+        let out = z1[..n].iter_mut().zip(&mut z2[..n]).zip(&mut z2_dot[..n]);
+        for (p, ((v, d), dd)) in self.0.iter().zip(out) {
+            [*v, *d, *dd] = p.derivatives(t);
         }
     }
 }
