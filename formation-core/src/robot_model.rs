@@ -60,6 +60,7 @@
 use crate::error::ParameterError;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
+use std::ops::Range;
 
 /// The velocity references sent to a robot's own low-level controller.
 ///
@@ -411,15 +412,23 @@ pub fn fleet_rk4_step_each<R: Dynamics>(
     h: f64,
     scratch: &mut [f64],
 ) {
-    let mut at = 0;
-    for (r, &c) in robots.iter().zip(commands) {
-        let rg = at..at + r.state_dim();
-        let Some(s) = states.get_mut(rg.clone()) else {
+    for ((r, rg), &c) in state_ranges(robots).zip(commands) {
+        let Some(s) = states.get_mut(rg) else {
             return;
         };
         r.rk4_step_held(s, c, h, scratch);
-        at = rg.end;
     }
+}
+
+/// Each robot of `robots` with its range in the fleet's stacked vectors (robot `i`'s is
+/// the `i`-th run of [`state_dim`](StateSpace::state_dim) entries): the offsets of the
+/// per-robot loops, one `state_dim` call per robot.
+fn state_ranges<R: StateSpace>(robots: &[R]) -> impl Iterator<Item = (&R, Range<usize>)> {
+    robots.iter().scan(0, |at, r| {
+        let rg = *at..*at + r.state_dim();
+        *at = rg.end;
+        Some((r, rg))
+    })
 }
 
 /// The default and reference of [`Dynamics::fleet_rk4_step`]: one
@@ -449,17 +458,14 @@ pub fn fleet_derivative_loop<R: Dynamics>(
     delta: &[f64],
     out: &mut [f64],
 ) {
-    let mut at = 0;
-    for (r, &c) in robots.iter().zip(commands) {
-        let rg = at..at + r.state_dim();
+    for ((r, rg), &c) in state_ranges(robots).zip(commands) {
         let (Some(s), Some(d)) = (states.get(rg.clone()), delta.get(rg.clone())) else {
             return;
         };
-        let Some(o) = out.get_mut(rg.clone()) else {
+        let Some(o) = out.get_mut(rg) else {
             return;
         };
         r.derivative(s, c, d, o);
-        at = rg.end;
     }
 }
 
@@ -534,16 +540,14 @@ pub fn fleet_outputs_loop<R: OutputLinearization>(
     xi: &mut [f64],
     xi_dot: &mut [f64],
 ) {
-    let mut at = 0;
     let rows = xi.chunks_exact_mut(2).zip(xi_dot.chunks_exact_mut(2));
-    for (r, (h, h_dot)) in robots.iter().zip(rows) {
-        let Some(s) = states.get(at..at + r.state_dim()) else {
+    for ((r, rg), (h, h_dot)) in state_ranges(robots).zip(rows) {
+        let Some(s) = states.get(rg) else {
             return;
         };
         let o = r.output(s);
         h.copy_from_slice(&[o.h.x, o.h.y]);
         h_dot.copy_from_slice(&[o.h_dot.x, o.h_dot.y]);
-        at += r.state_dim();
     }
 }
 
@@ -556,13 +560,11 @@ pub fn fleet_linearizing_input_loop<R: OutputLinearization>(
     mu: &[f64],
     out: &mut [Command],
 ) {
-    let mut at = 0;
-    for ((r, ups), c) in robots.iter().zip(mu.chunks_exact(2)).zip(out.iter_mut()) {
-        let Some(s) = states.get(at..at + r.state_dim()) else {
+    for (((r, rg), ups), c) in state_ranges(robots).zip(mu.chunks_exact(2)).zip(out) {
+        let Some(s) = states.get(rg) else {
             return;
         };
         *c = r.linearizing_input(s, Vector2::new(ups[0], ups[1]));
-        at += r.state_dim();
     }
 }
 
@@ -633,13 +635,11 @@ pub trait TelemetryMap: StateSpace {
 /// [`telemetry`](TelemetryMap::telemetry) call per robot. Public so that an override can
 /// fall back on it and a test compare with it.
 pub fn fleet_telemetry_loop<R: TelemetryMap>(robots: &[R], states: &[f64], out: &mut [Telemetry]) {
-    let mut at = 0;
-    for (r, tel) in robots.iter().zip(out.iter_mut()) {
-        let Some(s) = states.get(at..at + r.state_dim()) else {
+    for ((r, rg), tel) in state_ranges(robots).zip(out) {
+        let Some(s) = states.get(rg) else {
             return;
         };
         *tel = r.telemetry(s);
-        at += s.len();
     }
 }
 
@@ -651,13 +651,11 @@ pub fn fleet_state_from_telemetry_loop<R: TelemetryMap>(
     telemetry: &[Telemetry],
     out: &mut [f64],
 ) {
-    let mut at = 0;
-    for (r, tel) in robots.iter().zip(telemetry) {
-        let Some(s) = out.get_mut(at..at + r.state_dim()) else {
+    for ((r, rg), tel) in state_ranges(robots).zip(telemetry) {
+        let Some(s) = out.get_mut(rg) else {
             return;
         };
         r.state_from_telemetry(tel, s);
-        at += r.state_dim();
     }
 }
 

@@ -30,7 +30,9 @@
 //! outward is set to 0 (a saturated integrator; an integrator step that crosses the bound
 //! overshoots it by at most |rate|·dt). Inside the speed bounds the linearization is exact.
 
-use crate::unicycle::{body_to_world, point_accelerations, point_output, unicycle_telemetry};
+use crate::unicycle::{
+    body_to_world, point_accelerations, point_output, unicycle_state_of, unicycle_telemetry,
+};
 use formation_core::error::require_finite;
 use formation_core::fastmath::sin_cos_any;
 use formation_core::nalgebra::Vector2;
@@ -157,6 +159,6 @@ impl TelemetryMap for KinematicUnicycle {
     }
 
     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {
-        out[..5].copy_from_slice(&[t.x, t.y, t.psi, t.u, t.w]);
+        out[..5].copy_from_slice(&unicycle_state_of(t));
     }
 }

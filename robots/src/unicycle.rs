@@ -474,9 +474,9 @@ pub fn fleet_rk4_groups<U: AsUnicycle>(
             each(states, g..g + LANES);
         }
     }
-    // the last n mod LANES robots: up to HALF of them as one half-width group padded with
-    // copies of its first robot (lanes are independent: a lane's result does not depend
-    // on the others), the rest robot by robot
+    // the last n mod LANES robots in half-width groups, the last one padded with copies of
+    // its first robot (lanes are independent: a lane's result does not depend on the
+    // others) whose lanes are dropped
     let mut rest = whole;
     while rest < n {
         let k = (n - rest).min(HALF);
@@ -492,11 +492,7 @@ pub fn fleet_rk4_groups<U: AsUnicycle>(
             }
         }
         if rk4_lanes(r, &c, &mut cols, h) {
-            for j in 0..k {
-                for (m, col) in cols.iter().enumerate() {
-                    states[5 * (rest + j) + m] = col[j];
-                }
-            }
+            scatter(&cols, &mut states[5 * rest..5 * (rest + k)]);
         } else {
             each(states, rest..rest + k);
         }
@@ -715,13 +711,14 @@ fn column(x: &[f64], k: usize) -> Lane {
     std::array::from_fn(|j| x[5 * j + k])
 }
 
-/// The inverse of [`column`] for all five entries: the columns `cols` into the stacked
-/// `x` of [`LANES`] robots.
+/// The inverse of [`column`] for all five entries: the columns `cols` of a group of `W`
+/// robots into the stacked `x` of its first `x.len() / 5` (at most `W`; a padded group's
+/// extra lanes are dropped).
 #[inline(always)]
-fn scatter(cols: &[Lane; 5], x: &mut [f64]) {
-    for j in 0..LANES {
+fn scatter<const W: usize>(cols: &[[f64; W]; 5], x: &mut [f64]) {
+    for (j, robot) in x.chunks_exact_mut(5).take(W).enumerate() {
         for (k, col) in cols.iter().enumerate() {
-            x[5 * j + k] = col[j];
+            robot[k] = col[j];
         }
     }
 }
@@ -896,7 +893,7 @@ impl TelemetryMap for Unicycle {
     }
 
     fn state_from_telemetry(&self, t: &Telemetry, out: &mut [f64]) {
-        out[..5].copy_from_slice(&[t.x, t.y, t.psi, t.u, t.w]);
+        out[..5].copy_from_slice(&unicycle_state_of(t));
     }
 
     /// [`fleet_telemetry_unicycles`]: written in place, the same values as the loop.
@@ -927,8 +924,15 @@ pub fn fleet_telemetry_unicycles(n: usize, states: &[f64], out: &mut [Telemetry]
 #[inline]
 pub fn fleet_state_from_telemetry_unicycles(n: usize, telemetry: &[Telemetry], out: &mut [f64]) {
     for (t, x) in telemetry.iter().zip(out.chunks_exact_mut(5)).take(n) {
-        x.copy_from_slice(&[t.x, t.y, t.psi, t.u, t.w]);
+        x.copy_from_slice(&unicycle_state_of(t));
     }
+}
+
+/// The unicycle state `[x, y, ψ, u, ω]` of a telemetry (the inverse of
+/// [`unicycle_telemetry`]; `v` is not part of the model).
+#[inline]
+pub(crate) fn unicycle_state_of(t: &Telemetry) -> [f64; 5] {
+    [t.x, t.y, t.psi, t.u, t.w]
 }
 
 #[cfg(test)]
