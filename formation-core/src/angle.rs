@@ -18,6 +18,15 @@ pub fn wrap_to_pi(a: f64) -> f64 {
     if r <= -PI { r + TAU } else { r }
 }
 
+/// One component of the formation error `z̃¹ = z¹_d − z¹` of (31): `desired − actual`,
+/// wrapped into `(−π, π]` ([`wrap_to_pi`]) when the component is an angle (radians), as
+/// is in the component's unit (m) otherwise. NaN stays NaN.
+#[inline]
+pub fn component_error(angle: bool, desired: f64, actual: f64) -> f64 {
+    let e = desired - actual;
+    if angle { wrap_to_pi(e) } else { e }
+}
+
 /// The branch `f_ζ` of eq. (40): the angle of the vector `(x, y)` in `[ζ, ζ + 2π)`.
 ///
 /// Units: radians. Singular set: `(x, y) = (0, 0)`, where the angle is undefined (the

@@ -321,12 +321,26 @@ impl ControlLoopError {
     }
 }
 
+/// A measurement's fields, in the order of their names in [`TELEMETRY_FIELDS`].
+#[inline]
+fn telemetry_values(s: &Telemetry) -> [f64; 6] {
+    [s.x, s.y, s.psi, s.u, s.w, s.v]
+}
+const TELEMETRY_FIELDS: [&str; 6] = ["x", "y", "psi", "u", "w", "v"];
+
+/// A command's fields, in the order of their names in [`COMMAND_FIELDS`].
+#[inline]
+fn command_values(c: &Command) -> [f64; 3] {
+    [c.u_ref, c.w_ref, c.v_ref]
+}
+const COMMAND_FIELDS: [&str; 3] = ["u_ref", "w_ref", "v_ref"];
+
 /// `Err(NonFiniteCommand)` for the first non-finite component of the commands (one per
 /// robot, in order): one pass for the common case, [`check_command`] then names the
 /// robot and field.
 #[inline]
 fn check_commands(t: f64, commands: &[Command]) -> Result<(), ControlLoopError> {
-    if crate::error::all_fields_finite(commands, |c| [c.u_ref, c.w_ref, c.v_ref]) {
+    if crate::error::all_fields_finite(commands, command_values) {
         return Ok(());
     }
     for (i, c) in commands.iter().enumerate() {
@@ -338,7 +352,7 @@ fn check_commands(t: f64, commands: &[Command]) -> Result<(), ControlLoopError> 
 /// `Err(NonFiniteCommand)` for the first non-finite component of robot `index`'s command.
 #[cold]
 fn check_command(index: usize, t: f64, c: &Command) -> Result<(), ControlLoopError> {
-    for (field, value) in [("u_ref", c.u_ref), ("w_ref", c.w_ref), ("v_ref", c.v_ref)] {
+    for (field, value) in COMMAND_FIELDS.into_iter().zip(command_values(c)) {
         if !value.is_finite() {
             return Err(ControlLoopError::NonFiniteCommand {
                 index,
@@ -566,8 +580,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// stacked measured states.
     fn load(&mut self, index: usize, state: &Telemetry) -> Result<(), ControlLoopError> {
         // one test for the common case; the loop of non_finite names the field
-        let Telemetry { x, y, psi, u, w, v } = *state;
-        if !crate::error::all_finite(&[x, y, psi, u, w, v]) {
+        if !crate::error::all_finite(&telemetry_values(state)) {
             self.non_finite(index, state)?;
         }
         let fleet = self.controller.fleet();
@@ -581,8 +594,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// ([`fleet_state_from_telemetry`](crate::TelemetryMap::fleet_state_from_telemetry)).
     /// The error names the first robot and field that is not finite.
     fn load_all(&mut self, telemetry: &[Telemetry]) -> Result<(), ControlLoopError> {
-        let fields = |s: &Telemetry| [s.x, s.y, s.psi, s.u, s.w, s.v];
-        if !crate::error::all_fields_finite(telemetry, fields) {
+        if !crate::error::all_fields_finite(telemetry, telemetry_values) {
             for (index, state) in telemetry.iter().enumerate() {
                 self.non_finite(index, state)?;
             }
@@ -598,14 +610,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// The error naming robot `index`'s first measured field that is not finite.
     #[cold]
     fn non_finite(&self, index: usize, state: &Telemetry) -> Result<(), ControlLoopError> {
-        for (field, value) in [
-            ("x", state.x),
-            ("y", state.y),
-            ("psi", state.psi),
-            ("u", state.u),
-            ("w", state.w),
-            ("v", state.v),
-        ] {
+        for (field, value) in TELEMETRY_FIELDS.into_iter().zip(telemetry_values(state)) {
             if !value.is_finite() {
                 return Err(ControlLoopError::NonFinite {
                     index,

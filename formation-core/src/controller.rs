@@ -16,7 +16,7 @@
 //! The controller measures what a real system measures, the robots' states; it forms
 //! `z¹ = φ₁(ξ)` and `z² = J(ξ)ξ̇` (Remark 2, eq. 38) and never inverts a matrix.
 
-use crate::angle::wrap_to_pi;
+use crate::angle::component_error;
 use crate::error::{FormationError, ParameterError, StepError};
 use crate::formation_map::{Component, FormationMap, Workspace};
 use crate::robot_model::{Command, RobotModel};
@@ -130,13 +130,6 @@ impl Gains {
             }
         }
     }
-}
-
-/// `desired − actual`, wrapped into `(−π, π]` for an angle component.
-#[inline]
-fn component_error(angle: bool, desired: f64, actual: f64) -> f64 {
-    let e = desired - actual;
-    if angle { wrap_to_pi(e) } else { e }
 }
 
 /// The formation-level controller (31): from `(ξ, ξ̇)` and the desired sample to the

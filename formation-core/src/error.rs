@@ -401,31 +401,19 @@ impl LoadError {
     }
 }
 
-/// Whether every value of `v` is finite, without a branch per value: `x − x` is 0 for a
-/// finite `x` and NaN otherwise, summed in [`LANES`](crate::simd::LANES) independent
-/// accumulators (which vectorizes). For the hot paths' common case; the slower
-/// per-value checks then name the first bad value.
+/// Whether every value of `v` is finite, without a branch per value: [`all_fields_finite`]
+/// over groups of [`LANES`](crate::simd::LANES) values (independent accumulators, which
+/// vectorizes), then the rest. For the hot paths' common case; the slower per-value
+/// checks then name the first bad value.
 #[inline]
-#[allow(clippy::eq_op)] // x − x is the test, not a slip
 pub fn all_finite(v: &[f64]) -> bool {
-    use crate::simd::LANES;
-    let mut acc = [0.0; LANES];
-    let chunks = v.chunks_exact(LANES);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for (a, &x) in acc.iter_mut().zip(c) {
-            *a += x - x;
-        }
-    }
-    for (a, &x) in acc.iter_mut().zip(rest) {
-        *a += x - x;
-    }
-    acc.iter().all(|&a| a == 0.0)
+    let (groups, rest) = v.as_chunks::<{ crate::simd::LANES }>();
+    all_fields_finite(groups, |g| *g) && all_fields_finite(rest, |&x| [x])
 }
 
-/// Whether every value of `fields(item)` of every item is finite: [`all_finite`] over
-/// records (each measurement's or command's fields), one accumulator per field, without
-/// a branch per value.
+/// Whether every value of `fields(item)` of every item is finite, without a branch per
+/// value: `x − x` is 0 for a finite `x` and NaN otherwise, summed in one accumulator per
+/// field (each measurement's or command's fields; a group of values for [`all_finite`]).
 #[inline]
 #[allow(clippy::eq_op)] // x − x is the test, not a slip
 pub fn all_fields_finite<T, const K: usize>(items: &[T], fields: impl Fn(&T) -> [f64; K]) -> bool {

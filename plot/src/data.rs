@@ -5,7 +5,7 @@
 //! formation's type.
 
 use super::PlotError;
-use formation_core::wrap_to_pi;
+use formation_core::component_error;
 pub use formation_scenario::setup::{RobotSetup, RunSetup};
 use serde::Deserialize;
 use std::collections::HashMap;
@@ -318,7 +318,7 @@ impl RunInfo {
         s.z_des
             .iter()
             .zip(&s.z)
-            .map(|(d, z)| if angle { wrap_to_pi(d - z) } else { d - z })
+            .map(|(&d, &z)| component_error(angle, d, z))
             .collect()
     }
 }

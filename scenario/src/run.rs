@@ -450,10 +450,7 @@ impl Observer for Recorder {
         for ((((final_err, prev_abs), (max_after, acc)), (&angle, &z1d)), (&z1, (&z2d, &z2))) in
             rows
         {
-            let mut e = z1d - z1;
-            if angle {
-                e = formation_core::wrap_to_pi(e);
-            }
+            let e = formation_core::component_error(angle, z1d, z1);
             *final_err = e;
             // A NaN error is kept (f64::max would drop it), so it is never "within".
             if after {
