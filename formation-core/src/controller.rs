@@ -220,6 +220,29 @@ impl<F: FormationMap> FormationController<F> {
     pub fn compute(&mut self, xi: &[f64], xi_dot: &[f64]) -> Result<&[f64], FormationError> {
         self.map
             .state(xi, xi_dot, &mut self.z1, &mut self.z2, &mut self.ws)?;
+        self.feedback();
+        self.map
+            .acceleration(&self.z1, &self.z2, &self.r, &mut self.mu, &mut self.ws)?;
+        Ok(&self.mu)
+    }
+
+    /// The feedback of (31), `r = ż²_d + K2 z̃² + K1 z̃¹` (units of z̈¹), with
+    /// `z̃¹ = z¹_d − z¹` wrapped for angles and `z̃² = z²_d − z²`, from the state and the
+    /// desired sample in place. Diagonal gains take one pass over the components (each
+    /// `r_k = (ż²_d,k + K2_k z̃²_k) + K1_k z̃¹_k`); full gains two matrix products. Both
+    /// are the same operations in the same order, so the same bits.
+    fn feedback(&mut self) {
+        if let (Gains::Diagonal(k1), Gains::Diagonal(k2)) = (&self.k1, &self.k2) {
+            let m = self.r.len();
+            let (z1, z1d, angles) = (&self.z1[..m], &self.z1d[..m], &self.angles[..m]);
+            let (z2, z2d, z2d_dot) = (&self.z2[..m], &self.z2d[..m], &self.z2d_dot[..m]);
+            let (k1, k2) = (&k1[..m], &k2[..m]);
+            for (k, r) in self.r.iter_mut().enumerate() {
+                let e1 = component_error(angles[k], z1d[k], z1[k]);
+                *r = (z2d_dot[k] + k2[k] * (z2d[k] - z2[k])) + k1[k] * e1;
+            }
+            return;
+        }
         for (((e, &angle), &d), &z) in self
             .e1
             .iter_mut()
@@ -231,15 +254,12 @@ impl<F: FormationMap> FormationController<F> {
         }
         // r starts as ż²_d + K2 z̃²; K1 z̃¹ is added below
         self.r.copy_from_slice(&self.z2d_dot);
-        // reuse mu as scratch for z̃² (overwritten by acceleration below)
+        // reuse mu as scratch for z̃² (overwritten by acceleration)
         for ((m, &d), &z) in self.mu.iter_mut().zip(&self.z2d).zip(&self.z2) {
             *m = d - z;
         }
         self.k2.mul_add(&self.mu, &mut self.r);
         self.k1.mul_add(&self.e1, &mut self.r);
-        self.map
-            .acceleration(&self.z1, &self.z2, &self.r, &mut self.mu, &mut self.ws)?;
-        Ok(&self.mu)
     }
 
     /// Samples the desired trajectory at `t` into the controller's buffers.

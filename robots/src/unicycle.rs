@@ -387,15 +387,6 @@ impl<const W: usize> GroupModel<W> {
     }
 }
 
-/// θ and `a` of a group of [`LANES`] unicycles, as columns.
-#[inline(always)]
-fn group_parameters(r: [&Unicycle; LANES]) -> ([Lane; 6], Lane) {
-    (
-        std::array::from_fn(|k| std::array::from_fn(|j| r[j].theta.0[k])),
-        std::array::from_fn(|j| r[j].a),
-    )
-}
-
 /// [`Dynamics::rk4_step_held`] of the unicycle: one RK4 step of (7) with δ = 0 and the
 /// command held, written out (no closures, so it inlines into the group kernels).
 ///
@@ -506,48 +497,16 @@ const HALF: usize = LANES / 2;
 isa_variants!(fleet_rk4_groups::<Unicycle>, fleet_rk4_avx2, fleet_rk4_avx512,
     (robots: &[Unicycle], states: &mut [f64], commands: &[Command], h: f64));
 
-/// `Ẋ` of (7) (δ = 0) of one group of [`LANES`] robots at the columns `y` into `out`;
-/// false (and `out` unspecified) when a heading is beyond the fast `sin_cos`'s range.
-#[inline(always)]
-fn group_eq7<const W: usize>(
-    m: &GroupModel<W>,
-    y: &[[f64; W]; 5],
-    out: &mut [[f64; W]; 5],
-) -> bool {
-    if !y[2].iter().all(|p| p.abs() < 1e8) {
-        return false;
-    }
-    for j in 0..W {
-        let (s, co) = sin_cos(y[2][j]);
-        let p = std::array::from_fn(|k| m.p[k][j]);
-        let d = eq7_with(
-            &p, m.a[j], s, co, y[3][j], y[4][j], m.u_ref[j], m.w_ref[j], [0.0; 5],
-        );
-        for k in 0..5 {
-            out[k][j] = d[k];
-        }
-    }
-    true
-}
-
-/// `x0 + step · k`, column by column.
-#[inline(always)]
-fn group_stage<const W: usize>(
-    x0: &[[f64; W]; 5],
-    k: &[[f64; W]; 5],
-    step: f64,
-    out: &mut [[f64; W]; 5],
-) {
-    for i in 0..5 {
-        for j in 0..W {
-            out[i][j] = x0[i][j] + step * k[i][j];
-        }
-    }
-}
-
-/// The RK4 step of one group of [`LANES`] robots from the columns `x` (updated in
-/// place); false, with `x` unchanged, when a stage's heading leaves the fast
-/// `sin_cos`'s range.
+/// The RK4 step of one group of `W` robots from the columns `x` (updated in place);
+/// false, with `x` unchanged, when a stage's heading leaves the fast `sin_cos`'s range
+/// (`|ψ| ≥ 1e8` rad, or not finite).
+///
+/// Written lane by lane: each lane's four stages are one expression over scalars, which
+/// the compiler evaluates for all lanes at once with vector instructions and keeps in
+/// registers (the stages as whole `[[f64; W]; 5]` arrays had spilled to the stack). The
+/// same operations in the same order as [`rk4_held`] and the stacked step, so the same
+/// bits; a stage's heading is checked after the lane has been computed (the fast
+/// `sin_cos` returns a number for any input, and the group's result is then dropped).
 #[inline(always)]
 fn rk4_lanes<const W: usize>(
     r: [&Unicycle; W],
@@ -555,32 +514,52 @@ fn rk4_lanes<const W: usize>(
     x: &mut [[f64; W]; 5],
     h: f64,
 ) -> bool {
+    /// `Ẋ` of (7) (δ = 0) of lane `j` at `y = [ψ, u, ω]` (x and y do not enter (7)).
+    #[inline(always)]
+    fn f<const W: usize>(m: &GroupModel<W>, j: usize, y: [f64; 3]) -> [f64; 5] {
+        let (s, co) = sin_cos(y[0]);
+        let p = std::array::from_fn(|k| m.p[k][j]);
+        eq7_with(
+            &p, m.a[j], s, co, y[1], y[2], m.u_ref[j], m.w_ref[j], [0.0; 5],
+        )
+    }
+    /// `[ψ, u, ω]` of the stage `x0 + step · k`.
+    #[inline(always)]
+    fn stage(x0: [f64; 5], k: [f64; 5], step: f64) -> [f64; 3] {
+        [
+            x0[2] + step * k[2],
+            x0[3] + step * k[3],
+            x0[4] + step * k[4],
+        ]
+    }
+    #[inline(always)]
+    fn in_range(psi: f64) -> bool {
+        psi.abs() < 1e8
+    }
     let m = &GroupModel::gather(r, c);
-    let z: [[f64; W]; 5] = [[0.0; W]; 5];
-    let (mut k1, mut k2, mut k3, mut k4, mut y) = (z, z, z, z, z);
-    let half = 0.5 * h;
-    let ok = group_eq7(m, x, &mut k1)
-        && {
-            group_stage(x, &k1, half, &mut y);
-            group_eq7(m, &y, &mut k2)
-        }
-        && {
-            group_stage(x, &k2, half, &mut y);
-            group_eq7(m, &y, &mut k3)
-        }
-        && {
-            group_stage(x, &k3, h, &mut y);
-            group_eq7(m, &y, &mut k4)
-        };
-    if ok {
-        let w = h / 6.0;
-        for i in 0..5 {
-            for j in 0..W {
-                x[i][j] += w * (k1[i][j] + 2.0 * (k2[i][j] + k3[i][j]) + k4[i][j]);
-            }
+    let (half, w6) = (0.5 * h, h / 6.0);
+    let mut out = *x;
+    let mut ok = [true; W];
+    for j in 0..W {
+        let x0: [f64; 5] = std::array::from_fn(|k| x[k][j]);
+        let y1 = [x0[2], x0[3], x0[4]];
+        let k1 = f(m, j, y1);
+        let y2 = stage(x0, k1, half);
+        let k2 = f(m, j, y2);
+        let y3 = stage(x0, k2, half);
+        let k3 = f(m, j, y3);
+        let y4 = stage(x0, k3, h);
+        let k4 = f(m, j, y4);
+        ok[j] = in_range(y1[0]) & in_range(y2[0]) & in_range(y3[0]) & in_range(y4[0]);
+        for k in 0..5 {
+            out[k][j] = x0[k] + w6 * (k1[k] + 2.0 * (k2[k] + k3[k]) + k4[k]);
         }
     }
-    ok
+    let all = ok.iter().all(|&o| o);
+    if all {
+        *x = out;
+    }
+    all
 }
 
 isa_variants!(fleet_derivative_groups::<Unicycle>, fleet_derivative_avx2, fleet_derivative_avx512,
@@ -608,17 +587,21 @@ pub fn fleet_derivative_groups<U: AsUnicycle>(
         states.len() >= 5 * n && delta.len() >= 5 * n && out.len() >= 5 * n && commands.len() >= n,
         "fleet_derivative: {n} robots need 5n states, deltas and outputs and n commands"
     );
+    let one = |i: usize, out: &mut [f64]| {
+        let rg = 5 * i..5 * i + 5;
+        uni(robots, i).derivative(
+            &states[rg.clone()],
+            commands[i],
+            &delta[rg.clone()],
+            &mut out[rg],
+        );
+    };
     for span in Spans::new(n, states) {
         match span {
-            Span::One(i) => {
-                let rg = 5 * i..5 * i + 5;
-                uni(robots, i).derivative(
-                    &states[rg.clone()],
-                    commands[i],
-                    &delta[rg.clone()],
-                    &mut out[rg],
-                );
-            }
+            Span::One(i) => one(i, out),
+            // the derivative is not the sampled simulator's hot path: its remainder stays
+            // robot by robot
+            Span::Half { first, count, .. } => (first..first + count).for_each(|i| one(i, out)),
             Span::Group(g, psi) => {
                 let x = &states[5 * g..5 * (g + LANES)];
                 let d = &delta[5 * g..5 * (g + LANES)];
@@ -724,15 +707,31 @@ fn scatter<const W: usize>(cols: &[[f64; W]; 5], x: &mut [f64]) {
 }
 
 /// A piece of a fleet for the group kernels: a whole group of [`LANES`] robots from `g`
-/// with their headings, or one robot.
+/// with their headings, `count ≤ HALF` robots of the fleet's remainder from `first` as a
+/// half-width group padded with copies of robot `first` (whose lanes are computed and
+/// dropped), or one robot.
 enum Span {
     Group(usize, Lane),
+    Half {
+        first: usize,
+        count: usize,
+        psi: [f64; HALF],
+    },
     One(usize),
+}
+
+/// The robot of lane `j` of a [`Span::Half`]: `first + j` for the first `count` lanes,
+/// `first` for the padding.
+#[inline(always)]
+fn half_lane(first: usize, count: usize, j: usize) -> usize {
+    first + if j < count { j } else { 0 }
 }
 
 /// The fleet of `n` unicycles (stacked states `states`) in order: each whole group of
 /// [`LANES`] robots as a [`Span::Group`] when [`group_headings`] allows, else its robots
-/// one by one, and the last `n mod LANES` robots one by one. An iterator, not a callback,
+/// one by one, and the last `n mod LANES` robots in padded half-width groups
+/// ([`Span::Half`], a scalar robot costing about as much as four lanes) when their
+/// headings allow, else one by one. An iterator, not a callback,
 /// so that a kernel's group code is compiled inside the kernel, with its instruction set
 /// (a closure's body is a function of its own, compiled for the baseline).
 struct Spans<'a> {
@@ -766,7 +765,23 @@ impl Iterator for Spans<'_> {
         if i >= self.n {
             return None;
         }
-        if i < self.single_until || i >= self.whole {
+        if i < self.single_until {
+            self.next += 1;
+            return Some(Span::One(i));
+        }
+        if i >= self.whole {
+            let count = (self.n - i).min(HALF);
+            let psi: [f64; HALF] =
+                std::array::from_fn(|j| self.states[5 * half_lane(i, count, j) + 2]);
+            if psi.iter().all(|p| p.abs() < 1e8) {
+                self.next += count;
+                return Some(Span::Half {
+                    first: i,
+                    count,
+                    psi,
+                });
+            }
+            self.single_until = i + count;
             self.next += 1;
             return Some(Span::One(i));
         }
@@ -785,8 +800,10 @@ impl Iterator for Spans<'_> {
 }
 
 /// Eq. (12) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot): `h` into
-/// `xi`, `ḣ` into `xi_dot`, whole groups of [`LANES`] robots lane by lane and the rest
-/// robot by robot, with the same operations as [`point_output`] (the same bits).
+/// `xi`, `ḣ` into `xi_dot`, whole groups of [`LANES`] robots lane by lane and the last
+/// `n mod LANES` in padded half-width groups ([`Spans`]; a group whose headings are
+/// beyond the fast `sin_cos`'s range robot by robot), with the same operations as
+/// [`point_output`] (the same bits).
 ///
 /// # Panics
 /// If `states` holds fewer than five values per robot or `xi`, `xi_dot` fewer than two.
@@ -815,11 +832,7 @@ pub fn fleet_outputs_groups<U: AsUnicycle>(
                 let (u, w) = (column(x, 3), column(x, 4));
                 let r = group(robots, g);
                 let a: Lane = std::array::from_fn(|j| r[j].a);
-                let (mut hx, mut hy): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
-                for j in 0..LANES {
-                    let (s, c) = sin_cos(psi[j]);
-                    (hx[j], hy[j]) = body_to_world(s, c, u[j], a[j] * w[j]);
-                }
+                let (hx, hy) = outputs_lanes(psi, u, w, a);
                 for j in 0..LANES {
                     xi[2 * (g + j)] = x[5 * j];
                     xi[2 * (g + j) + 1] = x[5 * j + 1];
@@ -827,13 +840,46 @@ pub fn fleet_outputs_groups<U: AsUnicycle>(
                     xi_dot[2 * (g + j) + 1] = hy[j];
                 }
             }
+            Span::Half { first, count, psi } => {
+                let lane = |j| half_lane(first, count, j);
+                let col =
+                    |k: usize| -> [f64; HALF] { std::array::from_fn(|j| states[5 * lane(j) + k]) };
+                let a = std::array::from_fn(|j| uni(robots, lane(j)).a);
+                let (hx, hy) = outputs_lanes(psi, col(3), col(4), a);
+                for j in 0..count {
+                    let i = first + j;
+                    xi[2 * i] = states[5 * i];
+                    xi[2 * i + 1] = states[5 * i + 1];
+                    xi_dot[2 * i] = hx[j];
+                    xi_dot[2 * i + 1] = hy[j];
+                }
+            }
         }
     }
 }
 
+/// `ḣ` of (12) for `W` robots as columns (headings `psi` in the fast `sin_cos`'s range,
+/// velocities `u`, `w`, offsets `a`), lane by lane with the operations of
+/// [`point_output`] (which the compiler evaluates with vector instructions).
+#[inline(always)]
+fn outputs_lanes<const W: usize>(
+    psi: [f64; W],
+    u: [f64; W],
+    w: [f64; W],
+    a: [f64; W],
+) -> ([f64; W], [f64; W]) {
+    let (mut hx, mut hy) = ([0.0; W], [0.0; W]);
+    for j in 0..W {
+        let (s, c) = sin_cos(psi[j]);
+        (hx[j], hy[j]) = body_to_world(s, c, u[j], a[j] * w[j]);
+    }
+    (hx, hy)
+}
+
 /// Eq. (14) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot, `υ_i =
-/// (mu[2i], mu[2i+1])`): whole groups of [`LANES`] robots lane by lane and the rest
-/// robot by robot, with the same operations as
+/// (mu[2i], mu[2i+1])`): whole groups of [`LANES`] robots lane by lane and the last
+/// `n mod LANES` in padded half-width groups ([`Spans`]; a group whose headings are
+/// beyond the fast `sin_cos`'s range robot by robot), with the same operations as
 /// [`OutputLinearization::linearizing_input`] (the same bits).
 ///
 /// # Panics
@@ -860,31 +906,72 @@ pub fn fleet_linearizing_input_groups<U: AsUnicycle>(
             Span::Group(g, psi) => {
                 let x = &states[5 * g..5 * (g + LANES)];
                 // gather, then compute on whole columns (which vectorizes), then scatter
-                let (u, w) = (column(x, 3), column(x, 4));
                 let m = &mu[2 * g..2 * (g + LANES)];
-                let (mx, my): (Lane, Lane) = (
-                    std::array::from_fn(|j| m[2 * j]),
-                    std::array::from_fn(|j| m[2 * j + 1]),
-                );
-                let (th, a) = group_parameters(group(robots, g));
-                let (mut cu, mut cw): (Lane, Lane) = ([0.0; LANES], [0.0; LANES]);
-                for j in 0..LANES {
-                    let (u, w) = (u[j], w[j]);
-                    // point_accelerations, inlined on the group
-                    let (s, c) = sin_cos(psi[j]);
-                    let aw2 = a[j] * w * w;
-                    let rx = mx[j] - (-u * w * s - aw2 * c);
-                    let ry = my[j] - (u * w * c - aw2 * s);
-                    let (du, dw) = (c * rx + s * ry, (-s * rx + c * ry) / a[j]);
-                    cu[j] = th[0][j] * du - th[2][j] * w * w + th[3][j] * u;
-                    cw[j] = th[1][j] * dw + th[4][j] * u * w + th[5][j] * w;
-                }
+                let cols = LinearizingColumns {
+                    psi,
+                    u: column(x, 3),
+                    w: column(x, 4),
+                    mx: std::array::from_fn(|j| m[2 * j]),
+                    my: std::array::from_fn(|j| m[2 * j + 1]),
+                };
+                let (cu, cw) = linearizing_lanes(group(robots, g), &cols);
                 for j in 0..LANES {
                     out[g + j] = Command::new(cu[j], cw[j]);
                 }
             }
+            Span::Half { first, count, psi } => {
+                let lane = |j| half_lane(first, count, j);
+                let col =
+                    |k: usize| -> [f64; HALF] { std::array::from_fn(|j| states[5 * lane(j) + k]) };
+                let cols = LinearizingColumns {
+                    psi,
+                    u: col(3),
+                    w: col(4),
+                    mx: std::array::from_fn(|j| mu[2 * lane(j)]),
+                    my: std::array::from_fn(|j| mu[2 * lane(j) + 1]),
+                };
+                let r = std::array::from_fn(|j| uni(robots, lane(j)));
+                let (cu, cw) = linearizing_lanes(r, &cols);
+                for j in 0..count {
+                    out[first + j] = Command::new(cu[j], cw[j]);
+                }
+            }
         }
     }
+}
+
+/// The inputs of (14) for `W` robots as columns: headings (in the fast `sin_cos`'s
+/// range), velocities and the accelerations `υ = (mx, my)`.
+struct LinearizingColumns<const W: usize> {
+    psi: [f64; W],
+    u: [f64; W],
+    w: [f64; W],
+    mx: [f64; W],
+    my: [f64; W],
+}
+
+/// Eq. (14) for the robots `r` of `W` lanes, lane by lane with the operations of
+/// [`OutputLinearization::linearizing_input`] ([`point_accelerations`] inlined):
+/// `(u_ref, ω_ref)` as columns.
+#[inline(always)]
+fn linearizing_lanes<const W: usize>(
+    r: [&Unicycle; W],
+    x: &LinearizingColumns<W>,
+) -> ([f64; W], [f64; W]) {
+    let th: [[f64; W]; 6] = std::array::from_fn(|k| std::array::from_fn(|j| r[j].theta.0[k]));
+    let a: [f64; W] = std::array::from_fn(|j| r[j].a);
+    let (mut cu, mut cw) = ([0.0; W], [0.0; W]);
+    for j in 0..W {
+        let (u, w) = (x.u[j], x.w[j]);
+        let (s, c) = sin_cos(x.psi[j]);
+        let aw2 = a[j] * w * w;
+        let rx = x.mx[j] - (-u * w * s - aw2 * c);
+        let ry = x.my[j] - (u * w * c - aw2 * s);
+        let (du, dw) = (c * rx + s * ry, (-s * rx + c * ry) / a[j]);
+        cu[j] = th[0][j] * du - th[2][j] * w * w + th[3][j] * u;
+        cw[j] = th[1][j] * dw + th[4][j] * u * w + th[5][j] * w;
+    }
+    (cu, cw)
 }
 
 impl TelemetryMap for Unicycle {

@@ -162,3 +162,80 @@ fn sampled_control_deviates_from_the_continuous_closed_form() {
         "sampled control should deviate visibly, got {worst:e}"
     );
 }
+
+/// The feedback of (31) with diagonal gains is one pass over the components; it must be
+/// the same numbers, bit for bit, as the general path with the same gains as full
+/// matrices, and both must be the law itself, recomputed here.
+#[test]
+fn diagonal_gains_give_the_bits_of_the_same_gains_as_full_matrices() {
+    use formation_core::{DesiredTrajectory, FormationController, FormationMap};
+    let (k1, k2) = ([0.7, 1.3, 0.4, 2.0], [1.1, 0.9, 1.7, 0.5]);
+    let full = |d: &[f64; 4]| {
+        Gains::Full(
+            (0..4)
+                .map(|i| (0..4).map(|j| if i == j { d[i] } else { 0.0 }).collect())
+                .collect(),
+        )
+    };
+    let diagonal = |d: &[f64; 4]| Gains::Diagonal(d.to_vec());
+    let map = PaperPair { zeta: 0.0 };
+    let mut diag = FormationController::new(map.clone(), diagonal(&k1), diagonal(&k2)).unwrap();
+    let mut dense = FormationController::new(map.clone(), full(&k1), full(&k2)).unwrap();
+    let desired = PerComponent(vec![
+        Profile::Sinusoid {
+            offset: 0.5,
+            amplitude: 0.3,
+            omega: 0.8,
+            phase: 0.1,
+        },
+        Profile::ConstantRate {
+            value: -0.2,
+            rate: 0.05,
+        },
+        Profile::ConstantRate {
+            value: 1.2,
+            rate: 0.0,
+        },
+        // a desired bearing more than π from one of the actual ones: the wrap matters
+        Profile::ConstantRate {
+            value: 3.0,
+            rate: 0.01,
+        },
+    ]);
+    // bearings θ = ψ + π on [0, 2π): 0.24, 6.2 (its error −3.2 wraps to 3.08), 0.04
+    for (t, psi) in [(0.0, -2.9), (0.7, 3.06), (3.1, -3.1)] {
+        let xi = [
+            0.3,
+            -0.1,
+            0.3 + 1.1 * f64::cos(psi),
+            -0.1 + 1.1 * f64::sin(psi),
+        ];
+        let xi_dot = [0.2, -0.05, -0.1, 0.3];
+        diag.set_desired(&desired, t);
+        dense.set_desired(&desired, t);
+        let a = diag.compute(&xi, &xi_dot).unwrap().to_vec();
+        let b = dense.compute(&xi, &xi_dot).unwrap().to_vec();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b), "t = {t}");
+        // the law: μ = J̄ r + J̄̇ z² with r = ż²_d + K2 (z²_d − z²) + K1 wrap(z¹_d − z¹)
+        let (z1, z2) = (diag.z1().to_vec(), diag.z2().to_vec());
+        let (mut z1d, mut z2d, mut z2dd) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        desired.sample(t, &mut z1d, &mut z2d, &mut z2dd);
+        let r: Vec<f64> = (0..4)
+            .map(|k| {
+                let e = z1d[k] - z1[k];
+                let e = if k == 3 { wrap_to_pi(e) } else { e };
+                z2dd[k] + k2[k] * (z2d[k] - z2[k]) + k1[k] * e
+            })
+            .collect();
+        let mut mu = [0.0; 4];
+        let mut ws = formation_core::Workspace::new(4);
+        map.acceleration(&z1, &z2, &r, &mut mu, &mut ws).unwrap();
+        for k in 0..4 {
+            assert!(
+                (mu[k] - a[k]).abs() <= 1e-12 * (1.0 + mu[k].abs()),
+                "t = {t}, μ[{k}]"
+            );
+        }
+    }
+}
