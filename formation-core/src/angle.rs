@@ -18,6 +18,15 @@ pub fn wrap_to_pi(a: f64) -> f64 {
     if r <= -PI { r + TAU } else { r }
 }
 
+/// Whether [`wrap_to_pi`] changes `a`: false exactly when `a ∈ (−π, π]`, where it
+/// returns `a` itself (NaN: true). Branch-free, so that a loop over many errors can take
+/// `a` as it is for every lane and redo only the lanes this flags (the wrap calls the C
+/// library's `fmod`, which a vector loop cannot).
+#[inline(always)]
+pub fn needs_wrap(a: f64) -> bool {
+    !((a > -PI) & (a <= PI))
+}
+
 /// One component of the formation error `z̃¹ = z¹_d − z¹` of (31): `desired − actual`,
 /// wrapped into `(−π, π]` ([`wrap_to_pi`]) when the component is an angle (radians), as
 /// is in the component's unit (m) otherwise. NaN stays NaN.
@@ -90,6 +99,29 @@ fn branch_shift_by(a: f64, zeta: f64, floor: impl Fn(f64) -> f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn needs_wrap_is_exactly_where_the_wrap_changes_the_angle() {
+        let mut cases = vec![
+            0.0, -0.0, 1.0, -1.0, PI, -PI, TAU, -TAU, 3.2, -3.2, 1e9, -1e9,
+        ];
+        for a in [PI, -PI] {
+            let (up, down) = (
+                f64::from_bits(a.to_bits() + 1),
+                f64::from_bits(a.to_bits() - 1),
+            );
+            cases.extend([up, down]);
+        }
+        cases.extend([f64::INFINITY, f64::NEG_INFINITY]);
+        for a in cases {
+            let changed = wrap_to_pi(a).to_bits() != a.to_bits();
+            assert_eq!(needs_wrap(a), changed, "{a:e}");
+        }
+        assert!(
+            needs_wrap(f64::NAN),
+            "NaN goes to the slow path (it stays NaN)"
+        );
+    }
     use approx::assert_relative_eq;
 
     /// The branch-free bearing equals `angle_on_branch_f64` to the bit for every branch

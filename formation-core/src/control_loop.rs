@@ -335,12 +335,37 @@ fn command_values(c: &Command) -> [f64; 3] {
 }
 const COMMAND_FIELDS: [&str; 3] = ["u_ref", "w_ref", "v_ref"];
 
+/// Whether every field of every command is finite
+/// ([`all_fields_finite`](crate::error::all_fields_finite)), for the instruction set of
+/// its caller (dispatched: see [`all_finite`](crate::error::all_finite)).
+#[inline(always)]
+fn commands_finite(commands: &[Command]) -> bool {
+    crate::error::all_fields_finite(commands, command_values)
+}
+
+/// [`commands_finite`] for measurements.
+#[inline(always)]
+fn telemetry_finite(telemetry: &[Telemetry]) -> bool {
+    crate::error::all_fields_finite(telemetry, telemetry_values)
+}
+
+crate::isa_variants!(commands_finite, commands_finite_avx2, commands_finite_avx512,
+    (commands: &[Command]) -> bool);
+crate::isa_variants!(telemetry_finite, telemetry_finite_avx2, telemetry_finite_avx512,
+    (telemetry: &[Telemetry]) -> bool);
+
 /// `Err(NonFiniteCommand)` for the first non-finite component of the commands (one per
 /// robot, in order): one pass for the common case, [`check_command`] then names the
 /// robot and field.
 #[inline]
 fn check_commands(t: f64, commands: &[Command]) -> Result<(), ControlLoopError> {
-    if crate::error::all_fields_finite(commands, command_values) {
+    if crate::dispatch!(
+        crate::simd::Isa::detect(),
+        commands_finite,
+        commands_finite_avx2,
+        commands_finite_avx512,
+        (commands)
+    ) {
         return Ok(());
     }
     for (i, c) in commands.iter().enumerate() {
@@ -594,7 +619,13 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// ([`fleet_state_from_telemetry`](crate::TelemetryMap::fleet_state_from_telemetry)).
     /// The error names the first robot and field that is not finite.
     fn load_all(&mut self, telemetry: &[Telemetry]) -> Result<(), ControlLoopError> {
-        if !crate::error::all_fields_finite(telemetry, telemetry_values) {
+        if !crate::dispatch!(
+            crate::simd::Isa::detect(),
+            telemetry_finite,
+            telemetry_finite_avx2,
+            telemetry_finite_avx512,
+            (telemetry)
+        ) {
             for (index, state) in telemetry.iter().enumerate() {
                 self.non_finite(index, state)?;
             }

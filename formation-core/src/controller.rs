@@ -16,7 +16,7 @@
 //! The controller measures what a real system measures, the robots' states; it forms
 //! `z¹ = φ₁(ξ)` and `z² = J(ξ)ξ̇` (Remark 2, eq. 38) and never inverts a matrix.
 
-use crate::angle::component_error;
+use crate::angle::{component_error, needs_wrap};
 use crate::error::{FormationError, ParameterError, StepError};
 use crate::formation_map::{Component, FormationMap, Workspace};
 use crate::robot_model::{Command, RobotModel};
@@ -233,14 +233,21 @@ impl<F: FormationMap> FormationController<F> {
     /// are the same operations in the same order, so the same bits.
     fn feedback(&mut self) {
         if let (Gains::Diagonal(k1), Gains::Diagonal(k2)) = (&self.k1, &self.k2) {
-            let m = self.r.len();
-            let (z1, z1d, angles) = (&self.z1[..m], &self.z1d[..m], &self.angles[..m]);
-            let (z2, z2d, z2d_dot) = (&self.z2[..m], &self.z2d[..m], &self.z2d_dot[..m]);
-            let (k1, k2) = (&k1[..m], &k2[..m]);
-            for (k, r) in self.r.iter_mut().enumerate() {
-                let e1 = component_error(angles[k], z1d[k], z1[k]);
-                *r = (z2d_dot[k] + k2[k] * (z2d[k] - z2[k])) + k1[k] * e1;
-            }
+            let law = DiagonalFeedback {
+                z1d: &self.z1d,
+                z2d: &self.z2d,
+                z2d_dot: &self.z2d_dot,
+                k1,
+                k2,
+                angles: &self.angles,
+            };
+            crate::dispatch!(
+                crate::simd::Isa::detect(),
+                diagonal_feedback,
+                diagonal_feedback_avx2,
+                diagonal_feedback_avx512,
+                (&law, &self.z1, &self.z2, &mut self.r)
+            );
             return;
         }
         for (((e, &angle), &d), &z) in self
@@ -310,6 +317,48 @@ impl<F: FormationMap> FormationController<F> {
         &self.z2d
     }
 }
+
+/// The desired sample and the diagonal gains of the feedback of (31), all of length `m`.
+struct DiagonalFeedback<'a> {
+    z1d: &'a [f64],
+    z2d: &'a [f64],
+    z2d_dot: &'a [f64],
+    k1: &'a [f64],
+    k2: &'a [f64],
+    angles: &'a [bool],
+}
+
+/// `r_k = (ż²_d,k + K2_k (z²_d,k − z²_k)) + K1_k z̃¹_k` for every component `k` (the
+/// feedback of (31) with diagonal gains, units of z̈¹), `z̃¹ = z¹_d − z¹` wrapped into
+/// `(−π, π]` for angles: one pass taking every error as it is (which vectorizes; the
+/// wrap leaves an error in `(−π, π]` unchanged), then, only if an angle's error needs
+/// the wrap ([`needs_wrap`]: it calls the C library's `fmod`, which a vector loop cannot),
+/// those components again. The same operations in the same order as the general path of
+/// full gains, so the same bits.
+#[inline(always)]
+fn diagonal_feedback(law: &DiagonalFeedback<'_>, z1: &[f64], z2: &[f64], r: &mut [f64]) {
+    let m = r.len();
+    let (z1, z1d, angles) = (&z1[..m], &law.z1d[..m], &law.angles[..m]);
+    let (z2, z2d, z2d_dot) = (&z2[..m], &law.z2d[..m], &law.z2d_dot[..m]);
+    let (k1, k2) = (&law.k1[..m], &law.k2[..m]);
+    let mut wrap = false;
+    for (k, rk) in r.iter_mut().enumerate() {
+        let e1 = z1d[k] - z1[k];
+        wrap |= angles[k] & needs_wrap(e1);
+        *rk = (z2d_dot[k] + k2[k] * (z2d[k] - z2[k])) + k1[k] * e1;
+    }
+    if wrap {
+        for (k, rk) in r.iter_mut().enumerate() {
+            if angles[k] && needs_wrap(z1d[k] - z1[k]) {
+                let e1 = component_error(true, z1d[k], z1[k]);
+                *rk = (z2d_dot[k] + k2[k] * (z2d[k] - z2[k])) + k1[k] * e1;
+            }
+        }
+    }
+}
+
+crate::isa_variants!(diagonal_feedback, diagonal_feedback_avx2, diagonal_feedback_avx512,
+    (law: &DiagonalFeedback<'_>, z1: &[f64], z2: &[f64], r: &mut [f64]));
 
 /// The robots of a formation, their states stacked in one flat vector (26).
 #[derive(Debug, Clone)]

@@ -405,11 +405,29 @@ impl LoadError {
 /// over groups of [`LANES`](crate::simd::LANES) values (independent accumulators, which
 /// vectorizes), then the rest. For the hot paths' common case; the slower per-value
 /// checks then name the first bad value.
+///
+/// Compiled for the widest instruction set this CPU has ([`dispatch!`](crate::dispatch)):
+/// code outside the kernels is compiled for the baseline (SSE2 on x86-64), where a group
+/// takes four 2-wide vectors.
 #[inline]
 pub fn all_finite(v: &[f64]) -> bool {
+    crate::dispatch!(
+        crate::simd::Isa::detect(),
+        all_finite_groups,
+        all_finite_avx2,
+        all_finite_avx512,
+        (v)
+    )
+}
+
+/// [`all_finite`] for the instruction set of its caller.
+#[inline(always)]
+fn all_finite_groups(v: &[f64]) -> bool {
     let (groups, rest) = v.as_chunks::<{ crate::simd::LANES }>();
     all_fields_finite(groups, |g| *g) && all_fields_finite(rest, |&x| [x])
 }
+
+crate::isa_variants!(all_finite_groups, all_finite_avx2, all_finite_avx512, (v: &[f64]) -> bool);
 
 /// Whether every value of `fields(item)` of every item is finite, without a branch per
 /// value: `x − x` is 0 for a finite `x` and NaN otherwise, summed in one accumulator per
