@@ -23,7 +23,7 @@
 //! construction.
 
 use crate::error::{ParameterError, require_positive};
-use crate::robot_model::{Command, CommandLimits};
+use crate::robot_model::{Command, CommandLimits, clamp_total, rate_limit};
 
 /// What `Δt` of the rate limits is (see the [module documentation](self)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -38,6 +38,8 @@ pub enum Elapsed {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Actuator {
     limits: Vec<CommandLimits>,
+    /// The same limits as columns, for [`limit_columns`].
+    columns: LimitColumns,
     period: f64,
     saturate: bool,
     elapsed: Elapsed,
@@ -65,6 +67,7 @@ impl Actuator {
         require_positive("control_period", period)?;
         let n = limits.len();
         Ok(Self {
+            columns: LimitColumns::of(&limits),
             limits,
             period,
             saturate,
@@ -103,6 +106,7 @@ impl Actuator {
                 format!("the actuator drives {} robots", self.limits.len()),
             ));
         }
+        self.columns = LimitColumns::of(&limits);
         self.limits = limits;
         self.reset();
         Ok(())
@@ -129,7 +133,8 @@ impl Actuator {
             (Elapsed::Measured, Some(prev)) => t - prev,
             _ => self.period,
         };
-        if self.saturate {
+        if self.saturate && commands.len() < crate::simd::SHORT {
+            // a few robots: each one's limits as they are written (`CommandLimits::apply`)
             let started = self.last.is_some();
             for ((((&c, limits), &sent), out), active) in commands
                 .iter()
@@ -140,6 +145,23 @@ impl Actuator {
             {
                 (*out, *active) = limits.apply(c, started.then_some(sent), elapsed);
             }
+        } else if self.saturate {
+            // the same operations over the limits' columns (tested bit for bit)
+            let previous = self.last.is_some().then_some(&self.sent[..]);
+            crate::dispatch!(
+                crate::simd::Isa::detect(),
+                limit_columns,
+                limit_columns_avx2,
+                limit_columns_avx512,
+                (
+                    &self.columns,
+                    commands,
+                    previous,
+                    elapsed,
+                    &mut self.proposed,
+                    &mut self.proposed_saturated
+                )
+            );
         } else {
             self.proposed.copy_from_slice(commands);
             self.proposed_saturated.fill(false);
@@ -202,9 +224,138 @@ impl<'a> Proposal<'a> {
     }
 }
 
+/// The robots' [`CommandLimits`] as columns (one value per robot), an absent rate limit
+/// as `has_du`/`has_dw` false: what [`limit_columns`] reads.
+#[derive(Debug, Clone, PartialEq)]
+struct LimitColumns {
+    u_max: Vec<f64>,
+    w_max: Vec<f64>,
+    v_max: Vec<f64>,
+    du_max: Vec<f64>,
+    dw_max: Vec<f64>,
+    has_du: Vec<bool>,
+    has_dw: Vec<bool>,
+}
+
+impl LimitColumns {
+    fn of(limits: &[CommandLimits]) -> Self {
+        let col = |f: fn(&CommandLimits) -> f64| limits.iter().map(f).collect();
+        Self {
+            u_max: col(|l| l.u_max),
+            w_max: col(|l| l.w_max),
+            v_max: col(|l| l.v_max),
+            du_max: col(|l| l.du_max.unwrap_or(0.0)),
+            dw_max: col(|l| l.dw_max.unwrap_or(0.0)),
+            has_du: limits.iter().map(|l| l.du_max.is_some()).collect(),
+            has_dw: limits.iter().map(|l| l.dw_max.is_some()).collect(),
+        }
+    }
+}
+
+/// [`CommandLimits::apply`] of every robot over the elapsed time `elapsed` against the
+/// `previous` commands (`None`: the first period, speed limits only), into `out` and
+/// `active`: the same operations (branch-free selects), robot by robot over the columns
+/// of the limits, so that the loop vectorizes; for the instruction set of its caller
+/// (dispatched in [`Actuator::propose`]).
+#[inline(always)]
+fn limit_columns(
+    l: &LimitColumns,
+    commands: &[Command],
+    previous: Option<&[Command]>,
+    elapsed: f64,
+    out: &mut [Command],
+    active: &mut [bool],
+) {
+    let n = commands.len();
+    let (out, active) = (&mut out[..n], &mut active[..n]);
+    let (u_max, w_max, v_max) = (&l.u_max[..n], &l.w_max[..n], &l.v_max[..n]);
+    let speeds = |i: usize, c: Command| Command {
+        u_ref: clamp_total(c.u_ref, -u_max[i], u_max[i]),
+        w_ref: clamp_total(c.w_ref, -w_max[i], w_max[i]),
+        v_ref: clamp_total(c.v_ref, -v_max[i], v_max[i]),
+    };
+    match previous {
+        None => {
+            for i in 0..n {
+                let c = commands[i];
+                out[i] = speeds(i, c);
+                active[i] = out[i] != c;
+            }
+        }
+        Some(previous) => {
+            let previous = &previous[..n];
+            let (du, dw) = (&l.du_max[..n], &l.dw_max[..n]);
+            let (has_du, has_dw) = (&l.has_du[..n], &l.has_dw[..n]);
+            for i in 0..n {
+                let (c, p) = (commands[i], previous[i]);
+                let mut o = speeds(i, c);
+                let u = rate_limit(o.u_ref, p.u_ref, du[i], elapsed);
+                let w = rate_limit(o.w_ref, p.w_ref, dw[i], elapsed);
+                o.u_ref = if has_du[i] { u } else { o.u_ref };
+                o.w_ref = if has_dw[i] { w } else { o.w_ref };
+                out[i] = o;
+                active[i] = o != c;
+            }
+        }
+    }
+}
+
+crate::isa_variants!(limit_columns, limit_columns_avx2, limit_columns_avx512,
+    (l: &LimitColumns, commands: &[Command], previous: Option<&[Command]>, elapsed: f64,
+     out: &mut [Command], active: &mut [bool]));
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// The columns kernel of a team of at least `SHORT` robots gives the bits and the
+        /// flags of each robot's `CommandLimits::apply`: speed limits, rate limits present,
+        /// absent and infinite, the first period and the next, commands beyond every
+        /// limit, NaN.
+        #[test]
+        fn the_columns_of_a_large_team_are_each_robots_limits_bit_for_bit(
+            seed in proptest::collection::vec(-3.0..3.0f64, 9 * 21),
+            period in proptest::sample::select(vec![0.0, 0.01, 0.1, 1.0]),
+        ) {
+            let n = 21;
+            assert!(n >= crate::simd::SHORT);
+            let v = |i: usize, k: usize| seed[9 * i + k];
+            let rate = |x: f64| match (x * 10.0) as i64 % 4 {
+                0 => None,
+                1 => Some(f64::INFINITY),
+                _ => Some(x.abs()),
+            };
+            let limits: Vec<CommandLimits> = (0..n)
+                .map(|i| CommandLimits {
+                    du_max: rate(v(i, 3)),
+                    dw_max: rate(v(i, 4)),
+                    ..CommandLimits::speeds(v(i, 0).abs(), v(i, 1).abs())
+                })
+                .collect();
+            let command = |i: usize, k: usize| {
+                let c = Command::new(2.0 * v(i, k), 2.0 * v(i, k + 1));
+                if i == 5 { Command { u_ref: f64::NAN, ..c } } else { c }
+            };
+            let mut a = Actuator::new(limits.clone(), 0.1, true, Elapsed::Measured).unwrap();
+            let mut previous: Option<Vec<Command>> = None;
+            // the first period's Δt is the nominal one, the next's the time since it
+            for (t, k, dt) in [(0.0, 5, 0.1), (period, 7, period)] {
+                let cmds: Vec<Command> = (0..n).map(|i| command(i, k)).collect();
+                let got = a.propose(t, &cmds).unwrap();
+                let (out, act) = (got.commands().to_vec(), got.saturated().to_vec());
+                got.commit();
+                for i in 0..n {
+                    let (want, flag) =
+                        limits[i].apply(cmds[i], previous.as_ref().map(|p| p[i]), dt);
+                    let bits = |c: Command| [c.u_ref, c.w_ref, c.v_ref].map(f64::to_bits);
+                    proptest::prop_assert_eq!(bits(out[i]), bits(want), "robot {}", i);
+                    proptest::prop_assert_eq!(act[i], flag, "robot {}", i);
+                }
+                previous = Some(out);
+            }
+        }
+    }
 
     fn limits() -> CommandLimits {
         CommandLimits {

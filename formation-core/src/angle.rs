@@ -83,7 +83,7 @@ fn branch_shift(a: f64, zeta: f64) -> f64 {
 /// [`branch_shift`] with the floor `floor`, the guards as selects.
 #[inline(always)]
 fn branch_shift_by(a: f64, zeta: f64, floor: impl Fn(f64) -> f64) -> f64 {
-    let k = floor((a - zeta) / TAU);
+    let k = floor((a - zeta) * (1.0 / TAU));
     let s = -k * TAU;
     // Guard against rounding at the cut.
     let (up, down) = (a + s < zeta, a + s >= zeta + TAU);

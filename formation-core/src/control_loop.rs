@@ -360,7 +360,7 @@ crate::isa_variants!(telemetry_finite, telemetry_finite_avx2, telemetry_finite_a
 #[inline]
 fn check_commands(t: f64, commands: &[Command]) -> Result<(), ControlLoopError> {
     if crate::dispatch!(
-        crate::simd::Isa::detect(),
+        crate::simd::Isa::for_len(commands.len()),
         commands_finite,
         commands_finite_avx2,
         commands_finite_avx512,
@@ -620,7 +620,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// The error names the first robot and field that is not finite.
     fn load_all(&mut self, telemetry: &[Telemetry]) -> Result<(), ControlLoopError> {
         if !crate::dispatch!(
-            crate::simd::Isa::detect(),
+            crate::simd::Isa::for_len(telemetry.len()),
             telemetry_finite,
             telemetry_finite_avx2,
             telemetry_finite_avx512,

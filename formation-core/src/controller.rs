@@ -242,7 +242,7 @@ impl<F: FormationMap> FormationController<F> {
                 angles: &self.angles,
             };
             crate::dispatch!(
-                crate::simd::Isa::detect(),
+                crate::simd::Isa::for_len(self.r.len()),
                 diagonal_feedback,
                 diagonal_feedback_avx2,
                 diagonal_feedback_avx512,

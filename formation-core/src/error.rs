@@ -412,7 +412,7 @@ impl LoadError {
 #[inline]
 pub fn all_finite(v: &[f64]) -> bool {
     crate::dispatch!(
-        crate::simd::Isa::detect(),
+        crate::simd::Isa::for_len(v.len()),
         all_finite_groups,
         all_finite_avx2,
         all_finite_avx512,

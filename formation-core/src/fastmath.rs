@@ -130,14 +130,14 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     let swapxy = ya > xa;
     let x2 = select(swapxy, ya, xa);
     let y2 = select(swapxy, xa, ya);
-    let t = y2 / select(x2 == 0.0, 1.0, x2);
-    // t ∈ [0, 1]: small t < 0.66 uses t itself, otherwise (t − 1)/(t + 1) and π/4
-    let notsmall = t >= 0.66;
+    // t = y2/x2 ∈ [0, 1]: small t < 0.66 uses t itself, otherwise
+    // (t − 1)/(t + 1) = (y2 − x2)/(y2 + x2) and π/4; one division either way
+    let notsmall = (y2 >= 0.66 * x2) & (x2 > 0.0);
     let s = select(notsmall, FRAC_PI_4, 0.0);
     let fac = select(notsmall, 6.123233995736765886130E-17 * 0.5, 0.0);
-    let a = select(notsmall, t - 1.0, t);
-    let b = select(notsmall, t + 1.0, 1.0);
-    let z = a / b;
+    let a = select(notsmall, y2 - x2, y2);
+    let b = select(notsmall, y2 + x2, x2);
+    let z = a / select(b == 0.0, 1.0, b);
     let zz = z * z;
     let px = (((-8.750608600031904122785E-1 * zz - 1.615753718733365076637E1) * zz
         - 7.500855792314704667340E1)

@@ -240,8 +240,8 @@ impl CommandLimits {
 
 /// `x` clamped to `[lo, hi]`; NaN if `x` is NaN or the interval is empty or NaN
 /// (where `f64::clamp` panics).
-#[inline]
-fn clamp_total(x: f64, lo: f64, hi: f64) -> f64 {
+#[inline(always)]
+pub(crate) fn clamp_total(x: f64, lo: f64, hi: f64) -> f64 {
     // f64::clamp without its assertion (checked here): a NaN x stays NaN
     let v = if x < lo { lo } else { x };
     let v = if v > hi { hi } else { v };
@@ -250,12 +250,16 @@ fn clamp_total(x: f64, lo: f64, hi: f64) -> f64 {
 
 /// `x` within `rate · period` of `previous`. An infinite rate is no limit (even over a
 /// zero period, where `∞ · 0` would be NaN); NaN when the window is undefined.
-fn rate_limit(x: f64, previous: f64, rate: f64, period: f64) -> f64 {
-    if rate == f64::INFINITY && period >= 0.0 && !previous.is_nan() {
-        return x;
-    }
+#[inline(always)]
+pub(crate) fn rate_limit(x: f64, previous: f64, rate: f64, period: f64) -> f64 {
     let step = rate * period;
-    clamp_total(x, previous - step, previous + step)
+    let limited = clamp_total(x, previous - step, previous + step);
+    // a select, not a branch, so that the actuator's loop over the robots vectorizes
+    if rate == f64::INFINITY && period >= 0.0 && !previous.is_nan() {
+        x
+    } else {
+        limited
+    }
 }
 
 /// The identity of a robot model and the layout of its state vector: what every

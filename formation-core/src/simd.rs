@@ -16,6 +16,9 @@ const _: () = assert!(LANES.is_power_of_two(), "lane sums halve the group");
 /// A group of [`LANES`] values.
 pub type Lane = [f64; LANES];
 
+/// Below this many values a loop takes the baseline code ([`Isa::for_len`]).
+pub const SHORT: usize = LANES;
+
 /// The instruction set the kernels run with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Isa {
@@ -46,6 +49,20 @@ impl Isa {
             Some("portable") => Isa::Portable,
             Some("avx2") => Isa::Avx2,
             _ => Isa::Avx512,
+        }
+    }
+
+    /// [`detect`](Self::detect) for a loop over `len` values, or
+    /// [`Portable`](Self::Portable) below [`SHORT`] values: the baseline function is
+    /// inlined into its caller, where a call into the wider code costs more than its
+    /// vectors save (measured on a 2-robot team's control loop, whose slices hold 2 to
+    /// 4 values).
+    #[inline(always)]
+    pub fn for_len(len: usize) -> Self {
+        if len < SHORT {
+            Isa::Portable
+        } else {
+            Self::detect()
         }
     }
 
