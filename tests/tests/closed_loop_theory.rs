@@ -179,8 +179,8 @@ fn diagonal_gains_give_the_bits_of_the_same_gains_as_full_matrices() {
     };
     let diagonal = |d: &[f64; 4]| Gains::Diagonal(d.to_vec());
     let map = PaperPair { zeta: 0.0 };
-    let mut diag = FormationController::new(map.clone(), diagonal(&k1), diagonal(&k2)).unwrap();
-    let mut dense = FormationController::new(map.clone(), full(&k1), full(&k2)).unwrap();
+    let mut diag = FormationController::new(map, diagonal(&k1), diagonal(&k2)).unwrap();
+    let mut dense = FormationController::new(map, full(&k1), full(&k2)).unwrap();
     let desired = PerComponent(vec![
         Profile::Sinusoid {
             offset: 0.5,
