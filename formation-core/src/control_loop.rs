@@ -335,37 +335,36 @@ fn command_values(c: &Command) -> [f64; 3] {
 }
 const COMMAND_FIELDS: [&str; 3] = ["u_ref", "w_ref", "v_ref"];
 
-/// Whether every field of every command is finite
-/// ([`all_fields_finite`](crate::error::all_fields_finite)), for the instruction set of
-/// its caller (dispatched: see [`all_finite`](crate::error::all_finite)).
-#[inline(always)]
+/// The fields of `items`, a slice of a `repr(C)` struct of `K` `f64`s, as one slice of
+/// numbers (`K` per item, in field order).
+fn values<T: Copy, const K: usize>(items: &[T]) -> &[f64] {
+    const { assert!(size_of::<T>() == K * size_of::<f64>() && align_of::<T>() == align_of::<f64>()) };
+    // SAFETY: `T` is `Command` or `Telemetry` (the only callers): `repr(C)` structs of
+    // `K` `f64` fields, so of size `8K` (asserted above), alignment 8, no padding, and
+    // every bit pattern of their fields is a valid `f64`; the slice covers exactly the
+    // `items`' memory, borrowed for as long as `items`.
+    unsafe { std::slice::from_raw_parts(items.as_ptr().cast::<f64>(), K * items.len()) }
+}
+
+/// Whether every field of every command is finite, as numbers ([`values`]) through the
+/// vectorized [`all_finite`](crate::error::all_finite).
+#[inline]
 fn commands_finite(commands: &[Command]) -> bool {
-    crate::error::all_fields_finite(commands, command_values)
+    crate::error::all_finite(values::<Command, 3>(commands))
 }
 
 /// [`commands_finite`] for measurements.
-#[inline(always)]
+#[inline]
 fn telemetry_finite(telemetry: &[Telemetry]) -> bool {
-    crate::error::all_fields_finite(telemetry, telemetry_values)
+    crate::error::all_finite(values::<Telemetry, 6>(telemetry))
 }
-
-crate::isa_variants!(commands_finite, commands_finite_avx2, commands_finite_avx512,
-    (commands: &[Command]) -> bool);
-crate::isa_variants!(telemetry_finite, telemetry_finite_avx2, telemetry_finite_avx512,
-    (telemetry: &[Telemetry]) -> bool);
 
 /// `Err(NonFiniteCommand)` for the first non-finite component of the commands (one per
 /// robot, in order): one pass for the common case, [`check_command`] then names the
 /// robot and field.
 #[inline]
 fn check_commands(t: f64, commands: &[Command]) -> Result<(), ControlLoopError> {
-    if crate::dispatch!(
-        crate::simd::Isa::for_len(commands.len()),
-        commands_finite,
-        commands_finite_avx2,
-        commands_finite_avx512,
-        (commands)
-    ) {
+    if commands_finite(commands) {
         return Ok(());
     }
     for (i, c) in commands.iter().enumerate() {
@@ -619,13 +618,7 @@ impl<R: RobotModel, F: FormationMap> ControlLoop<R, F> {
     /// ([`fleet_state_from_telemetry`](crate::TelemetryMap::fleet_state_from_telemetry)).
     /// The error names the first robot and field that is not finite.
     fn load_all(&mut self, telemetry: &[Telemetry]) -> Result<(), ControlLoopError> {
-        if !crate::dispatch!(
-            crate::simd::Isa::for_len(telemetry.len()),
-            telemetry_finite,
-            telemetry_finite_avx2,
-            telemetry_finite_avx512,
-            (telemetry)
-        ) {
+        if !telemetry_finite(telemetry) {
             for (index, state) in telemetry.iter().enumerate() {
                 self.non_finite(index, state)?;
             }

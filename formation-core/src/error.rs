@@ -420,11 +420,18 @@ pub fn all_finite(v: &[f64]) -> bool {
     )
 }
 
-/// [`all_finite`] for the instruction set of its caller.
+/// [`all_finite`] for the instruction set of its caller: four groups of
+/// [`LANES`](crate::simd::LANES) accumulators at a time (the sums are a chain of
+/// dependent additions per accumulator, so four independent chains go four times as
+/// fast), then single groups, then the rest.
 #[inline(always)]
 fn all_finite_groups(v: &[f64]) -> bool {
-    let (groups, rest) = v.as_chunks::<{ crate::simd::LANES }>();
-    all_fields_finite(groups, |g| *g) && all_fields_finite(rest, |&x| [x])
+    use crate::simd::LANES;
+    let (quads, rest) = v.as_chunks::<{ 4 * LANES }>();
+    let (groups, rest) = rest.as_chunks::<LANES>();
+    all_fields_finite(quads, |g| *g)
+        && all_fields_finite(groups, |g| *g)
+        && all_fields_finite(rest, |&x| [x])
 }
 
 crate::isa_variants!(all_finite_groups, all_finite_avx2, all_finite_avx512, (v: &[f64]) -> bool);
@@ -432,7 +439,7 @@ crate::isa_variants!(all_finite_groups, all_finite_avx2, all_finite_avx512, (v: 
 /// Whether every value of `fields(item)` of every item is finite, without a branch per
 /// value: `x − x` is 0 for a finite `x` and NaN otherwise, summed in one accumulator per
 /// field (each measurement's or command's fields; a group of values for [`all_finite`]).
-#[inline]
+#[inline(always)]
 #[allow(clippy::eq_op)] // x − x is the test, not a slip
 pub fn all_fields_finite<T, const K: usize>(items: &[T], fields: impl Fn(&T) -> [f64; K]) -> bool {
     let mut acc = [0.0; K];

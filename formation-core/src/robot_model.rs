@@ -66,7 +66,11 @@ use std::ops::Range;
 ///
 /// For a unicycle: `u_ref` forward speed [m/s], `w_ref` angular speed [rad/s];
 /// `v_ref` (lateral speed [m/s]) is used only by omnidirectional robots and is 0 otherwise.
+///
+/// Laid out as its three fields in order (`repr(C)`), so that a slice of commands is a
+/// slice of numbers (the control loop's finiteness test reads it so).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[repr(C)]
 pub struct Command {
     /// Forward velocity reference [m/s].
     pub u_ref: f64,
@@ -99,7 +103,11 @@ pub struct Output {
 
 /// What a log of one robot shows: pose and velocities (`Default`: at the origin, heading
 /// 0, at rest).
+///
+/// Laid out as its six fields in order (`repr(C)`), so that a slice of measurements is
+/// a slice of numbers (the control loop's finiteness test reads it so).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
 pub struct Telemetry {
     /// x of the point `h` \[m\].
     pub x: f64,
