@@ -115,10 +115,14 @@ impl AsUnicycle for AnyRobot {
     }
 }
 
-/// Whether every robot of the fleet is a unicycle (the kernels' precondition).
+/// Whether every robot of the fleet is a unicycle (the kernels' precondition). Every
+/// fleet call asks it, so it is one pass without a branch per robot (a fold, which
+/// vectorizes; `all` would stop at the first other model, a branch per robot).
 #[inline]
 fn all_unicycles(robots: &[AnyRobot]) -> bool {
-    robots.iter().all(|r| matches!(r, AnyRobot::Unicycle(_)))
+    robots
+        .iter()
+        .fold(true, |all, r| all & matches!(r, AnyRobot::Unicycle(_)))
 }
 
 /// Forwards a per-robot method to the model.
