@@ -341,17 +341,18 @@ fn diagonal_feedback(law: &DiagonalFeedback<'_>, z1: &[f64], z2: &[f64], r: &mut
     let (z1, z1d, angles) = (&z1[..m], &law.z1d[..m], &law.angles[..m]);
     let (z2, z2d, z2d_dot) = (&z2[..m], &law.z2d[..m], &law.z2d_dot[..m]);
     let (k1, k2) = (&law.k1[..m], &law.k2[..m]);
+    // component k's feedback with its error e1 = z̃¹_k
+    let row = |k: usize, e1: f64| (z2d_dot[k] + k2[k] * (z2d[k] - z2[k])) + k1[k] * e1;
     let mut wrap = false;
     for (k, rk) in r.iter_mut().enumerate() {
         let e1 = z1d[k] - z1[k];
         wrap |= angles[k] & needs_wrap(e1);
-        *rk = (z2d_dot[k] + k2[k] * (z2d[k] - z2[k])) + k1[k] * e1;
+        *rk = row(k, e1);
     }
     if wrap {
         for (k, rk) in r.iter_mut().enumerate() {
             if angles[k] && needs_wrap(z1d[k] - z1[k]) {
-                let e1 = component_error(true, z1d[k], z1[k]);
-                *rk = (z2d_dot[k] + k2[k] * (z2d[k] - z2[k])) + k1[k] * e1;
+                *rk = row(k, component_error(true, z1d[k], z1[k]));
             }
         }
     }

@@ -95,12 +95,19 @@ impl Profile {
         }
     }
 
-    /// Value, first and second time derivative at `t` (one hyper-dual evaluation).
+    /// Value, first and second time derivative at `t` (one hyper-dual evaluation; a
+    /// constant rate in closed form, in line in its caller's loop).
+    #[inline]
     pub fn derivatives(&self, t: f64) -> [f64; 3] {
         if let Profile::ConstantRate { value, rate } = self {
             // the hyper-dual evaluation's parts in closed form (bit-identical, tested)
             return [value + rate * t, *rate, 0.0];
         }
+        self.derivatives_dual(t)
+    }
+
+    /// [`derivatives`](Self::derivatives) by one hyper-dual evaluation.
+    fn derivatives_dual(&self, t: f64) -> [f64; 3] {
         let v = self.eval(HyperDual64::new(t, 1.0, 1.0, 0.0));
         [v.re, v.eps1, v.eps1eps2]
     }
@@ -159,7 +166,12 @@ impl DesiredTrajectory for PerComponent {
         let n = self.0.len();
         let out = z1[..n].iter_mut().zip(&mut z2[..n]).zip(&mut z2_dot[..n]);
         for (p, ((v, d), dd)) in self.0.iter().zip(out) {
-            [*v, *d, *dd] = p.derivatives(t);
+            // the constant rate (every hold and ramp) in line, the rest by hyper-dual
+            // numbers ([`Profile::derivatives`], the same values)
+            [*v, *d, *dd] = match p {
+                Profile::ConstantRate { value, rate } => [value + rate * t, *rate, 0.0],
+                _ => p.derivatives(t),
+            };
         }
     }
 }

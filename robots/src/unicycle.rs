@@ -502,11 +502,12 @@ isa_variants!(fleet_rk4_groups::<Unicycle>, fleet_rk4_avx2, fleet_rk4_avx512,
 /// (`|ψ| ≥ 1e8` rad, or not finite).
 ///
 /// Written lane by lane: each lane's four stages are one expression over scalars, which
-/// the compiler evaluates for all lanes at once with vector instructions and keeps in
-/// registers (the stages as whole `[[f64; W]; 5]` arrays had spilled to the stack). The
-/// same operations in the same order as [`rk4_held`] and the stacked step, so the same
-/// bits; a stage's heading is checked after the lane has been computed (the fast
-/// `sin_cos` returns a number for any input, and the group's result is then dropped).
+/// the compiler evaluates for all lanes at once with vector instructions (a little
+/// faster than the stages as whole `[[f64; W]; 5]` arrays, which it stored between
+/// stages). The same operations in the same order as [`rk4_held`] and the stacked step,
+/// so the same bits; a stage's heading is checked after the lane has been computed (the
+/// fast `sin_cos` returns a number for any input, and the group's result is then
+/// dropped).
 #[inline(always)]
 fn rk4_lanes<const W: usize>(
     r: [&Unicycle; W],
@@ -801,7 +802,7 @@ impl Iterator for Spans<'_> {
 
 /// Eq. (12) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot): `h` into
 /// `xi`, `ḣ` into `xi_dot`, whole groups of [`LANES`] robots lane by lane and the last
-/// `n mod LANES` in padded half-width groups ([`Spans`]; a group whose headings are
+/// `n mod LANES` in padded half-width groups (a group whose headings are
 /// beyond the fast `sin_cos`'s range robot by robot), with the same operations as
 /// [`point_output`] (the same bits).
 ///
@@ -878,7 +879,7 @@ fn outputs_lanes<const W: usize>(
 
 /// Eq. (14) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot, `υ_i =
 /// (mu[2i], mu[2i+1])`): whole groups of [`LANES`] robots lane by lane and the last
-/// `n mod LANES` in padded half-width groups ([`Spans`]; a group whose headings are
+/// `n mod LANES` in padded half-width groups (a group whose headings are
 /// beyond the fast `sin_cos`'s range robot by robot), with the same operations as
 /// [`OutputLinearization::linearizing_input`] (the same bits).
 ///
