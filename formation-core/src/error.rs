@@ -409,10 +409,14 @@ impl LoadError {
 /// Compiled for the widest instruction set this CPU has ([`dispatch!`](crate::dispatch)):
 /// code outside the kernels is compiled for the baseline (SSE2 on x86-64), where a group
 /// takes four 2-wide vectors.
-#[inline]
+#[inline(always)]
 pub fn all_finite(v: &[f64]) -> bool {
+    // a short slice (a few robots' states) in line: a call costs more than it saves
+    if v.len() < 4 * crate::simd::LANES {
+        return all_finite_groups(v);
+    }
     crate::dispatch!(
-        crate::simd::Isa::for_len(v.len()),
+        crate::simd::Isa::detect(),
         all_finite_groups,
         all_finite_avx2,
         all_finite_avx512,
