@@ -226,12 +226,33 @@ impl<F: FormationMap> FormationController<F> {
         Ok(&self.mu)
     }
 
+    /// [`compute`](Self::compute) with the desired sample checked
+    /// ([`check_desired`](Self::check_desired)) before any error of the map: the
+    /// controller's step. With diagonal gains the feedback's pass tests the sample on the
+    /// way (it reads it anyway), instead of three passes of its own before.
+    fn compute_checked(&mut self, xi: &[f64], xi_dot: &[f64]) -> Result<(), StepError> {
+        let state = self
+            .map
+            .state(xi, xi_dot, &mut self.z1, &mut self.z2, &mut self.ws);
+        if let Err(e) = state {
+            self.check_desired()?;
+            return Err(e.into());
+        }
+        if !self.feedback() {
+            self.check_desired()?;
+        }
+        self.map
+            .acceleration(&self.z1, &self.z2, &self.r, &mut self.mu, &mut self.ws)?;
+        Ok(())
+    }
+
     /// The feedback of (31), `r = ż²_d + K2 z̃² + K1 z̃¹` (units of z̈¹), with
     /// `z̃¹ = z¹_d − z¹` wrapped for angles and `z̃² = z²_d − z²`, from the state and the
     /// desired sample in place. Diagonal gains take one pass over the components (each
     /// `r_k = (ż²_d,k + K2_k z̃²_k) + K1_k z̃¹_k`); full gains two matrix products. Both
-    /// are the same operations in the same order, so the same bits.
-    fn feedback(&mut self) {
+    /// are the same operations in the same order, so the same bits. Returns whether the
+    /// desired sample is finite.
+    fn feedback(&mut self) -> bool {
         if let (Gains::Diagonal(k1), Gains::Diagonal(k2)) = (&self.k1, &self.k2) {
             let law = DiagonalFeedback {
                 z1d: &self.z1d,
@@ -241,14 +262,13 @@ impl<F: FormationMap> FormationController<F> {
                 k2,
                 angles: &self.angles,
             };
-            crate::dispatch!(
+            return crate::dispatch!(
                 crate::simd::Isa::for_len(self.r.len()),
                 diagonal_feedback,
                 diagonal_feedback_avx2,
                 diagonal_feedback_avx512,
                 (&law, &self.z1, &self.z2, &mut self.r)
             );
-            return;
         }
         for (((e, &angle), &d), &z) in self
             .e1
@@ -267,6 +287,8 @@ impl<F: FormationMap> FormationController<F> {
         }
         self.k2.mul_add(&self.mu, &mut self.r);
         self.k1.mul_add(&self.e1, &mut self.r);
+        let all_finite = crate::error::all_finite;
+        all_finite(&self.z1d) && all_finite(&self.z2d) && all_finite(&self.z2d_dot)
     }
 
     /// Samples the desired trajectory at `t` into the controller's buffers.
@@ -334,20 +356,23 @@ struct DiagonalFeedback<'a> {
 /// wrap leaves an error in `(−π, π]` unchanged), then, only if an angle's error needs
 /// the wrap ([`needs_wrap`]: it calls the C library's `fmod`, which a vector loop cannot),
 /// those components again. The same operations in the same order as the general path of
-/// full gains, so the same bits.
+/// full gains, so the same bits. Returns whether the desired sample is finite (tested on
+/// the way).
 #[inline(always)]
-fn diagonal_feedback(law: &DiagonalFeedback<'_>, z1: &[f64], z2: &[f64], r: &mut [f64]) {
+fn diagonal_feedback(law: &DiagonalFeedback<'_>, z1: &[f64], z2: &[f64], r: &mut [f64]) -> bool {
     let m = r.len();
     let (z1, z1d, angles) = (&z1[..m], &law.z1d[..m], &law.angles[..m]);
     let (z2, z2d, z2d_dot) = (&z2[..m], &law.z2d[..m], &law.z2d_dot[..m]);
     let (k1, k2) = (&law.k1[..m], &law.k2[..m]);
     // component k's feedback with its error e1 = z̃¹_k
     let row = |k: usize, e1: f64| (z2d_dot[k] + k2[k] * (z2d[k] - z2[k])) + k1[k] * e1;
-    let mut wrap = false;
+    let (mut wrap, mut finite) = (false, true);
     for (k, rk) in r.iter_mut().enumerate() {
         let e1 = z1d[k] - z1[k];
         wrap |= angles[k] & needs_wrap(e1);
         *rk = row(k, e1);
+        // a flag, not a sum: an or of flags may be regrouped, so the loop vectorizes
+        finite &= z1d[k].is_finite() & z2d[k].is_finite() & z2d_dot[k].is_finite();
     }
     if wrap {
         for (k, rk) in r.iter_mut().enumerate() {
@@ -356,10 +381,11 @@ fn diagonal_feedback(law: &DiagonalFeedback<'_>, z1: &[f64], z2: &[f64], r: &mut
             }
         }
     }
+    finite
 }
 
 crate::isa_variants!(diagonal_feedback, diagonal_feedback_avx2, diagonal_feedback_avx512,
-    (law: &DiagonalFeedback<'_>, z1: &[f64], z2: &[f64], r: &mut [f64]));
+    (law: &DiagonalFeedback<'_>, z1: &[f64], z2: &[f64], r: &mut [f64]) -> bool);
 
 /// The robots of a formation, their states stacked in one flat vector (26).
 #[derive(Debug, Clone)]
@@ -487,9 +513,9 @@ impl<R: RobotModel, F: FormationMap> CentralizedController<R, F> {
     /// formation map's domain ([`StepError::Formation`]).
     pub fn step(&mut self, t: f64, states: &[f64]) -> Result<&[Command], StepError> {
         self.formation.set_desired(self.desired.as_ref(), t);
-        self.formation.check_desired()?;
         self.fleet.outputs(states, &mut self.xi, &mut self.xi_dot);
-        let mu = self.formation.compute(&self.xi, &self.xi_dot)?;
+        self.formation.compute_checked(&self.xi, &self.xi_dot)?;
+        let mu = &self.formation.mu;
         R::fleet_linearizing_input(&self.fleet.robots, states, mu, &mut self.commands);
         Ok(&self.commands)
     }

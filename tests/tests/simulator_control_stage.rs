@@ -185,6 +185,17 @@ fn an_overflowing_desired_trajectory_is_refused_by_the_loop_and_the_simulator_al
         "a refused period sends nothing"
     );
     assert_eq!(control.time(), 17.9);
+    // the desired sample comes first even where the map refuses the robots (coincident)
+    let coincident = [at(0.0, 0.0), at(0.0, 0.0)];
+    match control.update(18.0, &coincident).unwrap_err() {
+        ControlLoopError::DesiredNotFinite { component: 2, .. } => {}
+        other => panic!("{other:?}"),
+    }
+    // and the map's error is the error when the sample is finite
+    assert!(matches!(
+        control.update(17.95, &coincident).unwrap_err(),
+        ControlLoopError::Formation { .. }
+    ));
 
     let (mut sim, x0) = sc.build().unwrap();
     let mut tape = Tape::default();
