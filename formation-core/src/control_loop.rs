@@ -335,28 +335,50 @@ fn command_values(c: &Command) -> [f64; 3] {
 }
 const COMMAND_FIELDS: [&str; 3] = ["u_ref", "w_ref", "v_ref"];
 
-/// The fields of `items`, a slice of a `repr(C)` struct of `K` `f64`s, as one slice of
-/// numbers (`K` per item, in field order).
-fn values<T: Copy, const K: usize>(items: &[T]) -> &[f64] {
-    const { assert!(size_of::<T>() == K * size_of::<f64>() && align_of::<T>() == align_of::<f64>()) };
-    // SAFETY: `T` is `Command` or `Telemetry` (the only callers): `repr(C)` structs of
-    // `K` `f64` fields, so of size `8K` (asserted above), alignment 8, no padding, and
-    // every bit pattern of their fields is a valid `f64`; the slice covers exactly the
-    // `items`' memory, borrowed for as long as `items`.
-    unsafe { std::slice::from_raw_parts(items.as_ptr().cast::<f64>(), K * items.len()) }
+/// A `repr(C)` struct of `FIELDS` `f64` fields and nothing else: a slice of it is a
+/// slice of numbers ([`values`]).
+///
+/// # Safety
+/// Implement it only for such a struct: size `8 · FIELDS`, alignment 8, no padding, every
+/// field an `f64`.
+unsafe trait F64Fields: Copy {
+    const FIELDS: usize;
+}
+
+// SAFETY: `Command` is `repr(C)` with the three `f64` fields u_ref, w_ref, v_ref.
+unsafe impl F64Fields for Command {
+    const FIELDS: usize = 3;
+}
+
+// SAFETY: `Telemetry` is `repr(C)` with the six `f64` fields x, y, psi, u, w, v.
+unsafe impl F64Fields for Telemetry {
+    const FIELDS: usize = 6;
+}
+
+/// The fields of `items` as one slice of numbers (`T::FIELDS` per item, in field order).
+fn values<T: F64Fields>(items: &[T]) -> &[f64] {
+    const {
+        assert!(
+            size_of::<T>() == T::FIELDS * size_of::<f64>() && align_of::<T>() == align_of::<f64>()
+        )
+    };
+    // SAFETY: by `F64Fields`, `T` is `T::FIELDS` `f64`s without padding (size and
+    // alignment asserted above), and every bit pattern of an `f64` is valid; the slice
+    // covers exactly the memory of `items`, borrowed for as long as `items`.
+    unsafe { std::slice::from_raw_parts(items.as_ptr().cast::<f64>(), T::FIELDS * items.len()) }
 }
 
 /// Whether every field of every command is finite, as numbers ([`values`]) through the
 /// vectorized [`all_finite`](crate::error::all_finite).
 #[inline]
 fn commands_finite(commands: &[Command]) -> bool {
-    crate::error::all_finite(values::<Command, 3>(commands))
+    crate::error::all_finite(values(commands))
 }
 
 /// [`commands_finite`] for measurements.
 #[inline]
 fn telemetry_finite(telemetry: &[Telemetry]) -> bool {
-    crate::error::all_finite(values::<Telemetry, 6>(telemetry))
+    crate::error::all_finite(values(telemetry))
 }
 
 /// `Err(NonFiniteCommand)` for the first non-finite component of the commands (one per
@@ -1058,5 +1080,81 @@ impl SafetyStage {
             &self.upsilon,
             formation_error,
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The finiteness of a team's commands and measurements, read as one slice of numbers,
+    /// finds a NaN or an infinity in every field of every robot, for teams on both sides
+    /// of the groups of `all_finite` (the inline path below 32 numbers, whole groups of 32
+    /// and 8, and their rest).
+    #[test]
+    fn every_field_of_every_robot_is_tested() {
+        for n in [1, 2, 3, 5, 6, 10, 11, 16, 17, 33] {
+            let tel = vec![
+                Telemetry {
+                    x: 1.0,
+                    y: -2.0,
+                    psi: 0.5,
+                    u: 0.1,
+                    w: 0.2,
+                    v: 0.0
+                };
+                n
+            ];
+            let cmd = vec![
+                Command {
+                    u_ref: 0.3,
+                    w_ref: -0.1,
+                    v_ref: 0.0
+                };
+                n
+            ];
+            assert!(
+                telemetry_finite(&tel) && commands_finite(&cmd),
+                "{n} robots"
+            );
+            for i in 0..n {
+                for k in 0..6 {
+                    for bad in [f64::NAN, f64::INFINITY] {
+                        let mut t = tel.clone();
+                        let mut v = telemetry_values(&t[i]);
+                        v[k] = bad;
+                        let [x, y, psi, u, w, lateral] = v;
+                        t[i] = Telemetry {
+                            x,
+                            y,
+                            psi,
+                            u,
+                            w,
+                            v: lateral,
+                        };
+                        assert!(
+                            !telemetry_finite(&t),
+                            "{n} robots, robot {i}, {}",
+                            TELEMETRY_FIELDS[k]
+                        );
+                        if k < 3 {
+                            let mut c = cmd.clone();
+                            let mut v = command_values(&c[i]);
+                            v[k] = bad;
+                            c[i] = Command {
+                                u_ref: v[0],
+                                w_ref: v[1],
+                                v_ref: v[2],
+                            };
+                            assert!(
+                                !commands_finite(&c),
+                                "{n} robots, robot {i}, {}",
+                                COMMAND_FIELDS[k]
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 }
