@@ -23,7 +23,7 @@
 //! construction.
 
 use crate::error::{ParameterError, require_positive};
-use crate::robot_model::{Command, CommandLimits, clamp_total, rate_limit};
+use crate::robot_model::{Command, CommandLimits, limit_command};
 
 /// What `Δt` of the rate limits is (see the [module documentation](self)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -254,8 +254,8 @@ impl LimitColumns {
 
 /// [`CommandLimits::apply`] of every robot over the elapsed time `elapsed` against the
 /// `previous` commands (`None`: the first period, speed limits only), into `out` and
-/// `active`: the same operations (branch-free selects), robot by robot over the columns
-/// of the limits, so that the loop vectorizes; for the instruction set of its caller
+/// `active`: [`limit_command`], the expression of `apply`, robot by robot over the
+/// columns of the limits, so that the loop vectorizes; for the instruction set of its caller
 /// (dispatched in [`Actuator::propose`]).
 #[inline(always)]
 fn limit_columns(
@@ -266,35 +266,41 @@ fn limit_columns(
     out: &mut [Command],
     active: &mut [bool],
 ) {
+    /// Robot `i`'s row of the columns, through the one expression of the limits (a
+    /// function, not a closure: a closure's body was left out of line, as baseline code).
+    #[inline(always)]
+    fn row(
+        l: &LimitColumns,
+        i: usize,
+        c: Command,
+        previous: Option<Command>,
+        elapsed: f64,
+    ) -> (Command, bool) {
+        limit_command(
+            [l.u_max[i], l.w_max[i], l.v_max[i]],
+            [(l.du_max[i], l.has_du[i]), (l.dw_max[i], l.has_dw[i])],
+            c,
+            previous,
+            elapsed,
+        )
+    }
     let n = commands.len();
     let (out, active) = (&mut out[..n], &mut active[..n]);
-    let (u_max, w_max, v_max) = (&l.u_max[..n], &l.w_max[..n], &l.v_max[..n]);
-    let speeds = |i: usize, c: Command| Command {
-        u_ref: clamp_total(c.u_ref, -u_max[i], u_max[i]),
-        w_ref: clamp_total(c.w_ref, -w_max[i], w_max[i]),
-        v_ref: clamp_total(c.v_ref, -v_max[i], v_max[i]),
-    };
+    assert!(
+        l.u_max.len() >= n,
+        "limit_columns: {n} commands, fewer limits"
+    );
+    // the first period or the next, decided once for the whole loop
     match previous {
         None => {
             for i in 0..n {
-                let c = commands[i];
-                out[i] = speeds(i, c);
-                active[i] = out[i] != c;
+                (out[i], active[i]) = row(l, i, commands[i], None, elapsed);
             }
         }
         Some(previous) => {
             let previous = &previous[..n];
-            let (du, dw) = (&l.du_max[..n], &l.dw_max[..n]);
-            let (has_du, has_dw) = (&l.has_du[..n], &l.has_dw[..n]);
             for i in 0..n {
-                let (c, p) = (commands[i], previous[i]);
-                let mut o = speeds(i, c);
-                let u = rate_limit(o.u_ref, p.u_ref, du[i], elapsed);
-                let w = rate_limit(o.w_ref, p.w_ref, dw[i], elapsed);
-                o.u_ref = if has_du[i] { u } else { o.u_ref };
-                o.w_ref = if has_dw[i] { w } else { o.w_ref };
-                out[i] = o;
-                active[i] = o != c;
+                (out[i], active[i]) = row(l, i, commands[i], Some(previous[i]), elapsed);
             }
         }
     }

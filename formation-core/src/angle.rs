@@ -99,6 +99,7 @@ fn branch_shift_by(a: f64, zeta: f64, floor: impl Fn(f64) -> f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use approx::assert_relative_eq;
 
     #[test]
     fn needs_wrap_is_exactly_where_the_wrap_changes_the_angle() {
@@ -122,7 +123,6 @@ mod tests {
             "NaN goes to the slow path (it stays NaN)"
         );
     }
-    use approx::assert_relative_eq;
 
     /// The branch-free bearing equals `angle_on_branch_f64` to the bit for every branch
     /// start up to `LANE_ZETA_MAX`, on both sides of each cut.

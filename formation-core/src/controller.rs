@@ -287,6 +287,12 @@ impl<F: FormationMap> FormationController<F> {
         }
         self.k2.mul_add(&self.mu, &mut self.r);
         self.k1.mul_add(&self.e1, &mut self.r);
+        self.desired_finite()
+    }
+
+    /// Whether the desired sample in place is finite: the fast test of
+    /// [`check_desired`](Self::check_desired).
+    fn desired_finite(&self) -> bool {
         let all_finite = crate::error::all_finite;
         all_finite(&self.z1d) && all_finite(&self.z2d) && all_finite(&self.z2d_dot)
     }
@@ -302,8 +308,7 @@ impl<F: FormationMap> FormationController<F> {
     /// # Errors
     /// [`StepError::DesiredNotFinite`] naming the quantity and the component (1-based).
     pub fn check_desired(&self) -> Result<(), StepError> {
-        let all_finite = crate::error::all_finite;
-        if all_finite(&self.z1d) && all_finite(&self.z2d) && all_finite(&self.z2d_dot) {
+        if self.desired_finite() {
             return Ok(());
         }
         for (what, v) in [

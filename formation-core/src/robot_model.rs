@@ -227,29 +227,52 @@ impl CommandLimits {
     /// from a NaN; a NaN result counts as active.
     #[inline]
     pub fn apply(&self, cmd: Command, previous: Option<Command>, period: f64) -> (Command, bool) {
-        let mut out = Command {
-            u_ref: clamp_total(cmd.u_ref, -self.u_max, self.u_max),
-            w_ref: clamp_total(cmd.w_ref, -self.w_max, self.w_max),
-            v_ref: clamp_total(cmd.v_ref, -self.v_max, self.v_max),
-        };
-        if let Some(prev) = previous {
-            if let Some(du) = self.du_max {
-                out.u_ref = rate_limit(out.u_ref, prev.u_ref, du, period);
-            }
-            if let Some(dw) = self.dw_max {
-                out.w_ref = rate_limit(out.w_ref, prev.w_ref, dw, period);
-            }
-        }
-        // NaN != NaN, so a NaN result counts as active
-        let active = out != cmd;
-        (out, active)
+        let rate = |r: Option<f64>| (r.unwrap_or(0.0), r.is_some());
+        limit_command(
+            [self.u_max, self.w_max, self.v_max],
+            [rate(self.du_max), rate(self.dw_max)],
+            cmd,
+            previous,
+            period,
+        )
     }
+}
+
+/// [`CommandLimits::apply`] on the limits' numbers: the speed limits `[u_max, ω_max,
+/// v_max]` and the rate limits of u and ω as `(value, whether set)`. The one expression
+/// of the limits, which `apply` and the actuator's loop over columns of limits both run;
+/// a rate limit that is not set is computed and not taken (a select, not a branch, so
+/// that a loop over robots vectorizes).
+#[inline(always)]
+pub(crate) fn limit_command(
+    speeds: [f64; 3],
+    rates: [(f64, bool); 2],
+    cmd: Command,
+    previous: Option<Command>,
+    period: f64,
+) -> (Command, bool) {
+    let [u_max, w_max, v_max] = speeds;
+    let mut out = Command {
+        u_ref: clamp_total(cmd.u_ref, -u_max, u_max),
+        w_ref: clamp_total(cmd.w_ref, -w_max, w_max),
+        v_ref: clamp_total(cmd.v_ref, -v_max, v_max),
+    };
+    if let Some(prev) = previous {
+        let [(du, has_du), (dw, has_dw)] = rates;
+        let u = rate_limit(out.u_ref, prev.u_ref, du, period);
+        let w = rate_limit(out.w_ref, prev.w_ref, dw, period);
+        out.u_ref = if has_du { u } else { out.u_ref };
+        out.w_ref = if has_dw { w } else { out.w_ref };
+    }
+    // NaN != NaN, so a NaN result counts as active
+    let active = out != cmd;
+    (out, active)
 }
 
 /// `x` clamped to `[lo, hi]`; NaN if `x` is NaN or the interval is empty or NaN
 /// (where `f64::clamp` panics).
 #[inline(always)]
-pub(crate) fn clamp_total(x: f64, lo: f64, hi: f64) -> f64 {
+fn clamp_total(x: f64, lo: f64, hi: f64) -> f64 {
     // f64::clamp without its assertion (checked here): a NaN x stays NaN
     let v = if x < lo { lo } else { x };
     let v = if v > hi { hi } else { v };
@@ -259,7 +282,7 @@ pub(crate) fn clamp_total(x: f64, lo: f64, hi: f64) -> f64 {
 /// `x` within `rate · period` of `previous`. An infinite rate is no limit (even over a
 /// zero period, where `∞ · 0` would be NaN); NaN when the window is undefined.
 #[inline(always)]
-pub(crate) fn rate_limit(x: f64, previous: f64, rate: f64, period: f64) -> f64 {
+fn rate_limit(x: f64, previous: f64, rate: f64, period: f64) -> f64 {
     let step = rate * period;
     let limited = clamp_total(x, previous - step, previous + step);
     // a select, not a branch, so that the actuator's loop over the robots vectorizes

@@ -166,12 +166,7 @@ impl DesiredTrajectory for PerComponent {
         let n = self.0.len();
         let out = z1[..n].iter_mut().zip(&mut z2[..n]).zip(&mut z2_dot[..n]);
         for (p, ((v, d), dd)) in self.0.iter().zip(out) {
-            // the constant rate (every hold and ramp) in line, the rest by hyper-dual
-            // numbers ([`Profile::derivatives`], the same values)
-            [*v, *d, *dd] = match p {
-                Profile::ConstantRate { value, rate } => [value + rate * t, *rate, 0.0],
-                _ => p.derivatives(t),
-            };
+            [*v, *d, *dd] = p.derivatives(t);
         }
     }
 }

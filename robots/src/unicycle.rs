@@ -471,7 +471,7 @@ pub fn fleet_rk4_groups<U: AsUnicycle>(
     let mut rest = whole;
     while rest < n {
         let k = (n - rest).min(HALF);
-        let lane = |j: usize| rest + if j < k { j } else { 0 };
+        let lane = |j: usize| half_lane(rest, k, j);
         let mut r = [uni(robots, rest); HALF];
         let mut c = [commands[rest]; HALF];
         let mut cols = [[0.0; HALF]; 5];
