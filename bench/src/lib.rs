@@ -17,9 +17,14 @@
 //! # Fast path
 //! [`FastChain`] runs this loop on structure-of-arrays state in blocks of [`BLOCK`]
 //! robots, each a whole number of groups of [`LANES`]. It takes the library's [`Chain`]
-//! and [`Unicycle`] and uses the chain's per-link kernel [`LinkState`] for `z²` and `μ`
-//! (the same code as the chain's hand-written `FormationMap::acceleration`), the
-//! unicycle's θ and `a` in (7) and (14), and the branch-free trigonometry of [`formation_core::fastmath`].
+//! and [`Unicycle`] and runs their own expressions of the mathematics, not copies: the
+//! chain's per-link kernel [`LinkState`] for `z²` and `μ` (the same code as the chain's
+//! hand-written `FormationMap::acceleration`), the unicycle's (14)
+//! ([`eq14_with`]), the robot's [`CommandLimits::apply`] and the unicycle's RK4 of (7)
+//! ([`rk4_with`], the step the generic path's fleet kernel takes lane by lane), and the
+//! branch-free trigonometry of [`formation_core::fastmath`]. What is its own is the
+//! order of work: two passes per block instead of one pass per capability, `sin ψ,
+//! cos ψ` shared, and the workload's gains and desired values as numbers.
 //! Every loop runs over whole groups (`[f64; LANES]`), which the compiler turns into
 //! one vector instruction per operation with no scalar remainder; the state is padded
 //! to a multiple of `LANES` with ghost robots after the last one (at the desired links,
@@ -41,11 +46,12 @@ pub use formation_core::fastmath as lanes;
 
 use crossbeam_utils::Backoff;
 use formation_core::{
-    CentralizedController, CommandLimits, ControlMode, FormationMap, Gains, NoObserver,
-    ParameterError, PerComponent, Profile, SimConfig, Simulator, wrap_to_pi,
+    CentralizedController, Command, CommandLimits, ControlMode, FormationMap, Gains, NoObserver,
+    OutputLinearization, ParameterError, PerComponent, Profile, SimConfig, Simulator, wrap_to_pi,
 };
 use formations::{AnyFormation, Chain, LinkState};
-use robots::{AnyRobot, Unicycle, preset, unicycle::body_to_world};
+use robots::unicycle::{body_to_world, eq14_with, rk4_with};
+use robots::{AnyRobot, Unicycle, preset};
 use serde::Serialize;
 use std::f64::consts::PI;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -229,9 +235,8 @@ impl Soa {
 struct Ctx {
     a: f64,
     th: [f64; 6],
-    inv_th1: f64,
-    inv_th2: f64,
-    inv_a: f64,
+    /// The coefficients of (7) ([`Unicycle::eq7_coefficients`]).
+    eq7: [f64; 6],
     k1p: f64,
     k2p: f64,
     x0: f64,
@@ -243,8 +248,8 @@ struct Ctx {
     d_des: f64,
     sin_td: f64,
     cos_td: f64,
-    u_max: f64,
-    w_max: f64,
+    /// The robot's own limits, applied as the generic path's actuator applies them.
+    limits: CommandLimits,
     dt: f64,
 }
 
@@ -265,9 +270,7 @@ impl Ctx {
         Self {
             a,
             th,
-            inv_th1: 1.0 / th[0],
-            inv_th2: 1.0 / th[1],
-            inv_a: 1.0 / a,
+            eq7: robot.eq7_coefficients(),
             k1p: w.pos.0,
             k2p: w.pos.1,
             x0: w.x0,
@@ -279,8 +282,7 @@ impl Ctx {
             d_des: w.d,
             sin_td,
             cos_td,
-            u_max: w.u_max,
-            w_max: w.w_max,
+            limits: *robot.limits(),
             dt: DT,
         }
     }
@@ -343,47 +345,22 @@ impl Ctx {
         l.acceleration(r_d, r_t)
     }
 
-    /// Model (7) with δ = 0 for one robot, given `sin ψ, cos ψ`.
-    #[inline(always)]
-    fn model(&self, s: f64, c: f64, u: f64, w: f64, ur: f64, wr: f64) -> [f64; 5] {
-        let [_, _, t3, t4, t5, t6] = self.th;
-        let (hx, hy) = body_to_world(s, c, u, self.a * w);
-        [
-            hx,
-            hy,
-            w,
-            (t3 * w * w - t4 * u + ur) * self.inv_th1,
-            (-t5 * u * w - t6 * w + wr) * self.inv_th2,
-        ]
-    }
-
-    /// One robot: (14) from its `μ`, saturation, one RK4 step of (7). `r` is
+    /// One robot: (14) from its `μ`, the robot's limits, one RK4 step of (7), with the
+    /// robot models' own expressions ([`eq14_with`], [`CommandLimits::apply`],
+    /// [`rk4_with`]) and `sin ψ, cos ψ` shared by (14) and the first RK4 stage. `r` is
     /// `[x, y, ψ, u, ω]`, updated in place.
     #[inline(always)]
     fn advance(&self, mux: f64, muy: f64, s: f64, c: f64, r: &mut [f64; 5]) {
-        let [t1, t2, t3, t4, t5, t6] = self.th;
-        let (h, dt) = (0.5 * self.dt, self.dt);
-        let (psi, ui, wi) = (r[2], r[3], r[4]);
-        // (14): diag(θ1, θ2) M⁻¹ (μ − drift) + [−θ3 ω² + θ4 u; θ5 u ω + θ6 ω]
-        let aw2 = self.a * wi * wi;
-        let rx = mux - (-ui * wi * s - aw2 * c);
-        let ry = muy - (ui * wi * c - aw2 * s);
-        let ur = t1 * (c * rx + s * ry) - t3 * wi * wi + t4 * ui;
-        let wr = t2 * ((-s * rx + c * ry) * self.inv_a) + t5 * ui * wi + t6 * wi;
-        let ur = ur.clamp(-self.u_max, self.u_max);
-        let wr = wr.clamp(-self.w_max, self.w_max);
-        // RK4 of (7)
-        let k1 = self.model(s, c, ui, wi, ur, wr);
-        let (s2, c2) = lanes::sin_cos(psi + h * k1[2]);
-        let k2 = self.model(s2, c2, ui + h * k1[3], wi + h * k1[4], ur, wr);
-        let (s3, c3) = lanes::sin_cos(psi + h * k2[2]);
-        let k3 = self.model(s3, c3, ui + h * k2[3], wi + h * k2[4], ur, wr);
-        let (s4, c4) = lanes::sin_cos(psi + dt * k3[2]);
-        let k4 = self.model(s4, c4, ui + dt * k3[3], wi + dt * k3[4], ur, wr);
-        let g = dt / 6.0;
-        for k in 0..5 {
-            r[k] += g * (k1[k] + 2.0 * (k2[k] + k3[k]) + k4[k]);
-        }
+        let (u_ref, w_ref) = eq14_with(&self.th, self.a, s, c, r[3], r[4], (mux, muy));
+        let (cmd, _) = self.limits.apply(Command::new(u_ref, w_ref), None, self.dt);
+        (*r, _) = rk4_with(
+            &self.eq7,
+            self.a,
+            *r,
+            (s, c),
+            (cmd.u_ref, cmd.w_ref),
+            self.dt,
+        );
     }
 }
 

@@ -141,10 +141,48 @@ pub fn point_output(x: &[f64], a: f64) -> Output {
 pub fn point_accelerations(x: &[f64], a: f64, upsilon: Vector2<f64>) -> (f64, f64) {
     let (psi, u, w) = (x[2], x[3], x[4]);
     let (s, c) = sin_cos_any(psi);
+    accelerations_with(s, c, u, w, a, (upsilon.x, upsilon.y))
+}
+
+/// [`point_accelerations`] with `sin ψ, cos ψ` given (`s`, `c`), forward and angular
+/// velocities `u` [m/s], `w` [rad/s], offset `a` \[m\] (≠ 0) and `υ` [m/s²] as numbers:
+/// `[u̇; ω̇]` [m/s², rad/s²] (13). The one expression every evaluation of (13)-(14) uses
+/// (per robot, lane-wise, and in the benchmark's fused kernel).
+#[inline(always)]
+pub fn accelerations_with(
+    s: f64,
+    c: f64,
+    u: f64,
+    w: f64,
+    a: f64,
+    upsilon: (f64, f64),
+) -> (f64, f64) {
     let aw2 = a * w * w;
-    let rx = upsilon.x - (-u * w * s - aw2 * c);
-    let ry = upsilon.y - (u * w * c - aw2 * s);
+    let rx = upsilon.0 - (-u * w * s - aw2 * c);
+    let ry = upsilon.1 - (u * w * c - aw2 * s);
     (c * rx + s * ry, (-s * rx + c * ry) / a)
+}
+
+/// Eq. (14) for one unicycle with parameters `theta` = θ₁..θ₆, offset `a` \[m\] (≠ 0),
+/// `sin ψ, cos ψ` given (`s`, `c`), velocities `u` [m/s], `w` [rad/s] and the desired
+/// acceleration `υ` [m/s²] of its output point: `(u_ref, ω_ref)` [m/s, rad/s] =
+/// `diag(θ₁, θ₂) [u̇; ω̇] + [−θ₃ω² + θ₄u; θ₅uω + θ₆ω]`, `[u̇; ω̇]` of
+/// [`accelerations_with`]. Exact for δ = 0. The one expression of (14) that
+/// [`OutputLinearization::linearizing_input`], the fleet's lanes and the benchmark's
+/// fused kernel evaluate.
+#[inline(always)]
+pub fn eq14_with(
+    theta: &[f64; 6],
+    a: f64,
+    s: f64,
+    c: f64,
+    u: f64,
+    w: f64,
+    upsilon: (f64, f64),
+) -> (f64, f64) {
+    let [t1, t2, t3, t4, t5, t6] = *theta;
+    let (du, dw) = accelerations_with(s, c, u, w, a, upsilon);
+    (t1 * du - t3 * w * w + t4 * u, t2 * dw + t5 * u * w + t6 * w)
 }
 
 /// Telemetry of a unicycle-like state `[x, y, ψ, u, ω, …]`.
@@ -211,6 +249,11 @@ impl Unicycle {
     /// The offset a \[m\].
     pub fn a(&self) -> f64 {
         self.a
+    }
+    /// The coefficients of (7) as [`eq7_with`] takes them: `[1/θ₁, 1/θ₂, θ₃, θ₄, θ₅, θ₆]`
+    /// (θ₁, θ₂ \[s\] > 0, so the reciprocals are finite).
+    pub fn eq7_coefficients(&self) -> [f64; 6] {
+        self.eq7
     }
 }
 
@@ -338,13 +381,17 @@ fn eq7(r: &Unicycle, s: f64, c: f64, u: f64, w: f64, cmd: Command, d: [f64; 5]) 
     eq7_with(&r.eq7, r.a, s, c, u, w, cmd.u_ref, cmd.w_ref, d)
 }
 
-/// [`eq7`] with the coefficients `p = [1/θ₁, 1/θ₂, θ₃, θ₄, θ₅, θ₆]`, `a` and the
-/// command's `u_ref`, `ω_ref` given as numbers (a group's columns):
+/// Eq. (7) for one unicycle with `sin ψ, cos ψ` given (`s`, `c`), the coefficients
+/// `p = [1/θ₁, 1/θ₂, θ₃, θ₄, θ₅, θ₆]` ([`Unicycle::eq7_coefficients`]), offset `a` \[m\],
+/// velocities `u` [m/s], `w` [rad/s], the held command's `u_ref`, `ω_ref` and the
+/// additive `δ` as numbers: `Ẋ = [ẋ, ẏ, ψ̇, u̇, ω̇]` with
 /// `u̇ = (θ₃ω² − θ₄u + u_ref)·(1/θ₁)`, `ω̇ = (−θ₅uω − θ₆ω + ω_ref)·(1/θ₂)`. The
-/// reciprocals are computed once per robot (θ₁, θ₂ > 0), not once per stage.
+/// reciprocals are computed once per robot (θ₁, θ₂ > 0), not once per stage. The one
+/// expression of (7) that every evaluation runs (per robot, lane-wise, in RK4 stages,
+/// and in the benchmark's fused kernel).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn eq7_with(
+pub fn eq7_with(
     p: &[f64; 6],
     a: f64,
     s: f64,
@@ -497,6 +544,57 @@ const HALF: usize = LANES / 2;
 isa_variants!(fleet_rk4_groups::<Unicycle>, fleet_rk4_avx2, fleet_rk4_avx512,
     (robots: &[Unicycle], states: &mut [f64], commands: &[Command], h: f64));
 
+/// One classical RK4 step of length `h` \[s\] of (7) with δ = 0 and the command
+/// `(u_ref, ω_ref)` held, for one unicycle with the coefficients `p` and offset `a` of
+/// [`eq7_with`], from `x0 = [x, y, ψ, u, ω]` with `start = (sin ψ, cos ψ)` of `x0` given
+/// (the caller may share it, as the benchmark's fused kernel shares it with (14)); the
+/// other stages' `sin_cos` is [`fastmath::sin_cos`](formation_core::fastmath::sin_cos).
+/// Returns the new state and whether every stage's heading was in that function's
+/// range (`|ψ| < 1e8` rad, not NaN); outside it the state is not meaningful (take the
+/// step with [`Dynamics::rk4_step_held`] instead). The one RK4 of (7) that the fleet's
+/// lanes and the fused kernel run; the same operations in the same order as
+/// [`Dynamics::rk4_step_held`] and the stacked step.
+#[inline(always)]
+pub fn rk4_with(
+    p: &[f64; 6],
+    a: f64,
+    x0: [f64; 5],
+    start: (f64, f64),
+    command: (f64, f64),
+    h: f64,
+) -> ([f64; 5], bool) {
+    /// `Ẋ` of (7) (δ = 0) at `y = [ψ, u, ω]` with `sin ψ, cos ψ` (x and y do not enter (7)).
+    #[inline(always)]
+    fn f(p: &[f64; 6], a: f64, sc: (f64, f64), y: [f64; 3], cmd: (f64, f64)) -> [f64; 5] {
+        eq7_with(p, a, sc.0, sc.1, y[1], y[2], cmd.0, cmd.1, [0.0; 5])
+    }
+    /// `[ψ, u, ω]` of the stage `x0 + step · k`.
+    #[inline(always)]
+    fn stage(x0: [f64; 5], k: [f64; 5], step: f64) -> [f64; 3] {
+        [
+            x0[2] + step * k[2],
+            x0[3] + step * k[3],
+            x0[4] + step * k[4],
+        ]
+    }
+    #[inline(always)]
+    fn in_range(psi: f64) -> bool {
+        psi.abs() < 1e8
+    }
+    let (half, w6) = (0.5 * h, h / 6.0);
+    let y1 = [x0[2], x0[3], x0[4]];
+    let k1 = f(p, a, start, y1, command);
+    let y2 = stage(x0, k1, half);
+    let k2 = f(p, a, sin_cos(y2[0]), y2, command);
+    let y3 = stage(x0, k2, half);
+    let k3 = f(p, a, sin_cos(y3[0]), y3, command);
+    let y4 = stage(x0, k3, h);
+    let k4 = f(p, a, sin_cos(y4[0]), y4, command);
+    let ok = in_range(y1[0]) & in_range(y2[0]) & in_range(y3[0]) & in_range(y4[0]);
+    let x1 = std::array::from_fn(|k| x0[k] + w6 * (k1[k] + 2.0 * (k2[k] + k3[k]) + k4[k]));
+    (x1, ok)
+}
+
 /// The RK4 step of one group of `W` robots from the columns `x` (updated in place);
 /// false, with `x` unchanged, when a stage's heading leaves the fast `sin_cos`'s range
 /// (`|ψ| ≥ 1e8` rad, or not finite).
@@ -515,45 +613,17 @@ fn rk4_lanes<const W: usize>(
     x: &mut [[f64; W]; 5],
     h: f64,
 ) -> bool {
-    /// `Ẋ` of (7) (δ = 0) of lane `j` at `y = [ψ, u, ω]` (x and y do not enter (7)).
-    #[inline(always)]
-    fn f<const W: usize>(m: &GroupModel<W>, j: usize, y: [f64; 3]) -> [f64; 5] {
-        let (s, co) = sin_cos(y[0]);
-        let p = std::array::from_fn(|k| m.p[k][j]);
-        eq7_with(
-            &p, m.a[j], s, co, y[1], y[2], m.u_ref[j], m.w_ref[j], [0.0; 5],
-        )
-    }
-    /// `[ψ, u, ω]` of the stage `x0 + step · k`.
-    #[inline(always)]
-    fn stage(x0: [f64; 5], k: [f64; 5], step: f64) -> [f64; 3] {
-        [
-            x0[2] + step * k[2],
-            x0[3] + step * k[3],
-            x0[4] + step * k[4],
-        ]
-    }
-    #[inline(always)]
-    fn in_range(psi: f64) -> bool {
-        psi.abs() < 1e8
-    }
     let m = &GroupModel::gather(r, c);
-    let (half, w6) = (0.5 * h, h / 6.0);
     let mut out = *x;
     let mut ok = [true; W];
     for j in 0..W {
         let x0: [f64; 5] = std::array::from_fn(|k| x[k][j]);
-        let y1 = [x0[2], x0[3], x0[4]];
-        let k1 = f(m, j, y1);
-        let y2 = stage(x0, k1, half);
-        let k2 = f(m, j, y2);
-        let y3 = stage(x0, k2, half);
-        let k3 = f(m, j, y3);
-        let y4 = stage(x0, k3, h);
-        let k4 = f(m, j, y4);
-        ok[j] = in_range(y1[0]) & in_range(y2[0]) & in_range(y3[0]) & in_range(y4[0]);
+        let p = std::array::from_fn(|k| m.p[k][j]);
+        let start = sin_cos(x0[2]);
+        let x1;
+        (x1, ok[j]) = rk4_with(&p, m.a[j], x0, start, (m.u_ref[j], m.w_ref[j]), h);
         for k in 0..5 {
-            out[k][j] = x0[k] + w6 * (k1[k] + 2.0 * (k2[k] + k3[k]) + k4[k]);
+            out[k][j] = x1[k];
         }
     }
     let all = ok.iter().all(|&o| o);
@@ -633,10 +703,17 @@ impl OutputLinearization for Unicycle {
     /// with `M⁻¹ = [[cos ψ, sin ψ], [−sin ψ / a, cos ψ / a]]`. Exact for δ = 0.
     #[inline]
     fn linearizing_input(&self, x: &[f64], upsilon: Vector2<f64>) -> Command {
-        let [t1, t2, t3, t4, t5, t6] = self.theta.0;
-        let (u, w) = (x[3], x[4]);
-        let (du, dw) = point_accelerations(x, self.a, upsilon);
-        Command::new(t1 * du - t3 * w * w + t4 * u, t2 * dw + t5 * u * w + t6 * w)
+        let (s, c) = sin_cos_any(x[2]);
+        let (u_ref, w_ref) = eq14_with(
+            &self.theta.0,
+            self.a,
+            s,
+            c,
+            x[3],
+            x[4],
+            (upsilon.x, upsilon.y),
+        );
+        Command::new(u_ref, w_ref)
     }
 
     fn limits(&self) -> &CommandLimits {
@@ -963,14 +1040,9 @@ fn linearizing_lanes<const W: usize>(
     let a: [f64; W] = std::array::from_fn(|j| r[j].a);
     let (mut cu, mut cw) = ([0.0; W], [0.0; W]);
     for j in 0..W {
-        let (u, w) = (x.u[j], x.w[j]);
         let (s, c) = sin_cos(x.psi[j]);
-        let aw2 = a[j] * w * w;
-        let rx = x.mx[j] - (-u * w * s - aw2 * c);
-        let ry = x.my[j] - (u * w * c - aw2 * s);
-        let (du, dw) = (c * rx + s * ry, (-s * rx + c * ry) / a[j]);
-        cu[j] = th[0][j] * du - th[2][j] * w * w + th[3][j] * u;
-        cw[j] = th[1][j] * dw + th[4][j] * u * w + th[5][j] * w;
+        let theta = std::array::from_fn(|k| th[k][j]);
+        (cu[j], cw[j]) = eq14_with(&theta, a[j], s, c, x.u[j], x.w[j], (x.mx[j], x.my[j]));
     }
     (cu, cw)
 }
@@ -1081,6 +1153,64 @@ mod tests {
                 prop_assert!((hdd.x - vx).abs() < 1e-9 && (hdd.y - vy).abs() < 1e-9,
                     "{name}: ḧ = {hdd:?}, υ = ({vx}, {vy})");
             }
+        }
+    }
+
+    #[test]
+    fn shared_expressions_give_the_bits_of_the_robot_methods() {
+        // rk4_with and eq14_with, which the fused kernel runs, against the per-robot
+        // rk4_step_held_default (the stacked RK4 over `derivative`) and linearizing_input
+        let r = preset("khepera3").unwrap().robot(0.07).unwrap();
+        let mut scratch = vec![0.0; formation_core::HELD_RK4_SCRATCH * 5];
+        for (k, psi) in [0.3, -2.9, 3.2, 40.0, -1e7].into_iter().enumerate() {
+            let x0 = [
+                0.5 - k as f64,
+                0.1,
+                psi,
+                0.2 + 0.1 * k as f64,
+                -0.7 + 0.3 * k as f64,
+            ];
+            let cmd = Command::new(0.15 - 0.05 * k as f64, 0.4 * k as f64 - 0.6);
+            let mut want = x0;
+            formation_core::robot_model::rk4_step_held_default(
+                &r,
+                &mut want,
+                cmd,
+                0.01,
+                &mut scratch,
+            );
+            let start = sin_cos(psi);
+            let (got, ok) = rk4_with(
+                &r.eq7_coefficients(),
+                r.a(),
+                x0,
+                start,
+                (cmd.u_ref, cmd.w_ref),
+                0.01,
+            );
+            assert!(ok, "ψ = {psi}");
+            assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "ψ = {psi}");
+            let ups = (0.3 * k as f64 - 0.5, 0.2);
+            let want = r.linearizing_input(&x0, Vector2::new(ups.0, ups.1));
+            let (u_ref, w_ref) =
+                eq14_with(&r.theta().0, r.a(), start.0, start.1, x0[3], x0[4], ups);
+            assert_eq!(
+                (u_ref.to_bits(), w_ref.to_bits()),
+                (want.u_ref.to_bits(), want.w_ref.to_bits())
+            );
+        }
+        // a heading beyond the fast sin_cos's range at some stage is flagged
+        for psi in [1e8, -2e9, f64::NAN] {
+            let x0 = [0.0, 0.0, psi, 0.1, 0.2];
+            let (_, ok) = rk4_with(
+                &r.eq7_coefficients(),
+                r.a(),
+                x0,
+                sin_cos(0.0),
+                (0.0, 0.0),
+                0.01,
+            );
+            assert!(!ok, "ψ = {psi}");
         }
     }
 
