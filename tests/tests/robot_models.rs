@@ -61,6 +61,103 @@ fn fleets_of_different_robots_and_any_robots_equal_the_loops() {
     assert_eq!(check_fleet_methods(&mixed, 40, 5).unwrap(), 40);
 }
 
+/// A mixed fleet runs the unicycle's kernels on each run of unicycles and the models' own
+/// methods on the rest: runs of 3, 17 and 9 unicycles (whole groups, half-width groups and
+/// single robots) between omnidirectional robots, whose states are 6 long (so each run's
+/// part of the stacked state starts at an offset that is not a multiple of 5), give every
+/// fleet method the bits of its loop.
+#[test]
+fn mixed_fleets_take_the_kernels_on_runs_of_unicycles() {
+    use formation_core::{
+        HELD_RK4_SCRATCH, fleet_derivative_loop, fleet_linearizing_input_loop, fleet_outputs_loop,
+        fleet_rk4_step_each, fleet_state_from_telemetry_loop, fleet_telemetry_loop,
+    };
+    use robots::AnyRobot;
+    let p = &presets()[0];
+    let tau = TimeConstants {
+        u: 0.2,
+        v: 0.3,
+        w: 0.15,
+    };
+    let omni = || {
+        let limits = CommandLimits {
+            v_max: 0.5,
+            ..PIONEER_LIMITS
+        };
+        AnyRobot::Other(Box::new(
+            Omnidirectional::new(tau, 0.1, 0.7, 1.0, limits).unwrap(),
+        ))
+    };
+    let uni = |i: usize| AnyRobot::from(p.robot(0.1 + 0.01 * i as f64).unwrap());
+    let mut fleet: Vec<AnyRobot> = Vec::new();
+    for (k, run) in [3, 17, 0, 9].into_iter().enumerate() {
+        fleet.extend((0..run).map(|i| uni(10 * k + i)));
+        if k < 3 {
+            fleet.push(omni());
+        }
+    }
+    let n = fleet.len();
+    let len: usize = fleet.iter().map(|r| r.state_dim()).sum();
+    assert_eq!((n, len), (32, 29 * 5 + 3 * 6));
+    let draw = |k: usize| ((k as f64 + 0.5) * 0.7548776662466927).fract() * 2.0 - 1.0;
+    let states: Vec<f64> = (0..len).map(|k| 3.0 * draw(k)).collect();
+    let delta: Vec<f64> = (0..len).map(|k| 0.2 * draw(k + 1000)).collect();
+    let mu: Vec<f64> = (0..2 * n).map(|k| draw(k + 2000)).collect();
+    let commands: Vec<Command> = (0..n)
+        .map(|i| Command {
+            u_ref: draw(3000 + i),
+            w_ref: 2.0 * draw(4000 + i),
+            v_ref: 0.5 * draw(5000 + i),
+        })
+        .collect();
+    let same = |a: &[f64], b: &[f64], what: &str| {
+        let first = a
+            .iter()
+            .zip(b)
+            .position(|(x, y)| x.to_bits() != y.to_bits());
+        assert!(
+            a.len() == b.len() && first.is_none(),
+            "{what}: entry {first:?} differs from the loop's"
+        );
+    };
+    let (mut a, mut b) = (vec![0.0; len], vec![0.0; len]);
+    AnyRobot::fleet_derivative(&fleet, &states, &commands, &delta, &mut a);
+    fleet_derivative_loop(&fleet, &states, &commands, &delta, &mut b);
+    same(&a, &b, "fleet_derivative");
+    let mut scratch = vec![0.0; HELD_RK4_SCRATCH * len];
+    let (mut a, mut b) = (states.clone(), states.clone());
+    AnyRobot::fleet_rk4_step(&fleet, &mut a, &commands, 0.01, &mut scratch);
+    fleet_rk4_step_each(&fleet, &mut b, &commands, 0.01, &mut scratch);
+    same(&a, &b, "fleet_rk4_step");
+    let (mut xa, mut va, mut xb, mut vb) = (
+        vec![0.0; 2 * n],
+        vec![0.0; 2 * n],
+        vec![0.0; 2 * n],
+        vec![0.0; 2 * n],
+    );
+    AnyRobot::fleet_outputs(&fleet, &states, &mut xa, &mut va);
+    fleet_outputs_loop(&fleet, &states, &mut xb, &mut vb);
+    same(&xa, &xb, "fleet_outputs (h)");
+    same(&va, &vb, "fleet_outputs (ḣ)");
+    let (mut ca, mut cb) = (vec![Command::default(); n], vec![Command::default(); n]);
+    AnyRobot::fleet_linearizing_input(&fleet, &states, &mu, &mut ca);
+    fleet_linearizing_input_loop(&fleet, &states, &mu, &mut cb);
+    let flat = |c: &[Command]| {
+        c.iter()
+            .flat_map(|c| [c.u_ref, c.w_ref, c.v_ref])
+            .collect::<Vec<_>>()
+    };
+    same(&flat(&ca), &flat(&cb), "fleet_linearizing_input");
+    let (mut ta, mut tb) = (vec![Telemetry::default(); n], vec![Telemetry::default(); n]);
+    AnyRobot::fleet_telemetry(&fleet, &states, &mut ta);
+    fleet_telemetry_loop(&fleet, &states, &mut tb);
+    assert_eq!(ta, tb, "fleet_telemetry");
+    let (mut sa, mut sb) = (vec![0.0; len], vec![0.0; len]);
+    AnyRobot::fleet_state_from_telemetry(&fleet, &ta, &mut sa);
+    fleet_state_from_telemetry_loop(&fleet, &ta, &mut sb);
+    same(&sa, &sb, "fleet_state_from_telemetry");
+}
+
 /// `AnyRobot::fleet` shares one copy of the parameters per run of equal unicycles and
 /// nothing else: equal neighbours share, a different robot (or a boxed model) starts a
 /// new run, and the shared fleet is the same fleet to every method.
