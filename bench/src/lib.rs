@@ -906,7 +906,8 @@ impl FastChain {
     /// initial state, on `threads ≥ 1` threads (at most one per [`BLOCK`] robots).
     ///
     /// # Errors
-    /// A state of the wrong length or `threads = 0`.
+    /// A state of the wrong length, `threads = 0`, or a robot with rate limits (the fused
+    /// kernel applies the speed limits only: it keeps no previous command).
     pub fn new(
         chain: Chain,
         robot: Unicycle,
@@ -924,6 +925,20 @@ impl FastChain {
         }
         if threads == 0 {
             return Err(ParameterError::new("threads", 0, "must be at least 1"));
+        }
+        let limits = robot.limits();
+        if let Some((field, rate)) = [
+            ("limits.du_max", limits.du_max),
+            ("limits.dw_max", limits.dw_max),
+        ]
+        .into_iter()
+        .find_map(|(f, r)| r.map(|r| (f, r)))
+        {
+            return Err(ParameterError::new(
+                field,
+                rate,
+                "the fused kernel applies speed limits only (it keeps no previous command): use the generic simulator for rate limits",
+            ));
         }
         let padded = n.next_multiple_of(LANES);
         let k = threads.min(n.div_ceil(BLOCK)).max(1);
@@ -1527,6 +1542,21 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn fast_path_refuses_rate_limits() {
+        let work = Workload::default();
+        let init = initial_layout(4, &work);
+        let base = bench_robot(&work);
+        let limits = CommandLimits {
+            dw_max: Some(2.0),
+            ..*base.limits()
+        };
+        let robot = Unicycle::new(*base.theta(), base.a(), limits).unwrap();
+        let chain = Chain::new(4, 0.0).unwrap();
+        let e = FastChain::new(chain, robot, work, &init, 1).err().unwrap();
+        assert_eq!(e.field, "limits.dw_max", "{e}");
     }
 
     #[test]

@@ -268,9 +268,9 @@ fn linearizing_kernel(r: &[AnyRobot], x: &[f64], m: &[f64], o: &mut [Command]) {
     )
 }
 
-/// [`fleet_derivative`](Dynamics::fleet_derivative) of a fleet that is not all unicycles: the kernel on each run of
-/// unicycles, the loop on each run of other models (out of line: the all-unicycle call
-/// stays small).
+/// [`fleet_derivative`](Dynamics::fleet_derivative) of a fleet that is not all
+/// unicycles: the kernel on each run of unicycles, the models' loop on each run of
+/// other models (out of line, so that the all-unicycle call stays small).
 #[inline(never)]
 fn mixed_derivative(
     robots: &[AnyRobot],
@@ -295,9 +295,9 @@ fn mixed_derivative(
     }
 }
 
-/// [`fleet_rk4_step`](Dynamics::fleet_rk4_step) of a fleet that is not all unicycles: the kernel on each run of
-/// unicycles, the loop on each run of other models (out of line: the all-unicycle call
-/// stays small).
+/// [`fleet_rk4_step`](Dynamics::fleet_rk4_step) of a fleet that is not all
+/// unicycles: the kernel on each run of unicycles, the models' loop on each run of
+/// other models (out of line, so that the all-unicycle call stays small).
 #[inline(never)]
 fn mixed_rk4(
     robots: &[AnyRobot],
@@ -320,9 +320,9 @@ fn mixed_rk4(
     }
 }
 
-/// [`fleet_outputs`](OutputLinearization::fleet_outputs) of a fleet that is not all unicycles: the kernel on each run of
-/// unicycles, the loop on each run of other models (out of line: the all-unicycle call
-/// stays small).
+/// [`fleet_outputs`](OutputLinearization::fleet_outputs) of a fleet that is not all
+/// unicycles: the kernel on each run of unicycles, the models' loop on each run of
+/// other models (out of line, so that the all-unicycle call stays small).
 #[inline(never)]
 fn mixed_outputs(robots: &[AnyRobot], states: &[f64], xi: &mut [f64], xi_dot: &mut [f64]) {
     let rows = [(xi.len(), 2), (xi_dot.len(), 2)];
@@ -340,9 +340,9 @@ fn mixed_outputs(robots: &[AnyRobot], states: &[f64], xi: &mut [f64], xi_dot: &m
     }
 }
 
-/// [`fleet_linearizing_input`](OutputLinearization::fleet_linearizing_input) of a fleet that is not all unicycles: the kernel on each run of
-/// unicycles, the loop on each run of other models (out of line: the all-unicycle call
-/// stays small).
+/// [`fleet_linearizing_input`](OutputLinearization::fleet_linearizing_input) of a fleet
+/// that is not all unicycles: the kernel on each run of unicycles, the models' loop on
+/// each run of other models (out of line, so that the all-unicycle call stays small).
 #[inline(never)]
 fn mixed_linearizing(robots: &[AnyRobot], states: &[f64], mu: &[f64], out: &mut [Command]) {
     let rows = [(mu.len(), 2), (out.len(), 1)];
@@ -360,9 +360,9 @@ fn mixed_linearizing(robots: &[AnyRobot], states: &[f64], mu: &[f64], out: &mut 
     }
 }
 
-/// [`fleet_telemetry`](TelemetryMap::fleet_telemetry) of a fleet that is not all unicycles: the kernel on each run of
-/// unicycles, the loop on each run of other models (out of line: the all-unicycle call
-/// stays small).
+/// [`fleet_telemetry`](TelemetryMap::fleet_telemetry) of a fleet that is not all
+/// unicycles: the unicycle's loop on each run of unicycles, the models' loop on each run of
+/// other models (out of line, so that the all-unicycle call stays small).
 #[inline(never)]
 fn mixed_telemetry(robots: &[AnyRobot], states: &[f64], out: &mut [Telemetry]) {
     let Some(runs) = mixed_runs(robots, &[states.len()], &[(out.len(), 1)]) else {
@@ -379,9 +379,10 @@ fn mixed_telemetry(robots: &[AnyRobot], states: &[f64], out: &mut [Telemetry]) {
     }
 }
 
-/// [`fleet_state_from_telemetry`](TelemetryMap::fleet_state_from_telemetry) of a fleet that is not all unicycles: the kernel on each run of
-/// unicycles, the loop on each run of other models (out of line: the all-unicycle call
-/// stays small).
+/// [`fleet_state_from_telemetry`](TelemetryMap::fleet_state_from_telemetry) of a fleet
+/// that is not all unicycles: the unicycle's loop on each run of unicycles, the models'
+/// loop on each run of other models (out of line, so that the all-unicycle call stays
+/// small).
 #[inline(never)]
 fn mixed_state_from_telemetry(robots: &[AnyRobot], telemetry: &[Telemetry], out: &mut [f64]) {
     let Some(runs) = mixed_runs(robots, &[out.len()], &[(telemetry.len(), 1)]) else {
