@@ -163,11 +163,27 @@ impl DesiredTrajectory for PerComponent {
     }
 
     fn sample(&self, t: f64, z1: &mut [f64], z2: &mut [f64], z2_dot: &mut [f64]) {
-        let n = self.0.len();
-        let out = z1[..n].iter_mut().zip(&mut z2[..n]).zip(&mut z2_dot[..n]);
-        for (p, ((v, d), dd)) in self.0.iter().zip(out) {
-            [*v, *d, *dd] = p.derivatives(t);
-        }
+        sample_profiles(&self.0, t, z1, z2, z2_dot);
+    }
+}
+
+/// Each profile `profiles[k]`'s value and first two derivatives at `t` into `z1[k]`,
+/// `z2[k]`, `z2_dot[k]` (one zipped pass: no index checks, no branch but the profile's).
+///
+/// # Panics
+/// An output shorter than `profiles`.
+#[inline]
+fn sample_profiles(
+    profiles: &[Profile],
+    t: f64,
+    z1: &mut [f64],
+    z2: &mut [f64],
+    z2_dot: &mut [f64],
+) {
+    let n = profiles.len();
+    let out = z1[..n].iter_mut().zip(&mut z2[..n]).zip(&mut z2_dot[..n]);
+    for (p, ((v, d), dd)) in profiles.iter().zip(out) {
+        [*v, *d, *dd] = p.derivatives(t);
     }
 }
 
@@ -465,18 +481,18 @@ impl DesiredTrajectory for PathTrajectory {
     }
 
     fn sample(&self, t: f64, z1: &mut [f64], z2: &mut [f64], z2_dot: &mut [f64]) {
+        // the shape's components before the reference point, then those after its two
         let r = self.reference;
-        let mut k = 0;
-        for (j, p) in self.shape.iter().enumerate() {
-            if j == r {
-                k += 2;
-            }
-            let [v, d, dd] = p.derivatives(t);
-            z1[k] = v;
-            z2[k] = d;
-            z2_dot[k] = dd;
-            k += 1;
-        }
+        let (before, after) = self.shape.split_at(r);
+        sample_profiles(before, t, z1, z2, z2_dot);
+        let rest = r + 2;
+        sample_profiles(
+            after,
+            t,
+            &mut z1[rest..],
+            &mut z2[rest..],
+            &mut z2_dot[rest..],
+        );
         let [px, py] = self.path.derivatives(t);
         for (o, c) in [(r, px), (r + 1, py)] {
             z1[o] = c[0];

@@ -435,38 +435,56 @@ impl Observer for Recorder {
         self.saturated += s.saturated.iter().filter(|&&b| b).count();
         let after = s.t >= self.settle - 1e-9;
         self.judged += usize::from(after);
-        let dt = self.prev.map(|t0| s.t - t0);
-        let mut norm2 = 0.0;
         let m = self.components.len();
-        // one zipped pass per component (no bounds checks, the angle mask precomputed)
-        let rows = (self.final_err.iter_mut().zip(&mut self.prev_abs))
-            .zip(self.max_after.iter_mut().zip(&mut self.indices))
-            .zip(self.angles.iter().zip(&s.z1_desired[..m]))
-            .zip(
-                s.z1[..m]
-                    .iter()
-                    .zip(s.z2_desired[..m].iter().zip(&s.z2[..m])),
-            );
-        for ((((final_err, prev_abs), (max_after, acc)), (&angle, &z1d)), (&z1, (&z2d, &z2))) in
-            rows
-        {
-            let e = formation_core::component_error(angle, z1d, z1);
-            *final_err = e;
-            // A NaN error is kept (f64::max would drop it), so it is never "within".
-            if after {
+        let (z1, z1_desired) = (&s.z1[..m], &s.z1_desired[..m]);
+        let (z2, z2_desired) = (&s.z2[..m], &s.z2_desired[..m]);
+        // the errors z̃¹ of (31), one pass each so that the loops vectorize: every error as
+        // it is, then only the angles that need the wrap redone (wrap_to_pi calls the C
+        // library's fmod); the same values as component_error
+        let mut wrap = false;
+        let rows = self.final_err.iter_mut().zip(&self.angles);
+        for ((e, &angle), (&z1d, &z1)) in rows.zip(z1_desired.iter().zip(z1)) {
+            *e = z1d - z1;
+            wrap |= angle & formation_core::needs_wrap(*e);
+        }
+        if wrap {
+            for (e, &angle) in self.final_err.iter_mut().zip(&self.angles) {
+                if angle {
+                    *e = formation_core::wrap_to_pi(*e);
+                }
+            }
+        }
+        // A NaN error is kept (f64::max would drop it), so it is never "within".
+        if after {
+            for (max_after, &e) in self.max_after.iter_mut().zip(&self.final_err) {
                 *max_after = nan_max(*max_after, e.abs());
             }
+        }
+        // |z̃|² in component order (one chain of additions, as before)
+        let mut norm2 = 0.0;
+        for (&e, (&z2d, &z2)) in self.final_err.iter().zip(z2_desired.iter().zip(z2)) {
             let e2 = z2d - z2;
             norm2 += e * e + e2 * e2;
-            let a = e.abs();
-            if let (Some(dt), Some(t0)) = (dt, self.prev) {
-                let a0 = *prev_abs;
-                acc[0] += 0.5 * dt * (a0 + a);
-                acc[1] += 0.5 * dt * (t0 * a0 + s.t * a);
-                acc[2] += 0.5 * dt * (a0 * a0 + a * a);
-                acc[3] += 0.5 * dt * (t0 * a0 * a0 + s.t * a * a);
+        }
+        // the trapezoidal IAE, ITAE, ISE, ITSE of each component since the last period
+        let dt = self.prev.map(|t0| s.t - t0);
+        let rows = self.indices.iter_mut().zip(&mut self.prev_abs);
+        match (dt, self.prev) {
+            (Some(dt), Some(t0)) => {
+                for ((acc, prev_abs), &e) in rows.zip(&self.final_err) {
+                    let (a0, a) = (*prev_abs, e.abs());
+                    acc[0] += 0.5 * dt * (a0 + a);
+                    acc[1] += 0.5 * dt * (t0 * a0 + s.t * a);
+                    acc[2] += 0.5 * dt * (a0 * a0 + a * a);
+                    acc[3] += 0.5 * dt * (t0 * a0 * a0 + s.t * a * a);
+                    *prev_abs = a;
+                }
             }
-            *prev_abs = a;
+            _ => {
+                for ((_, prev_abs), &e) in rows.zip(&self.final_err) {
+                    *prev_abs = e.abs();
+                }
+            }
         }
         let norm = norm2.sqrt();
         self.final_norm = norm;
@@ -539,14 +557,21 @@ struct Row {
 impl Row {
     /// The row of snapshot `s` (`m` formation components).
     fn fill(&mut self, s: &Snapshot<'_>, m: usize) {
+        // overwritten in place (sized once): stores only, no length or capacity update
+        let n = s.telemetry.len().min(s.commands.len());
         let v = &mut self.values;
-        v.clear();
-        v.push(s.t);
-        for (tel, c) in s.telemetry.iter().zip(s.commands) {
-            v.extend([tel.x, tel.y, tel.psi, tel.u, tel.w, c.u_ref, c.w_ref]);
+        v.resize(1 + 7 * n + 2 * m, 0.0);
+        v[0] = s.t;
+        let (robots, formation) = v[1..].split_at_mut(7 * n);
+        for (row, (tel, c)) in robots
+            .chunks_exact_mut(7)
+            .zip(s.telemetry.iter().zip(s.commands))
+        {
+            row.copy_from_slice(&[tel.x, tel.y, tel.psi, tel.u, tel.w, c.u_ref, c.w_ref]);
         }
-        for k in 0..m {
-            v.extend([s.z1[k], s.z1_desired[k]]);
+        let z = s.z1[..m].iter().zip(&s.z1_desired[..m]);
+        for (row, (&z1, &z1d)) in formation.chunks_exact_mut(2).zip(z) {
+            row.copy_from_slice(&[z1, z1d]);
         }
         self.saturated.clear();
         self.saturated.extend_from_slice(s.saturated);

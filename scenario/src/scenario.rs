@@ -1117,6 +1117,10 @@ impl<F: FormationSource, R: RobotSource, S: FilterSource> Scenario<F, R, S> {
             let t = p as f64 * self.control_period;
             d.sample(t, &mut z1, &mut z2, &mut z3);
             for (what, v) in [("z1_d", &z1), ("dz1_d/dt", &z2), ("d²z1_d/dt²", &z3)] {
+                // one vectorized test per period; the scan for the first bad value only then
+                if formation_core::error::all_finite(v) {
+                    continue;
+                }
                 if let Some(k) = v.iter().position(|x| !x.is_finite()) {
                     return Err(ParameterError::new(
                         "desired",
