@@ -133,23 +133,12 @@ impl Actuator {
             (Elapsed::Measured, Some(prev)) => t - prev,
             _ => self.period,
         };
-        if self.saturate && commands.len() < crate::simd::SHORT {
-            // a few robots: each one's limits as they are written (`CommandLimits::apply`)
-            let started = self.last.is_some();
-            for ((((&c, limits), &sent), out), active) in commands
-                .iter()
-                .zip(&self.limits)
-                .zip(&self.sent)
-                .zip(&mut self.proposed)
-                .zip(&mut self.proposed_saturated)
-            {
-                (*out, *active) = limits.apply(c, started.then_some(sent), elapsed);
-            }
-        } else if self.saturate {
-            // the same operations over the limits' columns (tested bit for bit)
+        if self.saturate {
+            // `CommandLimits::apply`'s expression over the limits' columns (tested bit for
+            // bit); a team shorter than `SHORT` takes it in line, as baseline code
             let previous = self.last.is_some().then_some(&self.sent[..]);
             crate::dispatch!(
-                crate::simd::Isa::detect(),
+                crate::simd::Isa::for_len(commands.len()),
                 limit_columns,
                 limit_columns_avx2,
                 limit_columns_avx512,
@@ -315,17 +304,17 @@ mod tests {
     use super::*;
 
     proptest::proptest! {
-        /// The columns kernel of a team of at least `SHORT` robots gives the bits and the
-        /// flags of each robot's `CommandLimits::apply`: speed limits, rate limits present,
-        /// absent and infinite, the first period and the next, commands beyond every
-        /// limit, NaN.
+        /// The columns kernel gives the bits and the flags of each robot's
+        /// `CommandLimits::apply`, for a team shorter than `SHORT` (in line) and one of at
+        /// least `SHORT` robots (dispatched): speed limits, rate limits present, absent and
+        /// infinite, the first period and the next, commands beyond every limit, NaN.
         #[test]
-        fn the_columns_of_a_large_team_are_each_robots_limits_bit_for_bit(
+        fn the_columns_of_a_team_are_each_robots_limits_bit_for_bit(
             seed in proptest::collection::vec(-3.0..3.0f64, 9 * 21),
             period in proptest::sample::select(vec![0.0, 0.01, 0.1, 1.0]),
+            n in proptest::sample::select(vec![6, 21]),
         ) {
-            let n = 21;
-            assert!(n >= crate::simd::SHORT);
+            const { assert!(6 < crate::simd::SHORT && 21 >= crate::simd::SHORT) };
             let v = |i: usize, k: usize| seed[9 * i + k];
             let rate = |x: f64| match (x * 10.0) as i64 % 4 {
                 0 => None,

@@ -36,6 +36,29 @@ pub fn component_error(angle: bool, desired: f64, actual: f64) -> f64 {
     if angle { wrap_to_pi(e) } else { e }
 }
 
+/// [`component_error`] of every component `k` into `out[k]`: `desired[k] − actual[k]`,
+/// wrapped into `(−π, π]` where `angles[k]`. One pass taking every error as it is (which
+/// vectorizes; the wrap leaves an error in `(−π, π]` unchanged), then, only if an angle's
+/// error needs the wrap ([`needs_wrap`]: it calls the C library's `fmod`, which a vector
+/// loop cannot), those components again: the values of `component_error`. Slices of
+/// unequal length are taken to the shortest.
+#[inline]
+pub fn component_errors(angles: &[bool], desired: &[f64], actual: &[f64], out: &mut [f64]) {
+    let mut wrap = false;
+    let rows = out.iter_mut().zip(angles);
+    for ((e, &angle), (&d, &a)) in rows.zip(desired.iter().zip(actual)) {
+        *e = d - a;
+        wrap |= angle & needs_wrap(*e);
+    }
+    if wrap {
+        for (e, &angle) in out.iter_mut().zip(angles) {
+            if angle {
+                *e = wrap_to_pi(*e);
+            }
+        }
+    }
+}
+
 /// The branch `f_ζ` of eq. (40): the angle of the vector `(x, y)` in `[ζ, ζ + 2π)`.
 ///
 /// Units: radians. Singular set: `(x, y) = (0, 0)`, where the angle is undefined (the
@@ -100,6 +123,22 @@ fn branch_shift_by(a: f64, zeta: f64, floor: impl Fn(f64) -> f64) -> f64 {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn component_errors_are_each_components_error() {
+        let desired = [0.5, 3.0, -3.0, 7.0, 1.0, f64::NAN, PI, 10.0];
+        let actual = [0.2, -3.0, 3.0, 0.0, 1.0 + TAU, 0.0, -PI, -10.0];
+        let angles = [true, true, true, true, true, true, true, false];
+        // all in range, then with wraps (3 − (−3) = 6 rad, 7 rad, −2π, NaN, 2π)
+        for m in [1, desired.len()] {
+            let mut out = [0.0; 8];
+            component_errors(&angles[..m], &desired[..m], &actual[..m], &mut out[..m]);
+            for k in 0..m {
+                let want = component_error(angles[k], desired[k], actual[k]);
+                assert_eq!(out[k].to_bits(), want.to_bits(), "component {k} of {m}");
+            }
+        }
+    }
 
     #[test]
     fn needs_wrap_is_exactly_where_the_wrap_changes_the_angle() {

@@ -16,7 +16,7 @@
 //! The controller measures what a real system measures, the robots' states; it forms
 //! `z¹ = φ₁(ξ)` and `z² = J(ξ)ξ̇` (Remark 2, eq. 38) and never inverts a matrix.
 
-use crate::angle::{component_error, needs_wrap};
+use crate::angle::{component_error, component_errors, needs_wrap};
 use crate::error::{FormationError, ParameterError, StepError};
 use crate::formation_map::{Component, FormationMap, Workspace};
 use crate::robot_model::{Command, RobotModel};
@@ -270,15 +270,7 @@ impl<F: FormationMap> FormationController<F> {
                 (&law, &self.z1, &self.z2, &mut self.r)
             );
         }
-        for (((e, &angle), &d), &z) in self
-            .e1
-            .iter_mut()
-            .zip(&self.angles)
-            .zip(&self.z1d)
-            .zip(&self.z1)
-        {
-            *e = component_error(angle, d, z);
-        }
+        component_errors(&self.angles, &self.z1d, &self.z1, &mut self.e1);
         // r starts as ż²_d + K2 z̃²; K1 z̃¹ is added below
         self.r.copy_from_slice(&self.z2d_dot);
         // reuse mu as scratch for z̃² (overwritten by acceleration)

@@ -48,7 +48,7 @@ pub mod uncertainty;
 pub use actuator::{Actuator, Elapsed, Proposal};
 pub use angle::{
     LANE_ZETA_MAX, angle_on_branch, angle_on_branch_f64, angle_on_branch_lane, component_error,
-    needs_wrap, wrap_to_pi,
+    component_errors, needs_wrap, wrap_to_pi,
 };
 pub use control_loop::{ControlLoop, ControlLoopError, LoopConfig, SafetyStage};
 pub use controller::{CentralizedController, Fleet, FormationController, Gains};

@@ -438,22 +438,8 @@ impl Observer for Recorder {
         let m = self.components.len();
         let (z1, z1_desired) = (&s.z1[..m], &s.z1_desired[..m]);
         let (z2, z2_desired) = (&s.z2[..m], &s.z2_desired[..m]);
-        // the errors z̃¹ of (31), one pass each so that the loops vectorize: every error as
-        // it is, then only the angles that need the wrap redone (wrap_to_pi calls the C
-        // library's fmod); the same values as component_error
-        let mut wrap = false;
-        let rows = self.final_err.iter_mut().zip(&self.angles);
-        for ((e, &angle), (&z1d, &z1)) in rows.zip(z1_desired.iter().zip(z1)) {
-            *e = z1d - z1;
-            wrap |= angle & formation_core::needs_wrap(*e);
-        }
-        if wrap {
-            for (e, &angle) in self.final_err.iter_mut().zip(&self.angles) {
-                if angle {
-                    *e = formation_core::wrap_to_pi(*e);
-                }
-            }
-        }
+        // the errors z̃¹ of (31), then one pass per quantity, so that the loops vectorize
+        formation_core::component_errors(&self.angles, z1_desired, z1, &mut self.final_err);
         // A NaN error is kept (f64::max would drop it), so it is never "within".
         if after {
             for (max_after, &e) in self.max_after.iter_mut().zip(&self.final_err) {
