@@ -413,25 +413,46 @@ pub fn eq7_with(
     ]
 }
 
-/// The coefficients of (7) (see [`eq7_with`]), `a` and the held command of a group of
-/// [`LANES`] robots, as columns (gathered once per step, not once per stage).
-struct GroupModel<const W: usize> {
-    p: [[f64; W]; 6],
-    a: [f64; W],
-    u_ref: [f64; W],
-    w_ref: [f64; W],
+/// The robot of each lane of a group kernel: one robot for the whole group ([`One`],
+/// whose parameters the kernel loads once and broadcasts) or one per lane (gathered
+/// lane by lane).
+trait Lanes {
+    fn robot(&self, j: usize) -> &Unicycle;
 }
 
-impl<const W: usize> GroupModel<W> {
+/// One model for every lane of a group (see [`one_model`]).
+struct One<'a>(&'a Unicycle);
+
+impl Lanes for One<'_> {
     #[inline(always)]
-    fn gather(r: [&Unicycle; W], c: &[Command; W]) -> Self {
-        Self {
-            p: std::array::from_fn(|k| std::array::from_fn(|j| r[j].eq7[k])),
-            a: std::array::from_fn(|j| r[j].a),
-            u_ref: std::array::from_fn(|j| c[j].u_ref),
-            w_ref: std::array::from_fn(|j| c[j].w_ref),
-        }
+    fn robot(&self, _: usize) -> &Unicycle {
+        self.0
     }
+}
+
+impl<const W: usize> Lanes for [&Unicycle; W] {
+    #[inline(always)]
+    fn robot(&self, j: usize) -> &Unicycle {
+        self[j]
+    }
+}
+
+/// Whether the robots of a group have the same parameters θ and offset `a`, bit for bit
+/// (and so the same coefficients of (7), which are computed from θ): the same robot (a
+/// fleet sharing one model, as [`AnyRobot::fleet`] builds it: `W` pointer
+/// comparisons), or equal numbers. The group's kernel then holds them as numbers
+/// instead of a column per parameter. (θ, not the coefficients: two θ₁ may have the
+/// same rounded 1/θ₁, and (14) takes θ₁ itself.)
+///
+/// [`AnyRobot::fleet`]: crate::AnyRobot::fleet
+#[inline(always)]
+fn one_model<const W: usize>(r: &[&Unicycle; W]) -> bool {
+    let first = r[0];
+    let same = |u: &&Unicycle| {
+        u.a.to_bits() == first.a.to_bits()
+            && (0..6).all(|k| u.theta.0[k].to_bits() == first.theta.0[k].to_bits())
+    };
+    r.iter().fold(true, |all, u| all & std::ptr::eq(*u, first)) || r.iter().all(same)
 }
 
 /// [`Dynamics::rk4_step_held`] of the unicycle: one RK4 step of (7) with δ = 0 and the
@@ -613,15 +634,29 @@ fn rk4_lanes<const W: usize>(
     x: &mut [[f64; W]; 5],
     h: f64,
 ) -> bool {
-    let m = &GroupModel::gather(r, c);
+    if one_model(&r) {
+        rk4_lanes_with(&One(r[0]), c, x, h)
+    } else {
+        rk4_lanes_with(&r, c, x, h)
+    }
+}
+
+/// [`rk4_lanes`] with the robot of each lane from `r`.
+#[inline(always)]
+fn rk4_lanes_with<const W: usize>(
+    r: &impl Lanes,
+    c: &[Command; W],
+    x: &mut [[f64; W]; 5],
+    h: f64,
+) -> bool {
     let mut out = *x;
     let mut ok = [true; W];
     for j in 0..W {
         let x0: [f64; 5] = std::array::from_fn(|k| x[k][j]);
-        let p = std::array::from_fn(|k| m.p[k][j]);
+        let r = r.robot(j);
         let start = sin_cos(x0[2]);
         let x1;
-        (x1, ok[j]) = rk4_with(&p, m.a[j], x0, start, (m.u_ref[j], m.w_ref[j]), h);
+        (x1, ok[j]) = rk4_with(&r.eq7, r.a, x0, start, (c[j].u_ref, c[j].w_ref), h);
         for k in 0..5 {
             out[k][j] = x1[k];
         }
@@ -908,9 +943,7 @@ pub fn fleet_outputs_groups<U: AsUnicycle>(
                 let x = &states[5 * g..5 * (g + LANES)];
                 // gather, then compute on whole columns (which vectorizes), then scatter
                 let (u, w) = (column(x, 3), column(x, 4));
-                let r = group(robots, g);
-                let a: Lane = std::array::from_fn(|j| r[j].a);
-                let (hx, hy) = outputs_lanes(psi, u, w, a);
+                let (hx, hy) = outputs_lanes(group(robots, g), psi, u, w);
                 for j in 0..LANES {
                     xi[2 * (g + j)] = x[5 * j];
                     xi[2 * (g + j) + 1] = x[5 * j + 1];
@@ -922,8 +955,8 @@ pub fn fleet_outputs_groups<U: AsUnicycle>(
                 let lane = |j| half_lane(first, count, j);
                 let col =
                     |k: usize| -> [f64; HALF] { std::array::from_fn(|j| states[5 * lane(j) + k]) };
-                let a = std::array::from_fn(|j| uni(robots, lane(j)).a);
-                let (hx, hy) = outputs_lanes(psi, col(3), col(4), a);
+                let r = std::array::from_fn(|j| uni(robots, lane(j)));
+                let (hx, hy) = outputs_lanes(r, psi, col(3), col(4));
                 for j in 0..count {
                     let i = first + j;
                     xi[2 * i] = states[5 * i];
@@ -936,22 +969,35 @@ pub fn fleet_outputs_groups<U: AsUnicycle>(
     }
 }
 
-/// `ḣ` of (12) for `W` robots as columns (headings `psi` in the fast `sin_cos`'s range,
-/// velocities `u`, `w`, offsets `a`), lane by lane with the operations of
+/// `ḣ` of (12) for the robots `r` of `W` lanes from columns (headings `psi` in the fast
+/// `sin_cos`'s range, velocities `u`, `w`), lane by lane with the operations of
 /// [`point_output`] (which the compiler evaluates with vector instructions).
 #[inline(always)]
 fn outputs_lanes<const W: usize>(
+    r: [&Unicycle; W],
     psi: [f64; W],
     u: [f64; W],
     w: [f64; W],
-    a: [f64; W],
 ) -> ([f64; W], [f64; W]) {
-    let (mut hx, mut hy) = ([0.0; W], [0.0; W]);
-    for j in 0..W {
-        let (s, c) = sin_cos(psi[j]);
-        (hx[j], hy[j]) = body_to_world(s, c, u[j], a[j] * w[j]);
+    #[inline(always)]
+    fn with<const W: usize>(
+        r: &impl Lanes,
+        psi: [f64; W],
+        u: [f64; W],
+        w: [f64; W],
+    ) -> ([f64; W], [f64; W]) {
+        let (mut hx, mut hy) = ([0.0; W], [0.0; W]);
+        for j in 0..W {
+            let (s, c) = sin_cos(psi[j]);
+            (hx[j], hy[j]) = body_to_world(s, c, u[j], r.robot(j).a * w[j]);
+        }
+        (hx, hy)
     }
-    (hx, hy)
+    if one_model(&r) {
+        with(&One(r[0]), psi, u, w)
+    } else {
+        with(&r, psi, u, w)
+    }
 }
 
 /// Eq. (14) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot, `υ_i =
@@ -1036,13 +1082,24 @@ fn linearizing_lanes<const W: usize>(
     r: [&Unicycle; W],
     x: &LinearizingColumns<W>,
 ) -> ([f64; W], [f64; W]) {
-    let th: [[f64; W]; 6] = std::array::from_fn(|k| std::array::from_fn(|j| r[j].theta.0[k]));
-    let a: [f64; W] = std::array::from_fn(|j| r[j].a);
+    if one_model(&r) {
+        linearizing_lanes_with(&One(r[0]), x)
+    } else {
+        linearizing_lanes_with(&r, x)
+    }
+}
+
+/// [`linearizing_lanes`] with the robot of each lane from `r`.
+#[inline(always)]
+fn linearizing_lanes_with<const W: usize>(
+    r: &impl Lanes,
+    x: &LinearizingColumns<W>,
+) -> ([f64; W], [f64; W]) {
     let (mut cu, mut cw) = ([0.0; W], [0.0; W]);
     for j in 0..W {
         let (s, c) = sin_cos(x.psi[j]);
-        let theta = std::array::from_fn(|k| th[k][j]);
-        (cu[j], cw[j]) = eq14_with(&theta, a[j], s, c, x.u[j], x.w[j], (x.mx[j], x.my[j]));
+        let r = r.robot(j);
+        (cu[j], cw[j]) = eq14_with(&r.theta.0, r.a, s, c, x.u[j], x.w[j], (x.mx[j], x.my[j]));
     }
     (cu, cw)
 }
@@ -1269,6 +1326,29 @@ mod tests {
             epsilon = 1e-12
         );
         assert!(th[0] > 0.0 && th[1] > 0.0);
+    }
+
+    #[test]
+    fn one_model_is_bitwise_equality_of_the_parameters() {
+        let r = preset("khepera3").unwrap().robot(0.07).unwrap();
+        let copy = r.clone();
+        assert!(one_model(&[&r; 4]), "the same robot");
+        assert!(one_model(&[&r, &copy, &r, &copy]), "equal numbers");
+        let other_a = preset("khepera3").unwrap().robot(0.08).unwrap();
+        assert!(!one_model(&[&r, &r, &other_a, &r]), "another offset");
+        let mut th = r.theta().0;
+        th[5] = f64::from_bits(th[5].to_bits() + 1);
+        let next = Unicycle::new(Theta(th), 0.07, *r.limits()).unwrap();
+        assert!(
+            !one_model(&[&r, &r, &r, &next]),
+            "one coefficient one ulp apart"
+        );
+        // −0 and +0 are equal numbers but not the same bits: not one model
+        let (mut zp, mut zm) = (r.theta().0, r.theta().0);
+        (zp[2], zm[2]) = (0.0, -0.0);
+        let plus = Unicycle::new(Theta(zp), 0.07, *r.limits()).unwrap();
+        let minus = Unicycle::new(Theta(zm), 0.07, *r.limits()).unwrap();
+        assert!(!one_model(&[&plus, &minus]));
     }
 
     #[test]
