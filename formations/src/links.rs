@@ -261,7 +261,7 @@ fn state_links(
         for k in 0..LANES {
             (d[k], th[k], dd[k], td[k], good[k]) = link_values(dx[k], dy[k], dvx[k], dvy[k], zeta);
         }
-        ok &= good.iter().all(|&g| g);
+        ok &= good.iter().fold(true, |all, &g| all & g);
         for k in 0..LANES {
             let j = j0 + k;
             z1[2 * j] = d[k];
@@ -420,12 +420,12 @@ fn acceleration_links(
             std::array::from_fn(|i| rr(j0 + i).1),
         );
         let (mut ax, mut ay) = ([0.0; LANES], [0.0; LANES]);
-        let mut good = [true; LANES];
         for i in 0..LANES {
             (ax[i], ay[i]) = link_term(d[i], th[i], dd[i], td[i], rd[i], rt[i]);
-            good[i] = in_acceleration_domain(d[i], th[i]);
         }
-        ok &= good.iter().all(|&g| g);
+        // the domain over the group with one test per lane folded into one flag (an
+        // array of flags was assembled byte by byte)
+        ok &= (0..LANES).fold(true, |all, i| all & in_acceleration_domain(d[i], th[i]));
         for i in 0..LANES {
             mu[2 * (j0 + i)] = ax[i];
             mu[2 * (j0 + i) + 1] = ay[i];

@@ -525,10 +525,11 @@ pub fn fleet_rk4_groups<U: AsUnicycle>(
     };
     for g in (0..whole).step_by(LANES) {
         let x = &mut states[5 * g..5 * (g + LANES)];
-        let mut cols: [Lane; 5] = std::array::from_fn(|k| column(x, k));
+        let cols: [Lane; 5] = std::array::from_fn(|k| column(x, k));
         let c = commands[g..g + LANES].try_into().expect("a whole group");
-        if rk4_lanes(group(robots, g), c, &mut cols, h) {
-            scatter(&cols, x);
+        let (out, ok) = rk4_lanes(group(robots, g), c, &cols, h);
+        if ok {
+            scatter(&out, x);
         } else {
             each(states, g..g + LANES);
         }
@@ -550,8 +551,9 @@ pub fn fleet_rk4_groups<U: AsUnicycle>(
                 col[j] = states[5 * lane(j) + m];
             }
         }
-        if rk4_lanes(r, &c, &mut cols, h) {
-            scatter(&cols, &mut states[5 * rest..5 * (rest + k)]);
+        let (out, ok) = rk4_lanes(r, &c, &cols, h);
+        if ok {
+            scatter(&out, &mut states[5 * rest..5 * (rest + k)]);
         } else {
             each(states, rest..rest + k);
         }
@@ -616,9 +618,10 @@ pub fn rk4_with(
     (x1, ok)
 }
 
-/// The RK4 step of one group of `W` robots from the columns `x` (updated in place);
-/// false, with `x` unchanged, when a stage's heading leaves the fast `sin_cos`'s range
-/// (`|ψ| ≥ 1e8` rad, or not finite).
+/// The RK4 step of one group of `W` robots from the columns `x`: the new columns, and
+/// false when a stage's heading leaves the fast `sin_cos`'s range (`|ψ| ≥ 1e8` rad, or
+/// not finite), when they are not meaningful (the caller then takes the group's robots
+/// one by one from their stacked states).
 ///
 /// Written lane by lane: each lane's four stages are one expression over scalars, which
 /// the compiler evaluates for all lanes at once with vector instructions (a little
@@ -631,9 +634,9 @@ pub fn rk4_with(
 fn rk4_lanes<const W: usize>(
     r: [&Unicycle; W],
     c: &[Command; W],
-    x: &mut [[f64; W]; 5],
+    x: &[[f64; W]; 5],
     h: f64,
-) -> bool {
+) -> ([[f64; W]; 5], bool) {
     if one_model(&r) {
         rk4_lanes_with(&One(r[0]), c, x, h)
     } else {
@@ -646,10 +649,10 @@ fn rk4_lanes<const W: usize>(
 fn rk4_lanes_with<const W: usize>(
     r: &impl Lanes,
     c: &[Command; W],
-    x: &mut [[f64; W]; 5],
+    x: &[[f64; W]; 5],
     h: f64,
-) -> bool {
-    let mut out = *x;
+) -> ([[f64; W]; 5], bool) {
+    let mut out = [[0.0; W]; 5];
     let mut ok = [true; W];
     for j in 0..W {
         let x0: [f64; 5] = std::array::from_fn(|k| x[k][j]);
@@ -661,11 +664,7 @@ fn rk4_lanes_with<const W: usize>(
             out[k][j] = x1[k];
         }
     }
-    let all = ok.iter().all(|&o| o);
-    if all {
-        *x = out;
-    }
-    all
+    (out, ok.iter().fold(true, |all, &o| all & o))
 }
 
 isa_variants!(fleet_derivative_groups::<Unicycle>, fleet_derivative_avx2, fleet_derivative_avx512,
@@ -708,8 +707,9 @@ pub fn fleet_derivative_groups<U: AsUnicycle>(
             // the derivative is not the sampled simulator's hot path: its remainder stays
             // robot by robot
             Span::Half { first, count, .. } => (first..first + count).for_each(|i| one(i, out)),
-            Span::Group(g, psi) => {
+            Span::Group(g) => {
                 let x = &states[5 * g..5 * (g + LANES)];
+                let psi = column(x, 2);
                 let d = &delta[5 * g..5 * (g + LANES)];
                 let (r, c) = (group(robots, g), &commands[g..g + LANES]);
                 let mut o: [Lane; 5] = [[0.0; LANES]; 5];
@@ -789,16 +789,14 @@ isa_variants!(fleet_linearizing_input_groups::<Unicycle>, fleet_linearizing_inpu
     fleet_linearizing_input_avx512,
     (robots: &[Unicycle], states: &[f64], mu: &[f64], out: &mut [Command]));
 
-/// The headings `ψ` of the `LANES` robots from `g` in the stacked unicycle states `x`,
-/// if all are within the fast [`sin_cos`]'s range (`|ψ| < 1e8` rad, finite); else
-/// `None` (the caller then takes those robots one at a time).
+/// Whether the headings `ψ` of the `LANES` robots from `g` in the stacked unicycle
+/// states `x` are all within the fast [`sin_cos`]'s range (`|ψ| < 1e8` rad, finite);
+/// if not, the caller takes those robots one at a time. (A test, not the headings: a
+/// group of headings handed back through memory, stored lane by lane and loaded as a
+/// vector, stalled the kernels' first load of it.)
 #[inline(always)]
-fn group_headings(x: &[f64], g: usize) -> Option<Lane> {
-    let mut psi: Lane = [0.0; LANES];
-    for (j, p) in psi.iter_mut().enumerate() {
-        *p = x[5 * (g + j) + 2];
-    }
-    psi.iter().all(|p| p.abs() < 1e8).then_some(psi)
+fn group_in_range(x: &[f64], g: usize) -> bool {
+    (0..LANES).fold(true, |all, j| all & (x[5 * (g + j) + 2].abs() < 1e8))
 }
 
 /// Entry `k` of each of the [`LANES`] robots of the stacked `x` (five per robot).
@@ -819,17 +817,13 @@ fn scatter<const W: usize>(cols: &[[f64; W]; 5], x: &mut [f64]) {
     }
 }
 
-/// A piece of a fleet for the group kernels: a whole group of [`LANES`] robots from `g`
-/// with their headings, `count ≤ HALF` robots of the fleet's remainder from `first` as a
-/// half-width group padded with copies of robot `first` (whose lanes are computed and
-/// dropped), or one robot.
+/// A piece of a fleet for the group kernels: a whole group of [`LANES`] robots from `g`,
+/// `count ≤ HALF` robots of the fleet's remainder from `first` as a half-width group
+/// padded with copies of robot `first` (whose lanes are computed and dropped), or one
+/// robot. Every heading of a group is within the fast `sin_cos`'s range.
 enum Span {
-    Group(usize, Lane),
-    Half {
-        first: usize,
-        count: usize,
-        psi: [f64; HALF],
-    },
+    Group(usize),
+    Half { first: usize, count: usize },
     One(usize),
 }
 
@@ -841,7 +835,7 @@ fn half_lane(first: usize, count: usize, j: usize) -> usize {
 }
 
 /// The fleet of `n` unicycles (stacked states `states`) in order: each whole group of
-/// [`LANES`] robots as a [`Span::Group`] when [`group_headings`] allows, else its robots
+/// [`LANES`] robots as a [`Span::Group`] when [`group_in_range`] allows, else its robots
 /// one by one, and the last `n mod LANES` robots in padded half-width groups
 /// ([`Span::Half`], a scalar robot costing about as much as four lanes) when their
 /// headings allow, else one by one. An iterator, not a callback,
@@ -852,7 +846,7 @@ struct Spans<'a> {
     n: usize,
     whole: usize,
     next: usize,
-    /// Robots of a group refused by [`group_headings`] still to hand out one by one.
+    /// Robots of a group refused by [`group_in_range`] still to hand out one by one.
     single_until: usize,
 }
 
@@ -884,30 +878,24 @@ impl Iterator for Spans<'_> {
         }
         if i >= self.whole {
             let count = (self.n - i).min(HALF);
-            let psi: [f64; HALF] =
-                std::array::from_fn(|j| self.states[5 * half_lane(i, count, j) + 2]);
-            if psi.iter().all(|p| p.abs() < 1e8) {
+            let in_range = (0..HALF).fold(true, |all, j| {
+                all & (self.states[5 * half_lane(i, count, j) + 2].abs() < 1e8)
+            });
+            if in_range {
                 self.next += count;
-                return Some(Span::Half {
-                    first: i,
-                    count,
-                    psi,
-                });
+                return Some(Span::Half { first: i, count });
             }
             self.single_until = i + count;
             self.next += 1;
             return Some(Span::One(i));
         }
-        match group_headings(self.states, i) {
-            Some(psi) => {
-                self.next += LANES;
-                Some(Span::Group(i, psi))
-            }
-            None => {
-                self.single_until = i + LANES;
-                self.next += 1;
-                Some(Span::One(i))
-            }
+        if group_in_range(self.states, i) {
+            self.next += LANES;
+            Some(Span::Group(i))
+        } else {
+            self.single_until = i + LANES;
+            self.next += 1;
+            Some(Span::One(i))
         }
     }
 }
@@ -939,10 +927,10 @@ pub fn fleet_outputs_groups<U: AsUnicycle>(
                 xi[2 * i..2 * i + 2].copy_from_slice(&[o.h.x, o.h.y]);
                 xi_dot[2 * i..2 * i + 2].copy_from_slice(&[o.h_dot.x, o.h_dot.y]);
             }
-            Span::Group(g, psi) => {
+            Span::Group(g) => {
                 let x = &states[5 * g..5 * (g + LANES)];
                 // gather, then compute on whole columns (which vectorizes), then scatter
-                let (u, w) = (column(x, 3), column(x, 4));
+                let (psi, u, w) = (column(x, 2), column(x, 3), column(x, 4));
                 let (hx, hy) = outputs_lanes(group(robots, g), psi, u, w);
                 for j in 0..LANES {
                     xi[2 * (g + j)] = x[5 * j];
@@ -951,12 +939,12 @@ pub fn fleet_outputs_groups<U: AsUnicycle>(
                     xi_dot[2 * (g + j) + 1] = hy[j];
                 }
             }
-            Span::Half { first, count, psi } => {
+            Span::Half { first, count } => {
                 let lane = |j| half_lane(first, count, j);
                 let col =
                     |k: usize| -> [f64; HALF] { std::array::from_fn(|j| states[5 * lane(j) + k]) };
                 let r = std::array::from_fn(|j| uni(robots, lane(j)));
-                let (hx, hy) = outputs_lanes(r, psi, col(3), col(4));
+                let (hx, hy) = outputs_lanes(r, col(2), col(3), col(4));
                 for j in 0..count {
                     let i = first + j;
                     xi[2 * i] = states[5 * i];
@@ -1027,12 +1015,12 @@ pub fn fleet_linearizing_input_groups<U: AsUnicycle>(
                 let ups = Vector2::new(mu[2 * i], mu[2 * i + 1]);
                 out[i] = uni(robots, i).linearizing_input(&states[5 * i..5 * i + 5], ups);
             }
-            Span::Group(g, psi) => {
+            Span::Group(g) => {
                 let x = &states[5 * g..5 * (g + LANES)];
                 // gather, then compute on whole columns (which vectorizes), then scatter
                 let m = &mu[2 * g..2 * (g + LANES)];
                 let cols = LinearizingColumns {
-                    psi,
+                    psi: column(x, 2),
                     u: column(x, 3),
                     w: column(x, 4),
                     mx: std::array::from_fn(|j| m[2 * j]),
@@ -1043,12 +1031,12 @@ pub fn fleet_linearizing_input_groups<U: AsUnicycle>(
                     out[g + j] = Command::new(cu[j], cw[j]);
                 }
             }
-            Span::Half { first, count, psi } => {
+            Span::Half { first, count } => {
                 let lane = |j| half_lane(first, count, j);
                 let col =
                     |k: usize| -> [f64; HALF] { std::array::from_fn(|j| states[5 * lane(j) + k]) };
                 let cols = LinearizingColumns {
-                    psi,
+                    psi: col(2),
                     u: col(3),
                     w: col(4),
                     mx: std::array::from_fn(|j| mu[2 * lane(j)]),
