@@ -114,8 +114,26 @@ macro_rules! dispatch {
 /// The two wrappers of `$plain` that [`dispatch!`] calls: the same body compiled with
 /// AVX2 and FMA (`$avx2`) and with AVX-512 (`$avx512`). `$plain` should be
 /// `#[inline(always)]` so that its body is compiled inside each wrapper.
+///
+/// With generic arguments on the wrappers (`f, f_avx2::<A, 4>, f_avx512::<A, 8>, (...)`)
+/// each wrapper calls `$plain` with its own: a kernel whose best group width differs by
+/// instruction set.
 #[macro_export]
 macro_rules! isa_variants {
+    ($plain:ident, $avx2:ident::<$($g2:tt),*>, $avx512:ident::<$($g5:tt),*>,
+     ($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma")]
+        fn $avx2($($arg: $ty),*) $(-> $ret)? {
+            $plain::<$($g2),*>($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+        fn $avx512($($arg: $ty),*) $(-> $ret)? {
+            $plain::<$($g5),*>($($arg),*)
+        }
+    };
     ($plain:ident $(::<$($gen:ty),*>)?, $avx2:ident, $avx512:ident,
      ($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
         #[cfg(target_arch = "x86_64")]

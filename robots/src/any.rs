@@ -20,12 +20,12 @@
 //! whole fleet needs takes the loop over the whole fleet, which ends early.
 
 use crate::unicycle::{
-    AsUnicycle, Unicycle, fleet_derivative_groups, fleet_linearizing_input_groups,
-    fleet_outputs_groups, fleet_rk4_groups, fleet_state_from_telemetry_unicycles,
-    fleet_telemetry_unicycles,
+    AsUnicycle, HALF, Unicycle, fleet_derivative_groups, fleet_linearizing_input_groups,
+    fleet_outputs_groups, fleet_rk4_groups, fleet_rk4_groups_by,
+    fleet_state_from_telemetry_unicycles, fleet_telemetry_unicycles,
 };
 use formation_core::nalgebra::Vector2;
-use formation_core::simd::Isa;
+use formation_core::simd::{Isa, LANES};
 use formation_core::{
     Command, CommandLimits, Dynamics, Output, OutputLinearization, RobotModel, StateSpace,
     Telemetry, TelemetryMap, fleet_derivative_loop, fleet_linearizing_input_loop,
@@ -209,7 +209,7 @@ impl StateSpace for AnyRobot {
 
 isa_variants!(fleet_derivative_groups::<AnyRobot>, derivative_avx2, derivative_avx512,
     (robots: &[AnyRobot], states: &[f64], commands: &[Command], delta: &[f64], out: &mut [f64]));
-isa_variants!(fleet_rk4_groups::<AnyRobot>, rk4_avx2, rk4_avx512,
+isa_variants!(fleet_rk4_groups_by, rk4_avx2::<AnyRobot, HALF>, rk4_avx512::<AnyRobot, LANES>,
     (robots: &[AnyRobot], states: &mut [f64], commands: &[Command], h: f64));
 isa_variants!(fleet_outputs_groups::<AnyRobot>, outputs_avx2, outputs_avx512,
     (robots: &[AnyRobot], states: &[f64], xi: &mut [f64], xi_dot: &mut [f64]));

@@ -284,9 +284,9 @@ impl Dynamics for Unicycle {
         rk4_held(self, state, command, h);
     }
 
-    /// One RK4 step of the whole fleet, δ = 0, commands held: whole groups of [`LANES`]
-    /// robots, then the rest in padded groups of half as many, with their four stages in
-    /// vector registers ([`fleet_rk4_groups`], the widest instruction set this CPU has);
+    /// One RK4 step of the whole fleet, δ = 0, commands held: groups of robots with their
+    /// four stages in vector registers ([`fleet_rk4_groups`], the widest instruction set
+    /// this CPU has);
     /// a group whose heading at some stage is beyond the fast `sin_cos`'s range robot by
     /// robot through [`rk4_step_held`](Dynamics::rk4_step_held). Bit for bit the stacked
     /// step (tested).
@@ -363,10 +363,10 @@ fn uni<U: AsUnicycle>(robots: &[U], i: usize) -> &Unicycle {
 /// # Panics
 /// As [`uni`].
 #[inline(always)]
-fn group<U: AsUnicycle>(robots: &[U], g: usize) -> [&Unicycle; LANES] {
+fn group<U: AsUnicycle, const W: usize>(robots: &[U], g: usize) -> [&Unicycle; W] {
     // a plain loop: `array::from_fn` with a panicking closure was left out of line
-    let r = &robots[g..g + LANES];
-    let mut out = [uni(r, 0); LANES];
+    let r = &robots[g..g + W];
+    let mut out = [uni(r, 0); W];
     for (j, o) in out.iter_mut().enumerate().skip(1) {
         *o = uni(r, j);
     }
@@ -490,13 +490,17 @@ fn rk4_held(r: &Unicycle, state: &mut [f64], command: Command, h: f64) {
 }
 
 /// One RK4 step (δ = 0, commands held) of a fleet of unicycles stacked `[x, y, ψ, u, ω]`
-/// per robot: each whole group of [`LANES`] robots gathered into columns once, its four
-/// stages evaluated lane-wise (model (7), fast `sin_cos`) and scattered back; the last
-/// `n mod LANES` robots the same way in groups of `LANES / 2` (the last one padded with
-/// copies of its first robot, whose lanes are computed and dropped: a scalar robot costs
-/// about as much as four lanes); a group whose heading at a stage is `|ψ| ≥ 1e8` rad (or
-/// not finite) robot by robot ([`Dynamics::rk4_step_held`]). The same operations in the
-/// same order as the stacked step, so the same bits.
+/// per robot: the whole groups of [`LANES`] robots in vector groups of `LANES / 2`, each
+/// gathered into columns once, its four stages evaluated lane-wise (model (7), fast
+/// `sin_cos`) and scattered back; the last `n mod LANES` robots the same way (the last
+/// group padded with copies of its first robot, whose lanes are computed and dropped: a
+/// scalar robot costs about as much as four lanes); a group whose heading at a stage is
+/// `|ψ| ≥ 1e8` rad (or not finite) robot by robot ([`Dynamics::rk4_step_held`]). The same
+/// operations in the same order as the stacked step, so the same bits. This is the
+/// baseline build; the AVX2 build takes groups of `LANES / 2` as well and the AVX-512
+/// build groups of `LANES` (one vector), the widths that ran fastest: with 16 vector
+/// registers (baseline, AVX2) a group of 8 robots spilled its RK4 stages to memory
+/// (1000 unicycles on AVX2: 20.5 ns per robot against 24.5).
 ///
 /// # Panics
 /// If `states` holds fewer than five values per robot or `commands` fewer than one.
@@ -507,6 +511,19 @@ pub fn fleet_rk4_groups<U: AsUnicycle>(
     commands: &[Command],
     h: f64,
 ) {
+    fleet_rk4_groups_by::<U, HALF>(robots, states, commands, h)
+}
+
+/// [`fleet_rk4_groups`] with the whole groups of [`LANES`] robots taken `G` at a time
+/// (`G` divides `LANES`).
+#[inline(always)]
+pub(crate) fn fleet_rk4_groups_by<U: AsUnicycle, const G: usize>(
+    robots: &[U],
+    states: &mut [f64],
+    commands: &[Command],
+    h: f64,
+) {
+    const { assert!(G > 0 && LANES.is_multiple_of(G), "G divides LANES") };
     let n = robots.len();
     assert!(
         states.len() >= 5 * n && commands.len() >= n,
@@ -523,15 +540,15 @@ pub fn fleet_rk4_groups<U: AsUnicycle>(
             );
         }
     };
-    for g in (0..whole).step_by(LANES) {
-        let x = &mut states[5 * g..5 * (g + LANES)];
-        let cols: [Lane; 5] = std::array::from_fn(|k| column(x, k));
-        let c = commands[g..g + LANES].try_into().expect("a whole group");
+    for g in (0..whole).step_by(G) {
+        let x = &mut states[5 * g..5 * (g + G)];
+        let cols: [[f64; G]; 5] = std::array::from_fn(|k| column(x, k));
+        let c = commands[g..g + G].try_into().expect("a whole group");
         let (out, ok) = rk4_lanes(group(robots, g), c, &cols, h);
         if ok {
             scatter(&out, x);
         } else {
-            each(states, g..g + LANES);
+            each(states, g..g + G);
         }
     }
     // the last n mod LANES robots in half-width groups, the last one padded with copies of
@@ -562,9 +579,10 @@ pub fn fleet_rk4_groups<U: AsUnicycle>(
 }
 
 /// Robots per half-width group (the remainder of a fleet's groups of [`LANES`]).
-const HALF: usize = LANES / 2;
+pub(crate) const HALF: usize = LANES / 2;
 
-isa_variants!(fleet_rk4_groups::<Unicycle>, fleet_rk4_avx2, fleet_rk4_avx512,
+isa_variants!(fleet_rk4_groups_by, fleet_rk4_avx2::<Unicycle, HALF>,
+    fleet_rk4_avx512::<Unicycle, LANES>,
     (robots: &[Unicycle], states: &mut [f64], commands: &[Command], h: f64));
 
 /// One classical RK4 step of length `h` \[s\] of (7) with δ = 0 and the command
@@ -709,9 +727,9 @@ pub fn fleet_derivative_groups<U: AsUnicycle>(
             Span::Half { first, count, .. } => (first..first + count).for_each(|i| one(i, out)),
             Span::Group(g) => {
                 let x = &states[5 * g..5 * (g + LANES)];
-                let psi = column(x, 2);
+                let psi: Lane = column(x, 2);
                 let d = &delta[5 * g..5 * (g + LANES)];
-                let (r, c) = (group(robots, g), &commands[g..g + LANES]);
+                let (r, c): ([&Unicycle; LANES], _) = (group(robots, g), &commands[g..g + LANES]);
                 let mut o: [Lane; 5] = [[0.0; LANES]; 5];
                 for j in 0..LANES {
                     let (s, co) = sin_cos(psi[j]);
@@ -801,7 +819,7 @@ fn group_in_range(x: &[f64], g: usize) -> bool {
 
 /// Entry `k` of each of the [`LANES`] robots of the stacked `x` (five per robot).
 #[inline(always)]
-fn column(x: &[f64], k: usize) -> Lane {
+fn column<const W: usize>(x: &[f64], k: usize) -> [f64; W] {
     std::array::from_fn(|j| x[5 * j + k])
 }
 
@@ -930,7 +948,7 @@ pub fn fleet_outputs_groups<U: AsUnicycle>(
             Span::Group(g) => {
                 let x = &states[5 * g..5 * (g + LANES)];
                 // gather, then compute on whole columns (which vectorizes), then scatter
-                let (psi, u, w) = (column(x, 2), column(x, 3), column(x, 4));
+                let (psi, u, w): (Lane, Lane, Lane) = (column(x, 2), column(x, 3), column(x, 4));
                 let (hx, hy) = outputs_lanes(group(robots, g), psi, u, w);
                 for j in 0..LANES {
                     xi[2 * (g + j)] = x[5 * j];
@@ -1019,7 +1037,7 @@ pub fn fleet_linearizing_input_groups<U: AsUnicycle>(
                 let x = &states[5 * g..5 * (g + LANES)];
                 // gather, then compute on whole columns (which vectorizes), then scatter
                 let m = &mu[2 * g..2 * (g + LANES)];
-                let cols = LinearizingColumns {
+                let cols = LinearizingColumns::<LANES> {
                     psi: column(x, 2),
                     u: column(x, 3),
                     w: column(x, 4),
@@ -1314,6 +1332,45 @@ mod tests {
             epsilon = 1e-12
         );
         assert!(th[0] > 0.0 && th[1] > 0.0);
+    }
+
+    #[test]
+    fn every_group_width_of_the_rk4_gives_the_bits_of_each_robots_step() {
+        // the baseline and AVX2 builds take groups of LANES / 2, the AVX-512 build groups
+        // of LANES; this machine's dispatch tests one of them, so each width is run here
+        // in the baseline build, on fleets with every remainder, robots of three models
+        // and one heading beyond the fast sin_cos's range
+        let models: Vec<Unicycle> = ["pioneer3dx-camera", "pioneer3dx-no-laser", "khepera3"]
+            .iter()
+            .map(|n| preset(n).unwrap().robot(0.12).unwrap())
+            .collect();
+        for n in [1, 3, 4, 5, 8, 9, 12, 17, 21] {
+            let robots: Vec<Unicycle> = (0..n).map(|i| models[i % 3].clone()).collect();
+            let mut x0: Vec<f64> = (0..5 * n)
+                .map(|k| ((k * 7 % 11) as f64 - 5.0) * 0.3)
+                .collect();
+            if n > 4 {
+                x0[5 * 4 + 2] = 3e8;
+            }
+            let commands: Vec<Command> = (0..n)
+                .map(|i| Command::new(0.1 * i as f64 - 0.5, 0.3 - 0.05 * i as f64))
+                .collect();
+            let mut want = x0.clone();
+            for (i, r) in robots.iter().enumerate() {
+                rk4_held(r, &mut want[5 * i..5 * i + 5], commands[i], 0.05);
+            }
+            let want: Vec<u64> = want.iter().map(|v| v.to_bits()).collect();
+            let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            let mut half = x0.clone();
+            fleet_rk4_groups(&robots, &mut half, &commands, 0.05);
+            assert_eq!(bits(&half), want, "{n} robots, groups of LANES / 2");
+            let mut whole = x0.clone();
+            fleet_rk4_groups_by::<_, LANES>(&robots, &mut whole, &commands, 0.05);
+            assert_eq!(bits(&whole), want, "{n} robots, groups of LANES");
+            let mut two = x0.clone();
+            fleet_rk4_groups_by::<_, 2>(&robots, &mut two, &commands, 0.05);
+            assert_eq!(bits(&two), want, "{n} robots, groups of 2");
+        }
     }
 
     #[test]
