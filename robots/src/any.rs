@@ -21,7 +21,7 @@
 
 use crate::unicycle::{
     AsUnicycle, HALF, Unicycle, fleet_derivative_groups, fleet_linearizing_input_groups,
-    fleet_outputs_groups, fleet_rk4_groups, fleet_rk4_groups_by,
+    fleet_linearizing_input_groups_by, fleet_outputs_groups, fleet_rk4_groups, fleet_rk4_groups_by,
     fleet_state_from_telemetry_unicycles, fleet_telemetry_unicycles,
 };
 use formation_core::nalgebra::Vector2;
@@ -213,7 +213,8 @@ isa_variants!(fleet_rk4_groups_by, rk4_avx2::<AnyRobot, HALF>, rk4_avx512::<AnyR
     (robots: &[AnyRobot], states: &mut [f64], commands: &[Command], h: f64));
 isa_variants!(fleet_outputs_groups::<AnyRobot>, outputs_avx2, outputs_avx512,
     (robots: &[AnyRobot], states: &[f64], xi: &mut [f64], xi_dot: &mut [f64]));
-isa_variants!(fleet_linearizing_input_groups::<AnyRobot>, linearizing_avx2, linearizing_avx512,
+isa_variants!(fleet_linearizing_input_groups_by, linearizing_avx2::<AnyRobot, HALF>,
+    linearizing_avx512::<AnyRobot, LANES>,
     (robots: &[AnyRobot], states: &[f64], mu: &[f64], out: &mut [Command]));
 
 /// The unicycle's kernel on a fleet (or a run) of unicycles, with the widest instruction

@@ -719,7 +719,7 @@ pub fn fleet_derivative_groups<U: AsUnicycle>(
             &mut out[rg],
         );
     };
-    for span in Spans::new(n, states) {
+    for span in Spans::<LANES>::new(n, states) {
         match span {
             Span::One(i) => one(i, out),
             // the derivative is not the sampled simulator's hot path: its remainder stays
@@ -803,8 +803,8 @@ impl OutputLinearization for Unicycle {
 
 isa_variants!(fleet_outputs_groups::<Unicycle>, fleet_outputs_avx2, fleet_outputs_avx512,
     (robots: &[Unicycle], states: &[f64], xi: &mut [f64], xi_dot: &mut [f64]));
-isa_variants!(fleet_linearizing_input_groups::<Unicycle>, fleet_linearizing_input_avx2,
-    fleet_linearizing_input_avx512,
+isa_variants!(fleet_linearizing_input_groups_by, fleet_linearizing_input_avx2::<Unicycle, HALF>,
+    fleet_linearizing_input_avx512::<Unicycle, LANES>,
     (robots: &[Unicycle], states: &[f64], mu: &[f64], out: &mut [Command]));
 
 /// Whether the headings `ψ` of the `LANES` robots from `g` in the stacked unicycle
@@ -813,8 +813,8 @@ isa_variants!(fleet_linearizing_input_groups::<Unicycle>, fleet_linearizing_inpu
 /// group of headings handed back through memory, stored lane by lane and loaded as a
 /// vector, stalled the kernels' first load of it.)
 #[inline(always)]
-fn group_in_range(x: &[f64], g: usize) -> bool {
-    (0..LANES).fold(true, |all, j| all & (x[5 * (g + j) + 2].abs() < 1e8))
+fn group_in_range<const G: usize>(x: &[f64], g: usize) -> bool {
+    (0..G).fold(true, |all, j| all & (x[5 * (g + j) + 2].abs() < 1e8))
 }
 
 /// Entry `k` of each of the [`LANES`] robots of the stacked `x` (five per robot).
@@ -859,7 +859,7 @@ fn half_lane(first: usize, count: usize, j: usize) -> usize {
 /// headings allow, else one by one. An iterator, not a callback,
 /// so that a kernel's group code is compiled inside the kernel, with its instruction set
 /// (a closure's body is a function of its own, compiled for the baseline).
-struct Spans<'a> {
+struct Spans<'a, const G: usize> {
     states: &'a [f64],
     n: usize,
     whole: usize,
@@ -868,7 +868,7 @@ struct Spans<'a> {
     single_until: usize,
 }
 
-impl<'a> Spans<'a> {
+impl<'a, const G: usize> Spans<'a, G> {
     #[inline(always)]
     fn new(n: usize, states: &'a [f64]) -> Self {
         Self {
@@ -881,7 +881,7 @@ impl<'a> Spans<'a> {
     }
 }
 
-impl Iterator for Spans<'_> {
+impl<const G: usize> Iterator for Spans<'_, G> {
     type Item = Span;
 
     #[inline(always)]
@@ -907,11 +907,11 @@ impl Iterator for Spans<'_> {
             self.next += 1;
             return Some(Span::One(i));
         }
-        if group_in_range(self.states, i) {
-            self.next += LANES;
+        if group_in_range::<G>(self.states, i) {
+            self.next += G;
             Some(Span::Group(i))
         } else {
-            self.single_until = i + LANES;
+            self.single_until = i + G;
             self.next += 1;
             Some(Span::One(i))
         }
@@ -938,7 +938,7 @@ pub fn fleet_outputs_groups<U: AsUnicycle>(
         states.len() >= 5 * n && xi.len() >= 2 * n && xi_dot.len() >= 2 * n,
         "fleet_outputs: {n} robots need 5n states and 2n outputs"
     );
-    for span in Spans::new(n, states) {
+    for span in Spans::<LANES>::new(n, states) {
         match span {
             Span::One(i) => {
                 let o = point_output(&states[5 * i..5 * i + 5], uni(robots, i).a);
@@ -1007,10 +1007,13 @@ fn outputs_lanes<const W: usize>(
 }
 
 /// Eq. (14) for a fleet of unicycles (stacked `[x, y, ψ, u, ω]` per robot, `υ_i =
-/// (mu[2i], mu[2i+1])`): whole groups of [`LANES`] robots lane by lane and the last
-/// `n mod LANES` in padded half-width groups (a group whose headings are
-/// beyond the fast `sin_cos`'s range robot by robot), with the same operations as
-/// [`OutputLinearization::linearizing_input`] (the same bits).
+/// (mu[2i], mu[2i+1])`): the whole groups of [`LANES`] robots lane by lane, `LANES / 2`
+/// at a time, and the last `n mod LANES` in padded half-width groups (a group whose
+/// headings are beyond the fast `sin_cos`'s range robot by robot), with the same
+/// operations as [`OutputLinearization::linearizing_input`] (the same bits). This is the
+/// baseline build; the AVX2 build takes groups of `LANES / 2` as well and the AVX-512
+/// build groups of `LANES`, the widths that ran fastest (1000 unicycles on AVX2: 6.9 ns
+/// per robot against 8.0 in groups of 8; baseline 11.1 against 12.5).
 ///
 /// # Panics
 /// If `states` holds fewer than five values per robot, `mu` fewer than two or `out`
@@ -1022,22 +1025,35 @@ pub fn fleet_linearizing_input_groups<U: AsUnicycle>(
     mu: &[f64],
     out: &mut [Command],
 ) {
+    fleet_linearizing_input_groups_by::<U, HALF>(robots, states, mu, out)
+}
+
+/// [`fleet_linearizing_input_groups`] with the whole groups of [`LANES`] robots taken
+/// `G` at a time (`G` divides `LANES`).
+#[inline(always)]
+pub(crate) fn fleet_linearizing_input_groups_by<U: AsUnicycle, const G: usize>(
+    robots: &[U],
+    states: &[f64],
+    mu: &[f64],
+    out: &mut [Command],
+) {
+    const { assert!(G > 0 && LANES.is_multiple_of(G), "G divides LANES") };
     let n = robots.len();
     assert!(
         states.len() >= 5 * n && mu.len() >= 2 * n && out.len() >= n,
         "fleet_linearizing_input: {n} robots need 5n states, 2n accelerations and n commands"
     );
-    for span in Spans::new(n, states) {
+    for span in Spans::<G>::new(n, states) {
         match span {
             Span::One(i) => {
                 let ups = Vector2::new(mu[2 * i], mu[2 * i + 1]);
                 out[i] = uni(robots, i).linearizing_input(&states[5 * i..5 * i + 5], ups);
             }
             Span::Group(g) => {
-                let x = &states[5 * g..5 * (g + LANES)];
+                let x = &states[5 * g..5 * (g + G)];
                 // gather, then compute on whole columns (which vectorizes), then scatter
-                let m = &mu[2 * g..2 * (g + LANES)];
-                let cols = LinearizingColumns::<LANES> {
+                let m = &mu[2 * g..2 * (g + G)];
+                let cols = LinearizingColumns::<G> {
                     psi: column(x, 2),
                     u: column(x, 3),
                     w: column(x, 4),
@@ -1045,7 +1061,7 @@ pub fn fleet_linearizing_input_groups<U: AsUnicycle>(
                     my: std::array::from_fn(|j| m[2 * j + 1]),
                 };
                 let (cu, cw) = linearizing_lanes(group(robots, g), &cols);
-                for j in 0..LANES {
+                for j in 0..G {
                     out[g + j] = Command::new(cu[j], cw[j]);
                 }
             }
@@ -1335,9 +1351,10 @@ mod tests {
     }
 
     #[test]
-    fn every_group_width_of_the_rk4_gives_the_bits_of_each_robots_step() {
-        // the baseline and AVX2 builds take groups of LANES / 2, the AVX-512 build groups
-        // of LANES; this machine's dispatch tests one of them, so each width is run here
+    fn every_group_width_gives_the_bits_of_each_robot() {
+        // the baseline and AVX2 builds take groups of LANES / 2 for the RK4 and (14), the
+        // AVX-512 build groups of LANES; this machine's dispatch tests one of them, so each
+        // width is run here
         // in the baseline build, on fleets with every remainder, robots of three models
         // and one heading beyond the fast sin_cos's range
         let models: Vec<Unicycle> = ["pioneer3dx-camera", "pioneer3dx-no-laser", "khepera3"]
@@ -1370,6 +1387,33 @@ mod tests {
             let mut two = x0.clone();
             fleet_rk4_groups_by::<_, 2>(&robots, &mut two, &commands, 0.05);
             assert_eq!(bits(&two), want, "{n} robots, groups of 2");
+            // the linearizing input (14), which takes the same widths
+            let mu: Vec<f64> = (0..2 * n).map(|k| 0.4 - 0.07 * k as f64).collect();
+            let want: Vec<(u64, u64)> = robots
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let ups = Vector2::new(mu[2 * i], mu[2 * i + 1]);
+                    let c = r.linearizing_input(&x0[5 * i..5 * i + 5], ups);
+                    (c.u_ref.to_bits(), c.w_ref.to_bits())
+                })
+                .collect();
+            let cmd_bits = |c: &[Command]| {
+                c.iter()
+                    .map(|c| (c.u_ref.to_bits(), c.w_ref.to_bits()))
+                    .collect::<Vec<_>>()
+            };
+            let mut out = vec![Command::default(); n];
+            fleet_linearizing_input_groups(&robots, &x0, &mu, &mut out);
+            assert_eq!(
+                cmd_bits(&out),
+                want,
+                "{n} robots, (14) in groups of LANES / 2"
+            );
+            fleet_linearizing_input_groups_by::<_, LANES>(&robots, &x0, &mu, &mut out);
+            assert_eq!(cmd_bits(&out), want, "{n} robots, (14) in groups of LANES");
+            fleet_linearizing_input_groups_by::<_, 2>(&robots, &x0, &mu, &mut out);
+            assert_eq!(cmd_bits(&out), want, "{n} robots, (14) in groups of 2");
         }
     }
 
