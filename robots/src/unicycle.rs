@@ -807,7 +807,7 @@ isa_variants!(fleet_linearizing_input_groups_by, fleet_linearizing_input_avx2::<
     fleet_linearizing_input_avx512::<Unicycle, LANES>,
     (robots: &[Unicycle], states: &[f64], mu: &[f64], out: &mut [Command]));
 
-/// Whether the headings `ψ` of the `LANES` robots from `g` in the stacked unicycle
+/// Whether the headings `ψ` of the `G` robots from `g` in the stacked unicycle
 /// states `x` are all within the fast [`sin_cos`]'s range (`|ψ| < 1e8` rad, finite);
 /// if not, the caller takes those robots one at a time. (A test, not the headings: a
 /// group of headings handed back through memory, stored lane by lane and loaded as a
@@ -835,7 +835,7 @@ fn scatter<const W: usize>(cols: &[[f64; W]; 5], x: &mut [f64]) {
     }
 }
 
-/// A piece of a fleet for the group kernels: a whole group of [`LANES`] robots from `g`,
+/// A piece of a fleet for the group kernels: a group of `G` robots (see [`Spans`]) from `g`,
 /// `count ≤ HALF` robots of the fleet's remainder from `first` as a half-width group
 /// padded with copies of robot `first` (whose lanes are computed and dropped), or one
 /// robot. Every heading of a group is within the fast `sin_cos`'s range.
@@ -852,9 +852,10 @@ fn half_lane(first: usize, count: usize, j: usize) -> usize {
     first + if j < count { j } else { 0 }
 }
 
-/// The fleet of `n` unicycles (stacked states `states`) in order: each whole group of
-/// [`LANES`] robots as a [`Span::Group`] when [`group_in_range`] allows, else its robots
-/// one by one, and the last `n mod LANES` robots in padded half-width groups
+/// The fleet of `n` unicycles (stacked states `states`) in order: the whole groups of
+/// [`LANES`] robots, `G` at a time (`G` divides `LANES`), each as a [`Span::Group`] when
+/// [`group_in_range`] allows, else its robots one by one, and the last `n mod LANES`
+/// robots in padded half-width groups
 /// ([`Span::Half`], a scalar robot costing about as much as four lanes) when their
 /// headings allow, else one by one. An iterator, not a callback,
 /// so that a kernel's group code is compiled inside the kernel, with its instruction set
@@ -1354,9 +1355,8 @@ mod tests {
     fn every_group_width_gives_the_bits_of_each_robot() {
         // the baseline and AVX2 builds take groups of LANES / 2 for the RK4 and (14), the
         // AVX-512 build groups of LANES; this machine's dispatch tests one of them, so each
-        // width is run here
-        // in the baseline build, on fleets with every remainder, robots of three models
-        // and one heading beyond the fast sin_cos's range
+        // width is run here in the baseline build, on fleets with every remainder, robots
+        // of three models and one heading beyond the fast sin_cos's range
         let models: Vec<Unicycle> = ["pioneer3dx-camera", "pioneer3dx-no-laser", "khepera3"]
             .iter()
             .map(|n| preset(n).unwrap().robot(0.12).unwrap())
